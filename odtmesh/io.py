@@ -1,0 +1,280 @@
+"""Reading and writing meshes through meshio, keeping everything odtmesh does not touch.
+
+``read`` builds a :class:`~odtmesh.mesh.Mesh` of the simplex cells (triangles) and keeps
+the meshio mesh it came from; ``write`` puts the smoothed points and cells back into it:
+other cell blocks, unreferenced points, point data, cell data, field data and cell and
+point sets are written as they were read. Points are never renumbered and a cell keeps
+its row through flips, so per-cell data stays attached to its cell. Point data stays
+attached to its vertex (it is the input's data at that vertex, not re-interpolated).
+
+Writes are atomic: a temporary file in the target directory, then a rename.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io as _io
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import meshio
+import numpy as np
+
+from .errors import MeshError, OutputError
+from .mesh import Mesh
+
+#: cell types odtmesh smooths, by dimension
+SIMPLEX = {2: "triangle", 3: "tetra"}
+#: formats whose points must have three coordinates
+NEEDS_3D_POINTS = {"gmsh", "gmsh22", "vtu", "vtk", "xdmf", "med", "exodus"}
+
+
+@dataclass(frozen=True, eq=False)
+class Source:
+    """Where a Mesh came from, and what ``write`` needs to put it back."""
+
+    path: Path
+    meshio_mesh: meshio.Mesh
+    #: index of each simplex block in meshio_mesh.cells, and its first row in Mesh.cells
+    blocks: tuple[int, ...]
+    offsets: tuple[int, ...]
+    #: the input's point coordinates beyond the mesh's dimension (the z column), or None
+    extra_columns: np.ndarray | None
+    #: "gmsh22" or "gmsh" (4.1) and ascii/binary, when the input was a gmsh file
+    gmsh_format: str | None = None
+    gmsh_binary: bool = False
+
+
+def _sniff_gmsh(path: Path) -> tuple[str, bool] | None:
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(256)
+    except OSError:
+        return None
+    if not head.startswith(b"$MeshFormat"):
+        return None
+    parts = head.split(b"\n", 2)[1].split() if b"\n" in head else []
+    if not parts:
+        return None
+    version = parts[0].decode(errors="replace")
+    binary = len(parts) > 1 and parts[1] == b"1"
+    return ("gmsh22" if version.startswith("2") else "gmsh"), binary
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) < 300 else text[:297] + "..."
+
+
+def read(path: str | os.PathLike[str], file_format: str | None = None) -> Mesh:
+    """Read a triangle mesh (any format meshio reads) into a :class:`Mesh`.
+
+    Points may be 2D, or 3D with every triangle in one plane z = const (as gmsh writes
+    2D meshes); the z column is kept and written back. Cells are reoriented
+    counter-clockwise. A material label per cell is made from the integer cell data
+    (e.g. ``gmsh:physical``), or from the cell block when there is none. Vertices of
+    other cell blocks (lines, points, other cell types) are pinned, and edges of line
+    blocks are never flipped. Raises MeshError with a one-line reason.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise MeshError(f"cannot read '{p}': no such file")
+    if p.is_dir():
+        raise MeshError(f"cannot read '{p}': it is a directory")
+    if not os.access(p, os.R_OK):
+        raise MeshError(f"cannot read '{p}': permission denied")
+    if p.stat().st_size == 0:
+        raise MeshError(f"cannot read '{p}': the file is empty")
+    gmsh = _sniff_gmsh(p)
+    fmt = file_format or ("gmsh" if gmsh else None)
+    if fmt is None:
+        try:
+            meshio._helpers._filetypes_from_path(p)
+        except meshio.ReadError:
+            raise MeshError(
+                f"cannot read '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'"
+            ) from None
+    try:
+        with contextlib.redirect_stderr(_io.StringIO()), contextlib.redirect_stdout(_io.StringIO()):
+            m = meshio.read(p, file_format=fmt)
+    except Exception as exc:  # meshio raises many kinds on bad files
+        raise MeshError(f"cannot read '{p}': {_one_line(exc)}") from None
+    return from_meshio(m, p, gmsh)
+
+
+def from_meshio(
+    m: meshio.Mesh, path: Path | None = None, gmsh: tuple[str, bool] | None = None
+) -> Mesh:
+    """Build a Mesh from a meshio mesh (see ``read``)."""
+    where = f"'{path}'" if path is not None else "the mesh"
+    pts = np.asarray(m.points)
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) == 0:
+        raise MeshError(f"{where} has no usable points (shape {pts.shape})")
+    if not np.issubdtype(pts.dtype, np.number):
+        raise MeshError(f"{where}: point coordinates are not numbers")
+    types = [b.type for b in m.cells]
+    if "tetra" in types:
+        raise MeshError(f"{where} has tetrahedra; tetrahedral meshes are not supported yet")
+    blocks = tuple(i for i, b in enumerate(m.cells) if b.type == "triangle")
+    if not blocks:
+        found = ", ".join(sorted(set(types))) or "none"
+        raise MeshError(f"{where} has no triangle cells (cell types found: {found})")
+    cells = np.concatenate([np.asarray(m.cells[i].data) for i in blocks])
+    offsets = tuple(int(x) for x in np.cumsum([0] + [len(m.cells[i].data) for i in blocks[:-1]]))
+    if not np.issubdtype(cells.dtype, np.integer):
+        raise MeshError(f"{where}: cell indices are not integers")
+    if len(cells) and (cells.min() < 0 or cells.max() >= len(pts)):
+        bad = int(cells.min() if cells.min() < 0 else cells.max())
+        raise MeshError(f"{where}: a triangle refers to point {bad}, but there are {len(pts)} points")
+    pts = pts.astype(np.float64)
+    extra = None
+    if pts.shape[1] == 3:
+        z = pts[np.unique(cells), 2]
+        if z.size and not np.all(np.isfinite(z)):
+            raise MeshError(f"{where}: points have NaN or infinite coordinates")
+        if z.size and z.min() != z.max():
+            raise MeshError(
+                f"{where}: the triangles are not planar: their z ranges from {z.min():.6g} "
+                f"to {z.max():.6g} (odtmesh smooths 2D meshes in a plane z = const)"
+            )
+        extra = pts[:, 2:].copy()
+        pts = pts[:, :2]
+    labels = _labels(m, blocks, len(cells))
+    pinned = np.zeros(len(pts), dtype=bool)
+    constrained = []
+    for i, b in enumerate(m.cells):
+        if i in blocks:
+            continue
+        data = np.asarray(b.data)
+        if data.size and np.issubdtype(data.dtype, np.integer):
+            data = data[(data >= 0).all(axis=1) & (data < len(pts)).all(axis=1)]
+            pinned[data.ravel()] = True
+            if b.type == "line":
+                constrained.append(data)
+    cons = np.concatenate(constrained) if constrained else None
+    src = Source(
+        path=path or Path("mesh"),
+        meshio_mesh=m,
+        blocks=blocks,
+        offsets=offsets,
+        extra_columns=extra,
+        gmsh_format=gmsh[0] if gmsh else None,
+        gmsh_binary=gmsh[1] if gmsh else False,
+    )
+    try:
+        return Mesh(pts, cells, labels, pinned, cons, src)
+    except MeshError as exc:
+        raise MeshError(f"{where}: {exc}") from None
+
+
+def _labels(m: meshio.Mesh, blocks: tuple[int, ...], ncells: int) -> np.ndarray:
+    cols = []
+    for arrays in m.cell_data.values():
+        parts = [np.asarray(arrays[i]) for i in blocks]
+        if all(a.ndim == 1 and np.issubdtype(a.dtype, np.integer) for a in parts):
+            cols.append(np.concatenate(parts).astype(np.int64))
+    if not cols:
+        cols = [np.repeat(np.arange(len(blocks)), [len(m.cells[i].data) for i in blocks])]
+    _, labels = np.unique(np.stack(cols, axis=1), axis=0, return_inverse=True)
+    return labels.reshape(ncells).astype(np.int64)
+
+
+def output_format(path: str | os.PathLike[str], source: Source | None = None) -> str:
+    """The meshio format name for an output path: its suffix decides, ``.msh`` is gmsh.
+
+    A ``.msh`` output keeps the input's gmsh version (2.2 or 4.1) when the input was a
+    gmsh file, and is gmsh 4.1 otherwise (meshio alone would write ANSYS's .msh).
+    """
+    p = Path(path)
+    if p.suffix.lower() == ".msh":
+        return source.gmsh_format if source and source.gmsh_format else "gmsh"
+    try:
+        return meshio._helpers._filetypes_from_path(p)[0]
+    except meshio.ReadError:
+        raise OutputError(
+            f"cannot write '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'"
+        ) from None
+
+
+def to_meshio(mesh: Mesh, fmt: str | None = None) -> meshio.Mesh:
+    """The meshio mesh of ``mesh``: its source with the new points and simplices put back."""
+    src: Source | None = mesh.source if isinstance(mesh.source, Source) else None
+    pts = np.asarray(mesh.points)
+    if src is None:
+        out_pts = pts
+        cells = [meshio.CellBlock(SIMPLEX[mesh.dim], np.array(mesh.cells))]
+        kw: dict = {}
+    else:
+        m = src.meshio_mesh
+        out_pts = pts if src.extra_columns is None else np.hstack([pts, src.extra_columns])
+        cells = []
+        for i, b in enumerate(m.cells):
+            if i in src.blocks:
+                j = src.blocks.index(i)
+                lo = src.offsets[j]
+                data = np.array(mesh.cells[lo : lo + len(b.data)]).astype(np.asarray(b.data).dtype)
+                cells.append(meshio.CellBlock(b.type, data))
+            else:
+                cells.append(b)
+        kw = {
+            "point_data": m.point_data,
+            "cell_data": m.cell_data,
+            "field_data": m.field_data,
+            "point_sets": m.point_sets,
+            "cell_sets": m.cell_sets,
+        }
+    if fmt in NEEDS_3D_POINTS and out_pts.shape[1] == 2:
+        out_pts = np.hstack([out_pts, np.zeros((len(out_pts), 1))])
+    return meshio.Mesh(out_pts, cells, **kw)
+
+
+def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = None) -> None:
+    """Write ``mesh`` atomically (temporary file in the same directory, then rename).
+
+    The format follows the suffix (``.msh``: gmsh, see ``output_format``) unless
+    ``file_format`` names a meshio format. A failure leaves no file behind and an
+    existing file at ``path`` untouched. Raises OutputError.
+    """
+    p = Path(path)
+    src: Source | None = mesh.source if isinstance(mesh.source, Source) else None
+    fmt = file_format or output_format(p, src)
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError(f"cannot write '{p}': directory '{parent}' does not exist")
+    if p.is_dir():
+        raise OutputError(f"cannot write '{p}': it is a directory")
+    m = to_meshio(mesh, fmt)
+    kwargs = {}
+    if fmt in ("gmsh", "gmsh22"):
+        kwargs["binary"] = bool(src.gmsh_binary) if src else False
+    write_atomic(p, lambda tmp: meshio.write(tmp, m, file_format=fmt, **kwargs))
+
+
+def write_atomic(path: Path, writer, text: str | None = None) -> None:
+    """Run ``writer(tmp_path)`` (or write ``text``) to a temporary file, then rename it."""
+    parent = path.parent if str(path.parent) else Path(".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+    except OSError as exc:
+        raise OutputError(f"cannot write '{path}': {exc.strerror or _one_line(exc)}") from None
+    os.close(fd)
+    try:
+        if text is not None:
+            Path(tmp).write_text(text)
+        else:
+            with contextlib.redirect_stderr(_io.StringIO()), contextlib.redirect_stdout(_io.StringIO()):
+                writer(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write '{path}': {exc.strerror or _one_line(exc)}") from None
+        raise OutputError(f"cannot write '{path}': {_one_line(exc)}") from None

@@ -1,0 +1,218 @@
+"""The Mesh value: points, positively oriented simplices, and what constrains them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from . import topology
+from .errors import MeshError
+from .geometry import signed_volumes
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, copy=True)
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A simplicial mesh: ``points`` (N, d) float64 and ``cells`` (M, d+1) indices.
+
+    Construction validates and normalises: cells are reoriented to positive volume;
+    degenerate (zero-volume) cells, duplicate vertices, non-finite coordinates, indices
+    out of range, non-manifold and folded (overlapping) meshes are refused with a
+    MeshError. Arrays are read-only; updates return new meshes (``with_points``,
+    ``with_cells``).
+
+    ``labels`` (M,) integer material label per cell: a facet between cells of different
+    labels is a material interface. ``pinned`` (N,) marks vertices that must not move
+    (for example vertices of other cell blocks). ``constrained`` (K, 2) lists edges that
+    must never be flipped away. ``source`` is what ``odtmesh.write`` needs to write the
+    mesh back with everything it did not touch; None for meshes built from arrays.
+    """
+
+    points: np.ndarray
+    cells: np.ndarray
+    labels: np.ndarray | None = None
+    pinned: np.ndarray | None = None
+    constrained: np.ndarray | None = None
+    source: Any = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=np.float64)
+        cells = np.asarray(self.cells)
+        if pts.ndim != 2 or pts.shape[1] not in (2, 3):
+            raise MeshError(f"points must be an (N, 2) or (N, 3) array, got shape {pts.shape}")
+        d = pts.shape[1]
+        if cells.ndim != 2 or cells.shape[1] != d + 1:
+            raise MeshError(
+                f"cells must be an (M, {d + 1}) array for {d}D points, got shape {cells.shape}"
+            )
+        if len(cells) == 0:
+            raise MeshError("the mesh has no cells")
+        if not np.issubdtype(cells.dtype, np.integer):
+            raise MeshError(f"cell indices must be integers, got {cells.dtype}")
+        lo, hi = int(cells.min()), int(cells.max())
+        if lo < 0 or hi >= len(pts):
+            bad = lo if lo < 0 else hi
+            raise MeshError(f"cell refers to point {bad}, but there are {len(pts)} points")
+        cells = cells.astype(np.intp)
+        srt = np.sort(cells, axis=1)
+        rep = np.flatnonzero(np.any(srt[:, 1:] == srt[:, :-1], axis=1))
+        if rep.size:
+            raise MeshError(
+                f"{rep.size} cell(s) repeat a vertex, e.g. cell {rep[0]}: {cells[rep[0]].tolist()}"
+            )
+        used = np.unique(cells)
+        bad = used[~np.all(np.isfinite(pts[used]), axis=1)]
+        if bad.size:
+            raise MeshError(
+                f"{bad.size} point(s) have NaN or infinite coordinates, e.g. point {bad[0]}"
+            )
+        _check_duplicates(pts, used)
+        vol = signed_volumes(pts, cells)
+        extent = float(np.ptp(pts[used], axis=0).max())
+        tiny = np.abs(vol) <= 1e-14 * max(extent, np.finfo(float).tiny) ** d
+        if np.any(tiny):
+            i = np.flatnonzero(tiny)
+            raise MeshError(
+                f"{i.size} degenerate cell(s) with zero {'area' if d == 2 else 'volume'}, "
+                f"e.g. cell {i[0]}: {cells[i[0]].tolist()}"
+            )
+        neg = vol < 0
+        if np.any(neg):
+            cells[neg, :2] = cells[neg, 1::-1]
+        for name in ("labels", "pinned", "constrained"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, _frozen(v))
+        if self.labels is not None and self.labels.shape != (len(cells),):
+            raise MeshError(f"labels must have shape ({len(cells)},), got {self.labels.shape}")
+        if self.pinned is not None and self.pinned.shape != (len(pts),):
+            raise MeshError(f"pinned must have shape ({len(pts)},), got {self.pinned.shape}")
+        object.__setattr__(self, "points", _frozen(pts))
+        object.__setattr__(self, "cells", _frozen(cells))
+        _check_folds(self.points, self.cells, self.neighbours)
+
+    @classmethod
+    def _trusted(cls, template: Mesh, points: np.ndarray, cells: np.ndarray) -> Mesh:
+        """A mesh like ``template`` with new arrays known to be valid (no checks)."""
+        m = object.__new__(cls)
+        for name in ("labels", "pinned", "constrained", "source"):
+            object.__setattr__(m, name, getattr(template, name))
+        object.__setattr__(m, "points", _frozen(points))
+        object.__setattr__(m, "cells", _frozen(cells))
+        return m
+
+    @property
+    def dim(self) -> int:
+        return int(self.points.shape[1])
+
+    def with_points(self, points: np.ndarray) -> Mesh:
+        """The same mesh with new point coordinates (validated)."""
+        return Mesh(points, self.cells, self.labels, self.pinned, self.constrained, self.source)
+
+    def with_cells(self, cells: np.ndarray) -> Mesh:
+        """The same points with new cells (validated); labels must still fit."""
+        return Mesh(self.points, cells, self.labels, self.pinned, self.constrained, self.source)
+
+    @cached_property
+    def volumes(self) -> np.ndarray:
+        v = signed_volumes(self.points, self.cells)
+        v.flags.writeable = False
+        return v
+
+    @cached_property
+    def neighbours(self) -> np.ndarray:
+        """(M, d+1) neighbour across local facet k (opposite local vertex k), -1 if none."""
+        n = topology.facet_neighbours(self.cells, len(self.points))
+        n.flags.writeable = False
+        return n
+
+    @cached_property
+    def constrained_facets(self) -> np.ndarray:
+        """(M, d+1) bool: facet is on the boundary, a material interface or a constrained edge."""
+        return constrained_facets(self.cells, self.neighbours, self.labels, self.constrained)
+
+    @cached_property
+    def fixed(self) -> np.ndarray:
+        """(N,) bool: vertices that do not move (boundary, interfaces, pinned, unused)."""
+        fixed = np.ones(len(self.points), dtype=bool)
+        fixed[self.cells.ravel()] = False
+        c = self.cells.shape[1]
+        cf = self.constrained_facets
+        for k in range(c):
+            for j in range(c):
+                if j != k:
+                    fixed[self.cells[cf[:, k], j]] = True
+        if self.pinned is not None:
+            fixed |= self.pinned
+        fixed.flags.writeable = False
+        return fixed
+
+
+def constrained_facets(
+    cells: np.ndarray,
+    nbr: np.ndarray,
+    labels: np.ndarray | None,
+    constrained: np.ndarray | None,
+) -> np.ndarray:
+    """Facets that are on the boundary, on a material interface, or constrained edges."""
+    cf = nbr < 0
+    if labels is not None:
+        other = labels[np.where(nbr < 0, 0, nbr)]
+        cf |= (nbr >= 0) & (other != labels[:, None])
+    if constrained is not None and len(constrained) and cells.shape[1] == 3:
+        n = int(max(cells.max(), constrained.max())) + 1
+        ce = np.sort(np.asarray(constrained, dtype=np.int64), axis=1)
+        ckey = np.unique(ce[:, 0] * n + ce[:, 1])
+        for k in range(3):
+            a, b = cells[:, (k + 1) % 3], cells[:, (k + 2) % 3]
+            key = np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b)
+            cf[:, k] |= np.isin(key, ckey)
+    return cf
+
+
+def _check_duplicates(pts: np.ndarray, used: np.ndarray) -> None:
+    p = pts[used]
+    order = np.lexsort(p.T[::-1])
+    same = np.all(p[order][1:] == p[order][:-1], axis=1)
+    if np.any(same):
+        i = int(np.flatnonzero(same)[0])
+        a, b = sorted((int(used[order[i]]), int(used[order[i + 1]])))
+        raise MeshError(
+            f"{int(same.sum())} duplicate point(s) used by cells, e.g. points {a} and {b} "
+            f"at {p[order[i]].tolist()}; merge them first"
+        )
+
+
+def _check_folds(points: np.ndarray, cells: np.ndarray, nbr: np.ndarray) -> None:
+    """Two positively oriented cells sharing a facet must lie on opposite sides of it."""
+    m, c = cells.shape
+    t, k = np.nonzero(nbr > np.arange(m)[:, None])
+    if t.size == 0:
+        return
+    u = nbr[t, k]
+    own = cells[t, k]
+    # opposite vertex of u: the vertex of u not in the shared facet
+    cu = cells[u]
+    in_t = np.zeros(cu.shape, dtype=bool)
+    for j in range(c):
+        in_t |= cu == cells[t, j][:, None]
+    other = cu[~in_t]
+    # replacing own vertex by the other cell's vertex must flip the sign of the volume
+    sub = cells[t].copy()
+    sub[np.arange(len(t)), k] = other
+    vol = signed_volumes(points, sub)
+    bad = vol >= 0
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise MeshError(
+            f"the mesh folds over itself: cells {int(t[i])} and {int(u[i])} overlap across "
+            f"a shared {'edge' if c == 3 else 'face'} (vertex {int(own[i])} vs {int(other[i])})"
+        )

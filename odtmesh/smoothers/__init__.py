@@ -1,0 +1,26 @@
+"""The smoother registry: the one source of smoother names (the CLI builds its choices here).
+
+A smoother maps one colour class of free vertices to target positions (``Smoother.targets``);
+the driver then keeps each target feasible and applies it. The driver never branches on a
+smoother's name.
+"""
+
+from __future__ import annotations
+
+from .base import Patch, Smoother
+from .cvt import CVT1, CVT2
+from .laplace import Laplace
+from .odt import ODT1
+
+REGISTRY: dict[str, Smoother] = {s.name: s for s in (Laplace(), CVT1(), CVT2(), ODT1())}
+
+
+def get(name: str) -> Smoother:
+    """The registered smoother called ``name`` (KeyError names the choices)."""
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown smoother {name!r}; choose from {', '.join(REGISTRY)}") from None
+
+
+__all__ = ["REGISTRY", "Patch", "Smoother", "get"]
