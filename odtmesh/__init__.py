@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from . import metrics, smoothers
+from . import geometry, metrics, smoothers
 from .driver import Result, SweepRecord, smooth
 from .errors import MeshError, MetricError, OdtmeshError, OutputError
 from .io import read, write
@@ -35,6 +35,7 @@ __all__ = [
     "Result",
     "SweepRecord",
     "__version__",
+    "geometry",
     "metrics",
     "read",
     "smooth",

@@ -165,11 +165,9 @@ class _State:
             if ring is not None:
                 ro, rn = ring[ci]
                 patch.ring_owner, patch.ring = slot[ro], pts[rn]
-            target = sm.targets(patch)
-            step = _feasible_step(patch, target)
-            disp = step[:, None] * (target - x)
-            go = (step > 0) & np.any(disp != 0, axis=1)
-            pts[verts[go]] = x[go] + disp[go]
+            new = feasible_moves(patch, sm.targets(patch))
+            go = np.any(new != x, axis=1)
+            pts[verts[go]] = new[go]
             moved += int(go.sum())
         return moved
 
@@ -187,27 +185,77 @@ class _State:
         return n
 
 
-def _feasible_step(patch: Patch, target: np.ndarray) -> np.ndarray:
-    """Largest fraction s in [0, 1] of the move x -> target keeping every star cell valid.
+def _limits(patch: Patch, base: np.ndarray, disp: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """Per incident cell, the largest s with |tau|(base + s disp) >= floor (inf if none).
 
-    |tau| is affine in the free vertex: |tau|(x + s dx) = |tau| + s grad . dx, so the
-    limit of each cell is exact. The floor is MIN_VOLUME_FRACTION of the star's mean cell
-    volume. For odt1 the local error is a convex quadratic decreasing along the segment,
-    so the pulled-back point is the best on the segment and the error still never rises.
+    |tau| is affine in the free vertex: |tau|(y) = |tau| + grad . (y - x), so each limit
+    is exact.
+    """
+    vol = patch.vol + np.einsum("pi,pi->p", patch.grad, base[patch.owner] - patch.x[patch.owner])
+    rate = np.einsum("pi,pi->p", patch.grad, disp[patch.owner])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lim = np.where(rate < 0, (vol - floor) / -rate, np.inf)
+    return np.maximum(lim, 0.0)
+
+
+def _argmin_per_owner(patch: Patch, values: np.ndarray, best: np.ndarray) -> np.ndarray:
+    """For each star, one incident cell whose value equals the star's minimum ``best``."""
+    hit = np.flatnonzero(values == best[patch.owner])
+    arg = np.full(len(patch.x), -1, dtype=np.intp)
+    arg[patch.owner[hit[::-1]]] = hit[::-1]
+    return arg
+
+
+def feasible_moves(patch: Patch, target: np.ndarray, slides: int = 3) -> np.ndarray:
+    """The new positions: the target, or the best feasible point if it is not feasible.
+
+    A target that would invert or flatten a cell of the star (below MIN_VOLUME_FRACTION
+    of the star's mean cell volume) is replaced by a feasible point closer to it in the
+    metric H, i.e. an approximation of the projection (18) onto the feasible set: first
+    the point where the segment to the target leaves the set, then up to ``slides``
+    steps along the blocking cell's constraint towards the target's projection onto it,
+    each again stopped at the set's border. For odt1 the local error is
+    E(x) = const + c ||x - x*||_H^2 (c > 0) with the connectivity fixed, so every step
+    lowers it and the error never rises. Non-finite targets do not move.
     """
     v = len(patch.x)
-    disp = target - patch.x
+    x = patch.x
+    disp = target - x
     ok = np.all(np.isfinite(disp), axis=1)
     disp[~ok] = 0.0
-    rate = np.einsum("pi,pi->p", patch.grad, disp[patch.owner])
+    target = x + disp
     count = np.bincount(patch.owner, minlength=v)
-    floor = MIN_VOLUME_FRACTION * patch.patch_volume / np.maximum(count, 1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lim = np.where(rate < 0, (patch.vol - floor[patch.owner]) / -rate, np.inf)
+    floor = (MIN_VOLUME_FRACTION * patch.patch_volume / np.maximum(count, 1))[patch.owner]
+    lim = _limits(patch, x, disp, floor)
     step = np.ones(v)
-    np.minimum.at(step, patch.owner, np.maximum(lim, 0.0))
-    step[~ok] = 0.0
-    return step
+    np.minimum.at(step, patch.owner, lim)
+    pos = x + step[:, None] * disp
+    blocked = step < 1
+    if not np.any(blocked):
+        return pos
+    hinv = np.linalg.inv(patch.hessian[blocked])
+    active = _argmin_per_owner(patch, lim, step)
+    sub = np.flatnonzero(blocked)
+    for _ in range(slides):
+        p = active[sub]
+        g = patch.grad[p]
+        # the constraint's hyperplane {y : g . y = b}, |tau| = floor on it
+        b = np.einsum("ij,ij->i", g, x[sub]) - patch.vol[p] + floor[p]
+        hg = np.einsum("ijk,ik->ij", hinv, g)
+        z = target[sub] - hg * ((np.einsum("ij,ij->i", g, target[sub]) - b) / np.einsum("ij,ij->i", g, hg))[:, None]
+        d2 = np.zeros_like(pos)
+        d2[sub] = z - pos[sub]
+        lim = _limits(patch, pos, d2, floor)
+        lim[p] = np.inf  # moving along its own hyperplane
+        s2 = np.ones(v)
+        np.minimum.at(s2, patch.owner, lim)
+        pos[sub] += s2[sub, None] * d2[sub]
+        active = _argmin_per_owner(patch, lim, s2)
+        keep = s2[sub] < 1
+        sub, hinv = sub[keep], hinv[keep]
+        if sub.size == 0:
+            break
+    return pos
 
 
 def _ring_by_class(

@@ -111,8 +111,23 @@ def _apply(cells, nbr, cons, t, k, u, j, a, b, c, d) -> None:
     cons[t] = np.stack([c_ua, no, c_ta], axis=1)
     cons[u] = np.stack([c_tb, no, c_ub], axis=1)
     # the outer cells across (a, d) and (b, c) now face t and u respectively
+    m = len(cells)
+    flipped = np.zeros(m, dtype=bool)
+    flipped[t] = flipped[u] = True
     for outer, old, new in ((n_ua, u, t), (n_tb, t, u)):
-        m = outer >= 0
-        o, old, new = outer[m], old[m], new[m]
+        ok = (outer >= 0) & ~flipped[np.maximum(outer, 0)]
+        o, old, new = outer[ok], old[ok], new[ok]
         slot = np.argmax(nbr[o] == old[:, None], axis=1)
         nbr[o, slot] = new
+    # where two flipped quadrilaterals touch, the shared edge may now belong to the other
+    # cell of the neighbouring pair: point to whichever of the two holds it
+    partner = np.full(m, -1, dtype=np.intp)
+    partner[t], partner[u] = u, t
+    x = np.repeat(np.concatenate([t, u]), 3)
+    sl = np.tile([0, 1, 2], 2 * len(t))
+    y = nbr[x, sl]
+    ok = (y >= 0) & flipped[np.maximum(y, 0)] & (y != partner[x])
+    x, sl, y = x[ok], sl[ok], y[ok]
+    v1, v2 = cells[x, (sl + 1) % 3], cells[x, (sl + 2) % 3]
+    has = np.any(cells[y] == v1[:, None], axis=1) & np.any(cells[y] == v2[:, None], axis=1)
+    nbr[x[~has], sl[~has]] = partner[y[~has]]

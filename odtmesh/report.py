@@ -1,0 +1,122 @@
+"""What the CLI shows and logs: the per-sweep log file, progress and the summary table.
+
+The library never prints; everything here is called by the CLI.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from .driver import SweepRecord
+from .io import write_atomic
+
+#: the log's columns, in order (see README "The log")
+LOG_COLUMNS = ["sweep", "error", "moved", "flips", "min_angle", "max_angle", "seconds"]
+LOG_SUFFIXES = {".csv": "csv", ".jsonl": "jsonl", ".ndjson": "jsonl"}
+
+
+def log_kind(path: Path) -> str | None:
+    """'csv' or 'jsonl' for a log path, by suffix; None if the suffix is not a log format."""
+    return LOG_SUFFIXES.get(path.suffix.lower())
+
+
+def _num(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def format_log(records: Sequence[SweepRecord], kind: str) -> str:
+    """The log text: CSV with a header row, or one JSON object per line."""
+    rows = [r.as_dict() for r in records]
+    if kind == "jsonl":
+        return "".join(json.dumps({k: _num(r[k]) for k in LOG_COLUMNS}) + "\n" for r in rows)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(LOG_COLUMNS)
+    for r in rows:
+        w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in LOG_COLUMNS])
+    return buf.getvalue()
+
+
+def write_log(records: Sequence[SweepRecord], path: Path) -> None:
+    """Write the log atomically; the format follows the suffix (.csv, .jsonl)."""
+    kind = log_kind(path) or "csv"
+    write_atomic(path, None, text=format_log(records, kind))
+
+
+class Reporter:
+    """Progress on stderr: a rich bar on a terminal, one plain line per sweep otherwise."""
+
+    def __init__(self, console: Console, total: int, label: str, quiet: bool) -> None:
+        self.console = console
+        self.total = total
+        self.label = label
+        self.quiet = quiet
+        self.progress: Progress | None = None
+        self.task = None
+
+    def __enter__(self) -> Reporter:
+        if not self.quiet and self.console.is_terminal:
+            self.progress = Progress(
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("error {task.fields[error]}"),
+                TimeElapsedColumn(),
+                console=self.console,
+                transient=True,
+            )
+            self.progress.__enter__()
+            self.task = self.progress.add_task(self.label, total=self.total, error="-")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.progress is not None:
+            self.progress.__exit__(*exc)
+
+    def __call__(self, rec: SweepRecord) -> None:
+        if self.quiet:
+            return
+        if self.progress is not None and self.task is not None:
+            self.progress.update(self.task, completed=rec.sweep, error=f"{rec.error:.6g}")
+        else:
+            self.console.print(
+                f"{self.label}: sweep {rec.sweep}/{self.total} error {rec.error:.6g} "
+                f"moved {rec.moved} flips {rec.flips} min angle {rec.min_angle:.2f} "
+                f"({rec.seconds:.3f} s)",
+                highlight=False,
+                soft_wrap=True,
+            )
+
+
+def summary_table(records: Sequence[SweepRecord], info: dict[str, Any], title: str) -> Table:
+    """Before/after table: error, angles, flips, time."""
+    first, last = records[0], records[-1]
+    t = Table(title=title, title_justify="left")
+    t.add_column("")
+    t.add_column("before", justify="right")
+    t.add_column("after", justify="right")
+    change = (last.error / first.error - 1) * 100 if first.error else float("nan")
+    t.add_row("error Q(T, f, 1)", f"{first.error:.6g}", f"{last.error:.6g} ({change:+.1f}%)")
+    t.add_row("min angle", f"{first.min_angle:.2f}", f"{last.min_angle:.2f}")
+    t.add_row("max angle", f"{first.max_angle:.2f}", f"{last.max_angle:.2f}")
+    t.add_row("sweeps", "", str(last.sweep))
+    t.add_row("flips", "", str(sum(r.flips for r in records)))
+    t.add_row("time (s)", "", f"{sum(r.seconds for r in records):.3f}")
+    t.caption = (
+        f"{info.get('smoother')} {info.get('equation')}; {info.get('metric')}; "
+        f"flips: {info.get('flip_rule')}; stopped: {info.get('stop_reason')}"
+    )
+    t.caption_justify = "left"
+    return t

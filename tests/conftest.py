@@ -1,0 +1,73 @@
+"""Shared fixtures and independent reference helpers for the tests."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial import Delaunay
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "sample_meshes"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def paper_square(seed: int, per_side: int = 20, interior: int = 361):
+    """The paper's first example, built here independently of sample_meshes/."""
+    s = np.linspace(0.0, 1.0, per_side)
+    b = np.unique(
+        np.concatenate([np.c_[s, 0 * s], np.c_[s, 0 * s + 1], np.c_[0 * s, s], np.c_[0 * s + 1, s]]),
+        axis=0,
+    )
+    rng = np.random.default_rng(seed)
+    pts = np.vstack([b, rng.uniform(0.02, 0.98, (interior, 2))])
+    return pts, Delaunay(pts).simplices
+
+
+@pytest.fixture
+def square():
+    return paper_square(7)
+
+
+def midpoint_error(points, cells, f):
+    """||f - f_I||_L1 for convex quadratic f, by the edge-midpoint rule (exact for
+    quadratics): integral of f_I - f over each triangle."""
+    x = points[cells]
+    area = 0.5 * np.abs(
+        (x[:, 1, 0] - x[:, 0, 0]) * (x[:, 2, 1] - x[:, 0, 1])
+        - (x[:, 1, 1] - x[:, 0, 1]) * (x[:, 2, 0] - x[:, 0, 0])
+    )
+    total = np.zeros(len(cells))
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        mid = 0.5 * (x[:, i] + x[:, j])
+        fi = 0.5 * (f(x[:, i]) + f(x[:, j]))  # f_I at the midpoint
+        total += fi - f(mid)
+    return area / 3 * total
+
+
+def is_delaunay(points, cells, metric=None):
+    """Every interior edge passes the empty-circle test (in the metric, if given)."""
+    p = points if metric is None else points @ np.linalg.cholesky(metric)
+    from odtmesh.topology import facet_neighbours
+
+    nbr = facet_neighbours(cells, len(points))
+    for t in range(len(cells)):
+        for k in range(3):
+            u = nbr[t, k]
+            if u < 0:
+                continue
+            d = [v for v in cells[u] if v not in cells[t]][0]
+            a, b, c = (p[v] for v in cells[t])
+            q = p[d]
+            m = np.array([
+                [a[0] - q[0], a[1] - q[1], (a - q) @ (a - q)],
+                [b[0] - q[0], b[1] - q[1], (b - q) @ (b - q)],
+                [c[0] - q[0], c[1] - q[1], (c - q) @ (c - q)],
+            ])
+            orient = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+            scale = np.abs(m).max() ** 2 * 3
+            if np.linalg.det(m) * np.sign(orient) > 1e-10 * scale:
+                return False
+    return True

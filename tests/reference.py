@@ -1,0 +1,121 @@
+"""A plain sequential implementation of the paper's algorithm, for comparison only.
+
+Vertex by vertex in index order (Gauss-Seidel), targets from the textbook forms (ring
+mean; centroids; circumcentres for ODT, computed in the metric's coordinates), halving
+the step until the star stays valid, then Lawson flips by the in-circle test in the
+metric, one edge at a time. Written for clarity, not speed; shares no code with odtmesh.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def area(a, b, c):
+    return 0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+
+def circumcentre(a, b, c):
+    d = 2 * (a[0] * (b[1] - c[1]) + b[0] * (c[1] - a[1]) + c[0] * (a[1] - b[1]))
+    ux = ((a @ a) * (b[1] - c[1]) + (b @ b) * (c[1] - a[1]) + (c @ c) * (a[1] - b[1])) / d
+    uy = ((a @ a) * (c[0] - b[0]) + (b @ b) * (a[0] - c[0]) + (c @ c) * (b[0] - a[0])) / d
+    return np.array([ux, uy])
+
+
+def error(points, cells, h):
+    q = 0.0
+    for t in cells:
+        x = points[t]
+        s = sum((x[i] - x[j]) @ h @ (x[i] - x[j]) for i, j in ((0, 1), (1, 2), (0, 2)))
+        q += abs(area(*x)) * s / 24
+    return q
+
+
+def incircle_violated(a, b, c, d):
+    """d strictly inside the circumcircle of the counter-clockwise triangle a, b, c."""
+    m = np.array([[*(a - d), (a - d) @ (a - d)], [*(b - d), (b - d) @ (b - d)],
+                  [*(c - d), (c - d) @ (c - d)]])
+    return np.linalg.det(m) > 1e-12 * max(1.0, np.abs(m).max() ** 2)
+
+
+def lawson(points, cells, fixed_edges, h):
+    l_t = np.linalg.cholesky(h).T
+    p = points @ l_t.T
+    cells = [list(t) for t in cells]
+    flips = 0
+    changed = True
+    while changed:
+        changed = False
+        owner = {}
+        for ti, t in enumerate(cells):
+            for k in range(3):
+                owner.setdefault(frozenset((t[(k + 1) % 3], t[(k + 2) % 3])), []).append((ti, k))
+        for e, lst in owner.items():
+            if len(lst) != 2 or e in fixed_edges:
+                continue
+            (t1, k1), (t2, k2) = lst
+            c, a, b = cells[t1][k1], cells[t1][(k1 + 1) % 3], cells[t1][(k1 + 2) % 3]
+            d = cells[t2][k2]
+            if set(cells[t1]) != {a, b, c} or set(cells[t2]) != {a, b, d}:
+                continue  # changed by an earlier flip of this pass
+            if not incircle_violated(p[c], p[a], p[b], p[d]):
+                continue
+            if area(p[c], p[a], p[d]) <= 0 or area(p[d], p[b], p[c]) <= 0:
+                continue
+            cells[t1] = [c, a, d]
+            cells[t2] = [d, b, c]
+            flips += 1
+            changed = True
+    return np.array(cells), flips
+
+
+def smooth(points, cells, fixed, smoother, h, sweeps, swap=True):
+    """Returns the points, cells and the error after each sweep (index 0: input)."""
+    pts = points.astype(float).copy()
+    cells = np.array(cells)
+    l_t = np.linalg.cholesky(h).T
+    boundary = set()
+    for t in cells:
+        for k in range(3):
+            boundary ^= {frozenset((t[(k + 1) % 3], t[(k + 2) % 3]))}
+    errs = [error(pts, cells, h)]
+    for _ in range(sweeps):
+        star = {i: [] for i in range(len(pts))}
+        for ti, t in enumerate(cells):
+            for v in t:
+                star[v].append(ti)
+        for i in range(len(pts)):
+            if fixed[i]:
+                continue
+            tris = cells[star[i]]
+            x = pts[i].copy()
+            areas = np.array([area(*pts[t]) for t in tris])
+            if smoother == "laplace":
+                ring = sorted({v for t in tris for v in t if v != i})
+                target = pts[ring].mean(axis=0)
+            elif smoother == "cvt1":
+                cents = np.array([pts[t].mean(axis=0) for t in tris])
+                target = (cents * areas[:, None]).sum(0) / areas.sum()
+            elif smoother == "cvt2":
+                cents = np.array([pts[t].mean(axis=0) for t in tris])
+                w = areas ** 0.0
+                target = (cents * w[:, None]).sum(0) / w.sum()
+            elif smoother == "odt1":
+                q = pts @ l_t.T
+                cc = np.array([circumcentre(*q[t]) for t in tris])
+                target = np.linalg.solve(l_t, (cc * areas[:, None]).sum(0) / areas.sum())
+            else:
+                raise ValueError(smoother)
+            step = 1.0
+            mean_area = areas.mean()
+            for _ in range(60):
+                pts[i] = x + step * (target - x)
+                if all(area(*pts[t]) > 1e-3 * mean_area for t in tris):
+                    break
+                step *= 0.5
+            else:
+                pts[i] = x
+        if swap:
+            cells, _ = lawson(pts, cells, boundary, h)
+        errs.append(error(pts, cells, h))
+    return pts, cells, errs

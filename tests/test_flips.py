@@ -1,0 +1,94 @@
+"""Lawson flips: the result is the (metric) Delaunay triangulation, the maintained
+neighbour arrays stay exact, constrained edges and material interfaces never flip, and
+cell labels stay with their cells."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import is_delaunay
+from scipy.spatial import Delaunay
+
+import odtmesh
+from odtmesh import flips, topology
+from odtmesh.metrics import Quadratic, iso
+
+
+def bad_triangulation(seed, n=12):
+    """A perturbed grid triangulated with all diagonals one way (far from Delaunay)."""
+    rng = np.random.default_rng(seed)
+    g = np.linspace(0, 1, n)
+    x, y = np.meshgrid(g, g)
+    pts = np.c_[x.ravel(), y.ravel()]
+    inner = (pts > 0).all(1) & (pts < 1).all(1)
+    pts[inner] += rng.uniform(-0.35, 0.35, (inner.sum(), 2)) / (n - 1)
+    cells = []
+    for i in range(n - 1):
+        for j in range(n - 1):
+            a, b, c, d = i * n + j, i * n + j + 1, (i + 1) * n + j, (i + 1) * n + j + 1
+            cells += [[a, b, d], [a, d, c]]
+    return pts, np.array(cells)
+
+
+def run(points, cells, metric, labels=None, constrained=None):
+    m = odtmesh.Mesh(points, cells, labels=labels, constrained=constrained)
+    c, nbr, cons = np.array(m.cells), np.array(m.neighbours), np.array(m.constrained_facets)
+    n, _ = flips.lawson(np.array(m.points), c, nbr, cons, metric.cell_errors)
+    return m, c, nbr, cons, n
+
+
+def triangles(cells):
+    return {frozenset(t) for t in cells.tolist()}
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_lawson_gives_the_delaunay_triangulation(seed):
+    pts, cells = bad_triangulation(seed)
+    m, c, nbr, cons, n = run(pts, cells, iso(2))
+    assert n > 0
+    assert np.array_equal(nbr, topology.facet_neighbours(c, len(pts)))
+    assert np.all(odtmesh.geometry.signed_volumes(pts, c) > 0)
+    assert triangles(c) == triangles(Delaunay(pts).simplices)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_lawson_in_a_metric_is_delaunay_of_mapped_points(seed):
+    h = np.array([[20.0, 3.0], [3.0, 2.0]])
+    pts, cells = bad_triangulation(seed, n=10)
+    _, c, nbr, _, _ = run(pts, cells, Quadratic(h, "quad:20,3,2"))
+    assert np.array_equal(nbr, topology.facet_neighbours(c, len(pts)))
+    assert is_delaunay(pts, c, h)
+
+
+def test_interfaces_and_constrained_edges_never_flip():
+    pts, cells = bad_triangulation(1)
+    centroid = pts[cells].mean(axis=1)
+    labels = (centroid[:, 0] > 0.5).astype(int)
+    cons = np.array([[cells[10, 0], cells[10, 1]]])
+    m, c, nbr, consf, n = run(pts, cells, iso(2), labels=labels, constrained=cons)
+    assert n > 0
+    # labels stay in their slot: each cell's centroid is still on its label's side...
+    new_centroid = pts[c].mean(axis=1)
+    assert np.all((new_centroid[:, 0] > 0.5) == (labels == 1))
+    # ...and the interface edges and the constrained edge are still edges
+    def edge_set(cc):
+        return {frozenset(e) for t in cc.tolist() for e in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))}
+    old_edges = edge_set(m.cells)
+    kept = {frozenset(e) for e in cons.tolist()}
+    for t in range(len(cells)):
+        for k in range(3):
+            u = m.neighbours[t, k]
+            if u >= 0 and labels[u] != labels[t]:
+                kept.add(frozenset(np.delete(m.cells[t], k).tolist()))
+    assert kept <= old_edges and kept <= edge_set(c)
+    assert np.array_equal(consf, odtmesh.mesh.constrained_facets(c, nbr, labels, cons))
+
+
+def test_cocircular_quads_do_not_cycle():
+    # a regular grid: every quad is cocircular, nothing must flip
+    g = np.linspace(0, 1, 6)
+    x, y = np.meshgrid(g, g)
+    pts = np.c_[x.ravel(), y.ravel()]
+    _, cells = bad_triangulation(0, n=6)
+    _, _, _, _, n = run(pts, cells, iso(2))
+    assert n == 0
