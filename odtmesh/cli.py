@@ -130,7 +130,11 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     help=SMOOTHER_HELP + ".",
 )
 @click.option(
-    "-n", "--sweeps", type=click.IntRange(min=0), default=10, show_default=True,
+    "-n",
+    "--sweeps",
+    type=click.IntRange(min=0),
+    default=10,
+    show_default=True,
     help="Number of Gauss-Seidel sweeps.",
 )
 @click.option(
@@ -142,7 +146,9 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     "'quad:H11,H12,H22', a constant positive definite Hessian (f = x^T H x / 2).",
 )
 @click.option(
-    "--swap/--no-swap", default=True, show_default=True,
+    "--swap/--no-swap",
+    default=True,
+    show_default=True,
     help="Lawson edge swaps after every sweep, by the interpolation error of f.",
 )
 @click.option(

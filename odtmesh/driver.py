@@ -172,7 +172,9 @@ class _State:
         return moved
 
     def flip(self) -> int:
-        n, new_edges = flips.lawson(self.points, self.cells, self.nbr, self.cons, self.metric.cell_errors)
+        n, new_edges = flips.lawson(
+            self.points, self.cells, self.nbr, self.cons, self.metric.cell_errors
+        )
         if n:
             a, b = new_edges[:, 0], new_edges[:, 1]
             clash = self.free[a] & self.free[b] & (self.colours[a] == self.colours[b])
@@ -242,7 +244,11 @@ def feasible_moves(patch: Patch, target: np.ndarray, slides: int = 3) -> np.ndar
         # the constraint's hyperplane {y : g . y = b}, |tau| = floor on it
         b = np.einsum("ij,ij->i", g, x[sub]) - patch.vol[p] + floor[p]
         hg = np.einsum("ijk,ik->ij", hinv, g)
-        z = target[sub] - hg * ((np.einsum("ij,ij->i", g, target[sub]) - b) / np.einsum("ij,ij->i", g, hg))[:, None]
+        z = (
+            target[sub]
+            - hg
+            * ((np.einsum("ij,ij->i", g, target[sub]) - b) / np.einsum("ij,ij->i", g, hg))[:, None]
+        )
         d2 = np.zeros_like(pos)
         d2[sub] = z - pos[sub]
         lim = _limits(patch, pos, d2, floor)

@@ -96,11 +96,15 @@ def read(path: str | os.PathLike[str], file_format: str | None = None) -> Mesh:
             raise MeshError(
                 f"cannot read '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'"
             ) from None
+    said = _io.StringIO()
     try:
-        with contextlib.redirect_stderr(_io.StringIO()), contextlib.redirect_stdout(_io.StringIO()):
+        with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
             m = meshio.read(p, file_format=fmt)
-    except Exception as exc:  # meshio raises many kinds on bad files
-        raise MeshError(f"cannot read '{p}': {_one_line(exc)}") from None
+    except (Exception, SystemExit) as exc:  # meshio raises many kinds, and may sys.exit
+        reason = _one_line(exc) if not isinstance(exc, SystemExit) else ""
+        said_text = " ".join(said.getvalue().split()).removeprefix("Error: ")[:300]
+        reason = reason or said_text or "not a valid mesh file"
+        raise MeshError(f"cannot read '{p}': {reason}") from None
     return from_meshio(m, p, gmsh)
 
 
@@ -127,7 +131,9 @@ def from_meshio(
         raise MeshError(f"{where}: cell indices are not integers")
     if len(cells) and (cells.min() < 0 or cells.max() >= len(pts)):
         bad = int(cells.min() if cells.min() < 0 else cells.max())
-        raise MeshError(f"{where}: a triangle refers to point {bad}, but there are {len(pts)} points")
+        raise MeshError(
+            f"{where}: a triangle refers to point {bad}, but there are {len(pts)} points"
+        )
     pts = pts.astype(np.float64)
     extra = None
     if pts.shape[1] == 3:
@@ -264,7 +270,10 @@ def write_atomic(path: Path, writer, text: str | None = None) -> None:
         if text is not None:
             Path(tmp).write_text(text)
         else:
-            with contextlib.redirect_stderr(_io.StringIO()), contextlib.redirect_stdout(_io.StringIO()):
+            with (
+                contextlib.redirect_stderr(_io.StringIO()),
+                contextlib.redirect_stdout(_io.StringIO()),
+            ):
                 writer(tmp)
         umask = os.umask(0)
         os.umask(umask)
@@ -273,7 +282,9 @@ def write_atomic(path: Path, writer, text: str | None = None) -> None:
     except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
-        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+        if isinstance(exc, SystemExit):  # meshio exits on some write errors
+            raise OutputError(f"cannot write '{path}': the writer gave up") from None
+        if not isinstance(exc, Exception):  # KeyboardInterrupt, termination: pass on
             raise
         if isinstance(exc, OSError):
             raise OutputError(f"cannot write '{path}': {exc.strerror or _one_line(exc)}") from None

@@ -29,7 +29,9 @@ def quadratic_cell_errors(points: np.ndarray, cells: np.ndarray, hessian: np.nda
     return np.abs(signed_volumes(points, cells)) * s / (2 * (d + 1) * (d + 2))
 
 
-def theorem2_error(points: np.ndarray, cells: np.ndarray, f_values: np.ndarray, integral: float) -> float:
+def theorem2_error(
+    points: np.ndarray, cells: np.ndarray, f_values: np.ndarray, integral: float
+) -> float:
     """Q(T, f, 1) for convex f by Theorem 2, eq. (6): 1/(n+1) sum |tau| sum f(x_k) - int f."""
     d = points.shape[1]
     vol = np.abs(signed_volumes(points, cells))

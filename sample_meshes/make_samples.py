@@ -22,8 +22,12 @@ def paper_square(seed: int = 2004, per_side: int = 20, interior: int = 361):
     square (corners shared), `interior` uniformly random interior nodes, Delaunay."""
     s = np.linspace(0.0, 1.0, per_side)
     ring = np.concatenate(
-        [np.c_[s[:-1], 0 * s[:-1]], np.c_[0 * s[:-1] + 1, s[:-1]],
-         np.c_[s[:0:-1], 0 * s[:-1] + 1], np.c_[0 * s[:-1], s[:0:-1]]]
+        [
+            np.c_[s[:-1], 0 * s[:-1]],
+            np.c_[0 * s[:-1] + 1, s[:-1]],
+            np.c_[s[:0:-1], 0 * s[:-1] + 1],
+            np.c_[0 * s[:-1], s[:0:-1]],
+        ]
     )
     rng = np.random.default_rng(seed)
     pts = np.vstack([ring, rng.uniform(0.0, 1.0, (interior, 2))])

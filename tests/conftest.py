@@ -18,7 +18,9 @@ def paper_square(seed: int, per_side: int = 20, interior: int = 361):
     """The paper's first example, built here independently of sample_meshes/."""
     s = np.linspace(0.0, 1.0, per_side)
     b = np.unique(
-        np.concatenate([np.c_[s, 0 * s], np.c_[s, 0 * s + 1], np.c_[0 * s, s], np.c_[0 * s + 1, s]]),
+        np.concatenate(
+            [np.c_[s, 0 * s], np.c_[s, 0 * s + 1], np.c_[0 * s, s], np.c_[0 * s + 1, s]]
+        ),
         axis=0,
     )
     rng = np.random.default_rng(seed)
@@ -61,11 +63,13 @@ def is_delaunay(points, cells, metric=None):
             d = [v for v in cells[u] if v not in cells[t]][0]
             a, b, c = (p[v] for v in cells[t])
             q = p[d]
-            m = np.array([
-                [a[0] - q[0], a[1] - q[1], (a - q) @ (a - q)],
-                [b[0] - q[0], b[1] - q[1], (b - q) @ (b - q)],
-                [c[0] - q[0], c[1] - q[1], (c - q) @ (c - q)],
-            ])
+            m = np.array(
+                [
+                    [a[0] - q[0], a[1] - q[1], (a - q) @ (a - q)],
+                    [b[0] - q[0], b[1] - q[1], (b - q) @ (b - q)],
+                    [c[0] - q[0], c[1] - q[1], (c - q) @ (c - q)],
+                ]
+            )
             orient = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
             scale = np.abs(m).max() ** 2 * 3
             if np.linalg.det(m) * np.sign(orient) > 1e-10 * scale:

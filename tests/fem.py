@@ -24,7 +24,7 @@ def poisson_error(points, cells, u, f, boundary):
     a = sp.csr_matrix((ke.ravel(), (rows, cols)), shape=(n, n))
     # load by the edge-midpoint rule (exact for quadratics)
     b = np.zeros(n)
-    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    for i, j in ((0, 1), (1, 2), (2, 0)):
         mid = 0.5 * (x[:, i] + x[:, j])
         fm = f(mid) * area / 3
         np.add.at(b, cells[:, i], 0.5 * fm)

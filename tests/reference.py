@@ -33,8 +33,13 @@ def error(points, cells, h):
 
 def incircle_violated(a, b, c, d):
     """d strictly inside the circumcircle of the counter-clockwise triangle a, b, c."""
-    m = np.array([[*(a - d), (a - d) @ (a - d)], [*(b - d), (b - d) @ (b - d)],
-                  [*(c - d), (c - d) @ (c - d)]])
+    m = np.array(
+        [
+            [*(a - d), (a - d) @ (a - d)],
+            [*(b - d), (b - d) @ (b - d)],
+            [*(c - d), (c - d) @ (c - d)],
+        ]
+    )
     return np.linalg.det(m) > 1e-12 * max(1.0, np.abs(m).max() ** 2)
 
 
@@ -98,7 +103,7 @@ def smooth(points, cells, fixed, smoother, h, sweeps, swap=True):
                 target = (cents * areas[:, None]).sum(0) / areas.sum()
             elif smoother == "cvt2":
                 cents = np.array([pts[t].mean(axis=0) for t in tris])
-                w = areas ** 0.0
+                w = areas**0.0
                 target = (cents * w[:, None]).sum(0) / w.sum()
             elif smoother == "odt1":
                 q = pts @ l_t.T

@@ -21,7 +21,12 @@ def _error_independent(points, cells):
 def runs():
     pts, cells = paper_square(11)
     mesh = odtmesh.Mesh(pts, cells)
-    return pts, cells, mesh, {s: odtmesh.smooth(mesh, s, sweeps=10) for s in ("laplace", "cvt1", "cvt2", "odt1")}
+    return (
+        pts,
+        cells,
+        mesh,
+        {s: odtmesh.smooth(mesh, s, sweeps=10) for s in ("laplace", "cvt1", "cvt2", "odt1")},
+    )
 
 
 def test_all_points_used(runs):
@@ -42,7 +47,10 @@ def test_output_valid_boundary_fixed_delaunay(runs, s):
     assert is_delaunay(out.points, out.cells)
     # log errors: the exact error, evaluated independently
     assert abs(r.records[0].error - _error_independent(pts, mesh.cells)) < 1e-9 * r.records[0].error
-    assert abs(r.records[-1].error - _error_independent(out.points, out.cells)) < 1e-9 * r.records[-1].error
+    assert (
+        abs(r.records[-1].error - _error_independent(out.points, out.cells))
+        < 1e-9 * r.records[-1].error
+    )
 
 
 def test_odt1_error_never_rises(runs):
@@ -86,7 +94,12 @@ def test_no_swap_keeps_connectivity(square):
 
 def test_callback_can_stop_and_sees_every_sweep(square):
     seen = []
-    r = odtmesh.smooth(odtmesh.Mesh(*square), "odt1", sweeps=5, callback=lambda rec: seen.append(rec.sweep) or rec.sweep < 2)
+    r = odtmesh.smooth(
+        odtmesh.Mesh(*square),
+        "odt1",
+        sweeps=5,
+        callback=lambda rec: seen.append(rec.sweep) or rec.sweep < 2,
+    )
     assert seen == [0, 1, 2] and r.stop_reason == "callback" and len(r.records) == 3
 
 

@@ -70,9 +70,13 @@ def test_interfaces_and_constrained_edges_never_flip():
     # labels stay in their slot: each cell's centroid is still on its label's side...
     new_centroid = pts[c].mean(axis=1)
     assert np.all((new_centroid[:, 0] > 0.5) == (labels == 1))
+
     # ...and the interface edges and the constrained edge are still edges
     def edge_set(cc):
-        return {frozenset(e) for t in cc.tolist() for e in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))}
+        return {
+            frozenset(e) for t in cc.tolist() for e in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))
+        }
+
     old_edges = edge_set(m.cells)
     kept = {frozenset(e) for e in cons.tolist()}
     for t in range(len(cells)):

@@ -26,8 +26,7 @@ def star(ring: np.ndarray, centre: np.ndarray):
 
 def ring_points(k, seed, cocircular, radius=1.0, shift=(0.3, -0.2)):
     rng = np.random.default_rng(seed)
-    ang = np.sort(rng.uniform(0, 2 * np.pi, k))
-    # keep the ring convex: angles spread out
+    # keep the ring convex: angles spread out, jittered
     ang = np.linspace(0, 2 * np.pi, k, endpoint=False) + rng.uniform(-0.25, 0.25, k) * 2 * np.pi / k
     r = radius * (np.ones(k) if cocircular else rng.uniform(0.85, 1.15, k))
     return np.c_[r * np.cos(ang), r * np.sin(ang)] + np.asarray(shift)
@@ -156,8 +155,14 @@ def test_cli_one_sweep_matches_api(tmp_path, smoother):
 def test_infeasible_target_is_pulled_back_and_error_does_not_rise():
     # a non-convex star (found by search) whose ODT point lies outside the patch's kernel
     ring = np.array(
-        [[0.296, -0.08], [0.452, 0.851], [-0.048, 0.2], [-1.15, 0.049], [-0.369, -0.57],
-         [0.147, -0.521]]
+        [
+            [0.296, -0.08],
+            [0.452, 0.851],
+            [-0.048, 0.2],
+            [-1.15, 0.049],
+            [-0.369, -0.57],
+            [0.147, -0.521],
+        ]
     )
     x0 = np.zeros(2)
     free = brute_force_odt(ring, x0, 2 * np.eye(2))
@@ -183,7 +188,10 @@ def test_infeasible_target_is_pulled_back_and_error_does_not_rise():
         return odtmesh.geometry.signed_volumes(p, cells) - floor
 
     proj = minimize(
-        lambda x: (x - free) @ (x - free), x0, constraints=[{"type": "ineq", "fun": areas}],
-        method="SLSQP", options={"ftol": 1e-15, "maxiter": 500},
+        lambda x: (x - free) @ (x - free),
+        x0,
+        constraints=[{"type": "ineq", "fun": areas}],
+        method="SLSQP",
+        options={"ftol": 1e-15, "maxiter": 500},
     ).x
     assert np.linalg.norm(res.mesh.points[0] - proj) < 1e-7

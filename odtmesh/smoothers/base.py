@@ -40,7 +40,10 @@ class Patch:
         if values.ndim == 1:
             return np.bincount(self.owner, weights=values, minlength=v)
         return np.stack(
-            [np.bincount(self.owner, weights=values[:, j], minlength=v) for j in range(values.shape[1])],
+            [
+                np.bincount(self.owner, weights=values[:, j], minlength=v)
+                for j in range(values.shape[1])
+            ],
             axis=1,
         )
 

@@ -21,7 +21,10 @@ class Laplace:
         v = len(patch.x)
         count = np.bincount(patch.ring_owner, minlength=v)
         total = np.stack(
-            [np.bincount(patch.ring_owner, weights=patch.ring[:, j], minlength=v) for j in range(patch.x.shape[1])],
+            [
+                np.bincount(patch.ring_owner, weights=patch.ring[:, j], minlength=v)
+                for j in range(patch.x.shape[1])
+            ],
             axis=1,
         )
         return total / count[:, None]

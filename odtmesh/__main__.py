@@ -1,0 +1,5 @@
+"""``python -m odtmesh``: the same as the ``odtmesh`` command."""
+
+from .cli import main
+
+main()

@@ -1,0 +1,236 @@
+"""The command line: outputs, logs, terminal behaviour, and bad input refused cleanly."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import shutil
+import subprocess
+import sys
+
+import meshio
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLES, paper_square
+
+from odtmesh.cli import cli
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+@pytest.fixture
+def square(tmp_path):
+    src = tmp_path / "square.vtu"
+    shutil.copy(SAMPLES / "square.vtu", src)
+    return src
+
+
+def test_default_output_beside_input_and_summary(square):
+    r = invoke("smooth", square)
+    assert r.exit_code == 0, r.stderr
+    out = square.with_name("square.smoothed.vtu")
+    assert out.exists()
+    assert r.stdout == ""
+    assert "error Q(T, f, 1)" in r.stderr and "sweep 10/10" in r.stderr
+
+
+def test_quiet_prints_nothing(square, tmp_path):
+    r = invoke("smooth", square, "-o", tmp_path / "o.vtu", "--quiet")
+    assert r.exit_code == 0 and r.stdout == "" and r.stderr == ""
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".jsonl"])
+def test_log_rows(square, tmp_path, suffix):
+    log = tmp_path / f"log{suffix}"
+    r = invoke("smooth", square, "-o", tmp_path / "o.vtu", "-n", "4", "--log", log, "-q")
+    assert r.exit_code == 0, r.stderr
+    if suffix == ".csv":
+        with log.open() as fh:
+            rows = list(csv.DictReader(fh))
+    else:
+        rows = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [int(x["sweep"]) for x in rows] == [0, 1, 2, 3, 4]
+    for key in ("sweep", "error", "moved", "flips", "min_angle", "max_angle", "seconds"):
+        assert key in rows[0]
+    err = [float(x["error"]) for x in rows]
+    assert all(b <= a for a, b in zip(err, err[1:]))
+    assert int(rows[0]["moved"]) == 0 and int(rows[1]["moved"]) > 0
+
+
+def test_output_format_follows_suffix(square, tmp_path):
+    for suffix in (".vtk", ".msh", ".mesh", ".obj", ".off"):
+        out = tmp_path / f"o{suffix}"
+        r = invoke("smooth", square, "-o", out, "-q", "-n", "1")
+        assert r.exit_code == 0, r.stderr
+        assert len(meshio.read(out).points) == 437
+
+
+def test_help_lists_smoothers_and_exit_codes():
+    r = invoke("smooth", "--help")
+    assert r.exit_code == 0
+    for word in ("laplace", "cvt1", "cvt2", "odt1", "(17)", "Exit status", "--metric"):
+        assert word in r.stdout
+    assert invoke("--version").stdout.startswith("odtmesh, version")
+
+
+def test_console_script_runs(square, tmp_path):
+    out = tmp_path / "o.vtu"
+    p = subprocess.run(
+        [sys.executable, "-m", "odtmesh", "smooth", str(square), "-o", str(out), "-n", "2"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert p.returncode == 0, p.stderr
+    assert "sweep 2/2" in p.stderr and out.exists()
+
+
+# -- bad input: one clear line, the right exit status, nothing written, input untouched --
+
+
+def write_mesh(path, points, cells, **kw):
+    meshio.write(path, meshio.Mesh(points, cells, **kw))
+    return path
+
+
+def bad_inputs(tmp_path):
+    pts, tri = paper_square(0, per_side=6, interior=15)
+    p3 = np.c_[pts, np.zeros(len(pts))]
+    cases = {}
+    cases["missing"] = tmp_path / "missing.vtu"
+    (tmp_path / "empty.vtu").write_bytes(b"")
+    cases["empty"] = tmp_path / "empty.vtu"
+    (tmp_path / "garbage.vtu").write_bytes(b"\x00\x01 this is not a mesh \xff" * 20)
+    cases["garbage"] = tmp_path / "garbage.vtu"
+    good = write_mesh(tmp_path / "good.vtu", p3, [("triangle", tri)])
+    (tmp_path / "truncated.vtu").write_bytes(good.read_bytes()[:400])
+    cases["truncated"] = tmp_path / "truncated.vtu"
+    (tmp_path / "x.unknownext").write_bytes(good.read_bytes())
+    cases["unknown extension"] = tmp_path / "x.unknownext"
+    (tmp_path / "garbage.msh").write_text("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Nodes\nbroken\n")
+    cases["garbage gmsh"] = tmp_path / "garbage.msh"
+    cases["no triangles"] = write_mesh(
+        tmp_path / "lines.vtu", p3, [("line", np.array([[0, 1], [1, 2]]))]
+    )
+    nan = p3.copy()
+    nan[20, 0] = np.nan
+    cases["nan"] = write_mesh(tmp_path / "nan.vtu", nan, [("triangle", tri)])
+    inf = p3.copy()
+    inf[21, 1] = np.inf
+    cases["inf"] = write_mesh(tmp_path / "inf.vtu", inf, [("triangle", tri)])
+    bent = p3.copy()
+    bent[22, 2] = 0.1
+    cases["non-planar"] = write_mesh(tmp_path / "bent.vtu", bent, [("triangle", tri)])
+    dup = np.vstack([p3, p3[22]])
+    tri_dup = tri.copy()
+    tri_dup[tri_dup == 22] = len(p3)
+    tri_dup = (
+        np.vstack([tri_dup, tri[tri[:, 0] == 22][:1]])
+        if (tri[:, 0] == 22).any()
+        else np.vstack([tri_dup, [[22, 0, 1]]])
+    )
+    cases["duplicate points"] = write_mesh(tmp_path / "dup.vtu", dup, [("triangle", tri_dup)])
+    degen = np.vstack([p3, [[2.0, 0.0, 0.0], [3.0, 0.0, 0.0], [4.0, 0.0, 0.0]]])
+    n = len(p3)
+    cases["degenerate"] = write_mesh(
+        tmp_path / "degen.vtu", degen, [("triangle", np.vstack([tri, [[n, n + 1, n + 2]]]))]
+    )
+    cases["overlapping"] = write_mesh(
+        tmp_path / "overlap.vtu",
+        np.vstack([p3, [[0.5, 0.05, 0.0]]]),
+        [("triangle", np.vstack([tri, [[tri[0, 0], tri[0, 1], n]]]))],
+    )
+    cases["non-manifold"] = write_mesh(
+        tmp_path / "nonman.vtu",
+        np.vstack([p3, [[0.5, 0.5, 0], [0.5, -0.5, 0]]]),
+        [
+            (
+                "triangle",
+                np.vstack(
+                    [tri, [[tri[0, 0], tri[0, 1], len(p3)]], [[tri[0, 1], tri[0, 0], len(p3) + 1]]]
+                ),
+            )
+        ],
+    )
+    cases["index out of range"] = write_mesh(
+        tmp_path / "oob.vtu", p3, [("triangle", np.vstack([tri, [[0, 1, 10**6]]]))]
+    )
+    return cases
+
+
+def test_bad_inputs_refused_cleanly(tmp_path):
+    cases = bad_inputs(tmp_path)
+    for name, path in cases.items():
+        before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+        r = invoke("smooth", path, "-o", tmp_path / "out.vtu")
+        assert r.exit_code == 1, (name, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("odtmesh: error: "), (name, r.stderr)
+        assert "Traceback" not in r.stderr
+        after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+        assert after == before, name
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["-s", "nope"],
+        ["-n", "-1"],
+        ["-n", "two"],
+        ["--metric", "quad:1,2"],
+        ["--metric", "quad:1,x,2"],
+        ["--metric", "quad:1,2,1"],
+        ["--metric", "quad:-1,0,-1"],
+        ["--metric", "__import__('os')"],
+        ["--metric", "nope:1"],
+        ["-o", "out.unknownext"],
+        ["--log", "log.txt"],
+        ["--bogus"],
+    ],
+)
+def test_usage_errors_exit_2(square, args, tmp_path):
+    digest = hashlib.sha256(square.read_bytes()).hexdigest()
+    args = [str(tmp_path / a) if a.startswith(("out.", "log.")) else a for a in args]
+    r = invoke("smooth", square, *args)
+    assert r.exit_code == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    assert hashlib.sha256(square.read_bytes()).hexdigest() == digest
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["square.vtu"]
+
+
+def test_output_cannot_overwrite_input(square):
+    r = invoke("smooth", square, "-o", square)
+    assert r.exit_code == 2 and "overwrite" in r.stderr
+
+
+def test_unwritable_output(square, tmp_path):
+    r = invoke("smooth", square, "-o", tmp_path / "no" / "such" / "dir.vtu")
+    assert r.exit_code == 1 and r.stderr.startswith("odtmesh: error: cannot write")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        r = invoke("smooth", square, "-o", ro / "o.vtu")
+        if r.exit_code == 0:  # running as root: permissions do not stop us
+            assert (ro / "o.vtu").exists()
+        else:
+            assert r.exit_code == 1 and r.stderr.startswith("odtmesh: error: cannot write")
+            assert list(ro.iterdir()) == []
+    finally:
+        ro.chmod(0o700)
+
+
+def test_metric_dimension_mismatch_is_a_data_error(square):
+    r = invoke("smooth", square, "--metric", "quad:1,0,1,0,0,1")
+    assert r.exit_code == 1 and "2D" in r.stderr
+
+
+def test_same_command_twice_gives_identical_mesh(square, tmp_path):
+    a, b = tmp_path / "a.vtu", tmp_path / "b.vtu"
+    invoke("smooth", square, "-o", a, "-q")
+    invoke("smooth", square, "-o", b, "-q")
+    assert a.read_bytes() == b.read_bytes()

@@ -1,0 +1,208 @@
+"""Reading and writing: what odtmesh does not touch survives; gmsh output opens in gmsh;
+writes are atomic; the input is never changed."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+
+import meshio
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLES, paper_square
+from fem import poisson_error
+
+import odtmesh
+from odtmesh.cli import cli
+
+
+def digest(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def smooth_cli(*args):
+    r = CliRunner().invoke(cli, ["smooth", *map(str, args), "-q"])
+    assert r.exit_code == 0, (r.stdout, r.stderr)
+    return r
+
+
+@pytest.fixture
+def two(tmp_path):
+    src = tmp_path / "two.msh"
+    shutil.copy(SAMPLES / "two_materials.msh", src)
+    return src
+
+
+def test_gmsh41_two_materials_keeps_tags_and_edges(two, tmp_path):
+    before = digest(two)
+    out = tmp_path / "out.msh"
+    smooth_cli(two, "-o", out)
+    assert digest(two) == before
+    assert out.read_text().startswith("$MeshFormat\n4.1 0 8\n")
+    a, b = meshio.read(two), meshio.read(out)
+    assert [c.type for c in a.cells] == [c.type for c in b.cells]
+    moved = np.linalg.norm(a.points - b.points, axis=1) > 0
+    assert moved.sum() > 50
+    for ca, cb, pa, pb in zip(
+        a.cells, b.cells, a.cell_data["gmsh:physical"], b.cell_data["gmsh:physical"]
+    ):
+        assert np.array_equal(pa, pb)
+        if ca.type == "line":
+            # the outer boundary (10) and the interface (20) keep their edges and points
+            assert np.array_equal(ca.data, cb.data)
+            assert not moved[ca.data].any()
+    tri = [
+        (c.data, p) for c, p in zip(b.cells, b.cell_data["gmsh:physical"]) if c.type == "triangle"
+    ]
+    edges = {
+        frozenset(e)
+        for data, _ in tri
+        for t in data.tolist()
+        for e in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))
+    }
+    for c in b.cells:
+        if c.type == "line":
+            assert all(frozenset(e) in edges for e in c.data.tolist())
+    # every triangle keeps its tag: disc triangles (tag 2) lie inside the disc
+    for data, tags in tri:
+        cen = b.points[data, :2].mean(axis=1)
+        r = np.linalg.norm(cen - 0.5, axis=1)
+        assert np.all((r < 0.3) == (tags == 2))
+    assert np.all(b.points[:, 2] == 0)
+
+
+def test_gmsh_output_opens_in_gmsh(two, tmp_path):
+    gmsh = pytest.importorskip("gmsh")
+    out = tmp_path / "out.msh"
+    smooth_cli(two, "-o", out)
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(out))
+        groups = gmsh.model.getPhysicalGroups()
+        types, tags, _ = gmsh.model.mesh.getElements(2)
+        n_tri = sum(len(t) for t in tags)
+    finally:
+        gmsh.finalize()
+    assert {(2, 1), (2, 2), (1, 10), (1, 20)} <= set(groups)
+    assert n_tri == sum(len(c.data) for c in meshio.read(two).cells if c.type == "triangle")
+
+
+def test_gmsh22_and_binary_are_kept(tmp_path):
+    m = meshio.read(SAMPLES / "two_materials.msh")
+    for fmt, binary, head in (
+        ("gmsh22", False, b"$MeshFormat\n2.2 0 8"),
+        ("gmsh", True, b"$MeshFormat\n4.1 1 8"),
+    ):
+        src = tmp_path / f"in_{fmt}_{binary}.msh"
+        meshio.write(src, m, file_format=fmt, binary=binary)
+        out = tmp_path / f"out_{fmt}_{binary}.msh"
+        smooth_cli(src, "-o", out)
+        assert out.read_bytes().startswith(head)
+        assert len(meshio.read(out).points) == len(m.points)
+
+
+def test_vtu_to_msh_is_gmsh_not_ansys(tmp_path):
+    out = tmp_path / "sq.msh"
+    smooth_cli(SAMPLES / "square.vtu", "-o", out)
+    assert out.read_text().startswith("$MeshFormat\n4.1")
+    gmsh = pytest.importorskip("gmsh")
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(out))
+        assert len(gmsh.model.mesh.getNodes()[0]) == 437
+    finally:
+        gmsh.finalize()
+
+
+def test_point_data_cell_data_sets_extra_points_and_blocks_survive(tmp_path):
+    pts, cells = paper_square(2, per_side=8, interior=40)
+    n = len(pts)
+    pts3 = np.c_[np.vstack([pts, [[5.0, 5.0]]]), np.full(n + 1, 2.5)]  # an unused point, z = 2.5
+    lines = np.array([[0, 1], [1, 2]])
+    m = meshio.Mesh(
+        pts3,
+        [("line", lines), ("triangle", cells), ("vertex", np.array([[3]]))],
+        point_data={"temperature": np.arange(n + 1, dtype=float), "vec": np.ones((n + 1, 3))},
+        cell_data={"q": [np.array([1.0, 2.0]), np.arange(len(cells)) * 0.5, np.array([7.0])]},
+        cell_sets={"left": [np.array([0]), np.array([0, 1, 2]), np.array([], dtype=int)]},
+    )
+    src = tmp_path / "in.vtu"
+    meshio.write(src, m)
+    out = tmp_path / "out.vtu"
+    smooth_cli(src, "-o", out, "-n", "3")
+    b = meshio.read(out)
+    assert np.array_equal(b.point_data["temperature"], m.point_data["temperature"])
+    assert np.array_equal(b.points[n], [5.0, 5.0, 2.5])
+    assert np.all(b.points[:, 2] == 2.5)
+    assert [c.type for c in b.cells] == ["line", "triangle", "vertex"]
+    assert np.array_equal(b.cells[0].data, lines) and np.array_equal(b.cells[2].data, [[3]])
+    assert np.array_equal(b.cell_data["q"][1], m.cell_data["q"][1])
+    assert not np.array_equal(b.points[:n, :2], pts)
+
+
+def test_cell_data_follows_cells_through_flips(tmp_path):
+    # a far-from-Delaunay mesh: many flips; per-cell data is the cell's own centroid x
+    from test_flips import bad_triangulation
+
+    pts, cells = bad_triangulation(3)
+    labels = (pts[cells].mean(axis=1)[:, 0] > 0.5).astype(np.int32)
+    m = meshio.Mesh(np.c_[pts, 0 * pts[:, 0]], [("triangle", cells)], cell_data={"mat": [labels]})
+    src = tmp_path / "in.vtu"
+    meshio.write(src, m)
+    out = tmp_path / "out.vtu"
+    smooth_cli(src, "-o", out, "-n", "2")
+    b = meshio.read(out)
+    cen = b.points[b.cells[0].data].mean(axis=1)
+    assert np.all((cen[:, 0] > 0.5) == (b.cell_data["mat"][0] == 1))
+
+
+def test_poisson_more_accurate_after_smoothing():
+    m = odtmesh.read(SAMPLES / "square.vtu")
+    bnd = np.zeros(len(m.points), bool)
+    nb = m.neighbours < 0
+    for k in range(3):
+        for j in range(3):
+            if j != k:
+                bnd[m.cells[nb[:, k], j]] = True
+    u = lambda p: np.exp(p[:, 0] + p[:, 1])  # noqa: E731
+    f = lambda p: -2 * np.exp(p[:, 0] + p[:, 1])  # noqa: E731
+    r = odtmesh.smooth(m, "odt1", sweeps=10)
+    e0 = poisson_error(np.asarray(m.points), m.cells, u, f, bnd)
+    e1 = poisson_error(np.asarray(r.mesh.points), r.mesh.cells, u, f, bnd)
+    assert e1[0] < e0[0] and e1[1] < e0[1]
+
+
+def test_failed_write_leaves_nothing_and_keeps_old_output(tmp_path, monkeypatch):
+    out = tmp_path / "out.vtu"
+    out.write_text("old content")
+    mesh = odtmesh.read(SAMPLES / "square.vtu")
+
+    def broken(path, *a, **k):
+        with open(path, "w") as fh:
+            fh.write("partial")
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(meshio, "write", broken)
+    with pytest.raises(odtmesh.OutputError, match="disk full"):
+        odtmesh.write(mesh, out)
+    assert out.read_text() == "old content"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.vtu"]
+
+
+def test_write_errors(tmp_path):
+    mesh = odtmesh.read(SAMPLES / "square.vtu")
+    with pytest.raises(odtmesh.OutputError, match="does not exist"):
+        odtmesh.write(mesh, tmp_path / "nope" / "x.vtu")
+    with pytest.raises(odtmesh.OutputError, match="unknown mesh format"):
+        odtmesh.write(mesh, tmp_path / "x.abc")
+
+
+def test_api_roundtrip_from_arrays(tmp_path):
+    pts, cells = paper_square(1, per_side=6, interior=20)
+    res = odtmesh.smooth(odtmesh.Mesh(pts, cells), sweeps=2)
+    odtmesh.write(res.mesh, tmp_path / "a.vtu")
+    back = odtmesh.read(tmp_path / "a.vtu")
+    assert np.allclose(back.points, res.mesh.points) and np.array_equal(back.cells, res.mesh.cells)
