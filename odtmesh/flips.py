@@ -1,10 +1,10 @@
 """Lawson edge swaps in 2D by the interpolation-error criterion (PAPER-NOTES.md, last fact).
 
 An interior edge is flipped when the other diagonal of its quadrilateral gives a lower
-interpolation error of f (Theorem 2 on the two triangles; for f = |x|^2 this is the
-empty-circle test, for f = x^T A x the empty-circle test in the metric A). Rounds apply
-an independent set of improving flips at once (no triangle in two flips) until no flip
-improves; each round only re-examines the edges around the last round's flips.
+interpolation error of f: Theorem 2 on the two triangles. For f = |x|^2 this is the
+empty-circle test, for f = x^T A x the empty-circle test in the metric A. Each flip
+strictly lowers the error, so the loop ends; it is the classic stack-based Lawson
+algorithm (compiled: it is sequential by nature).
 
 State arrays are updated in place: ``cells`` (M, 3) counter-clockwise, ``nbr`` (M, 3)
 neighbour opposite local vertex k, ``cons`` (M, 3) constrained facets (boundary,
@@ -15,119 +15,107 @@ triangles of a flip have the same material label because interfaces never flip.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
-
-from .geometry import signed_volumes
+from numba import njit
 
 #: relative decrease of the pair's error a flip must achieve (cocircular quads never cycle)
 RTOL = 1e-12
 #: new triangles must keep at least this fraction of the quadrilateral's area
 MIN_AREA = 1e-10
 
-CellEnergy = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+@njit(cache=True, inline="always")
+def _area(p, a, b, c):
+    return 0.5 * (
+        (p[b, 0] - p[a, 0]) * (p[c, 1] - p[a, 1]) - (p[b, 1] - p[a, 1]) * (p[c, 0] - p[a, 0])
+    )
 
 
-def _candidates_all(nbr: np.ndarray, cons: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    t, k = np.nonzero((nbr > np.arange(len(nbr))[:, None]) & ~cons)
-    return t, k
+@njit(cache=True, inline="always")
+def _q(p, h, a, b):
+    e0 = p[a, 0] - p[b, 0]
+    e1 = p[a, 1] - p[b, 1]
+    return h[0, 0] * e0 * e0 + 2.0 * h[0, 1] * e0 * e1 + h[1, 1] * e1 * e1
 
 
-def _canonical(nbr: np.ndarray, t: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Represent each edge by the slot of its smaller cell, without repeats."""
-    u = nbr[t, k]
-    swap = u < t
-    j = np.argmax(nbr[u[swap]] == t[swap, None], axis=1)
-    t = t.copy()
-    k = k.copy()
-    t[swap], k[swap] = u[swap], j
-    key = np.unique(t.astype(np.int64) * 3 + k)
-    return (key // 3).astype(np.intp), (key % 3).astype(np.intp)
+@njit(cache=True, inline="always")
+def _lemma1(p, h, a, b, c):
+    """Q(tau, f, 1) for f = x^T H x / 2 (Lemma 1), for a counter-clockwise triangle."""
+    return _area(p, a, b, c) * (_q(p, h, a, b) + _q(p, h, b, c) + _q(p, h, c, a)) / 24.0
 
 
-def lawson(
-    points: np.ndarray,
-    cells: np.ndarray,
-    nbr: np.ndarray,
-    cons: np.ndarray,
-    energy: CellEnergy,
-    max_rounds: int = 100_000,
-) -> tuple[int, np.ndarray]:
-    """Flip until no flip lowers the error; returns (number of flips, new edges (F, 2))."""
-    t, k = _candidates_all(nbr, cons)
-    total = 0
-    new_edges = []
-    for _ in range(max_rounds):
-        if t.size == 0:
-            break
+@njit(cache=True)
+def lawson(points, cells, nbr, cons, h, max_flips):
+    """Flip until no flip lowers the error of f = x^T H x / 2; returns the flip count."""
+    m = cells.shape[0]
+    cap = 3 * m + 16
+    st_t = np.empty(cap, dtype=np.int64)
+    st_k = np.empty(cap, dtype=np.int64)
+    top = 0
+    for t in range(m):
+        for k in range(3):
+            if nbr[t, k] > t and not cons[t, k]:
+                st_t[top] = t
+                st_k[top] = k
+                top += 1
+    flips = 0
+    while top > 0 and flips < max_flips:
+        top -= 1
+        t = st_t[top]
+        k = st_k[top]
         u = nbr[t, k]
-        a, b, c = cells[t, (k + 1) % 3], cells[t, (k + 2) % 3], cells[t, k]
-        j = np.argmax(nbr[u] == t[:, None], axis=1)
+        if u < 0 or cons[t, k]:
+            continue
+        c = cells[t, k]
+        k1 = (k + 1) % 3
+        k2 = (k + 2) % 3
+        a = cells[t, k1]
+        b = cells[t, k2]
+        j = 0
+        while nbr[u, j] != t:
+            j += 1
         d = cells[u, j]
-        old = np.stack([cells[t], cells[u]], axis=1)
-        new = np.stack([np.stack([c, a, d], 1), np.stack([d, b, c], 1)], axis=1)
-        e_old = energy(points, old.reshape(-1, 3)).reshape(-1, 2).sum(axis=1)
-        e_new = energy(points, new.reshape(-1, 3)).reshape(-1, 2).sum(axis=1)
-        area_new = signed_volumes(points, new.reshape(-1, 3)).reshape(-1, 2)
-        area_old = signed_volumes(points, old.reshape(-1, 3)).reshape(-1, 2).sum(axis=1)
-        ok = np.all(area_new > MIN_AREA * area_old[:, None], axis=1)
-        gain = e_old - e_new
-        ok &= gain > RTOL * e_old
-        if not np.any(ok):
-            break
-        t, k, u, j, a, b, c, d, gain = (x[ok] for x in (t, k, u, j, a, b, c, d, gain))
-        # an independent set: each flip must be the best-ranked candidate at both its cells
-        rank = np.empty(len(t), dtype=np.int64)
-        rank[np.lexsort((t, -gain))] = np.arange(len(t))
-        best = np.full(len(cells), len(t), dtype=np.int64)
-        np.minimum.at(best, t, rank)
-        np.minimum.at(best, u, rank)
-        sel = (best[t] == rank) & (best[u] == rank)
-        rest_t, rest_k = t[~sel], k[~sel]
-        t, k, u, j, a, b, c, d = (x[sel] for x in (t, k, u, j, a, b, c, d))
-        _apply(cells, nbr, cons, t, k, u, j, a, b, c, d)
-        total += len(t)
-        new_edges.append(np.stack([c, d], axis=1))
-        # re-examine the edges of the flipped cells and the improving edges left out
-        tt = np.concatenate([np.repeat(t, 3), np.repeat(u, 3), rest_t])
-        kk = np.concatenate([np.tile([0, 1, 2], 2 * len(t)), rest_k])
-        keep = (nbr[tt, kk] >= 0) & ~cons[tt, kk]
-        t, k = _canonical(nbr, tt[keep], kk[keep])
-    edges = np.concatenate(new_edges) if new_edges else np.empty((0, 2), dtype=np.intp)
-    return total, edges
-
-
-def _apply(cells, nbr, cons, t, k, u, j, a, b, c, d) -> None:
-    """Rewrite the selected quadrilaterals (t: c,a,b -> c,a,d; u: d,b,a -> d,b,c)."""
-    k1, k2, j1, j2 = (k + 1) % 3, (k + 2) % 3, (j + 1) % 3, (j + 2) % 3
-    n_tb, n_ta, n_ua, n_ub = nbr[t, k1], nbr[t, k2], nbr[u, j1], nbr[u, j2]
-    c_tb, c_ta, c_ua, c_ub = cons[t, k1], cons[t, k2], cons[u, j1], cons[u, j2]
-    no = np.zeros(len(t), dtype=bool)
-    cells[t] = np.stack([c, a, d], axis=1)
-    cells[u] = np.stack([d, b, c], axis=1)
-    nbr[t] = np.stack([n_ua, u, n_ta], axis=1)
-    nbr[u] = np.stack([n_tb, t, n_ub], axis=1)
-    cons[t] = np.stack([c_ua, no, c_ta], axis=1)
-    cons[u] = np.stack([c_tb, no, c_ub], axis=1)
-    # the outer cells across (a, d) and (b, c) now face t and u respectively
-    m = len(cells)
-    flipped = np.zeros(m, dtype=bool)
-    flipped[t] = flipped[u] = True
-    for outer, old, new in ((n_ua, u, t), (n_tb, t, u)):
-        ok = (outer >= 0) & ~flipped[np.maximum(outer, 0)]
-        o, old, new = outer[ok], old[ok], new[ok]
-        slot = np.argmax(nbr[o] == old[:, None], axis=1)
-        nbr[o, slot] = new
-    # where two flipped quadrilaterals touch, the shared edge may now belong to the other
-    # cell of the neighbouring pair: point to whichever of the two holds it
-    partner = np.full(m, -1, dtype=np.intp)
-    partner[t], partner[u] = u, t
-    x = np.repeat(np.concatenate([t, u]), 3)
-    sl = np.tile([0, 1, 2], 2 * len(t))
-    y = nbr[x, sl]
-    ok = (y >= 0) & flipped[np.maximum(y, 0)] & (y != partner[x])
-    x, sl, y = x[ok], sl[ok], y[ok]
-    v1, v2 = cells[x, (sl + 1) % 3], cells[x, (sl + 2) % 3]
-    has = np.any(cells[y] == v1[:, None], axis=1) & np.any(cells[y] == v2[:, None], axis=1)
-    nbr[x[~has], sl[~has]] = partner[y[~has]]
+        j1 = (j + 1) % 3
+        j2 = (j + 2) % 3
+        old_area = _area(points, c, a, b) + _area(points, d, b, a)
+        if (
+            _area(points, c, a, d) <= MIN_AREA * old_area
+            or _area(points, d, b, c) <= MIN_AREA * old_area
+        ):
+            continue
+        old = _lemma1(points, h, c, a, b) + _lemma1(points, h, d, b, a)
+        new = _lemma1(points, h, c, a, d) + _lemma1(points, h, d, b, c)
+        if not old - new > RTOL * old:
+            continue
+        # t: (c, a, b) -> (c, a, d); u: (d, b, a) -> (d, b, c)
+        n_tb, n_ta, n_ua, n_ub = nbr[t, k1], nbr[t, k2], nbr[u, j1], nbr[u, j2]
+        c_tb, c_ta, c_ua, c_ub = cons[t, k1], cons[t, k2], cons[u, j1], cons[u, j2]
+        cells[t, 0], cells[t, 1], cells[t, 2] = c, a, d
+        cells[u, 0], cells[u, 1], cells[u, 2] = d, b, c
+        nbr[t, 0], nbr[t, 1], nbr[t, 2] = n_ua, u, n_ta
+        nbr[u, 0], nbr[u, 1], nbr[u, 2] = n_tb, t, n_ub
+        cons[t, 0], cons[t, 1], cons[t, 2] = c_ua, False, c_ta
+        cons[u, 0], cons[u, 1], cons[u, 2] = c_tb, False, c_ub
+        if n_ua >= 0:
+            for s in range(3):
+                if nbr[n_ua, s] == u:
+                    nbr[n_ua, s] = t
+        if n_tb >= 0:
+            for s in range(3):
+                if nbr[n_tb, s] == t:
+                    nbr[n_tb, s] = u
+        flips += 1
+        if top + 4 > cap:
+            cap *= 2
+            st_t2 = np.empty(cap, dtype=np.int64)
+            st_k2 = np.empty(cap, dtype=np.int64)
+            st_t2[:top] = st_t[:top]
+            st_k2[:top] = st_k[:top]
+            st_t, st_k = st_t2, st_k2
+        # the four outer edges of the quadrilateral may have become flippable
+        st_t[top], st_k[top] = t, 0
+        st_t[top + 1], st_k[top + 1] = t, 2
+        st_t[top + 2], st_k[top + 2] = u, 0
+        st_t[top + 3], st_k[top + 3] = u, 2
+        top += 4
+    return flips

@@ -73,7 +73,9 @@ def angle_range(points: np.ndarray, cells: np.ndarray) -> tuple[float, float]:
     """(min, max) angle in degrees over the mesh: triangle angles in 2D."""
     if len(cells) == 0:
         return float("nan"), float("nan")
-    if cells.shape[1] != 3:
-        raise NotImplementedError("angles of simplices other than triangles")
-    a = triangle_angles(points, cells)
-    return float(a.min()), float(a.max())
+    if cells.shape[1] != 3 or points.shape[1] != 2:
+        raise NotImplementedError("angles of simplices other than planar triangles")
+    from .kernels import triangle_angle_range
+
+    lo, hi = triangle_angle_range(np.ascontiguousarray(points, dtype=np.float64), cells)
+    return float(lo), float(hi)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .errors import MetricError
 from .quality import quadratic_cell_errors
 
@@ -42,9 +43,13 @@ class Quadratic:
     #: how flips decide (shown in the summary)
     flip_rule = "empty-circle test in the metric H (Theorem 2 on the quadrilateral)"
 
-    def hessians(self, x: np.ndarray) -> np.ndarray:
-        """Hessian at each point, (V, d, d)."""
-        return np.broadcast_to(self.hessian, (len(x), self.dim, self.dim))
+    def vertex_hessians(self, points: np.ndarray) -> np.ndarray:
+        """The Hessian each vertex's move uses: (1, d, d) when it is the same for all."""
+        return self.hessian[None]
+
+    def error(self, points: np.ndarray, cells: np.ndarray) -> float:
+        """Q(T, f, 1), exact (Lemma 1 summed; equal to Theorem 2's eq. (6))."""
+        return float(kernels.quadratic_error(points, cells, self.hessian[None]))
 
     def cell_errors(self, points: np.ndarray, cells: np.ndarray) -> np.ndarray:
         """Exact Q(tau, f, 1) of each cell (Lemma 1)."""

@@ -32,8 +32,10 @@ def bad_triangulation(seed, n=12):
 
 def run(points, cells, metric, labels=None, constrained=None):
     m = odtmesh.Mesh(points, cells, labels=labels, constrained=constrained)
-    c, nbr, cons = np.array(m.cells), np.array(m.neighbours), np.array(m.constrained_facets)
-    n, _ = flips.lawson(np.array(m.points), c, nbr, cons, metric.cell_errors)
+    c = np.array(m.cells, dtype=np.int64)
+    nbr = np.array(m.neighbours, dtype=np.int64)
+    cons = np.array(m.constrained_facets)
+    n = flips.lawson(np.array(m.points), c, nbr, cons, metric.hessian, 10**9)
     return m, c, nbr, cons, n
 
 

@@ -1,13 +1,12 @@
 """The smoother registry: the one source of smoother names (the CLI builds its choices here).
 
-A smoother maps one colour class of free vertices to target positions (``Smoother.targets``);
-the driver then keeps each target feasible and applies it. The driver never branches on a
-smoother's name.
+A smoother is a target formula (a compiled function in its own file) and a kind that the
+sweep kernel (``_sweep.py``) dispatches on; the driver never branches on a smoother's name.
 """
 
 from __future__ import annotations
 
-from .base import Patch, Smoother
+from .base import Smoother
 from .cvt import CVT1, CVT2
 from .laplace import Laplace
 from .odt import ODT1
@@ -23,4 +22,4 @@ def get(name: str) -> Smoother:
         raise KeyError(f"unknown smoother {name!r}; choose from {', '.join(REGISTRY)}") from None
 
 
-__all__ = ["REGISTRY", "Patch", "Smoother", "get"]
+__all__ = ["REGISTRY", "Smoother", "get"]

@@ -2,9 +2,44 @@
 
 from __future__ import annotations
 
-import numpy as np
+from numba import njit
 
-from .base import Patch, weighted_mean
+from ..kernels import CVT1 as CVT1_KIND
+from ..kernels import CVT2 as CVT2_KIND
+from ..kernels import star_cell
+
+
+@njit(cache=True)
+def centroid_target(i, points, cells, ptr, inc_t, inc_k, weight, dens):
+    """sum_tau x_tau w_tau / sum w_tau over the star: eq. (12) with w = |tau|, eq. (13)
+    with w = rho_tau |tau| (rho from ``dens`` per cell, or |tau|^(-n/2): eq. (14))."""
+    d = points.shape[1]
+    c = d + 1
+    x0 = points[i, 0]
+    x1 = points[i, 1]
+    x2 = points[i, 2] if d == 3 else 0.0
+    s0 = s1 = s2 = sw = 0.0
+    for e in range(ptr[i], ptr[i + 1]):
+        t = inc_t[e]
+        vol, g0, g1, g2 = star_cell(points, cells, t, inc_k[e], x0, x1, x2)
+        if weight == 0:
+            w = vol
+        elif dens.shape[0] > 0:
+            w = dens[t] * vol
+        else:
+            w = vol ** (1.0 - d / 2.0)
+        c0 = c1 = c2 = 0.0
+        for j in range(c):
+            v = cells[t, j]
+            c0 += points[v, 0]
+            c1 += points[v, 1]
+            if d == 3:
+                c2 += points[v, 2]
+        s0 += w * c0 / c
+        s1 += w * c1 / c
+        s2 += w * c2 / c
+        sw += w
+    return s0 / sw, s1 / sw, s2 / sw
 
 
 class CVT1:
@@ -13,29 +48,21 @@ class CVT1:
     name = "cvt1"
     equation = "(12)"
     summary = "volume-weighted mean of the cell centroids of the patch"
+    kind = CVT1_KIND
     needs_ring = False
     monotone = False
-
-    def targets(self, patch: Patch) -> np.ndarray:
-        return weighted_mean(patch, patch.centroids, patch.vol)
 
 
 class CVT2:
     """x* = sum x_tau rho_tau |tau| / sum rho_tau |tau| (eq. 13).
 
     The density rho_tau is the mean of rho over tau; the default rho_tau = |tau|^(-n/2)
-    gives eq. (14), in 2D the lumped Laplacian x* = 2/3 mean(ring) + 1/3 x_i. A density
-    supplied per incident cell as ``patch.extra["density"]`` replaces the default.
+    gives eq. (14), in 2D the lumped Laplacian x* = 2/3 mean(ring) + 1/3 x_i.
     """
 
     name = "cvt2"
     equation = "(13)/(14)"
     summary = "density-weighted centroid; default density |tau|^(-n/2), eq. (14)"
+    kind = CVT2_KIND
     needs_ring = False
     monotone = False
-
-    def targets(self, patch: Patch) -> np.ndarray:
-        rho = (patch.extra or {}).get("density")
-        if rho is None:
-            rho = patch.vol ** (-patch.x.shape[1] / 2)
-        return weighted_mean(patch, patch.centroids, rho * patch.vol)

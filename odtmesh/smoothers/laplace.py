@@ -2,9 +2,24 @@
 
 from __future__ import annotations
 
-import numpy as np
+from numba import njit
 
-from .base import Patch
+from ..kernels import LAPLACE
+
+
+@njit(cache=True)
+def laplace_target(i, points, aptr, adj):
+    """Eq. (10): the mean of the ring neighbours."""
+    d = points.shape[1]
+    s0 = s1 = s2 = 0.0
+    for e in range(aptr[i], aptr[i + 1]):
+        w = adj[e]
+        s0 += points[w, 0]
+        s1 += points[w, 1]
+        if d == 3:
+            s2 += points[w, 2]
+    k = aptr[i + 1] - aptr[i]
+    return s0 / k, s1 / k, s2 / k
 
 
 class Laplace:
@@ -13,18 +28,6 @@ class Laplace:
     name = "laplace"
     equation = "(10)"
     summary = "mean of the ring neighbours"
+    kind = LAPLACE
     needs_ring = True
     monotone = False
-
-    def targets(self, patch: Patch) -> np.ndarray:
-        assert patch.ring is not None and patch.ring_owner is not None
-        v = len(patch.x)
-        count = np.bincount(patch.ring_owner, minlength=v)
-        total = np.stack(
-            [
-                np.bincount(patch.ring_owner, weights=patch.ring[:, j], minlength=v)
-                for j in range(patch.x.shape[1])
-            ],
-            axis=1,
-        )
-        return total / count[:, None]

@@ -2,9 +2,61 @@
 
 from __future__ import annotations
 
-import numpy as np
+from numba import njit
 
-from .base import Patch
+from ..kernels import ODT1 as ODT1_KIND
+from ..kernels import star_cell
+
+
+@njit(cache=True)
+def odt_target(i, points, cells, ptr, inc_t, inc_k, h, hinv):
+    """Eq. (16) with the factor 1/2 (PAPER-NOTES.md): for f(x) = x^T H x / 2,
+    x* = x_i - H^{-1} / |Omega_i| * sum_tau grad|tau| sum_{k != i} f(x_k - x_i)."""
+    d = points.shape[1]
+    c = d + 1
+    x0 = points[i, 0]
+    x1 = points[i, 1]
+    x2 = points[i, 2] if d == 3 else 0.0
+    r0 = r1 = r2 = tot = 0.0
+    for e in range(ptr[i], ptr[i + 1]):
+        t = inc_t[e]
+        k = inc_k[e]
+        vol, g0, g1, g2 = star_cell(points, cells, t, k, x0, x1, x2)
+        sf = 0.0
+        for j in range(c):
+            if j == k:
+                continue
+            v = cells[t, j]
+            y0 = points[v, 0] - x0
+            y1 = points[v, 1] - x1
+            if d == 2:
+                sf += 0.5 * (h[0, 0] * y0 * y0 + 2.0 * h[0, 1] * y0 * y1 + h[1, 1] * y1 * y1)
+            else:
+                y2 = points[v, 2] - x2
+                sf += 0.5 * (
+                    h[0, 0] * y0 * y0
+                    + h[1, 1] * y1 * y1
+                    + h[2, 2] * y2 * y2
+                    + 2.0 * (h[0, 1] * y0 * y1 + h[0, 2] * y0 * y2 + h[1, 2] * y1 * y2)
+                )
+        r0 += g0 * sf
+        r1 += g1 * sf
+        r2 += g2 * sf
+        tot += vol
+    r0 /= tot
+    r1 /= tot
+    r2 /= tot
+    if d == 2:
+        return (
+            x0 - (hinv[0, 0] * r0 + hinv[0, 1] * r1),
+            x1 - (hinv[1, 0] * r0 + hinv[1, 1] * r1),
+            0.0,
+        )
+    return (
+        x0 - (hinv[0, 0] * r0 + hinv[0, 1] * r1 + hinv[0, 2] * r2),
+        x1 - (hinv[1, 0] * r0 + hinv[1, 1] * r1 + hinv[1, 2] * r2),
+        x2 - (hinv[2, 0] * r0 + hinv[2, 1] * r1 + hinv[2, 2] * r2),
+    )
 
 
 class ODT1:
@@ -19,12 +71,6 @@ class ODT1:
     name = "odt1"
     equation = "(16)/(17)"
     summary = "minimiser of the local interpolation error of f (ODT smoother I)"
+    kind = ODT1_KIND
     needs_ring = False
     monotone = True
-
-    def targets(self, patch: Patch) -> np.ndarray:
-        rel = patch.facet - patch.x[patch.owner][:, None, :]
-        h = patch.hessian[patch.owner]
-        fk = 0.5 * np.einsum("pki,pij,pkj->p", rel, h, rel)
-        rhs = patch.sum(patch.grad * fk[:, None]) / patch.patch_volume[:, None]
-        return patch.x - np.linalg.solve(patch.hessian, rhs[..., None])[..., 0]

@@ -1,0 +1,266 @@
+"""odtmesh benchmarks: run by hand, never part of the test suite.
+
+    python benchmarks/run.py                    # all sizes, writes benchmarks/README.md
+    python benchmarks/run.py --sizes 1e3,1e4 --no-write
+
+For random Delaunay meshes of the unit square (equally spaced boundary nodes, uniformly
+random interior nodes) at each size it measures, as medians over repeats:
+
+- the floor: one plain numpy Jacobi Laplacian sweep on the same mesh (no checks);
+- seconds per sweep of each smoother with swaps (the library, sweeps 2..6), and the
+  ratio to the floor;
+- the swap pass alone (Lawson flips after one odt1 sweep without swaps);
+- read and write times (.vtu);
+- the whole CLI: (time for 6 sweeps - time for 1) / 5, and its peak memory (max RSS of
+  the process) per vertex;
+- where the gmsh module is installed, gmsh's optimize("Laplace2D") for one iteration;
+- the paper's 437-vertex mesh, 10 sweeps through the CLI, start-up included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import meshio
+import numpy as np
+from scipy.spatial import Delaunay
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT))
+
+import odtmesh  # noqa: E402
+from odtmesh import flips  # noqa: E402
+
+SMOOTHERS = ["laplace", "cvt1", "cvt2", "odt1"]
+
+
+def square_mesh(n: int, seed: int = 0):
+    k = max(int(np.sqrt(n) / 2), 4)
+    s = np.linspace(0.0, 1.0, k)
+    b = np.unique(
+        np.concatenate(
+            [np.c_[s, 0 * s], np.c_[s, 0 * s + 1], np.c_[0 * s, s], np.c_[0 * s + 1, s]]
+        ),
+        axis=0,
+    )
+    rng = np.random.default_rng(seed)
+    pts = np.vstack([b, rng.uniform(0.0, 1.0, (n - len(b), 2))])
+    return pts, Delaunay(pts).simplices
+
+
+def jacobi_floor(points, cells, repeats):
+    """One vectorised Jacobi Laplacian sweep (edge arrays prepared beforehand)."""
+    e = np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]])
+    u, v = e[:, 0], e[:, 1]
+    n = len(points)
+    deg = np.bincount(u, minlength=n) + np.bincount(v, minlength=n)
+
+    def once():
+        x = points[:, 0]
+        y = points[:, 1]
+        sx = np.bincount(u, x[v], n) + np.bincount(v, x[u], n)
+        sy = np.bincount(u, y[v], n) + np.bincount(v, y[u], n)
+        return np.c_[sx, sy] / deg[:, None]
+
+    return median_time(once, repeats)
+
+
+def median_time(fn, repeats):
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts)
+
+
+def run_cli(args):
+    """Wall time and peak RSS (bytes) of one `odtmesh ...` process."""
+    cmd = [sys.executable, "-m", "odtmesh", *args]
+    t = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(p.pid, 0)
+    wall = time.perf_counter() - t
+    err = p.stderr.read().decode() if p.stderr else ""
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {err}")
+    return wall, usage.ru_maxrss * 1024
+
+
+def gmsh_laplace(path, repeats):
+    try:
+        import gmsh
+    except ImportError:
+        return None
+    ts = []
+    for _ in range(repeats):
+        gmsh.initialize()
+        try:
+            gmsh.option.setNumber("General.Terminal", 0)
+            gmsh.open(str(path))
+            t = time.perf_counter()
+            gmsh.model.mesh.optimize("Laplace2D", niter=1)
+            ts.append(time.perf_counter() - t)
+        finally:
+            gmsh.finalize()
+    return statistics.median(ts)
+
+
+def machine():
+    cpu = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    except (ValueError, OSError):
+        mem = float("nan")
+    import numba
+    import scipy
+
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {mem:.0f} GiB; {platform.system()} {platform.release()}; "
+        f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+        f"numba {numba.__version__}, odtmesh {odtmesh.__version__}"
+    )
+
+
+def bench_size(n, repeats, tmp, log):
+    pts, cells = square_mesh(n)
+    mesh = odtmesh.Mesh(pts, cells)
+    nv = len(pts)
+    row = {"vertices": nv, "cells": len(mesh.cells)}
+    row["floor"] = jacobi_floor(np.asarray(mesh.points), np.asarray(mesh.cells), max(repeats, 5))
+    log(f"  {nv} vertices: numpy Jacobi sweep {row['floor'] * 1e3:.2f} ms")
+    for s in SMOOTHERS:
+        res = odtmesh.smooth(mesh, s, sweeps=6)
+        row[s] = statistics.median(r.seconds for r in res.records[2:])
+        log(f"    {s}: {row[s] * 1e3:.2f} ms/sweep ({row[s] / row['floor']:.1f}x)")
+    moved = odtmesh.smooth(mesh, "odt1", sweeps=1, swap=False).mesh
+    m2 = odtmesh.Mesh(moved.points, moved.cells)
+
+    def swaps():
+        c = np.array(m2.cells, dtype=np.int64)
+        nb = np.array(m2.neighbours, dtype=np.int64)
+        cf = np.array(m2.constrained_facets)
+        t = time.perf_counter()
+        flips.lawson(np.array(m2.points), c, nb, cf, 2 * np.eye(2), 10**9)
+        return time.perf_counter() - t
+
+    row["swap"] = statistics.median(swaps() for _ in range(repeats))
+    src = tmp / f"sq{nv}.vtu"
+    meshio.write(src, meshio.Mesh(np.c_[pts, np.zeros(nv)], [("triangle", cells)]))
+    row["read"] = median_time(lambda: odtmesh.read(src), repeats)
+    loaded = odtmesh.read(src)
+    row["write"] = median_time(lambda: odtmesh.write(loaded, tmp / "w.vtu"), repeats)
+    out = tmp / "o.vtu"
+    t1 = [run_cli(["smooth", str(src), "-o", str(out), "-n", "1", "-q"]) for _ in range(repeats)]
+    t6 = [run_cli(["smooth", str(src), "-o", str(out), "-n", "6", "-q"]) for _ in range(repeats)]
+    row["cli_sweep"] = (
+        statistics.median(t[0] for t in t6) - statistics.median(t[0] for t in t1)
+    ) / 5
+    row["cli_1"] = statistics.median(t[0] for t in t1)
+    row["rss_per_vertex"] = max(t[1] for t in t6) / nv
+    log(
+        f"    CLI: {row['cli_sweep'] * 1e3:.1f} ms/sweep, {row['rss_per_vertex']:.0f} B/vertex peak"
+    )
+    msh = tmp / f"sq{nv}.msh"
+    odtmesh.write(loaded, msh)
+    row["gmsh"] = gmsh_laplace(msh, 1 if nv > 2e5 else repeats)
+    return row
+
+
+def fmt_ms(x):
+    return "n/a" if x is None else f"{x * 1e3:.2f}"
+
+
+def table(rows, small):
+    head = (
+        "| vertices | numpy Jacobi (ms) | laplace | cvt1 | cvt2 | odt1 | odt1 / Jacobi "
+        "| swap pass (ms) | read (ms) | write (ms) | CLI s/sweep (ms) | CLI 1 sweep (s) "
+        "| peak RSS (B/vertex) | gmsh Laplace2D (ms) |"
+    )
+    lines = [head, "|" + "---|" * 14]
+    for r in rows:
+        lines.append(
+            f"| {r['vertices']:,} | {fmt_ms(r['floor'])} | "
+            + " | ".join(fmt_ms(r[s]) for s in SMOOTHERS)
+            + f" | {r['odt1'] / r['floor']:.1f}x | {fmt_ms(r['swap'])} | {fmt_ms(r['read'])} "
+            f"| {fmt_ms(r['write'])} | {fmt_ms(r['cli_sweep'])} | {r['cli_1']:.2f} "
+            f"| {r['rss_per_vertex']:.0f} | {fmt_ms(r['gmsh'])} |"
+        )
+    lines.append("")
+    lines.append(
+        f"The paper's 437-vertex mesh (`sample_meshes/square.vtu`), `odtmesh smooth -n 10` "
+        f"through the CLI, start-up included: median {small:.2f} s wall."
+    )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--sizes", default="1e3,1e4,1e5,1e6", help="comma-separated vertex counts")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument(
+        "--no-write", action="store_true", help="print the table, leave README.md alone"
+    )
+    a = ap.parse_args()
+    sizes = [int(float(s)) for s in a.sizes.split(",")]
+    log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    log(machine())
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        out = tmp / "s.vtu"
+        run_cli(
+            ["smooth", str(ROOT / "sample_meshes" / "square.vtu"), "-o", str(out), "-q"]
+        )  # warm cache
+        small = statistics.median(
+            run_cli(
+                [
+                    "smooth",
+                    str(ROOT / "sample_meshes" / "square.vtu"),
+                    "-o",
+                    str(out),
+                    "-n",
+                    "10",
+                    "-q",
+                ]
+            )[0]
+            for _ in range(5)
+        )
+        rows = [bench_size(n, a.repeats, tmp, log) for n in sizes]
+    text = table(rows, small)
+    print(text)
+    if not a.no_write:
+        readme = HERE / "README.md"
+        body = readme.read_text() if readme.exists() else ""
+        start, end = "<!-- results -->", "<!-- /results -->"
+        block = (
+            f"{start}\nMachine: {machine()}.\n\nCommand: `python benchmarks/run.py "
+            f"--sizes {a.sizes} --repeats {a.repeats}` ({time.strftime('%Y-%m-%d')}).\n\n{text}\n{end}"
+        )
+        if start in body and end in body:
+            body = body[: body.index(start)] + block + body[body.index(end) + len(end) :]
+        else:
+            body = body.rstrip() + "\n\n" + block + "\n"
+        readme.write_text(body)
+
+
+if __name__ == "__main__":
+    main()

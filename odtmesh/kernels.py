@@ -1,0 +1,277 @@
+"""Compiled kernels (numba) for the sweep: star geometry, feasibility, colouring, stats.
+
+Why compiled: a sweep is a loop over vertices whose stars have a handful of cells each;
+numpy over colour classes spent most of its time on temporaries and measured 60-80x a
+plain numpy Jacobi sweep at 10^5 vertices (benchmarks/README.md). These kernels stream
+over each star without allocating. ``cache=True`` keeps compilation out of every run
+after the first.
+
+Conventions as in ``odtmesh/__init__.py``; ``d`` is the dimension (2 or 3). The star of
+vertex i is given by a CSR incidence: cells ``inc_t[ptr[i]:ptr[i+1]]`` with i at local
+index ``inc_k[...]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: smoother kinds understood by the sweep kernel (the registry binds names to them)
+LAPLACE, CVT1, CVT2, ODT1 = 0, 1, 2, 3
+
+
+@njit(cache=True, inline="always")
+def star_cell(points, cells, t, k, x0, x1, x2):
+    """Volume of cell t and its gradient with respect to its local vertex k at x.
+
+    |tau| is affine in the free vertex: |tau|(y) = |tau|(x) + g . (y - x), with g the
+    facet opposite k, area-weighted, divided by d and pointing towards x.
+    """
+    d = points.shape[1]
+    if d == 2:
+        a = cells[t, (k + 1) % 3]
+        b = cells[t, (k + 2) % 3]
+        ax = points[a, 0]
+        ay = points[a, 1]
+        g0 = -(points[b, 1] - ay) * 0.5
+        g1 = (points[b, 0] - ax) * 0.5
+        g2 = 0.0
+        side = g0 * (x0 - ax) + g1 * (x1 - ay)
+    else:
+        p = cells[t, (k + 1) % 4]
+        q = cells[t, (k + 2) % 4]
+        r = cells[t, (k + 3) % 4]
+        u0 = points[q, 0] - points[p, 0]
+        u1 = points[q, 1] - points[p, 1]
+        u2 = points[q, 2] - points[p, 2]
+        v0 = points[r, 0] - points[p, 0]
+        v1 = points[r, 1] - points[p, 1]
+        v2 = points[r, 2] - points[p, 2]
+        g0 = (u1 * v2 - u2 * v1) / 6.0
+        g1 = (u2 * v0 - u0 * v2) / 6.0
+        g2 = (u0 * v1 - u1 * v0) / 6.0
+        side = g0 * (x0 - points[p, 0]) + g1 * (x1 - points[p, 1]) + g2 * (x2 - points[p, 2])
+    if side < 0.0:
+        return -side, -g0, -g1, -g2
+    return side, g0, g1, g2
+
+
+@njit(cache=True)
+def incidence(cells, n):
+    """Vertex -> (cell, local index) incidence in CSR form: ptr (n+1,), inc_t, inc_k."""
+    m, c = cells.shape
+    count = np.zeros(n + 1, dtype=np.int64)
+    for t in range(m):
+        for k in range(c):
+            count[cells[t, k] + 1] += 1
+    for i in range(n):
+        count[i + 1] += count[i]
+    ptr = count.copy()
+    pos = count[:-1].copy()
+    inc_t = np.empty(m * c, dtype=np.int64)
+    inc_k = np.empty(m * c, dtype=np.int64)
+    for t in range(m):
+        for k in range(c):
+            v = cells[t, k]
+            inc_t[pos[v]] = t
+            inc_k[pos[v]] = k
+            pos[v] += 1
+    return ptr, inc_t, inc_k
+
+
+@njit(cache=True)
+def adjacency(cells, n, ptr, inc_t):
+    """Vertex -> neighbour vertices (unique) in CSR form, from the incidence."""
+    c = cells.shape[1]
+    stamp = np.full(n, -1, dtype=np.int64)
+    aptr = np.zeros(n + 1, dtype=np.int64)
+    for v in range(n):
+        cnt = 0
+        for e in range(ptr[v], ptr[v + 1]):
+            t = inc_t[e]
+            for j in range(c):
+                w = cells[t, j]
+                if w != v and stamp[w] != v:
+                    stamp[w] = v
+                    cnt += 1
+        aptr[v + 1] = aptr[v] + cnt
+    adj = np.empty(aptr[n], dtype=np.int64)
+    stamp[:] = -1
+    for v in range(n):
+        pos = aptr[v]
+        for e in range(ptr[v], ptr[v + 1]):
+            t = inc_t[e]
+            for j in range(c):
+                w = cells[t, j]
+                if w != v and stamp[w] != v:
+                    stamp[w] = v
+                    adj[pos] = w
+                    pos += 1
+    return aptr, adj
+
+
+@njit(cache=True)
+def greedy_colouring(cells, free, ptr, inc_t):
+    """Colour the free vertices (in index order, smallest colour not used by a free
+    neighbour) so that no cell holds two free vertices of one colour; -1 if not free."""
+    n = free.shape[0]
+    c = cells.shape[1]
+    col = np.full(n, -1, dtype=np.int64)
+    maxdeg = 0
+    for v in range(n):
+        maxdeg = max(maxdeg, ptr[v + 1] - ptr[v])
+    seen = np.full(maxdeg * c + 2, -1, dtype=np.int64)
+    for v in range(n):
+        if not free[v]:
+            continue
+        for e in range(ptr[v], ptr[v + 1]):
+            t = inc_t[e]
+            for j in range(c):
+                w = cells[t, j]
+                if col[w] >= 0:
+                    seen[col[w]] = v
+        k = 0
+        while seen[k] == v:
+            k += 1
+        col[v] = k
+    return col
+
+
+@njit(cache=True, inline="always")
+def hidx(h, i):
+    return 0 if h.shape[0] == 1 else i
+
+
+@njit(cache=True)
+def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides):
+    """The new position of vertex i: its target t, or the best feasible point towards it.
+
+    Feasible: no cell of the star falls below ``frac`` of the star's mean cell volume (so
+    none is inverted or flattened). An infeasible target is replaced by an approximation
+    of the projection (18) onto the feasible set in the metric ``hinv``^-1: first the
+    point where the segment x -> t leaves the set, then up to ``slides`` steps along the
+    blocking cell's constraint towards the projection of t onto it, each again stopped
+    at the set's border. For odt1 the local error is E(y) = const + c ||y - t||_H^2
+    (c > 0) with the connectivity fixed, so every step lowers it and the error never
+    rises. A non-finite target does not move the vertex.
+    """
+    x0 = points[i, 0]
+    x1 = points[i, 1]
+    x2 = points[i, 2] if points.shape[1] == 3 else 0.0
+    d0 = t0 - x0
+    d1 = t1 - x1
+    d2 = t2 - x2
+    if not (math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)):
+        return x0, x1, x2
+    total = 0.0
+    for e in range(ptr[i], ptr[i + 1]):
+        vol, g0, g1, g2 = star_cell(points, cells, inc_t[e], inc_k[e], x0, x1, x2)
+        total += vol
+    floor = frac * total / max(ptr[i + 1] - ptr[i], 1)
+    s = 1.0
+    act = -1
+    for e in range(ptr[i], ptr[i + 1]):
+        vol, g0, g1, g2 = star_cell(points, cells, inc_t[e], inc_k[e], x0, x1, x2)
+        rate = g0 * d0 + g1 * d1 + g2 * d2
+        if rate < 0.0:
+            lim = max((vol - floor) / -rate, 0.0)
+            if lim < s:
+                s = lim
+                act = e
+    p0 = x0 + s * d0
+    p1 = x1 + s * d1
+    p2 = x2 + s * d2
+    it = 0
+    while act >= 0 and it < slides:
+        vol, g0, g1, g2 = star_cell(points, cells, inc_t[act], inc_k[act], x0, x1, x2)
+        # the blocking cell's hyperplane {y : g . y = b}, on which |tau| = floor
+        b = g0 * x0 + g1 * x1 + g2 * x2 - vol + floor
+        h0 = hinv[0, 0] * g0 + hinv[0, 1] * g1
+        h1 = hinv[1, 0] * g0 + hinv[1, 1] * g1
+        h2 = 0.0
+        if points.shape[1] == 3:
+            h0 += hinv[0, 2] * g2
+            h1 += hinv[1, 2] * g2
+            h2 = hinv[2, 0] * g0 + hinv[2, 1] * g1 + hinv[2, 2] * g2
+        gh = g0 * h0 + g1 * h1 + g2 * h2
+        if not gh > 0.0:
+            break
+        lam = (g0 * t0 + g1 * t1 + g2 * t2 - b) / gh
+        e0 = t0 - lam * h0 - p0
+        e1 = t1 - lam * h1 - p1
+        e2 = t2 - lam * h2 - p2
+        s2 = 1.0
+        nact = -1
+        for e in range(ptr[i], ptr[i + 1]):
+            if e == act:
+                continue
+            vol, g0, g1, g2 = star_cell(points, cells, inc_t[e], inc_k[e], x0, x1, x2)
+            vpos = vol + g0 * (p0 - x0) + g1 * (p1 - x1) + g2 * (p2 - x2)
+            rate = g0 * e0 + g1 * e1 + g2 * e2
+            if rate < 0.0:
+                lim = max((vpos - floor) / -rate, 0.0)
+                if lim < s2:
+                    s2 = lim
+                    nact = e
+        p0 += s2 * e0
+        p1 += s2 * e1
+        p2 += s2 * e2
+        if nact < 0:
+            break
+        act = nact
+        it += 1
+    return p0, p1, p2
+
+
+@njit(cache=True)
+def quadratic_error(points, cells, h):
+    """Sum over cells of Lemma 1: |tau| / (2(n+1)(n+2)) sum_{i<j} e_ij^T H e_ij, with one
+    H (1, d, d) or one per cell (M, d, d)."""
+    m, c = cells.shape
+    d = c - 1
+    scale = 1.0 / (2.0 * (d + 1) * (d + 2))
+    total = 0.0
+    for t in range(m):
+        hh = h[hidx(h, t)]
+        s = 0.0
+        for a in range(c):
+            for b in range(a + 1, c):
+                va = cells[t, a]
+                vb = cells[t, b]
+                for p in range(d):
+                    ep = points[va, p] - points[vb, p]
+                    for q in range(d):
+                        s += ep * hh[p, q] * (points[va, q] - points[vb, q])
+        vol, g0, g1, g2 = star_cell(
+            points,
+            cells,
+            t,
+            0,
+            points[cells[t, 0], 0],
+            points[cells[t, 0], 1],
+            points[cells[t, 0], 2] if d == 3 else 0.0,
+        )
+        total += vol * s * scale
+    return total
+
+
+@njit(cache=True)
+def triangle_angle_range(points, cells):
+    """(min, max) interior angle of the triangles, in degrees."""
+    cmax = -1.0
+    cmin = 1.0
+    for t in range(cells.shape[0]):
+        for k in range(3):
+            a = cells[t, k]
+            b = cells[t, (k + 1) % 3]
+            c = cells[t, (k + 2) % 3]
+            u0 = points[b, 0] - points[a, 0]
+            u1 = points[b, 1] - points[a, 1]
+            v0 = points[c, 0] - points[a, 0]
+            v1 = points[c, 1] - points[a, 1]
+            cs = (u0 * v0 + u1 * v1) / math.sqrt((u0 * u0 + u1 * u1) * (v0 * v0 + v1 * v1))
+            cmax = max(cmax, cs)
+            cmin = min(cmin, cs)
+    return math.degrees(math.acos(min(cmax, 1.0))), math.degrees(math.acos(max(cmin, -1.0)))

@@ -1,0 +1,61 @@
+"""The sweep kernel: binds the smoothers' target formulas to the feasibility rule.
+
+The only place where smoother kinds are dispatched; the driver passes ``Smoother.kind``.
+"""
+
+from __future__ import annotations
+
+from numba import njit, prange
+
+from ..kernels import CVT1, CVT2, LAPLACE, ODT1, feasible, hidx
+from .cvt import centroid_target
+from .laplace import laplace_target
+from .odt import odt_target
+
+
+@njit(cache=True, parallel=True)
+def sweep(
+    points,
+    cells,
+    ptr,
+    inc_t,
+    inc_k,
+    order,
+    class_ptr,
+    kind,
+    h,
+    hinv,
+    eye,
+    dens,
+    aptr,
+    adj,
+    frac,
+    slides,
+):
+    """One Gauss-Seidel sweep: colour class after colour class, each class in parallel
+    (its vertices share no cell). Returns the number of vertices moved."""
+    d = points.shape[1]
+    moved = 0
+    for c in range(class_ptr.shape[0] - 1):
+        for j in prange(class_ptr[c], class_ptr[c + 1]):
+            i = order[j]
+            hi = hidx(h, i)
+            if kind == LAPLACE:
+                t0, t1, t2 = laplace_target(i, points, aptr, adj)
+            elif kind == CVT1:
+                t0, t1, t2 = centroid_target(i, points, cells, ptr, inc_t, inc_k, 0, dens)
+            elif kind == CVT2:
+                t0, t1, t2 = centroid_target(i, points, cells, ptr, inc_t, inc_k, 1, dens)
+            else:
+                t0, t1, t2 = odt_target(i, points, cells, ptr, inc_t, inc_k, h[hi], hinv[hi])
+            metric = hinv[hi] if kind == ODT1 else eye
+            p0, p1, p2 = feasible(
+                i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, metric, frac, slides
+            )
+            if p0 != points[i, 0] or p1 != points[i, 1] or (d == 3 and p2 != points[i, 2]):
+                points[i, 0] = p0
+                points[i, 1] = p1
+                if d == 3:
+                    points[i, 2] = p2
+                moved += 1
+    return moved
