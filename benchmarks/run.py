@@ -253,7 +253,8 @@ def main() -> None:
         start, end = "<!-- results -->", "<!-- /results -->"
         block = (
             f"{start}\nMachine: {machine()}.\n\nCommand: `python benchmarks/run.py "
-            f"--sizes {a.sizes} --repeats {a.repeats}` ({time.strftime('%Y-%m-%d')}).\n\n{text}\n{end}"
+            f"--sizes {a.sizes} --repeats {a.repeats}` ({time.strftime('%Y-%m-%d')})."
+            f"\n\n{text}\n{end}"
         )
         if start in body and end in body:
             body = body[: body.index(start)] + block + body[body.index(end) + len(end) :]

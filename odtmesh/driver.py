@@ -18,7 +18,7 @@ import numpy as np
 
 from . import flips, kernels
 from .errors import OdtmeshError
-from .geometry import angle_range
+from .geometry import angle_range, spatial_order
 from .mesh import Mesh
 from .metrics import Metric, iso
 from .smoothers import Smoother, get
@@ -112,21 +112,47 @@ def smooth(
         if moved == 0 and nflips == 0:
             stop = "converged"
             break
-    out = Mesh._trusted(mesh, state.points, state.cells)
+    out = Mesh._trusted(mesh, *state.arrays())
     return Result(out, records, stop, state.info(sm))
 
 
 class _State:
-    """Mutable working copy of a mesh during smoothing."""
+    """Mutable working copy of a mesh during smoothing.
+
+    Internally vertices are renumbered along a space-filling curve and cells sorted by
+    their first vertex, for memory locality; ``arrays()`` maps back, so the caller sees
+    the input's numbering and every cell in its own slot.
+    """
 
     def __init__(self, mesh: Mesh, metric: Metric) -> None:
         self.metric = metric
-        self.points = np.array(mesh.points, dtype=np.float64)
-        self.cells = np.array(mesh.cells, dtype=np.int64)
-        self.nbr = np.array(mesh.neighbours, dtype=np.int64)
-        self.cons = np.array(mesh.constrained_facets)
-        self.free = np.ascontiguousarray(~mesh.fixed)
-        self.colours = 0
+        pts = np.asarray(mesh.points, dtype=np.float64)
+        n = len(pts)
+        self.perm = spatial_order(pts)
+        inv = np.empty(n, dtype=np.int64)
+        inv[self.perm] = np.arange(n)
+        cells = inv[mesh.cells]
+        self.cperm = np.argsort(cells.min(axis=1), kind="stable")
+        cinv = np.empty(len(cells), dtype=np.int64)
+        cinv[self.cperm] = np.arange(len(cells))
+        self.points = pts[self.perm]
+        self.cells = np.ascontiguousarray(cells[self.cperm])
+        nb = np.asarray(mesh.neighbours)[self.cperm]
+        self.nbr = np.where(nb >= 0, cinv[np.maximum(nb, 0)], -1).astype(np.int64)
+        self.cons = np.ascontiguousarray(np.asarray(mesh.constrained_facets)[self.cperm])
+        self.free = np.ascontiguousarray(~np.asarray(mesh.fixed)[self.perm])
+        ptr, inc_t, _ = kernels.incidence(self.cells, n)
+        self.col = kernels.greedy_colouring(self.cells, self.free, ptr, inc_t)
+        self.pending = np.zeros((0, 2), dtype=np.int64)
+        self.colours = int(self.col.max() + 1) if self.free.any() else 0
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Points and cells in the input's numbering and cell order."""
+        points = np.empty_like(self.points)
+        points[self.perm] = self.points
+        cells = np.empty_like(self.cells)
+        cells[self.cperm] = self.perm[self.cells]
+        return points, cells
 
     def info(self, sm: Smoother) -> dict[str, Any]:
         return {
@@ -140,19 +166,17 @@ class _State:
 
     def record(self, sweep: int, moved: int, nflips: int, seconds: float) -> SweepRecord:
         lo, hi = angle_range(self.points, self.cells)
-        return SweepRecord(
-            sweep, self.metric.error(self.points, self.cells), moved, nflips, lo, hi, seconds
-        )
+        err = self.metric.error(self.points, self.cells)
+        return SweepRecord(sweep, err, moved, nflips, lo, hi, seconds)
 
     def sweep(self, sm: Smoother) -> int:
         n, d = self.points.shape
         ptr, inc_t, inc_k = kernels.incidence(self.cells, n)
-        col = kernels.greedy_colouring(self.cells, self.free, ptr, inc_t)
-        order = np.flatnonzero(col >= 0)
-        order = order[np.argsort(col[order], kind="stable")]
-        counts = np.bincount(col[order]) if order.size else np.zeros(0, dtype=np.int64)
-        class_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        self.colours = max(self.colours, len(counts))
+        if len(self.pending):
+            kernels.repair_colouring(self.col, self.cells, self.free, ptr, inc_t, self.pending)
+            self.pending = np.zeros((0, 2), dtype=np.int64)
+        order, class_ptr = kernels.class_order(self.col)
+        self.colours = max(self.colours, len(class_ptr) - 1)
         if sm.needs_ring:
             aptr, adj = kernels.adjacency(self.cells, n, ptr, inc_t)
         else:
@@ -166,7 +190,7 @@ class _State:
                 ptr,
                 inc_t,
                 inc_k,
-                order.astype(np.int64),
+                order,
                 class_ptr,
                 sm.kind,
                 h,
@@ -182,4 +206,7 @@ class _State:
 
     def flip(self) -> int:
         h = np.ascontiguousarray(self.metric.vertex_hessians(self.points)[0], dtype=np.float64)
-        return int(flips.lawson(self.points, self.cells, self.nbr, self.cons, h, MAX_FLIPS))
+        n, made = flips.lawson(self.points, self.cells, self.nbr, self.cons, h, MAX_FLIPS)
+        if n:
+            self.pending = np.concatenate([self.pending, made])
+        return int(n)

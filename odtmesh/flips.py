@@ -16,7 +16,7 @@ triangles of a flip have the same material label because interfaces never flip.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 #: relative decrease of the pair's error a flip must achieve (cocircular quads never cycle)
 RTOL = 1e-12
@@ -44,49 +44,84 @@ def _lemma1(p, h, a, b, c):
     return _area(p, a, b, c) * (_q(p, h, a, b) + _q(p, h, b, c) + _q(p, h, c, a)) / 24.0
 
 
+@njit(cache=True, inline="always")
+def _gain(points, cells, nbr, h, t, k):
+    """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d)."""
+    u = nbr[t, k]
+    c = cells[t, k]
+    a = cells[t, (k + 1) % 3]
+    b = cells[t, (k + 2) % 3]
+    j = 0
+    while nbr[u, j] != t:
+        j += 1
+    d = cells[u, j]
+    old_area = _area(points, c, a, b) + _area(points, d, b, a)
+    if (
+        _area(points, c, a, d) <= MIN_AREA * old_area
+        or _area(points, d, b, c) <= MIN_AREA * old_area
+    ):
+        return 0.0, u, j, d
+    old = _lemma1(points, h, c, a, b) + _lemma1(points, h, d, b, a)
+    new = _lemma1(points, h, c, a, d) + _lemma1(points, h, d, b, c)
+    if not old - new > RTOL * old:
+        return 0.0, u, j, d
+    return old - new, u, j, d
+
+
+@njit(cache=True, parallel=True)
+def _candidates(points, cells, nbr, cons, h):
+    """Interior edges (each once) whose flip lowers the error, flagged in parallel."""
+    m = cells.shape[0]
+    flag = np.zeros((m, 3), dtype=np.bool_)
+    for t in prange(m):
+        for k in range(3):
+            if nbr[t, k] > t and not cons[t, k]:
+                g, u, j, d = _gain(points, cells, nbr, h, t, k)
+                flag[t, k] = g > 0.0
+    return flag
+
+
 @njit(cache=True)
 def lawson(points, cells, nbr, cons, h, max_flips):
-    """Flip until no flip lowers the error of f = x^T H x / 2; returns the flip count."""
+    """Flip until no flip lowers the error of f = x^T H x / 2.
+
+    Returns the number of flips and the new edges (F, 2) they made.
+    """
     m = cells.shape[0]
-    cap = 3 * m + 16
+    flag = _candidates(points, cells, nbr, cons, h)
+    cap = 64
+    for t in range(m):
+        for k in range(3):
+            if flag[t, k]:
+                cap += 1
+    cap = 2 * cap
     st_t = np.empty(cap, dtype=np.int64)
     st_k = np.empty(cap, dtype=np.int64)
     top = 0
     for t in range(m):
         for k in range(3):
-            if nbr[t, k] > t and not cons[t, k]:
+            if flag[t, k]:
                 st_t[top] = t
                 st_k[top] = k
                 top += 1
+    made = np.empty((max(top, 16), 2), dtype=np.int64)
     flips = 0
     while top > 0 and flips < max_flips:
         top -= 1
         t = st_t[top]
         k = st_k[top]
-        u = nbr[t, k]
-        if u < 0 or cons[t, k]:
+        if nbr[t, k] < 0 or cons[t, k]:
+            continue
+        g, u, j, d = _gain(points, cells, nbr, h, t, k)
+        if not g > 0.0:
             continue
         c = cells[t, k]
         k1 = (k + 1) % 3
         k2 = (k + 2) % 3
         a = cells[t, k1]
         b = cells[t, k2]
-        j = 0
-        while nbr[u, j] != t:
-            j += 1
-        d = cells[u, j]
         j1 = (j + 1) % 3
         j2 = (j + 2) % 3
-        old_area = _area(points, c, a, b) + _area(points, d, b, a)
-        if (
-            _area(points, c, a, d) <= MIN_AREA * old_area
-            or _area(points, d, b, c) <= MIN_AREA * old_area
-        ):
-            continue
-        old = _lemma1(points, h, c, a, b) + _lemma1(points, h, d, b, a)
-        new = _lemma1(points, h, c, a, d) + _lemma1(points, h, d, b, c)
-        if not old - new > RTOL * old:
-            continue
         # t: (c, a, b) -> (c, a, d); u: (d, b, a) -> (d, b, c)
         n_tb, n_ta, n_ua, n_ub = nbr[t, k1], nbr[t, k2], nbr[u, j1], nbr[u, j2]
         c_tb, c_ta, c_ua, c_ub = cons[t, k1], cons[t, k2], cons[u, j1], cons[u, j2]
@@ -104,11 +139,16 @@ def lawson(points, cells, nbr, cons, h, max_flips):
             for s in range(3):
                 if nbr[n_tb, s] == t:
                     nbr[n_tb, s] = u
+        if flips == made.shape[0]:
+            grown = np.empty((2 * flips, 2), dtype=np.int64)
+            grown[:flips] = made
+            made = grown
+        made[flips, 0] = c
+        made[flips, 1] = d
         flips += 1
-        if top + 4 > cap:
-            cap *= 2
-            st_t2 = np.empty(cap, dtype=np.int64)
-            st_k2 = np.empty(cap, dtype=np.int64)
+        if top + 4 > st_t.shape[0]:
+            st_t2 = np.empty(2 * st_t.shape[0], dtype=np.int64)
+            st_k2 = np.empty(2 * st_t.shape[0], dtype=np.int64)
             st_t2[:top] = st_t[:top]
             st_k2[:top] = st_k[:top]
             st_t, st_k = st_t2, st_k2
@@ -118,4 +158,4 @@ def lawson(points, cells, nbr, cons, h, max_flips):
         st_t[top + 2], st_k[top + 2] = u, 0
         st_t[top + 3], st_k[top + 3] = u, 2
         top += 4
-    return flips
+    return flips, made[:flips]

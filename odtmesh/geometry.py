@@ -79,3 +79,39 @@ def angle_range(points: np.ndarray, cells: np.ndarray) -> tuple[float, float]:
 
     lo, hi = triangle_angle_range(np.ascontiguousarray(points, dtype=np.float64), cells)
     return float(lo), float(hi)
+
+
+def _spread_bits(x: np.ndarray, d: int) -> np.ndarray:
+    """Interleave zeros into the bits of x (uint64): one gap (d = 2) or two (d = 3)."""
+    u = np.uint64
+    if d == 2:
+        x = (x | (x << u(16))) & u(0x0000FFFF0000FFFF)
+        x = (x | (x << u(8))) & u(0x00FF00FF00FF00FF)
+        x = (x | (x << u(4))) & u(0x0F0F0F0F0F0F0F0F)
+        x = (x | (x << u(2))) & u(0x3333333333333333)
+        return (x | (x << u(1))) & u(0x5555555555555555)
+    x = (x | (x << u(32))) & u(0x1F00000000FFFF)
+    x = (x | (x << u(16))) & u(0x1F0000FF0000FF)
+    x = (x | (x << u(8))) & u(0x100F00F00F00F00F)
+    x = (x | (x << u(4))) & u(0x10C30C30C30C30C3)
+    return (x | (x << u(2))) & u(0x1249249249249249)
+
+
+def spatial_order(points: np.ndarray) -> np.ndarray:
+    """A permutation listing the points along a Morton (Z-order) curve.
+
+    Working in this order keeps a vertex's neighbours close in memory, which makes the
+    sweep and flip kernels about twice as fast on meshes whose points come in random
+    order (benchmarks/README.md). Non-finite coordinates (unused points) sort last.
+    """
+    d = points.shape[1]
+    bits = 31 if d == 2 else 21
+    p = np.where(np.isfinite(points), points, np.nan)
+    lo = np.nanmin(p, axis=0) if np.isfinite(p).any() else np.zeros(d)
+    span = np.nanmax(p - lo) if np.isfinite(p).any() else 1.0
+    q = np.nan_to_num((p - lo) / (span if span > 0 else 1.0), nan=1.0)
+    q = (np.clip(q, 0.0, 1.0) * (2**bits - 1)).astype(np.uint64)
+    code = np.zeros(len(points), dtype=np.uint64)
+    for j in range(d):
+        code |= _spread_bits(q[:, j], d) << np.uint64(j)
+    return np.argsort(code, kind="stable")

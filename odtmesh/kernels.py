@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 #: smoother kinds understood by the sweep kernel (the registry binds names to them)
 LAPLACE, CVT1, CVT2, ODT1 = 0, 1, 2, 3
@@ -139,6 +139,53 @@ def greedy_colouring(cells, free, ptr, inc_t):
     return col
 
 
+@njit(cache=True)
+def repair_colouring(col, cells, free, ptr, inc_t, pairs):
+    """Recolour one end of each vertex pair (new edges made by flips) that now joins two
+    free vertices of one colour; returns how many were recoloured."""
+    c = cells.shape[1]
+    # each repair adds at most one new colour
+    seen = np.full(max(col.max(), 0) + 2 + pairs.shape[0], -1, dtype=np.int64)
+    fixed = 0
+    for e in range(pairs.shape[0]):
+        v = pairs[e, 1]
+        w0 = pairs[e, 0]
+        if not (free[v] and free[w0]) or col[v] != col[w0]:
+            continue
+        for q in range(ptr[v], ptr[v + 1]):
+            t = inc_t[q]
+            for j in range(c):
+                w = cells[t, j]
+                if w != v and col[w] >= 0:
+                    seen[col[w]] = e
+        k = 0
+        while seen[k] == e:
+            k += 1
+        col[v] = k
+        fixed += 1
+    return fixed
+
+
+@njit(cache=True)
+def class_order(col):
+    """Free vertices grouped by colour (counting sort): order and class_ptr."""
+    ncol = col.max() + 1 if col.shape[0] else 0
+    ncol = max(ncol, 0)
+    count = np.zeros(ncol + 1, dtype=np.int64)
+    for v in range(col.shape[0]):
+        if col[v] >= 0:
+            count[col[v] + 1] += 1
+    for c in range(ncol):
+        count[c + 1] += count[c]
+    pos = count[:-1].copy()
+    order = np.empty(count[ncol], dtype=np.int64)
+    for v in range(col.shape[0]):
+        if col[v] >= 0:
+            order[pos[col[v]]] = v
+            pos[col[v]] += 1
+    return order, count
+
+
 @njit(cache=True, inline="always")
 def hidx(h, i):
     return 0 if h.shape[0] == 1 else i
@@ -226,43 +273,46 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
 
 
 @njit(cache=True)
+def _cell_quadratic_error(points, cells, t, hh):
+    c = cells.shape[1]
+    d = c - 1
+    s = 0.0
+    for a in range(c):
+        for b in range(a + 1, c):
+            va = cells[t, a]
+            vb = cells[t, b]
+            for p in range(d):
+                ep = points[va, p] - points[vb, p]
+                for q in range(d):
+                    s += ep * hh[p, q] * (points[va, q] - points[vb, q])
+    v0 = cells[t, 0]
+    vol, g0, g1, g2 = star_cell(
+        points, cells, t, 0, points[v0, 0], points[v0, 1], points[v0, 2] if d == 3 else 0.0
+    )
+    return vol * s / (2.0 * (d + 1) * (d + 2))
+
+
+@njit(cache=True, parallel=True)
 def quadratic_error(points, cells, h):
     """Sum over cells of Lemma 1: |tau| / (2(n+1)(n+2)) sum_{i<j} e_ij^T H e_ij, with one
     H (1, d, d) or one per cell (M, d, d)."""
-    m, c = cells.shape
-    d = c - 1
-    scale = 1.0 / (2.0 * (d + 1) * (d + 2))
-    total = 0.0
-    for t in range(m):
-        hh = h[hidx(h, t)]
-        s = 0.0
-        for a in range(c):
-            for b in range(a + 1, c):
-                va = cells[t, a]
-                vb = cells[t, b]
-                for p in range(d):
-                    ep = points[va, p] - points[vb, p]
-                    for q in range(d):
-                        s += ep * hh[p, q] * (points[va, q] - points[vb, q])
-        vol, g0, g1, g2 = star_cell(
-            points,
-            cells,
-            t,
-            0,
-            points[cells[t, 0], 0],
-            points[cells[t, 0], 1],
-            points[cells[t, 0], 2] if d == 3 else 0.0,
-        )
-        total += vol * s * scale
-    return total
+    m = cells.shape[0]
+    last = h.shape[0] - 1
+    q = np.empty(m)
+    for t in prange(m):
+        q[t] = _cell_quadratic_error(points, cells, t, h[min(np.int64(t), last)])
+    return q.sum()
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def triangle_angle_range(points, cells):
     """(min, max) interior angle of the triangles, in degrees."""
-    cmax = -1.0
-    cmin = 1.0
-    for t in range(cells.shape[0]):
+    m = cells.shape[0]
+    cmax = np.full(m, -1.0)
+    cmin = np.full(m, 1.0)
+    for t in prange(m):
+        hi = -1.0
+        lo = 1.0
         for k in range(3):
             a = cells[t, k]
             b = cells[t, (k + 1) % 3]
@@ -272,6 +322,11 @@ def triangle_angle_range(points, cells):
             v0 = points[c, 0] - points[a, 0]
             v1 = points[c, 1] - points[a, 1]
             cs = (u0 * v0 + u1 * v1) / math.sqrt((u0 * u0 + u1 * u1) * (v0 * v0 + v1 * v1))
-            cmax = max(cmax, cs)
-            cmin = min(cmin, cs)
-    return math.degrees(math.acos(min(cmax, 1.0))), math.degrees(math.acos(max(cmin, -1.0)))
+            hi = max(hi, cs)
+            lo = min(lo, cs)
+        cmax[t] = hi
+        cmin[t] = lo
+    return (
+        math.degrees(math.acos(min(cmax.max(), 1.0))),
+        math.degrees(math.acos(max(cmin.min(), -1.0))),
+    )
