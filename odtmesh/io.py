@@ -137,7 +137,7 @@ def from_meshio(
     pts = pts.astype(np.float64)
     extra = None
     if pts.shape[1] == 3:
-        z = pts[np.unique(cells), 2]
+        z = pts[np.bincount(cells.ravel(), minlength=len(pts)) > 0, 2]
         if z.size and not np.all(np.isfinite(z)):
             raise MeshError(f"{where}: points have NaN or infinite coordinates")
         if z.size and z.min() != z.max():
@@ -183,7 +183,10 @@ def _labels(m: meshio.Mesh, blocks: tuple[int, ...], ncells: int) -> np.ndarray:
             cols.append(np.concatenate(parts).astype(np.int64))
     if not cols:
         cols = [np.repeat(np.arange(len(blocks)), [len(m.cells[i].data) for i in blocks])]
-    _, labels = np.unique(np.stack(cols, axis=1), axis=0, return_inverse=True)
+    if len(cols) == 1:
+        _, labels = np.unique(cols[0], return_inverse=True)
+    else:
+        _, labels = np.unique(np.stack(cols, axis=1), axis=0, return_inverse=True)
     return labels.reshape(ncells).astype(np.int64)
 
 

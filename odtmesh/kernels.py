@@ -330,3 +330,134 @@ def triangle_angle_range(points, cells):
         math.degrees(math.acos(min(cmax.max(), 1.0))),
         math.degrees(math.acos(max(cmin.min(), -1.0))),
     )
+
+
+@njit(cache=True, parallel=True)
+def signed_volumes(points, cells):
+    """Signed volume of every simplex (2D: triangles, 3D: tetrahedra)."""
+    m = cells.shape[0]
+    d = points.shape[1]
+    out = np.empty(m)
+    for t in prange(m):
+        a = cells[t, 0]
+        if d == 2:
+            b = cells[t, 1]
+            c = cells[t, 2]
+            out[t] = 0.5 * (
+                (points[b, 0] - points[a, 0]) * (points[c, 1] - points[a, 1])
+                - (points[b, 1] - points[a, 1]) * (points[c, 0] - points[a, 0])
+            )
+        else:
+            b = cells[t, 1]
+            c = cells[t, 2]
+            e = cells[t, 3]
+            u0 = points[b, 0] - points[a, 0]
+            u1 = points[b, 1] - points[a, 1]
+            u2 = points[b, 2] - points[a, 2]
+            v0 = points[c, 0] - points[a, 0]
+            v1 = points[c, 1] - points[a, 1]
+            v2 = points[c, 2] - points[a, 2]
+            w0 = points[e, 0] - points[a, 0]
+            w1 = points[e, 1] - points[a, 1]
+            w2 = points[e, 2] - points[a, 2]
+            out[t] = (
+                u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)
+            ) / 6.0
+    return out
+
+
+@njit(cache=True)
+def facet_neighbours(cells, n):
+    """Neighbour across each local facet (M, d+1), -1 on the boundary.
+
+    Returns (nbr, bad_t, bad_k): (bad_t, bad_k) is a facet shared by three or more
+    cells (non-manifold), or (-1, -1).
+    """
+    m, c = cells.shape
+    ptr, inc_t, inc_k = incidence(cells, n)
+    nbr = np.full((m, c), -1, dtype=np.int64)
+    for t in range(m):
+        for k in range(c):
+            if nbr[t, k] >= 0:
+                continue
+            v0 = cells[t, (k + 1) % c]
+            found = 0
+            other = -1
+            for e in range(ptr[v0], ptr[v0 + 1]):
+                s = inc_t[e]
+                if s == t:
+                    continue
+                # does s hold every vertex of the facet?
+                ok = True
+                for j in range(c):
+                    if j == k:
+                        continue
+                    w = cells[t, j]
+                    hit = False
+                    for q in range(c):
+                        if cells[s, q] == w:
+                            hit = True
+                    if not hit:
+                        ok = False
+                        break
+                if ok:
+                    found += 1
+                    other = s
+            if found > 1:
+                return nbr, t, k
+            if found == 1:
+                nbr[t, k] = other
+                # the same facet seen from the other cell
+                for q in range(c):
+                    w = cells[other, q]
+                    inside = False
+                    for j in range(c):
+                        if j != k and cells[t, j] == w:
+                            inside = True
+                    if not inside:
+                        nbr[other, q] = t
+    return nbr, -1, -1
+
+
+@njit(cache=True)
+def first_fold(points, cells, nbr):
+    """First pair of neighbouring cells on the same side of their shared facet, or -1.
+
+    Both cells are positively oriented; replacing a cell's vertex opposite the shared
+    facet by the other cell's opposite vertex must then flip the volume's sign.
+    """
+    m, c = cells.shape
+    d = c - 1
+    for t in range(m):
+        for k in range(c):
+            u = nbr[t, k]
+            if u <= t:
+                continue
+            other = -1
+            for q in range(c):
+                w = cells[u, q]
+                inside = False
+                for j in range(c):
+                    if j != k and cells[t, j] == w:
+                        inside = True
+                if not inside:
+                    other = w
+            x0 = points[other, 0]
+            x1 = points[other, 1]
+            x2 = points[other, 2] if d == 3 else 0.0
+            vol, g0, g1, g2 = star_cell(
+                points,
+                cells,
+                t,
+                k,
+                points[cells[t, k], 0],
+                points[cells[t, k], 1],
+                points[cells[t, k], 2] if d == 3 else 0.0,
+            )
+            # volume with the other vertex in place of cells[t, k]
+            side = vol + g0 * (x0 - points[cells[t, k], 0]) + g1 * (x1 - points[cells[t, k], 1])
+            if d == 3:
+                side += g2 * (x2 - points[cells[t, k], 2])
+            if side >= 0.0:
+                return t, u
+    return -1, -1

@@ -8,9 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from . import topology
+from . import kernels
 from .errors import MeshError
-from .geometry import signed_volumes
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -61,21 +60,21 @@ class Mesh:
         if lo < 0 or hi >= len(pts):
             bad = lo if lo < 0 else hi
             raise MeshError(f"cell refers to point {bad}, but there are {len(pts)} points")
-        cells = cells.astype(np.intp)
         srt = np.sort(cells, axis=1)
         rep = np.flatnonzero(np.any(srt[:, 1:] == srt[:, :-1], axis=1))
         if rep.size:
             raise MeshError(
                 f"{rep.size} cell(s) repeat a vertex, e.g. cell {rep[0]}: {cells[rep[0]].tolist()}"
             )
-        used = np.unique(cells)
+        used = np.flatnonzero(np.bincount(cells.ravel(), minlength=len(pts)))
         bad = used[~np.all(np.isfinite(pts[used]), axis=1)]
         if bad.size:
             raise MeshError(
                 f"{bad.size} point(s) have NaN or infinite coordinates, e.g. point {bad[0]}"
             )
         _check_duplicates(pts, used)
-        vol = signed_volumes(pts, cells)
+        cells = cells.astype(np.int64)
+        vol = kernels.signed_volumes(pts, cells)
         extent = float(np.ptp(pts[used], axis=0).max())
         tiny = np.abs(vol) <= 1e-14 * max(extent, np.finfo(float).tiny) ** d
         if np.any(tiny):
@@ -123,14 +122,20 @@ class Mesh:
 
     @cached_property
     def volumes(self) -> np.ndarray:
-        v = signed_volumes(self.points, self.cells)
+        v = kernels.signed_volumes(self.points, self.cells)
         v.flags.writeable = False
         return v
 
     @cached_property
     def neighbours(self) -> np.ndarray:
         """(M, d+1) neighbour across local facet k (opposite local vertex k), -1 if none."""
-        n = topology.facet_neighbours(self.cells, len(self.points))
+        n, bt, bk = kernels.facet_neighbours(self.cells, len(self.points))
+        if bt >= 0:
+            verts = tuple(int(v) for j, v in enumerate(self.cells[bt]) if j != bk)
+            what = "edge" if self.cells.shape[1] == 3 else "face"
+            raise MeshError(
+                f"non-manifold mesh: the {what} {verts} is shared by three or more cells"
+            )
         n.flags.writeable = False
         return n
 
@@ -193,26 +198,9 @@ def _check_duplicates(pts: np.ndarray, used: np.ndarray) -> None:
 
 def _check_folds(points: np.ndarray, cells: np.ndarray, nbr: np.ndarray) -> None:
     """Two positively oriented cells sharing a facet must lie on opposite sides of it."""
-    m, c = cells.shape
-    t, k = np.nonzero(nbr > np.arange(m)[:, None])
-    if t.size == 0:
-        return
-    u = nbr[t, k]
-    own = cells[t, k]
-    # opposite vertex of u: the vertex of u not in the shared facet
-    cu = cells[u]
-    in_t = np.zeros(cu.shape, dtype=bool)
-    for j in range(c):
-        in_t |= cu == cells[t, j][:, None]
-    other = cu[~in_t]
-    # replacing own vertex by the other cell's vertex must flip the sign of the volume
-    sub = cells[t].copy()
-    sub[np.arange(len(t)), k] = other
-    vol = signed_volumes(points, sub)
-    bad = vol >= 0
-    if np.any(bad):
-        i = int(np.flatnonzero(bad)[0])
+    t, u = kernels.first_fold(points, cells, nbr)
+    if t >= 0:
+        what = "edge" if cells.shape[1] == 3 else "face"
         raise MeshError(
-            f"the mesh folds over itself: cells {int(t[i])} and {int(u[i])} overlap across "
-            f"a shared {'edge' if c == 3 else 'face'} (vertex {int(own[i])} vs {int(other[i])})"
+            f"the mesh folds over itself: cells {t} and {u} overlap across a shared {what}"
         )

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import is_delaunay
+from conftest import facet_neighbours, is_delaunay
 from scipy.spatial import Delaunay
 
 import odtmesh
-from odtmesh import flips, topology
+from odtmesh import flips
 from odtmesh.metrics import Quadratic, iso
 
 
@@ -48,7 +48,7 @@ def test_lawson_gives_the_delaunay_triangulation(seed):
     pts, cells = bad_triangulation(seed)
     m, c, nbr, cons, n = run(pts, cells, iso(2))
     assert n > 0
-    assert np.array_equal(nbr, topology.facet_neighbours(c, len(pts)))
+    assert np.array_equal(nbr, facet_neighbours(c, len(pts)))
     assert np.all(odtmesh.geometry.signed_volumes(pts, c) > 0)
     assert triangles(c) == triangles(Delaunay(pts).simplices)
 
@@ -58,7 +58,7 @@ def test_lawson_in_a_metric_is_delaunay_of_mapped_points(seed):
     h = np.array([[20.0, 3.0], [3.0, 2.0]])
     pts, cells = bad_triangulation(seed, n=10)
     _, c, nbr, _, _ = run(pts, cells, Quadratic(h, "quad:20,3,2"))
-    assert np.array_equal(nbr, topology.facet_neighbours(c, len(pts)))
+    assert np.array_equal(nbr, facet_neighbours(c, len(pts)))
     assert is_delaunay(pts, c, h)
 
 
