@@ -6,7 +6,8 @@
 For random Delaunay meshes of the unit square (equally spaced boundary nodes, uniformly
 random interior nodes) at each size it measures, as medians over repeats:
 
-- the floor: one plain numpy Jacobi Laplacian sweep on the same mesh (no checks);
+- the floor: one plain numpy Jacobi Laplacian sweep on the same mesh (no checks), and
+  for reference the same sweep as one scipy sparse matrix product;
 - seconds per sweep of each smoother with swaps (the library, sweeps 2..6), and the
   ratio to the floor;
 - the swap pass alone (Lawson flips after one odt1 sweep without swaps);
@@ -39,11 +40,15 @@ sys.path.insert(0, str(ROOT))
 
 import odtmesh  # noqa: E402
 from odtmesh import flips  # noqa: E402
+from odtmesh.geometry import spatial_order  # noqa: E402
 
 SMOOTHERS = ["laplace", "cvt1", "cvt2", "odt1"]
 
 
 def square_mesh(n: int, seed: int = 0):
+    """Random Delaunay mesh of the unit square, numbered along a Morton curve as mesh
+    generators number their output (spatially coherent), so that the numpy floor is
+    measured on a realistic numbering."""
     k = max(int(np.sqrt(n) / 2), 4)
     s = np.linspace(0.0, 1.0, k)
     b = np.unique(
@@ -54,7 +59,9 @@ def square_mesh(n: int, seed: int = 0):
     )
     rng = np.random.default_rng(seed)
     pts = np.vstack([b, rng.uniform(0.0, 1.0, (n - len(b), 2))])
-    return pts, Delaunay(pts).simplices
+    pts = pts[spatial_order(pts)]
+    cells = Delaunay(pts).simplices
+    return pts, cells[np.argsort(cells.min(axis=1), kind="stable")]
 
 
 def jacobi_floor(points, cells, repeats):
@@ -72,6 +79,18 @@ def jacobi_floor(points, cells, repeats):
         return np.c_[sx, sy] / deg[:, None]
 
     return median_time(once, repeats)
+
+
+def csr_floor(points, cells, repeats):
+    """The same Jacobi sweep as one scipy sparse matrix product (compiled, for reference)."""
+    import scipy.sparse as sp
+
+    e = np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]])
+    n = len(points)
+    u, v = np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]]
+    a = sp.csr_matrix((np.ones(len(u)), (u, v)), shape=(n, n))
+    deg = np.asarray(a.sum(axis=1)).ravel()
+    return median_time(lambda: (a @ points) / deg[:, None], repeats)
 
 
 def median_time(fn, repeats):
@@ -145,6 +164,7 @@ def bench_size(n, repeats, tmp, log):
     nv = len(pts)
     row = {"vertices": nv, "cells": len(mesh.cells)}
     row["floor"] = jacobi_floor(np.asarray(mesh.points), np.asarray(mesh.cells), max(repeats, 5))
+    row["csr"] = csr_floor(np.asarray(mesh.points), np.asarray(mesh.cells), max(repeats, 5))
     log(f"  {nv} vertices: numpy Jacobi sweep {row['floor'] * 1e3:.2f} ms")
     for s in SMOOTHERS:
         res = odtmesh.smooth(mesh, s, sweeps=6)
@@ -190,14 +210,15 @@ def fmt_ms(x):
 
 def table(rows, small):
     head = (
-        "| vertices | numpy Jacobi (ms) | laplace | cvt1 | cvt2 | odt1 | odt1 / Jacobi "
+        "| vertices | numpy Jacobi (ms) | scipy CSR Jacobi (ms) | laplace | cvt1 | cvt2 | odt1 "
+        "| odt1 / Jacobi "
         "| swap pass (ms) | read (ms) | write (ms) | CLI s/sweep (ms) | CLI 1 sweep (s) "
         "| peak RSS (B/vertex) | gmsh Laplace2D (ms) |"
     )
-    lines = [head, "|" + "---|" * 14]
+    lines = [head, "|" + "---|" * 15]
     for r in rows:
         lines.append(
-            f"| {r['vertices']:,} | {fmt_ms(r['floor'])} | "
+            f"| {r['vertices']:,} | {fmt_ms(r['floor'])} | {fmt_ms(r['csr'])} | "
             + " | ".join(fmt_ms(r[s]) for s in SMOOTHERS)
             + f" | {r['odt1'] / r['floor']:.1f}x | {fmt_ms(r['swap'])} | {fmt_ms(r['read'])} "
             f"| {fmt_ms(r['write'])} | {fmt_ms(r['cli_sweep'])} | {r['cli_1']:.2f} "
