@@ -113,13 +113,20 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
 
 
 @cli.command(epilog=EXIT_CODES)
-@click.argument("input", type=click.Path(path_type=Path, dir_okay=True))
+@click.argument(
+    "inputs", metavar="INPUT...", nargs=-1, required=True, type=click.Path(path_type=Path)
+)
 @click.option(
     "-o",
     "--output",
     type=click.Path(path_type=Path, dir_okay=False),
-    help="Output mesh [default: INPUT's <stem>.smoothed<suffix>, beside it]. The format "
-    "follows the suffix; .msh is gmsh (the input's gmsh version, else 4.1).",
+    help="Output mesh (one INPUT only) [default: <stem>.smoothed<suffix> beside INPUT]. "
+    "The format follows the suffix; .msh is gmsh (the input's gmsh version, else 4.1).",
+)
+@click.option(
+    "--output-dir",
+    type=click.Path(path_type=Path, file_okay=False),
+    help="Write each output into this existing directory, under the input's file name.",
 )
 @click.option(
     "-s",
@@ -155,62 +162,130 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     "--log",
     "log_path",
     type=click.Path(path_type=Path, dir_okay=False),
-    help="Write one row per sweep (sweep 0 = input): CSV for .csv, JSON Lines for .jsonl.",
+    help="Write one row per sweep (sweep 0 = input): CSV for .csv, JSON Lines for .jsonl. "
+    "With several inputs the name must contain {stem}, e.g. logs/{stem}.csv.",
+)
+@click.option(
+    "--no-timings",
+    is_flag=True,
+    help="Write 0 in the log's seconds column, so that the same run gives the same log bytes.",
 )
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @handle_errors
 def smooth(
-    input: Path,
+    inputs: tuple[Path, ...],
     output: Path | None,
+    output_dir: Path | None,
     smoother: str,
     sweeps: int,
     metric: str,
     swap: bool,
     log_path: Path | None,
+    no_timings: bool,
     quiet: bool,
 ) -> None:
-    """Smooth the triangle mesh INPUT and write the result.
+    """Smooth the triangle meshes INPUT... and write the results.
 
     Interior vertices move by the chosen smoother in Gauss-Seidel sweeps; vertices on the
     boundary and on material interfaces (edges between cells of different integer cell
     data, e.g. gmsh physical groups) stay fixed. Point data, cell data, cell sets and
-    other cell blocks are kept. The input file is never changed.
+    other cell blocks are kept. Input files are never changed; outputs are written
+    atomically. With several inputs, a file that fails is reported and the others go on;
+    the exit status is then 1.
 
     \b
     Examples:
       odtmesh smooth in.msh                      # odt1, 10 sweeps -> in.smoothed.msh
       odtmesh smooth in.vtu -s cvt1 -n 20 -o out.vtu --log out.csv
       odtmesh smooth in.msh --metric quad:20,0,2 # anisotropic f = 10x^2 + y^2
+      odtmesh smooth meshes/*.msh --output-dir smoothed/ --log logs/{stem}.csv
     """
-    out = output if output is not None else input.with_name(f"{input.stem}.smoothed{input.suffix}")
-    if input.exists() and out.exists() and out.resolve() == input.resolve():
-        raise click.BadParameter("the output would overwrite the input", param_hint="'-o'")
-    try:
-        output_format(out)
-    except OdtmeshError as exc:
-        raise click.BadParameter(str(exc), param_hint="'-o'") from None
+    many = len(inputs) > 1
+    if output is not None and (many or output_dir is not None):
+        raise click.UsageError("-o/--output takes one INPUT and no --output-dir")
+    if output_dir is not None and not output_dir.is_dir():
+        raise click.BadParameter(f"'{output_dir}' is not a directory", param_hint="'--output-dir'")
     if log_path is not None:
         if log_kind(log_path) is None:
             raise click.BadParameter(
                 f"'{log_path}': the log must end in .csv or .jsonl", param_hint="'--log'"
             )
-        if log_path.resolve() in (input.resolve(), out.resolve()):
+        if many and "{stem}" not in str(log_path):
+            raise click.BadParameter(
+                "with several inputs the log name must contain {stem}", param_hint="'--log'"
+            )
+    jobs = []
+    for inp in inputs:
+        if output is not None:
+            out = output
+        elif output_dir is not None:
+            out = output_dir / inp.name
+        else:
+            out = inp.with_name(f"{inp.stem}.smoothed{inp.suffix}")
+        if out.exists() and inp.exists() and out.resolve() == inp.resolve():
+            raise click.BadParameter(
+                f"the output '{out}' would overwrite the input", param_hint="'-o'"
+            )
+        try:
+            output_format(out)
+        except OdtmeshError as exc:
+            raise click.BadParameter(str(exc), param_hint="'-o'") from None
+        log = Path(str(log_path).replace("{stem}", inp.stem)) if log_path is not None else None
+        if log is not None and log.resolve() in (inp.resolve(), out.resolve()):
             raise click.BadParameter("the log would overwrite a mesh", param_hint="'--log'")
-    for p in [out] + ([log_path] if log_path else []):
+        jobs.append((inp, out, log))
+    if len({o.resolve() for _, o, _ in jobs}) < len(jobs):
+        raise click.UsageError("two inputs would write the same output; use distinct names")
+
+    console = Console(stderr=True, highlight=False)
+    options = {
+        "smoother": smoother,
+        "sweeps": sweeps,
+        "metric": metric,
+        "swap": swap,
+    }
+    failed = 0
+    for inp, out, log in jobs:
+        try:
+            result = _smooth_one(inp, out, log, options, console, quiet, no_timings)
+        except OdtmeshError as exc:
+            if not many:
+                raise
+            failed += 1
+            click.echo(f"odtmesh: error: {exc}", err=True)
+            continue
+        if quiet:
+            continue
+        info = dict(result.info, stop_reason=result.stop_reason)
+        if many:
+            first, last = result.records[0], result.records[-1]
+            console.print(
+                f"{inp} -> {out}: error {first.error:.6g} -> {last.error:.6g}, "
+                f"min angle {first.min_angle:.2f} -> {last.min_angle:.2f}, "
+                f"{last.sweep} sweeps, {sum(r.flips for r in result.records)} flips",
+                soft_wrap=True,
+            )
+        else:
+            console.print(summary_table(result.records, info, f"{inp} -> {out}"))
+    if many and not quiet:
+        console.print(f"{len(jobs)} files: {len(jobs) - failed} smoothed, {failed} failed")
+    if failed:
+        raise click.exceptions.Exit(1)
+
+
+def _smooth_one(inp, out, log, options, console, quiet, no_timings):
+    for p in [out] + ([log] if log else []):
         parent = p.parent if str(p.parent) else Path(".")
         if not parent.is_dir():
             raise OdtmeshError(f"cannot write '{p}': directory '{parent}' does not exist")
-
-    console = Console(stderr=True, highlight=False)
-    mesh = read(input)
-    with Reporter(console, sweeps, input.name, quiet) as rep:
-        result = run_smooth(mesh, smoother, metric, sweeps=sweeps, swap=swap, callback=rep)
+    mesh = read(inp)
+    with Reporter(console, options["sweeps"], inp.name, quiet) as rep:
+        result = run_smooth(mesh, callback=rep, **options)
     write(result.mesh, out)
-    if log_path is not None:
-        write_log(result.records, log_path)
-    if not quiet:
-        info = dict(result.info, stop_reason=result.stop_reason)
-        console.print(summary_table(result.records, info, f"{input} -> {out}"))
+    if log is not None:
+        meta = {"version": __version__, "command": " ".join(["odtmesh", *sys.argv[1:]])}
+        write_log(result.records, log, meta, timings=not no_timings)
+    return result
 
 
 def main(argv: list[str] | None = None) -> None:

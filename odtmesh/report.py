@@ -36,23 +36,51 @@ def _num(x: Any) -> Any:
     return x
 
 
-def format_log(records: Sequence[SweepRecord], kind: str) -> str:
-    """The log text: CSV with a header row, or one JSON object per line."""
-    rows = [r.as_dict() for r in records]
+def format_log(
+    records: Sequence[SweepRecord],
+    kind: str,
+    meta: dict[str, str] | None = None,
+    timings: bool = True,
+) -> str:
+    """The log text: CSV with a header row, or one JSON object per line.
+
+    The sweep-0 row also carries ``meta`` (the odtmesh version and the command) in
+    extra trailing columns/keys; ``timings=False`` writes 0 for the seconds.
+    """
+    meta = meta or {}
+    rows = []
+    for r in records:
+        row = r.as_dict()
+        if not timings:
+            row["seconds"] = 0.0
+        rows.append(row)
+    cols = LOG_COLUMNS + list(meta)
     if kind == "jsonl":
-        return "".join(json.dumps({k: _num(r[k]) for k in LOG_COLUMNS}) + "\n" for r in rows)
+        out = []
+        for i, r in enumerate(rows):
+            obj = {k: _num(r[k]) for k in LOG_COLUMNS}
+            if i == 0:
+                obj.update(meta)
+            out.append(json.dumps(obj) + "\n")
+        return "".join(out)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(LOG_COLUMNS)
-    for r in rows:
-        w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in LOG_COLUMNS])
+    w.writerow(cols)
+    for i, r in enumerate(rows):
+        vals = [repr(r[k]) if isinstance(r[k], float) else r[k] for k in LOG_COLUMNS]
+        w.writerow(vals + [meta[k] if i == 0 else "" for k in meta])
     return buf.getvalue()
 
 
-def write_log(records: Sequence[SweepRecord], path: Path) -> None:
+def write_log(
+    records: Sequence[SweepRecord],
+    path: Path,
+    meta: dict[str, str] | None = None,
+    timings: bool = True,
+) -> None:
     """Write the log atomically; the format follows the suffix (.csv, .jsonl)."""
     kind = log_kind(path) or "csv"
-    write_atomic(path, None, text=format_log(records, kind))
+    write_atomic(path, None, text=format_log(records, kind, meta, timings))
 
 
 class Reporter:

@@ -115,3 +115,18 @@ def is_delaunay(points, cells, metric=None):
             if np.linalg.det(m) * np.sign(orient) > 1e-10 * scale:
                 return False
     return True
+
+
+# hypothesis keeps no example database: tests write only under tmp_path
+from hypothesis import settings as _settings  # noqa: E402
+
+_settings.register_profile("odtmesh", database=None)
+_settings.load_profile("odtmesh")
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_configure(config):
+    """Hypothesis's own files (its home directory) go under pytest's temporary base."""
+    from hypothesis.configuration import set_hypothesis_home_dir
+
+    set_hypothesis_home_dir(str(config._tmp_path_factory.getbasetemp() / "hypothesis"))

@@ -1,0 +1,231 @@
+"""Pipelines: many files in one call, interruption, reproducible output, fuzzed input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import meshio
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLES
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import odtmesh
+from odtmesh.cli import cli
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def test_many_files_one_failing(tmp_path):
+    a = tmp_path / "a.vtu"
+    shutil.copy(SAMPLES / "square.vtu", a)
+    b = tmp_path / "b.msh"
+    shutil.copy(SAMPLES / "two_materials.msh", b)
+    bad = tmp_path / "c.vtu"
+    bad.write_text("not a mesh")
+    out = tmp_path / "out"
+    out.mkdir()
+    r = invoke("smooth", a, bad, b, "--output-dir", out, "-n", "2", "--log", out / "{stem}.csv")
+    assert r.exit_code == 1
+    assert sorted(p.name for p in out.iterdir()) == ["a.csv", "a.vtu", "b.csv", "b.msh"]
+    err = r.stderr.splitlines()
+    assert sum(line.startswith("odtmesh: error:") for line in err) == 1
+    assert any(line.startswith(f"{a} -> ") for line in err)
+    assert err[-1] == "3 files: 2 smoothed, 1 failed"
+    assert bad.read_text() == "not a mesh"
+
+
+def test_many_files_usage_errors(tmp_path):
+    a = tmp_path / "a.vtu"
+    shutil.copy(SAMPLES / "square.vtu", a)
+    assert invoke("smooth", a, a, "-o", tmp_path / "x.vtu").exit_code == 2
+    assert invoke("smooth", a, a, "--output-dir", tmp_path / "missing").exit_code == 2
+    assert invoke("smooth", a, a, "--log", tmp_path / "x.csv").exit_code == 2
+    # the output dir is the input's: it would overwrite the input
+    assert invoke("smooth", a, "--output-dir", tmp_path).exit_code == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.vtu"]
+
+
+def test_same_command_same_bytes_and_log_records_version(tmp_path):
+    src = tmp_path / "s.msh"
+    shutil.copy(SAMPLES / "two_materials.msh", src)
+    outs = []
+    for k in range(2):
+        o, lg = tmp_path / f"o{k}.msh", tmp_path / f"l{k}.jsonl"
+        r = invoke("smooth", src, "-o", o, "--log", lg, "--no-timings", "-q")
+        assert r.exit_code == 0, r.stderr
+        outs.append((o.read_bytes(), lg.read_text()))
+    assert outs[0][0] == outs[1][0]
+    first = json.loads(outs[0][1].splitlines()[0])
+    assert first["version"] == odtmesh.__version__ and "odtmesh" in first["command"]
+    assert all(json.loads(x)["seconds"] == 0 for x in outs[0][1].splitlines())
+    lg = tmp_path / "l.csv"
+    invoke("smooth", src, "-o", tmp_path / "o.msh", "--log", lg, "-q")
+    with lg.open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows[0]["version"] == odtmesh.__version__ and rows[1]["version"] == ""
+
+
+@pytest.mark.parametrize(
+    ("sig", "code", "word"),
+    [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")],
+)
+def test_interrupt_keeps_old_output_and_leaves_no_temp(tmp_path, sig, code, word):
+    src = tmp_path / "s.vtu"
+    shutil.copy(SAMPLES / "square.vtu", src)
+    out = tmp_path / "o.vtu"
+    out.write_text("old output")
+    p = subprocess.Popen(
+        [sys.executable, "-m", "odtmesh", "smooth", str(src), "-o", str(out), "-n", "1000000"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(2.5)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == code
+    assert err.strip().splitlines()[-1] == f"odtmesh: {word}"
+    assert "Traceback" not in err
+    assert out.read_text() == "old output"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["o.vtu", "s.vtu"]
+
+
+def test_interrupt_during_write_removes_temp(tmp_path, monkeypatch):
+    mesh = odtmesh.read(SAMPLES / "square.vtu")
+
+    def interrupted(path, *a, **k):
+        with open(path, "w") as fh:
+            fh.write("partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(meshio, "write", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        odtmesh.write(mesh, tmp_path / "o.vtu")
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- fuzzing: random valid and invalid meshes and specs -----------------------------
+
+
+@st.composite
+def meshes(draw):
+    """Random point sets triangulated (valid), then sometimes damaged (invalid)."""
+    n = draw(st.integers(4, 40))
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-1, 1, (n, 2)) * draw(st.sampled_from([1e-3, 1.0, 1e4]))
+    from scipy.spatial import Delaunay
+
+    try:
+        cells = Delaunay(pts).simplices.copy()
+    except Exception:  # Qhull refuses flat sets: a plain invalid mesh then
+        cells = np.array([[0, 1, 2]])
+    damage = draw(st.sampled_from(["none", "flip", "nan", "index", "repeat", "dup", "shuffle"]))
+    if damage == "flip" and len(cells):
+        cells[: len(cells) // 2] = cells[: len(cells) // 2, ::-1]
+    elif damage == "nan":
+        pts[draw(st.integers(0, n - 1))] = np.nan
+    elif damage == "index":
+        cells[0, 0] = n + draw(st.integers(0, 10**9))
+    elif damage == "repeat":
+        cells[0, 1] = cells[0, 0]
+    elif damage == "dup":
+        pts = np.vstack([pts, pts[cells[0, 0]]])
+        cells = np.vstack([cells, [[len(pts) - 1, cells[0, 1], cells[0, 2]]]])
+    elif damage == "shuffle":
+        cells = cells[rng.permutation(len(cells))]
+    return pts, cells
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    meshes(),
+    st.sampled_from(["laplace", "cvt1", "cvt2", "odt1"]),
+    st.sampled_from(["iso", "quad:5,1,1"]),
+)
+def test_fuzz_library_entry_points(mesh, smoother, metric):
+    pts, cells = mesh
+    before = (pts.copy(), cells.copy())
+    try:
+        m = odtmesh.Mesh(pts, cells)
+    except odtmesh.MeshError:
+        return
+    finally:
+        assert np.array_equal(pts, before[0], equal_nan=True) and np.array_equal(cells, before[1])
+    r = odtmesh.smooth(m, smoother, metric, sweeps=3)
+    assert np.all(r.mesh.volumes > 0)
+    assert np.array_equal(r.mesh.points[m.fixed], m.points[m.fixed])
+    if smoother == "odt1":
+        e = [x.error for x in r.records]
+        assert all(b <= a * (1 + 1e-12) + 1e-300 for a, b in zip(e, e[1:]))
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    meshes(),
+    st.lists(
+        st.sampled_from(
+            [
+                "-s",
+                "odt1",
+                "-n",
+                "3",
+                "-5",
+                "--metric",
+                "quad:1,0,1",
+                "quad:0,0,0",
+                "quad:a,b,c",
+                "__import__('os').system('touch PWNED')",
+                "--no-swap",
+                "--log",
+                "x.txt",
+                "l.csv",
+                "-q",
+            ]
+        ),
+        max_size=5,
+    ),
+)
+def test_fuzz_cli(tmp_path, mesh, extra):
+    pts, cells = mesh
+    d = Path(tempfile.mkdtemp(dir=tmp_path))
+    src = d / "in.vtu"
+    meshio.write(src, meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)]))
+    data = src.read_bytes()
+    cwd = os.getcwd()
+    os.chdir(d)
+    try:
+        r = CliRunner().invoke(cli, ["smooth", str(src), "-o", str(d / "out.vtu"), *extra])
+    finally:
+        os.chdir(cwd)
+    assert r.exit_code in (0, 1, 2), r.stderr
+    assert r.exception is None or isinstance(r.exception, SystemExit), r.exception
+    assert "Traceback" not in r.stderr
+    if r.exit_code == 1:
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("odtmesh: error: "), r.stderr
+    assert src.read_bytes() == data
+    assert not (d / "PWNED").exists()
+    names = {p.name for p in d.iterdir()}
+    assert not any(n.endswith(".tmp") for n in names)
+    if r.exit_code == 0:
+        out = odtmesh.read(d / "out.vtu")
+        assert np.all(out.volumes > 0)
+    else:
+        assert "out.vtu" not in names
