@@ -178,7 +178,16 @@ def bench_size(n, repeats, tmp, log):
         nb = np.array(m2.neighbours, dtype=np.int64)
         cf = np.array(m2.constrained_facets)
         t = time.perf_counter()
-        flips.lawson(np.array(m2.points), c, nb, cf, 2 * np.eye(2), 10**9)
+        flips.lawson(
+            np.array(m2.points),
+            c,
+            nb,
+            cf,
+            2 * np.eye(2)[None],
+            np.zeros(0),
+            np.zeros(0, dtype=bool),
+            10**9,
+        )
         return time.perf_counter() - t
 
     row["swap"] = statistics.median(swaps() for _ in range(repeats))

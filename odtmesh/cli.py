@@ -20,8 +20,9 @@ from rich.console import Console
 from . import __version__
 from .driver import smooth as run_smooth
 from .errors import MetricError, OdtmeshError
+from .expr import parse as parse_expr
 from .io import output_format, read, write
-from .metrics import parse_metric
+from .metrics import HESSIAN_FLOOR, parse_metric
 from .report import Reporter, log_kind, summary_table, write_log
 from .smoothers import REGISTRY
 
@@ -88,12 +89,31 @@ def handle_errors(fn):
 
 def _metric_spec(ctx, param, value: str) -> str:
     """Check a --metric spec's syntax before any work (the dimension is checked later)."""
-    kind = value.split(":", 1)[0].strip()
-    dim = 2
-    if kind == "quad":
-        dim = 3 if len(value.split(":", 1)[1].split(",")) == 6 else 2
+    kind, _, body = value.strip().partition(":")
     try:
-        parse_metric(value, dim)
+        if kind == "quad":
+            parse_metric(value, 3 if len(body.split(",")) == 6 else 2)
+        elif kind == "expr":
+            parse_expr(body, 3)
+        elif kind == "field":
+            if not body.strip():
+                raise MetricError(f"{value}: name the point data, e.g. field:hessian")
+        elif value.strip() != "iso":
+            parse_metric(value, 2)
+    except MetricError as exc:
+        raise click.BadParameter(str(exc)) from None
+    return value
+
+
+def _density_spec(ctx, param, value: str | None) -> str | None:
+    if value is None:
+        return None
+    kind, sep, body = value.strip().partition(":")
+    try:
+        if kind == "expr" and sep:
+            parse_expr(body, 3, "density expr")
+        elif not (kind == "field" and sep and body.strip()):
+            raise MetricError(f"unknown density spec {value!r}: expected expr:EXPR or field:NAME")
     except MetricError as exc:
         raise click.BadParameter(str(exc)) from None
     return value
@@ -149,8 +169,34 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     default="iso",
     show_default=True,
     callback=_metric_spec,
-    help="The function f whose interpolation error is minimised: 'iso' (f = |x|^2) or "
-    "'quad:H11,H12,H22', a constant positive definite Hessian (f = x^T H x / 2).",
+    help="The function f whose interpolation error is minimised: 'iso' (f = |x|^2); "
+    "'quad:H11,H12,H22', a constant positive definite Hessian (f = x^T H x / 2); "
+    "'expr:EXPR', an expression in x, y (e.g. expr:10*x**2+y**2); 'field:NAME', point "
+    "data of INPUT: sampled f (1 component) or its Hessian (H11,H12,H22 or 2x2).",
+)
+@click.option(
+    "--hessian-floor",
+    type=click.FloatRange(0, 1, max_open=True),
+    default=HESSIAN_FLOOR,
+    show_default=True,
+    help="A variable Hessian is used as |H| with eigenvalues at least this fraction of its "
+    "largest.",
+)
+@click.option(
+    "--lp",
+    type=click.FloatRange(min=1),
+    help="Scale a variable Hessian for the L^p norm: det(H)^(-1/(2p+n)) H (eq. 3).",
+)
+@click.option(
+    "--density",
+    callback=_density_spec,
+    help="Density rho for cvt2 (eq. 13): 'expr:EXPR' or 'field:NAME', averaged per cell "
+    "[default: |tau|^(-n/2), eq. (14)].",
+)
+@click.option(
+    "--line-search",
+    is_flag=True,
+    help="With -s odt2 and an expr: metric: choose each step by the true local error E(x).",
 )
 @click.option(
     "--swap/--no-swap",
@@ -179,6 +225,10 @@ def smooth(
     smoother: str,
     sweeps: int,
     metric: str,
+    hessian_floor: float,
+    lp: float | None,
+    density: str | None,
+    line_search: bool,
     swap: bool,
     log_path: Path | None,
     no_timings: bool,
@@ -198,6 +248,8 @@ def smooth(
       odtmesh smooth in.msh                      # odt1, 10 sweeps -> in.smoothed.msh
       odtmesh smooth in.vtu -s cvt1 -n 20 -o out.vtu --log out.csv
       odtmesh smooth in.msh --metric quad:20,0,2 # anisotropic f = 10x^2 + y^2
+      odtmesh smooth in.msh -s odt2 --metric 'expr:exp(-((sqrt(x**2+y**2)-0.5)/0.05)**2)'
+      odtmesh smooth in.vtu -s odt2 --metric field:hessian
       odtmesh smooth meshes/*.msh --output-dir smoothed/ --log logs/{stem}.csv
     """
     many = len(inputs) > 1
@@ -243,6 +295,10 @@ def smooth(
         "sweeps": sweeps,
         "metric": metric,
         "swap": swap,
+        "hessian_floor": hessian_floor,
+        "lp": lp,
+        "density": density,
+        "line_search": line_search,
     }
     failed = 0
     for inp, out, log in jobs:

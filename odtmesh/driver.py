@@ -18,15 +18,15 @@ import numpy as np
 
 from . import flips, kernels
 from .errors import OdtmeshError
-from .geometry import angle_range, spatial_order
+from .geometry import angle_range, spatial_order, volume_gradients
 from .mesh import Mesh
-from .metrics import Metric, iso
+from .metrics import HESSIAN_FLOOR, Density, Expression, Metric, iso, parse_density, parse_metric
 from .smoothers import Smoother, get
 from .smoothers._sweep import sweep as sweep_kernel
 
 #: a move may shrink a cell of the star to this fraction of the star's mean cell volume
 #: and no further: targets that would invert or flatten a cell are pulled back
-MIN_VOLUME_FRACTION = 1e-3
+MIN_VOLUME_FRACTION = 0.1
 #: steps along blocking constraints towards the projection (18) of an infeasible target
 SLIDES = 3
 #: safety cap on the flips of one Lawson pass (each flip lowers the error, so it ends)
@@ -71,17 +71,22 @@ def smooth(
     sweeps: int = 10,
     swap: bool = True,
     callback: Callable[[SweepRecord], bool | None] | None = None,
+    density: Density | str | None = None,
+    hessian_floor: float = HESSIAN_FLOOR,
+    lp: float | None = None,
+    line_search: bool = False,
 ) -> Result:
     """Smooth ``mesh`` by ``sweeps`` Gauss-Seidel sweeps of ``smoother``.
 
-    ``smoother``: a registry name (``laplace``, ``cvt1``, ``cvt2``, ``odt1``) or object.
-    ``metric``: the function f (a Metric, a ``--metric`` spec string, or None for
-    ``iso``). ``swap``: Lawson flips after every sweep. ``callback(record)`` is called for
-    sweep 0 and after every sweep; returning False stops early. Boundary and interface
-    vertices, and pinned vertices, do not move.
+    ``smoother``: a registry name (``laplace``, ``cvt1``, ``cvt2``, ``odt1``, ``odt2``) or
+    object. ``metric``: the function f (a Metric, a ``--metric`` spec string, or None for
+    ``iso``); ``hessian_floor`` and ``lp`` make a variable Hessian usable (see
+    ``odtmesh.metrics``). ``density``: rho for ``cvt2`` (a spec string or Density; None:
+    |tau|^(-n/2), eq. 14). ``line_search``: for ``odt2`` with an ``expr:`` metric, choose
+    each step by the true local error. ``swap``: Lawson flips after every sweep.
+    ``callback(record)`` is called for sweep 0 and after every sweep; returning False
+    stops early. Boundary and interface vertices, and pinned vertices, do not move.
     """
-    from .metrics import parse_metric
-
     if isinstance(sweeps, bool) or not isinstance(sweeps, (int, np.integer)) or sweeps < 0:
         raise OdtmeshError(f"sweeps must be a whole number >= 0, got {sweeps!r}")
     sm = get(smoother) if isinstance(smoother, str) else smoother
@@ -89,13 +94,19 @@ def smooth(
     if metric is None:
         metric = iso(d)
     elif isinstance(metric, str):
-        metric = parse_metric(metric, d)
+        metric = parse_metric(metric, d, mesh, hessian_floor, lp)
     if metric.dim != d:
         raise OdtmeshError(f"the metric is {metric.dim}D but the mesh is {d}D")
+    if isinstance(density, str):
+        density = parse_density(density, mesh)
+    if density is not None and sm.kind != kernels.CVT2:
+        raise OdtmeshError(f"a density is used by cvt2 only, not by {sm.name}")
+    if line_search and not (sm.name == "odt2" and isinstance(metric, Expression)):
+        raise OdtmeshError("the line search needs -s odt2 and an expr: metric (a known f)")
     if swap and d != 2:
         raise OdtmeshError("edge swaps are implemented for triangle meshes only; use --no-swap")
 
-    state = _State(mesh, metric)
+    state = _State(mesh, metric, density, line_search)
     records = [state.record(0, 0, 0, 0.0)]
     stop = "sweeps"
     if callback is not None and callback(records[0]) is False:
@@ -124,8 +135,12 @@ class _State:
     the input's numbering and every cell in its own slot.
     """
 
-    def __init__(self, mesh: Mesh, metric: Metric) -> None:
+    def __init__(
+        self, mesh: Mesh, metric: Metric, density: Density | None = None, line_search: bool = False
+    ) -> None:
         self.metric = metric
+        self.density = density
+        self.line_search = line_search
         pts = np.asarray(mesh.points, dtype=np.float64)
         n = len(pts)
         self.perm = spatial_order(pts)
@@ -160,13 +175,15 @@ class _State:
             "equation": sm.equation,
             "metric": self.metric.description,
             "flip_rule": self.metric.flip_rule,
+            "error_kind": self.metric.error_kind,
+            "density": self.density.spec if self.density is not None else None,
             "free_vertices": int(self.free.sum()),
             "colours": self.colours,
         }
 
     def record(self, sweep: int, moved: int, nflips: int, seconds: float) -> SweepRecord:
         lo, hi = angle_range(self.points, self.cells)
-        err = self.metric.error(self.points, self.cells)
+        err = self.metric.error(self.points, self.cells, self.perm)
         return SweepRecord(sweep, err, moved, nflips, lo, hi, seconds)
 
     def sweep(self, sm: Smoother) -> int:
@@ -181,7 +198,8 @@ class _State:
             aptr, adj = kernels.adjacency(self.cells, n, ptr, inc_t)
         else:
             aptr = adj = np.zeros(1, dtype=np.int64)
-        h = np.ascontiguousarray(self.metric.vertex_hessians(self.points), dtype=np.float64)
+        h = self.metric.vertex_hessians(self.points, self.cells, self.perm)
+        h = np.ascontiguousarray(h, dtype=np.float64)
         hinv = np.linalg.inv(h)
         return int(
             sweep_kernel(
@@ -205,8 +223,52 @@ class _State:
         )
 
     def flip(self) -> int:
-        h = np.ascontiguousarray(self.metric.vertex_hessians(self.points)[0], dtype=np.float64)
-        n, made = flips.lawson(self.points, self.cells, self.nbr, self.cons, h, MAX_FLIPS)
+        fd = self.metric.flip_data(self.points, self.cells, self.perm)
+        n, made = flips.lawson(
+            self.points,
+            self.cells,
+            self.nbr,
+            self.cons,
+            np.ascontiguousarray(fd.hessians, dtype=np.float64),
+            np.ascontiguousarray(fd.values, dtype=np.float64),
+            np.ascontiguousarray(fd.convex),
+            MAX_FLIPS,
+        )
         if n:
             self.pending = np.concatenate([self.pending, made])
         return int(n)
+
+
+#: fractions of the step to the feasible ODT point tried by the line search
+LINE_SEARCH_STEPS = (0.0, 0.125, 0.25, 0.5, 0.75, 1.0)
+
+
+def line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, f) -> np.ndarray:
+    """For each vertex of a class, the point on the segment to its (feasible) proposal
+    with the smallest true local error (PAPER-NOTES.md, item 4),
+    E(y) = 1/(n+1) [sum_tau |tau(y)| sum_{k in tau, k != i} f(x_k) + |Omega_i| f(y)],
+    among LINE_SEARCH_STEPS. The star's feasible set is convex, so the whole segment is
+    feasible; s = 0 keeps the vertex, so E never rises."""
+    d = points.shape[1]
+    c = cells.shape[1]
+    start, count = ptr[verts], ptr[verts + 1] - ptr[verts]
+    owner = np.repeat(np.arange(len(verts)), count)
+    e = (
+        np.arange(count.sum())
+        - np.repeat(np.cumsum(count) - count, count)
+        + np.repeat(start, count)
+    )
+    t, k = inc_t[e], inc_k[e]
+    x = points[verts]
+    facet_ids = cells[t[:, None], (k[:, None] + np.arange(1, c)) % c]
+    vol, grad = volume_gradients(x[owner], points[facet_ids])
+    sf = fv[facet_ids].sum(axis=1)
+    omega = np.bincount(owner, weights=vol, minlength=len(verts))
+    best, best_e = x.copy(), np.full(len(verts), np.inf)
+    for s in LINE_SEARCH_STEPS:
+        y = x + s * (proposal - x)
+        vy = vol + np.einsum("pi,pi->p", grad, y[owner] - x[owner])
+        en = (np.bincount(owner, weights=vy * sf, minlength=len(verts)) + omega * f(y)) / (d + 1)
+        better = en < best_e
+        best[better], best_e[better] = y[better], en[better]
+    return best

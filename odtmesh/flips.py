@@ -32,21 +32,34 @@ def _area(p, a, b, c):
 
 
 @njit(cache=True, inline="always")
-def _q(p, h, a, b):
+def _q(p, h00, h01, h11, a, b):
     e0 = p[a, 0] - p[b, 0]
     e1 = p[a, 1] - p[b, 1]
-    return h[0, 0] * e0 * e0 + 2.0 * h[0, 1] * e0 * e1 + h[1, 1] * e1 * e1
+    return h00 * e0 * e0 + 2.0 * h01 * e0 * e1 + h11 * e1 * e1
 
 
 @njit(cache=True, inline="always")
-def _lemma1(p, h, a, b, c):
+def _lemma1(p, h00, h01, h11, a, b, c):
     """Q(tau, f, 1) for f = x^T H x / 2 (Lemma 1), for a counter-clockwise triangle."""
-    return _area(p, a, b, c) * (_q(p, h, a, b) + _q(p, h, b, c) + _q(p, h, c, a)) / 24.0
+    s = _q(p, h00, h01, h11, a, b) + _q(p, h00, h01, h11, b, c) + _q(p, h00, h01, h11, c, a)
+    return _area(p, a, b, c) * s / 24.0
 
 
 @njit(cache=True, inline="always")
-def _gain(points, cells, nbr, h, t, k):
-    """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d)."""
+def _nodal(p, fv, fmin, a, b, c):
+    """Theorem 2's part of the error that depends on the triangulation of a fixed
+    quadrilateral: |tau| / 3 * sum f(x_k) (f shifted by a constant, which cancels)."""
+    return _area(p, a, b, c) * (fv[a] + fv[b] + fv[c] - 3.0 * fmin) / 3.0
+
+
+@njit(cache=True, inline="always")
+def _gain(points, cells, nbr, h, fv, convex, t, k):
+    """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d).
+
+    One Hessian (h of shape (1, 2, 2)): Lemma 1 in it. One per vertex: Theorem 2 on the
+    nodal values ``fv`` where f is convex at all four vertices, else Lemma 1 in the mean
+    of the four Hessians.
+    """
     u = nbr[t, k]
     c = cells[t, k]
     a = cells[t, (k + 1) % 3]
@@ -61,34 +74,45 @@ def _gain(points, cells, nbr, h, t, k):
         or _area(points, d, b, c) <= MIN_AREA * old_area
     ):
         return 0.0, u, j, d
-    old = _lemma1(points, h, c, a, b) + _lemma1(points, h, d, b, a)
-    new = _lemma1(points, h, c, a, d) + _lemma1(points, h, d, b, c)
-    if not old - new > RTOL * old:
+    if fv.shape[0] > 0 and convex[a] and convex[b] and convex[c] and convex[d]:
+        fmin = min(min(fv[a], fv[b]), min(fv[c], fv[d]))
+        old = _nodal(points, fv, fmin, c, a, b) + _nodal(points, fv, fmin, d, b, a)
+        new = _nodal(points, fv, fmin, c, a, d) + _nodal(points, fv, fmin, d, b, c)
+    else:
+        if h.shape[0] == 1:
+            h00, h01, h11 = h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
+        else:
+            h00 = 0.25 * (h[a, 0, 0] + h[b, 0, 0] + h[c, 0, 0] + h[d, 0, 0])
+            h01 = 0.25 * (h[a, 0, 1] + h[b, 0, 1] + h[c, 0, 1] + h[d, 0, 1])
+            h11 = 0.25 * (h[a, 1, 1] + h[b, 1, 1] + h[c, 1, 1] + h[d, 1, 1])
+        old = _lemma1(points, h00, h01, h11, c, a, b) + _lemma1(points, h00, h01, h11, d, b, a)
+        new = _lemma1(points, h00, h01, h11, c, a, d) + _lemma1(points, h00, h01, h11, d, b, c)
+    if not old - new > RTOL * abs(old):
         return 0.0, u, j, d
     return old - new, u, j, d
 
 
 @njit(cache=True, parallel=True)
-def _candidates(points, cells, nbr, cons, h):
+def _candidates(points, cells, nbr, cons, h, fv, convex):
     """Interior edges (each once) whose flip lowers the error, flagged in parallel."""
     m = cells.shape[0]
     flag = np.zeros((m, 3), dtype=np.bool_)
     for t in prange(m):
         for k in range(3):
             if nbr[t, k] > t and not cons[t, k]:
-                g, u, j, d = _gain(points, cells, nbr, h, t, k)
+                g, u, j, d = _gain(points, cells, nbr, h, fv, convex, t, k)
                 flag[t, k] = g > 0.0
     return flag
 
 
 @njit(cache=True)
-def lawson(points, cells, nbr, cons, h, max_flips):
-    """Flip until no flip lowers the error of f = x^T H x / 2.
+def lawson(points, cells, nbr, cons, h, fv, convex, max_flips):
+    """Flip until no flip lowers the interpolation error of f (see ``_gain``).
 
     Returns the number of flips and the new edges (F, 2) they made.
     """
     m = cells.shape[0]
-    flag = _candidates(points, cells, nbr, cons, h)
+    flag = _candidates(points, cells, nbr, cons, h, fv, convex)
     cap = 64
     for t in range(m):
         for k in range(3):
@@ -112,7 +136,7 @@ def lawson(points, cells, nbr, cons, h, max_flips):
         k = st_k[top]
         if nbr[t, k] < 0 or cons[t, k]:
             continue
-        g, u, j, d = _gain(points, cells, nbr, h, t, k)
+        g, u, j, d = _gain(points, cells, nbr, h, fv, convex, t, k)
         if not g > 0.0:
             continue
         c = cells[t, k]

@@ -144,7 +144,8 @@ def summary_table(records: Sequence[SweepRecord], info: dict[str, Any], title: s
     t.add_row("time (s)", "", f"{sum(r.seconds for r in records):.3f}")
     t.caption = (
         f"{info.get('smoother')} {info.get('equation')}; {info.get('metric')}; "
-        f"flips: {info.get('flip_rule')}; stopped: {info.get('stop_reason')}"
+        f"error: {info.get('error_kind')}; flips: {info.get('flip_rule')}; "
+        f"stopped: {info.get('stop_reason')}"
     )
     t.caption_justify = "left"
     return t

@@ -39,7 +39,14 @@ def test_colouring_proper_and_repaired_after_flips():
     assert proper(col, c, free)
     nbr = np.array(m.neighbours, dtype=np.int64)
     n, made = flips.lawson(
-        np.array(m.points), c, nbr, np.array(m.constrained_facets), 2 * np.eye(2), 10**9
+        np.array(m.points),
+        c,
+        nbr,
+        np.array(m.constrained_facets),
+        2 * np.eye(2)[None],
+        np.zeros(0),
+        np.zeros(0, dtype=bool),
+        10**9,
     )
     assert n > 0 and made.shape == (n, 2)
     assert not proper(col, c, free)  # this case does create clashes

@@ -106,15 +106,29 @@ def test_odt1_minimises_exact_error(k, seed, cocircular):
     ring = ring_points(k, seed, cocircular)
     x0 = ring.mean(axis=0) + [0.1, 0.05]
     want = brute_force_odt(ring, x0, 2 * np.eye(2))
+    assert feasible_target(ring, want)
     assert rel(move(ring, x0, "odt1"), want) < 1e-9
 
 
-@pytest.mark.parametrize(("k", "seed", "cocircular"), CASES)
+def feasible_target(ring, x):
+    """The test's premise: x keeps every cell above the feasibility floor."""
+    from odtmesh.driver import MIN_VOLUME_FRACTION
+
+    p, c = star(ring, x)
+    v = odtmesh.geometry.signed_volumes(p, c)
+    return bool(np.all(v > MIN_VOLUME_FRACTION * v.mean()))
+
+
+QUAD_CASES = [(6, 0, True), (7, 1, False), (9, 2, False), (8, 3, True), (8, 4, False)]
+
+
+@pytest.mark.parametrize(("k", "seed", "cocircular"), QUAD_CASES)
 def test_odt1_quad_minimises_exact_error(k, seed, cocircular):
     h = np.array([[20.0, 3.0], [3.0, 2.0]])
     ring = ring_points(k, seed, cocircular, radius=0.5)
     x0 = ring.mean(axis=0) + [0.05, 0.02]
     want = brute_force_odt(ring, x0, h)
+    assert feasible_target(ring, want)
     assert rel(move(ring, x0, "odt1", "quad:20,3,2"), want) < 1e-9
 
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 from .base import Smoother
 from .cvt import CVT1, CVT2
 from .laplace import Laplace
-from .odt import ODT1
+from .odt import ODT1, ODT2
 
-REGISTRY: dict[str, Smoother] = {s.name: s for s in (Laplace(), CVT1(), CVT2(), ODT1())}
+REGISTRY: dict[str, Smoother] = {s.name: s for s in (Laplace(), CVT1(), CVT2(), ODT1(), ODT2())}
 
 
 def get(name: str) -> Smoother:
