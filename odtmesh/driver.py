@@ -29,8 +29,10 @@ from .smoothers._sweep import sweep as sweep_kernel
 MIN_VOLUME_FRACTION = 0.1
 #: steps along blocking constraints towards the projection (18) of an infeasible target
 SLIDES = 3
-#: safety cap on the flips of one Lawson pass (each flip lowers the error, so it ends)
-MAX_FLIPS = 10**9
+#: cap on the flips of one Lawson pass, per cell. With one quadratic f each flip lowers
+#: the error, so the pass ends by itself; with a metric that varies from quadrilateral to
+#: quadrilateral there is no such global energy and flips could cycle
+MAX_FLIPS_PER_CELL = 3
 
 
 @dataclass(frozen=True)
@@ -201,26 +203,30 @@ class _State:
         h = self.metric.vertex_hessians(self.points, self.cells, self.perm)
         h = np.ascontiguousarray(h, dtype=np.float64)
         hinv = np.linalg.inv(h)
-        return int(
-            sweep_kernel(
-                self.points,
-                self.cells,
-                ptr,
-                inc_t,
-                inc_k,
-                order,
-                class_ptr,
-                sm.kind,
-                h,
-                hinv,
-                np.eye(d),
-                np.zeros(0),
-                aptr,
-                adj,
-                MIN_VOLUME_FRACTION,
-                SLIDES,
+        if self.density is not None:
+            dens = self.density.cell_values(self.points, self.cells, self.perm)
+        else:
+            dens = np.zeros(0)
+        args = (self.cells, ptr, inc_t, inc_k, order, class_ptr, sm.kind, h, hinv, np.eye(d),
+                dens, aptr, adj, MIN_VOLUME_FRACTION, SLIDES)  # fmt: skip
+        ncls = len(class_ptr) - 1
+        if not self.line_search:
+            return int(sweep_kernel(self.points, *args, 0, ncls, True, np.zeros((0, 3))))
+        moved = 0
+        fn = self.metric.fn
+        fv = fn.values(self.points)
+        for c in range(ncls):
+            verts = order[class_ptr[c] : class_ptr[c + 1]]
+            out = np.empty((len(verts), 3))
+            sweep_kernel(self.points, *args, c, c + 1, False, out)
+            new = line_search(
+                self.points, self.cells, ptr, inc_t, inc_k, verts, out[:, :d], fv, fn.values
             )
-        )
+            go = np.any(new != self.points[verts], axis=1)
+            self.points[verts[go]] = new[go]
+            fv[verts[go]] = fn.values(new[go])
+            moved += int(go.sum())
+        return moved
 
     def flip(self) -> int:
         fd = self.metric.flip_data(self.points, self.cells, self.perm)
@@ -232,7 +238,7 @@ class _State:
             np.ascontiguousarray(fd.hessians, dtype=np.float64),
             np.ascontiguousarray(fd.values, dtype=np.float64),
             np.ascontiguousarray(fd.convex),
-            MAX_FLIPS,
+            MAX_FLIPS_PER_CELL * len(self.cells),
         )
         if n:
             self.pending = np.concatenate([self.pending, made])
@@ -241,16 +247,21 @@ class _State:
 
 #: fractions of the step to the feasible ODT point tried by the line search
 LINE_SEARCH_STEPS = (0.0, 0.125, 0.25, 0.5, 0.75, 1.0)
+#: the quadrature of the line search's local error: composite Dunavant rule of this level
+LINE_SEARCH_RULE = 1
 
 
 def line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, f) -> np.ndarray:
     """For each vertex of a class, the point on the segment to its (feasible) proposal
-    with the smallest true local error (PAPER-NOTES.md, item 4),
-    E(y) = 1/(n+1) [sum_tau |tau(y)| sum_{k in tau, k != i} f(x_k) + |Omega_i| f(y)],
-    among LINE_SEARCH_STEPS. The star's feasible set is convex, so the whole segment is
-    feasible; s = 0 keeps the vertex, so E never rises."""
-    d = points.shape[1]
+    with the smallest true local error, the integral of |f - f_I| over its star (by
+    quadrature), among LINE_SEARCH_STEPS. For convex f this is E(x) of PAPER-NOTES.md
+    item 4 up to a constant; for other f, E(x) is a signed integral, not the error, so
+    the error itself is used. The star's feasible set is convex, so the whole segment is
+    feasible; s = 0 keeps the vertex."""
+    from .quality import composite_rule
+
     c = cells.shape[1]
+    lam, w = composite_rule(LINE_SEARCH_RULE)
     start, count = ptr[verts], ptr[verts + 1] - ptr[verts]
     owner = np.repeat(np.arange(len(verts)), count)
     e = (
@@ -261,14 +272,18 @@ def line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, f) -> np.
     t, k = inc_t[e], inc_k[e]
     x = points[verts]
     facet_ids = cells[t[:, None], (k[:, None] + np.arange(1, c)) % c]
-    vol, grad = volume_gradients(x[owner], points[facet_ids])
-    sf = fv[facet_ids].sum(axis=1)
-    omega = np.bincount(owner, weights=vol, minlength=len(verts))
+    facet = points[facet_ids]
+    vol, grad = volume_gradients(x[owner], facet)
     best, best_e = x.copy(), np.full(len(verts), np.inf)
     for s in LINE_SEARCH_STEPS:
         y = x + s * (proposal - x)
+        fy = f(y)
         vy = vol + np.einsum("pi,pi->p", grad, y[owner] - x[owner])
-        en = (np.bincount(owner, weights=vy * sf, minlength=len(verts)) + omega * f(y)) / (d + 1)
+        q = lam[:, 0, None, None] * y[owner][None] + np.einsum("qj,pjd->qpd", lam[:, 1:], facet)
+        fi = lam[:, 0, None] * fy[owner][None] + lam[:, 1:] @ fv[facet_ids].T
+        fq = f(q.reshape(-1, q.shape[-1])).reshape(fi.shape)
+        local = np.abs(fq - fi).T @ w * vy
+        en = np.bincount(owner, weights=local, minlength=len(verts))
         better = en < best_e
         best[better], best_e[better] = y[better], en[better]
     return best

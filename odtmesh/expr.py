@@ -54,7 +54,8 @@ def parse(text: str, dim: int, what: str = "expr") -> object:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         where = f" at column {exc.offset}" if exc.offset else ""
-        raise MetricError(f"{what}: syntax error in {text!r}{where}") from None
+        shown = text if len(text) <= 60 else text[:57] + "..."
+        raise MetricError(f"{what}: syntax error ({exc.msg}) in {shown!r}{where}") from None
     sp = _sympy()
     names = COORDS[:dim]
     syms = {n: sp.Symbol(n, real=True) for n in names}

@@ -14,14 +14,15 @@ from . import kernels
 
 
 @njit(cache=True)
-def _ring(v, cells, ptr, inc_t, stamp, out, count):
+def _ring(v, mark, cells, ptr, inc_t, stamp, out, count):
+    """Append to ``out`` the vertices of v's cells not yet stamped with ``mark``."""
     c = cells.shape[1]
     for e in range(ptr[v], ptr[v + 1]):
         t = inc_t[e]
         for j in range(c):
             w = cells[t, j]
-            if stamp[w] != v:
-                stamp[w] = v
+            if stamp[w] != mark:
+                stamp[w] = mark
                 out[count] = w
                 count += 1
     return count
@@ -45,11 +46,11 @@ def recover_hessians(points, cells, values):
     for v in range(n):
         if ptr[v + 1] == ptr[v]:
             continue
-        count = _ring(v, cells, ptr, inc_t, stamp, buf, 0)
+        count = _ring(v, v, cells, ptr, inc_t, stamp, buf, 0)
         if count < 2 * nq:
             first = count
             for q in range(first):
-                count = _ring(buf[q], cells, ptr, inc_t, stamp, buf, count)
+                count = _ring(buf[q], v, cells, ptr, inc_t, stamp, buf, count)
         a = np.zeros((nq, nq))
         rhs = np.zeros(nq)
         row = np.empty(nq)

@@ -46,6 +46,15 @@ def _lemma1(p, h00, h01, h11, a, b, c):
 
 
 @njit(cache=True, inline="always")
+def _lemma1_own(p, h, a, b, c):
+    """Lemma 1 in the triangle's own metric, the mean of its vertices' Hessians."""
+    h00 = (h[a, 0, 0] + h[b, 0, 0] + h[c, 0, 0]) / 3.0
+    h01 = (h[a, 0, 1] + h[b, 0, 1] + h[c, 0, 1]) / 3.0
+    h11 = (h[a, 1, 1] + h[b, 1, 1] + h[c, 1, 1]) / 3.0
+    return _lemma1(p, h00, h01, h11, a, b, c)
+
+
+@njit(cache=True, inline="always")
 def _nodal(p, fv, fmin, a, b, c):
     """Theorem 2's part of the error that depends on the triangulation of a fixed
     quadrilateral: |tau| / 3 * sum f(x_k) (f shifted by a constant, which cancels)."""
@@ -56,9 +65,11 @@ def _nodal(p, fv, fmin, a, b, c):
 def _gain(points, cells, nbr, h, fv, convex, t, k):
     """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d).
 
-    One Hessian (h of shape (1, 2, 2)): Lemma 1 in it. One per vertex: Theorem 2 on the
-    nodal values ``fv`` where f is convex at all four vertices, else Lemma 1 in the mean
-    of the four Hessians.
+    One Hessian (h of shape (1, 2, 2)): Lemma 1 in it, i.e. the empty-circle test in that
+    metric. One per vertex: Theorem 2 on the nodal values ``fv`` where f is convex at all
+    four vertices, else Lemma 1 with each triangle in its own metric (the mean of its
+    vertices' Hessians): the sum of these over the mesh is the field metric's error, so
+    for a field every flip lowers it and the pass ends.
     """
     u = nbr[t, k]
     c = cells[t, k]
@@ -78,15 +89,13 @@ def _gain(points, cells, nbr, h, fv, convex, t, k):
         fmin = min(min(fv[a], fv[b]), min(fv[c], fv[d]))
         old = _nodal(points, fv, fmin, c, a, b) + _nodal(points, fv, fmin, d, b, a)
         new = _nodal(points, fv, fmin, c, a, d) + _nodal(points, fv, fmin, d, b, c)
-    else:
-        if h.shape[0] == 1:
-            h00, h01, h11 = h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
-        else:
-            h00 = 0.25 * (h[a, 0, 0] + h[b, 0, 0] + h[c, 0, 0] + h[d, 0, 0])
-            h01 = 0.25 * (h[a, 0, 1] + h[b, 0, 1] + h[c, 0, 1] + h[d, 0, 1])
-            h11 = 0.25 * (h[a, 1, 1] + h[b, 1, 1] + h[c, 1, 1] + h[d, 1, 1])
+    elif h.shape[0] == 1:
+        h00, h01, h11 = h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
         old = _lemma1(points, h00, h01, h11, c, a, b) + _lemma1(points, h00, h01, h11, d, b, a)
         new = _lemma1(points, h00, h01, h11, c, a, d) + _lemma1(points, h00, h01, h11, d, b, c)
+    else:
+        old = _lemma1_own(points, h, c, a, b) + _lemma1_own(points, h, d, b, a)
+        new = _lemma1_own(points, h, c, a, d) + _lemma1_own(points, h, d, b, c)
     if not old - new > RTOL * abs(old):
         return 0.0, u, j, d
     return old - new, u, j, d

@@ -75,9 +75,9 @@ class Quadratic:
 @dataclass(frozen=True)
 class FlipData:
     """What the flip kernel needs: one Hessian (1, d, d) or one per vertex (N, d, d)
-    (averaged over each quadrilateral), nodal values of f (N,) and per vertex whether f
-    is convex there (N,): a quadrilateral whose four vertices are all convex is judged by
-    Theorem 2 on the nodal values, any other by Lemma 1 in the averaged Hessian."""
+    (each triangle then in the mean of its vertices'), nodal values of f (N,) and per
+    vertex whether f is convex there (N,): a quadrilateral whose four vertices are all
+    convex is judged by Theorem 2 on the nodal values, any other by Lemma 1."""
 
     hessians: np.ndarray
     values: np.ndarray
@@ -140,8 +140,8 @@ class Expression(Variable):
     """f given by an expression; Hessians exact, the log's error by quadrature."""
 
     flip_rule = (
-        "Theorem 2 on the nodal values where f is convex at the four vertices, else the "
-        "empty-circle test in |H| averaged over the quadrilateral"
+        "Theorem 2 on the nodal values where f is convex at the four vertices, else "
+        "Lemma 1 with each triangle in its own mean |H|"
     )
 
     def __init__(self, fn, spec: str, floor: float, lp: float | None) -> None:
@@ -184,7 +184,7 @@ class Field(Variable):
     """A Hessian per input vertex (given, or recovered from sampled f), interpolated on
     the input mesh at the vertices' current positions."""
 
-    flip_rule = "empty-circle test in the field's metric averaged over the quadrilateral"
+    flip_rule = "Lemma 1 with each triangle in its own mean metric (the error below never rises)"
     error_kind = "metric-based Q: Lemma 1 with each cell's mean metric (Section 2)"
 
     def __init__(self, background, spec: str, floor: float, lp: float | None, recovered: bool):

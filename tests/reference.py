@@ -44,8 +44,11 @@ def incircle_violated(a, b, c, d):
 
 
 def lawson(points, cells, fixed_edges, h):
-    l_t = np.linalg.cholesky(h).T
-    p = points @ l_t.T
+    """Lawson flips by the in-circle test in the metric h: one (2, 2) matrix, or one per
+    vertex (N, 2, 2), then averaged over each quadrilateral."""
+    h = np.asarray(h)
+    per_vertex = h.ndim == 3
+    p = points if per_vertex else points @ np.linalg.cholesky(h)
     cells = [list(t) for t in cells]
     flips = 0
     changed = True
@@ -63,9 +66,13 @@ def lawson(points, cells, fixed_edges, h):
             d = cells[t2][k2]
             if set(cells[t1]) != {a, b, c} or set(cells[t2]) != {a, b, d}:
                 continue  # changed by an earlier flip of this pass
-            if not incircle_violated(p[c], p[a], p[b], p[d]):
+            q = {v: p[v] for v in (a, b, c, d)}
+            if per_vertex:
+                lq = np.linalg.cholesky(h[[a, b, c, d]].mean(axis=0))
+                q = {v: points[v] @ lq for v in (a, b, c, d)}
+            if not incircle_violated(q[c], q[a], q[b], q[d]):
                 continue
-            if area(p[c], p[a], p[d]) <= 0 or area(p[d], p[b], p[c]) <= 0:
+            if area(q[c], q[a], q[d]) <= 0 or area(q[d], q[b], q[c]) <= 0:
                 continue
             cells[t1] = [c, a, d]
             cells[t2] = [d, b, c]

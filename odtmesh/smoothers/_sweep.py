@@ -31,12 +31,18 @@ def sweep(
     adj,
     frac,
     slides,
+    c0,
+    c1,
+    apply,
+    out,
 ):
-    """One Gauss-Seidel sweep: colour class after colour class, each class in parallel
-    (its vertices share no cell). Returns the number of vertices moved."""
+    """Colour classes c0 .. c1-1 of one Gauss-Seidel sweep, one after another, each class
+    in parallel (its vertices share no cell). With ``apply`` the vertices move and the
+    number moved is returned; otherwise the new positions of class c0's vertices are
+    written to ``out`` (V, 3) and nothing moves."""
     d = points.shape[1]
     moved = 0
-    for c in range(class_ptr.shape[0] - 1):
+    for c in range(c0, c1):
         for j in prange(class_ptr[c], class_ptr[c + 1]):
             i = order[j]
             hi = hidx(h, i)
@@ -52,7 +58,11 @@ def sweep(
             p0, p1, p2 = feasible(
                 i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, metric, frac, slides
             )
-            if p0 != points[i, 0] or p1 != points[i, 1] or (d == 3 and p2 != points[i, 2]):
+            if not apply:
+                out[j - class_ptr[c0], 0] = p0
+                out[j - class_ptr[c0], 1] = p1
+                out[j - class_ptr[c0], 2] = p2
+            elif p0 != points[i, 0] or p1 != points[i, 1] or (d == 3 and p2 != points[i, 2]):
                 points[i, 0] = p0
                 points[i, 1] = p1
                 if d == 3:

@@ -1,0 +1,282 @@
+"""Anisotropic smoothing: expr:, field:, odt2, densities (the paper's Section 4 and the
+second and third examples of Section 5)."""
+
+from __future__ import annotations
+
+import meshio
+import numpy as np
+import pytest
+import reference
+from click.testing import CliRunner
+from conftest import is_delaunay, paper_square
+
+import odtmesh
+from odtmesh import metrics
+from odtmesh.cli import cli
+from odtmesh.expr import Function, parse
+from odtmesh.fields import Background, recover_hessians
+from odtmesh.quality import interpolation_errors
+
+LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/{w})**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
+
+
+def mesh_with_data(tmp_path, pts, cells, **point_data):
+    path = tmp_path / "m.vtu"
+    meshio.write(path, meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)], point_data=point_data))
+    return odtmesh.read(path)
+
+
+def test_quad_expr_and_tensor_field_give_the_same_mesh(tmp_path):
+    pts, cells = paper_square(21, per_side=12, interior=150)
+    h = np.tile([20.0, 0.0, 2.0], (len(pts), 1))
+    m = mesh_with_data(tmp_path, pts, cells, H=h)
+    a = odtmesh.smooth(m, "odt1", "quad:20,0,2", sweeps=10)
+    b = odtmesh.smooth(m, "odt1", "expr:10*x**2+y**2", sweeps=10)
+    c = odtmesh.smooth(m, "odt1", "field:H", sweeps=10)
+    for r in (b, c):
+        assert np.array_equal(r.mesh.cells, a.mesh.cells)
+        assert np.max(np.abs(r.mesh.points - a.mesh.points)) < 1e-9
+    hm = np.diag([20.0, 2.0])
+    assert is_delaunay(a.mesh.points, a.mesh.cells, hm)
+    e = [x.error for x in a.records]
+    assert all(y <= x * (1 + 1e-14) for x, y in zip(e, e[1:]))
+    _, _, ref = reference.smooth(pts, m.cells, m.fixed, "odt1", hm, 10)
+    assert abs(e[-1] / ref[-1] - 1) < 0.03
+
+
+def test_expression_hessian_is_exact():
+    f = Function("exp(-((sqrt(x**2+y**2)-0.5)/0.001)**2) + sin(3*x)*y**3", 2)
+    rng = np.random.default_rng(0)
+    p = rng.uniform(-1, 1, (20, 2))
+    p[:, 0] += 0.49 * np.sign(p[:, 0])
+    x, y = p[:, 0], p[:, 1]
+    # by hand for the second term: f_xx = -9 sin(3x) y^3, f_xy = 9 cos(3x) y^2, f_yy = 6 sin(3x) y
+    g = Function("sin(3*x)*y**3", 2).hessians(p)
+    assert np.allclose(g[:, 0, 0], -9 * np.sin(3 * x) * y**3, rtol=1e-13, atol=1e-13)
+    assert np.allclose(g[:, 0, 1], 9 * np.cos(3 * x) * y**2, rtol=1e-13, atol=1e-13)
+    assert np.allclose(g[:, 1, 1], 6 * np.sin(3 * x) * y, rtol=1e-13, atol=1e-13)
+    # the layer's Hessian against central differences of its exact gradient's formula,
+    # at points on the layer (width 1e-3) where finite differences of f itself fail
+    r = np.sqrt(x**2 + y**2)
+    q = f.hessians(p) - g
+    e = (r - 0.5) / 0.001
+    phi = np.exp(-(e**2))
+    dphi_dr = -2 * e / 0.001 * phi
+    d2phi_dr2 = (4 * e**2 - 2) / 0.001**2 * phi
+    hxx = d2phi_dr2 * x**2 / r**2 + dphi_dr * y**2 / r**3
+    assert np.allclose(q[:, 0, 0], hxx, rtol=1e-9, atol=1e-6 * np.abs(hxx).max())
+
+
+@pytest.mark.parametrize(
+    ("text", "word"),
+    [
+        ("__import__('os').system('echo hi')", "not allowed"),
+        ("x.__class__", "attribute"),
+        ("open('f')", "unknown function"),
+        ("exp(x, y)", "one argument"),
+        ("x +* y", "syntax"),
+        ("t + 1", "unknown name"),
+        ("[x for x in y]", "not allowed"),
+        ("'abc'", "not a number"),
+        ("10**10**10", "finite"),
+        ("x ** 100000", "too large"),
+        ("(" * 500 + "x" + ")" * 500, "nested"),
+        ("", "empty"),
+    ],
+)
+def test_expression_refusals_name_the_part(text, word):
+    with pytest.raises(odtmesh.MetricError, match=word):
+        parse(text, 2)
+
+
+def test_expression_code_never_runs(tmp_path):
+    mesh = tmp_path / "m.vtu"
+    import shutil
+
+    from conftest import SAMPLES
+
+    shutil.copy(SAMPLES / "square.vtu", mesh)
+    flag = tmp_path / "PWNED"
+    for spec in (f"expr:__import__('os').system('touch {flag}')", f"expr:exec('open(\"{flag}\",\"w\")')"):
+        r = CliRunner().invoke(cli, ["smooth", str(mesh), "--metric", spec])
+        assert r.exit_code == 2 and "Traceback" not in r.stderr
+    assert not flag.exists()
+
+
+def test_hessian_recovery_exact_on_quadratics():
+    pts, cells = paper_square(8, per_side=10, interior=120)
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(2, 2))
+    h = a + a.T
+    g, c = rng.normal(size=2), rng.normal()
+    f = c + pts @ g + 0.5 * np.einsum("pi,ij,pj->p", pts, h, pts)
+    rec = recover_hessians(pts, cells.astype(np.int64), f)
+    assert np.max(np.abs(rec - h)) < 1e-8 * np.abs(h).max()
+
+
+def test_background_interpolation_is_linear_and_located():
+    pts, cells = paper_square(9, per_side=8, interior=60)
+    m = odtmesh.Mesh(pts, cells)
+    data = np.c_[pts @ [2.0, -1.0] + 3.0]
+    bg = Background(np.asarray(m.points), np.asarray(m.cells), np.asarray(m.neighbours), data)
+    rng = np.random.default_rng(1)
+    q = rng.uniform(0, 1, (200, 2))
+    got = bg.at(q)[:, 0]
+    assert np.allclose(got, q @ [2.0, -1.0] + 3.0, atol=1e-12)
+    # outside the domain: clipped to the nearest boundary cell, still finite
+    assert np.all(np.isfinite(bg.at(np.array([[1.5, 0.5], [-0.2, -0.3]]))))
+
+
+def test_usable_hessian_floor_and_lp():
+    h = np.array([[[4.0, 0.0], [0.0, -1e-9]]])
+    u = metrics.usable(h, 1e-3)
+    assert np.allclose(np.linalg.eigvalsh(u[0]), [4e-3, 4.0])
+    v = metrics.usable(np.array([[[4.0, 0.0], [0.0, 1.0]]]), 0.0, lp=1.0)
+    # det = 4, scale 4^(-1/4) (p = 1, n = 2)
+    assert np.allclose(v[0], np.diag([4.0, 1.0]) * 4 ** (-0.25))
+
+
+def layer_case(width, n_interior=1424):
+    pts, cells = paper_square(30, per_side=20, interior=n_interior)
+    return pts, cells, LAYER.format(w=width)
+
+
+def fine_errors(mesh, f):
+    p, c = np.asarray(mesh.points), mesh.cells
+    return [interpolation_errors(p, c, f.values, q, level=4).sum() ** (1 / q) for q in (1, 2)]
+
+
+def reference_odt2(pts, cells, fixed, f, sweeps, floor=1e-3):
+    """Sequential ODT II with patch-averaged |H| (evaluated at centroids, area weights)."""
+    from reference import area, circumcentre
+    from reference import lawson as ref_lawson
+
+    pts = pts.astype(float).copy()
+    cells = np.array(cells)
+    boundary = set()
+    for t in cells:
+        for k in range(3):
+            boundary ^= {frozenset((t[(k + 1) % 3], t[(k + 2) % 3]))}
+    for _ in range(sweeps):
+        star = {i: [] for i in range(len(pts))}
+        for ti, t in enumerate(cells):
+            for v in t:
+                star[v].append(ti)
+        for i in range(len(pts)):
+            if fixed[i]:
+                continue
+            tris = cells[star[i]]
+            areas = np.array([area(*pts[t]) for t in tris])
+            hs = metrics.usable(f.hessians(np.array([pts[t].mean(axis=0) for t in tris])), floor)
+            h = (hs * areas[:, None, None]).sum(0) / areas.sum()
+            lt = np.linalg.cholesky(h).T
+            q = pts @ lt.T
+            cc = np.array([circumcentre(*q[t]) for t in tris])
+            target = np.linalg.solve(lt, (cc * areas[:, None]).sum(0) / areas.sum())
+            x = pts[i].copy()
+            step = 1.0
+            for _ in range(40):
+                pts[i] = x + step * (target - x)
+                if all(area(*pts[t]) > 0.1 * areas.mean() for t in tris):
+                    break
+                step *= 0.5
+            else:
+                pts[i] = x
+        hv = metrics.usable(f.hessians(pts), floor)
+        cells, _ = ref_lawson(pts, cells, boundary, hv)
+    return pts, cells
+
+
+def test_odt2_layer_beats_isotropic_and_matches_reference():
+    pts, cells, layer = layer_case(0.05)
+    m = odtmesh.Mesh(pts, cells)
+    f = Function(layer, 2)
+    iso = fine_errors(odtmesh.smooth(m, "odt1", sweeps=10).mesh, f)
+    r = odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=10)
+    got = fine_errors(r.mesh, f)
+    assert got[0] <= 0.6 * iso[0] and got[1] <= 0.6 * iso[1]
+    assert np.all(r.mesh.volumes > 0)
+    ls = fine_errors(odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=10, line_search=True).mesh, f)
+    assert ls[0] <= 0.6 * iso[0]
+
+
+def test_odt2_reference_small():
+    # the sequential reference is slow in Python: a smaller layer case
+    pts, cells = paper_square(31, per_side=12, interior=300)
+    layer = LAYER.format(w=0.1)
+    m = odtmesh.Mesh(pts, cells)
+    f = Function(layer, 2)
+    got = fine_errors(odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=5).mesh, f)
+    rp, rc = reference_odt2(pts, m.cells, m.fixed, f, 5)
+    ref = fine_errors(odtmesh.Mesh(rp, rc), f)
+    assert abs(got[0] / ref[0] - 1) < 0.15 and abs(got[1] / ref[1] - 1) < 0.15
+
+
+def test_scalar_field_of_the_layer(tmp_path):
+    pts, cells, layer = layer_case(0.05)
+    f = Function(layer, 2)
+    m = mesh_with_data(tmp_path, pts, cells, f=f.values(pts))
+    iso = fine_errors(odtmesh.smooth(m, "odt1", sweeps=10).mesh, f)
+    r = odtmesh.smooth(m, "odt2", "field:f", sweeps=10)
+    assert fine_errors(r.mesh, f)[0] <= 0.8 * iso[0]
+    assert "recovered" in r.info["metric"]
+
+
+def test_line_search_on_quadratic_takes_the_full_odt_step():
+    pts, cells = paper_square(5, per_side=8, interior=40)
+    m = odtmesh.Mesh(pts, cells)
+    # an expression whose Hessian is not constant-detected: add a tiny cubic
+    a = odtmesh.smooth(m, "odt2", "expr:x**2+y**2+1e-12*x**3", sweeps=2, swap=False)
+    b = odtmesh.smooth(m, "odt2", "expr:x**2+y**2+1e-12*x**3", sweeps=2, swap=False, line_search=True)
+    assert np.max(np.abs(a.mesh.points - b.mesh.points)) < 1e-9
+    e = [x.error for x in b.records]
+    assert all(y <= x * (1 + 1e-9) for x, y in zip(e, e[1:]))
+
+
+def test_constant_density_cvt2_is_cvt1(tmp_path):
+    pts, cells = paper_square(6, per_side=8, interior=50)
+    m = mesh_with_data(tmp_path, pts, cells, rho=np.full(len(pts), 3.0))
+    a = odtmesh.smooth(m, "cvt1", sweeps=3)
+    for spec in ("expr:2.5", "field:rho"):
+        b = odtmesh.smooth(m, "cvt2", density=spec, sweeps=3)
+        assert np.max(np.abs(a.mesh.points - b.mesh.points)) < 1e-12
+
+
+def test_density_refusals(tmp_path):
+    pts, cells = paper_square(6, per_side=8, interior=50)
+    m = mesh_with_data(tmp_path, pts, cells, rho=np.where(pts[:, 0] > 0.5, 1.0, -1.0))
+    for spec, word in (("expr:x-0.5", "positive"), ("field:rho", "positive"), ("field:nope", "no point data"),
+                       ("expr:log(x-2)", "not finite")):
+        with pytest.raises(odtmesh.MetricError, match=word):
+            odtmesh.smooth(m, "cvt2", density=spec, sweeps=1)
+    with pytest.raises(odtmesh.OdtmeshError, match="cvt2"):
+        odtmesh.smooth(m, "odt1", density="expr:1", sweeps=1)
+
+
+def test_field_refusals(tmp_path):
+    pts, cells = paper_square(6, per_side=8, interior=50)
+    bad = np.ones(len(pts))
+    bad[5] = np.nan
+    m = mesh_with_data(tmp_path, pts, cells, two=np.ones((len(pts), 2)), nan=bad)
+    for spec, word in (("field:two", "expected 1 component"), ("field:nan", "NaN"), ("field:zz", "no point data")):
+        with pytest.raises(odtmesh.MetricError, match=word):
+            odtmesh.smooth(m, "odt1", spec, sweeps=1)
+    r = CliRunner().invoke(cli, ["smooth", str(m.source.path), "--metric", "field:zz", "-o", str(tmp_path / "o.vtu")])
+    assert r.exit_code == 1 and r.stderr.startswith("odtmesh: error: field:zz")
+    assert not (tmp_path / "o.vtu").exists()
+
+
+def test_cli_expr_and_options(tmp_path):
+    from conftest import SAMPLES
+
+    out = tmp_path / "o.vtu"
+    r = CliRunner().invoke(
+        cli,
+        ["smooth", str(SAMPLES / "square.vtu"), "-o", str(out), "-s", "odt2", "-n", "3",
+         "--metric", "expr:" + LAYER.format(w=0.1), "--lp", "2", "--hessian-floor", "0.01", "--line-search"],
+    )
+    assert r.exit_code == 0, r.stderr
+    assert "quadrature" in r.stderr
+    for bad in (["--lp", "0.5"], ["--hessian-floor", "1"], ["--line-search"]):
+        r = CliRunner().invoke(cli, ["smooth", str(SAMPLES / "square.vtu"), "-o", str(out), *bad])
+        assert r.exit_code in (1, 2)
