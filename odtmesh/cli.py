@@ -329,6 +329,73 @@ def smooth(
         raise click.exceptions.Exit(1)
 
 
+def _p_values(ctx, param, values: tuple[str, ...]) -> list[float]:
+    out = []
+    for v in values or ("1", "2", "inf"):
+        try:
+            p = float(v)
+        except ValueError:
+            raise click.BadParameter(f"{v!r} is not a number (use 1, 2, ... or inf)") from None
+        if not p >= 1:
+            raise click.BadParameter(f"p must be at least 1 (or inf), got {v}")
+        out.append(p)
+    return out
+
+
+@cli.command(epilog=EXIT_CODES)
+@click.argument("mesh", type=click.Path(path_type=Path))
+@click.option(
+    "--metric",
+    default="iso",
+    show_default=True,
+    callback=_metric_spec,
+    help="The function f of the error, as for 'odtmesh smooth'.",
+)
+@click.option(
+    "-p",
+    "ps",
+    multiple=True,
+    callback=_p_values,
+    metavar="P",
+    help="Norm(s) of Q(T, f, p) = ||f - f_I||_Lp: p >= 1 or inf; repeat for several "
+    "[default: 1, 2, inf].",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of tables.")
+@handle_errors
+def quality(mesh: Path, metric: str, ps: list[float], as_json: bool) -> None:
+    """Report the quality of the triangle mesh MESH, as stored.
+
+    The error-based quality Q(T, f, p) of the paper (exact for quadratic f at p = 1, 2
+    and inf; otherwise by a stated quadrature or sample), the ratio of Q(T, |x|^2, 1) to
+    its lower bound for the same number of cells (1 only for an equilateral mesh),
+    angles, radius ratios, edge-length ratios in the metric and the inverted and
+    degenerate cell counts. Tables with histograms go to stdout; --json prints one
+    object for scripts.
+    """
+    import json as _json
+    from types import SimpleNamespace
+
+    from .io import read_raw
+    from .report import histogram, quality_table
+    from .report_quality import assess
+
+    pts, cells = read_raw(mesh)
+    spec = metric
+    if spec.startswith("field:"):
+        met = parse_metric(spec, pts.shape[1], read(mesh))
+    else:
+        met = parse_metric(spec, pts.shape[1], SimpleNamespace(points=pts, cells=cells))
+    rep = assess(pts, cells, met, ps)
+    if as_json:
+        out = {k: v for k, v in rep.items() if not k.startswith("_")}
+        click.echo(_json.dumps(out, indent=2, default=float))
+        return
+    console = Console(highlight=False)
+    console.print(quality_table(rep, str(mesh)))
+    console.print(histogram(rep["_angles"], 0, 180, 18, "angles (degrees)"))
+    console.print(histogram(rep["_radius_ratio"], 0, 1, 10, "radius ratio 2r/R"))
+
+
 def _smooth_one(inp, out, log, options, console, quiet, no_timings):
     for p in [out] + ([log] if log else []):
         parent = p.parent if str(p.parent) else Path(".")

@@ -68,6 +68,34 @@ def _one_line(exc: BaseException) -> str:
     return text if len(text) < 300 else text[:297] + "..."
 
 
+def _read_meshio(p: Path, file_format: str | None = None) -> meshio.Mesh:
+    if not p.exists():
+        raise MeshError(f"cannot read '{p}': no such file")
+    if p.is_dir():
+        raise MeshError(f"cannot read '{p}': it is a directory")
+    if not os.access(p, os.R_OK):
+        raise MeshError(f"cannot read '{p}': permission denied")
+    if p.stat().st_size == 0:
+        raise MeshError(f"cannot read '{p}': the file is empty")
+    fmt = file_format or ("gmsh" if _sniff_gmsh(p) else None)
+    if fmt is None:
+        try:
+            meshio._helpers._filetypes_from_path(p)
+        except meshio.ReadError:
+            raise MeshError(
+                f"cannot read '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'"
+            ) from None
+    said = _io.StringIO()
+    try:
+        with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
+            return meshio.read(p, file_format=fmt)
+    except (Exception, SystemExit) as exc:  # meshio raises many kinds, and may sys.exit
+        reason = _one_line(exc) if not isinstance(exc, SystemExit) else ""
+        said_text = " ".join(said.getvalue().split()).removeprefix("Error: ")[:300]
+        reason = reason or said_text or "not a valid mesh file"
+        raise MeshError(f"cannot read '{p}': {reason}") from None
+
+
 def read(path: str | os.PathLike[str], file_format: str | None = None) -> Mesh:
     """Read a triangle mesh (any format meshio reads) into a :class:`Mesh`.
 
@@ -79,32 +107,8 @@ def read(path: str | os.PathLike[str], file_format: str | None = None) -> Mesh:
     blocks are never flipped. Raises MeshError with a one-line reason.
     """
     p = Path(path)
-    if not p.exists():
-        raise MeshError(f"cannot read '{p}': no such file")
-    if p.is_dir():
-        raise MeshError(f"cannot read '{p}': it is a directory")
-    if not os.access(p, os.R_OK):
-        raise MeshError(f"cannot read '{p}': permission denied")
-    if p.stat().st_size == 0:
-        raise MeshError(f"cannot read '{p}': the file is empty")
-    gmsh = _sniff_gmsh(p)
-    fmt = file_format or ("gmsh" if gmsh else None)
-    if fmt is None:
-        try:
-            meshio._helpers._filetypes_from_path(p)
-        except meshio.ReadError:
-            raise MeshError(
-                f"cannot read '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'"
-            ) from None
-    said = _io.StringIO()
-    try:
-        with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
-            m = meshio.read(p, file_format=fmt)
-    except (Exception, SystemExit) as exc:  # meshio raises many kinds, and may sys.exit
-        reason = _one_line(exc) if not isinstance(exc, SystemExit) else ""
-        said_text = " ".join(said.getvalue().split()).removeprefix("Error: ")[:300]
-        reason = reason or said_text or "not a valid mesh file"
-        raise MeshError(f"cannot read '{p}': {reason}") from None
+    gmsh = _sniff_gmsh(p) if p.is_file() else None
+    m = _read_meshio(p, file_format)
     return from_meshio(m, p, gmsh)
 
 
@@ -112,6 +116,17 @@ def from_meshio(
     m: meshio.Mesh, path: Path | None = None, gmsh: tuple[str, bool] | None = None
 ) -> Mesh:
     """Build a Mesh from a meshio mesh (see ``read``)."""
+    where = f"'{path}'" if path is not None else "the mesh"
+    pts, cells, labels, pinned, cons, src = _extract(m, path, gmsh)
+    try:
+        return Mesh(pts, cells, labels, pinned, cons, src)
+    except MeshError as exc:
+        raise MeshError(f"{where}: {exc}") from None
+
+
+def _extract(m: meshio.Mesh, path: Path | None, gmsh: tuple[str, bool] | None):
+    """Points (2D), triangles as stored, labels, pinned vertices, constrained edges and
+    the Source of a meshio mesh, with the checks that need no geometry."""
     where = f"'{path}'" if path is not None else "the mesh"
     pts = np.asarray(m.points)
     if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) == 0:
@@ -169,10 +184,16 @@ def from_meshio(
         gmsh_format=gmsh[0] if gmsh else None,
         gmsh_binary=gmsh[1] if gmsh else False,
     )
-    try:
-        return Mesh(pts, cells, labels, pinned, cons, src)
-    except MeshError as exc:
-        raise MeshError(f"{where}: {exc}") from None
+    return pts, cells, labels, pinned, cons, src
+
+
+def read_raw(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Points and triangles as the file stores them: no reorientation and no refusal of
+    degenerate, inverted or overlapping cells (for reporting on them)."""
+    p = Path(path)
+    m = _read_meshio(p)
+    pts, cells, *_ = _extract(m, p, None)
+    return pts, cells.astype(np.int64)
 
 
 def _labels(m: meshio.Mesh, blocks: tuple[int, ...], ncells: int) -> np.ndarray:

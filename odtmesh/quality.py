@@ -117,3 +117,73 @@ def interpolation_errors(
         fx = f(x.reshape(-1, points.shape[1])).reshape(len(c), -1)
         out[lo : lo + chunk] = vol[lo : lo + chunk] * (np.abs(fx - fi) ** p @ w)
     return out
+
+
+def lattice_points(k: int) -> np.ndarray:
+    """Barycentric coordinates of the order-k lattice of a triangle ((k+1)(k+2)/2 points)."""
+    pts = [(i, j, k - i - j) for i in range(k + 1) for j in range(k + 1 - i)]
+    return np.array(pts, dtype=float) / k
+
+
+#: the sup-norm sample: the barycentric lattice of this order in every triangle
+SUP_LATTICE = 24
+
+
+def sup_errors(
+    points: np.ndarray, cells: np.ndarray, f, k: int = SUP_LATTICE, chunk: int = 5000
+) -> np.ndarray:
+    """Per triangle, max |f - f_I| over the order-k barycentric lattice of the triangle."""
+    lam = lattice_points(k)
+    fv = f(points)
+    out = np.empty(len(cells))
+    for lo in range(0, len(cells), chunk):
+        c = cells[lo : lo + chunk]
+        x = np.einsum("qk,mkd->mqd", lam, points[c])
+        fi = np.einsum("qk,mk->mq", lam, fv[c])
+        fx = f(x.reshape(-1, points.shape[1])).reshape(len(c), -1)
+        out[lo : lo + chunk] = np.abs(fx - fi).max(axis=1)
+    return out
+
+
+def quadratic_sup_errors(points: np.ndarray, cells: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Exact max of f_I - f >= 0 per triangle for f = x^T H x / 2 with H positive definite.
+
+    f_I - f is a concave quadratic; its maximum is at the stationary point if that lies
+    in the triangle, else on an edge, where it is a concave parabola in the edge
+    parameter (maximum 1/8 e^T H e at the edge midpoint, as f_I - f vanishes at both ends).
+    """
+    x = points[cells]
+    # relative to vertex 0: g(y) = f_I(y) - f(y) with f(y) = y^T H y / 2 (shift-invariant)
+    e1, e2 = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
+    q = lambda a: 0.5 * np.einsum("mi,ij,mj->m", a, h, a)  # noqa: E731
+    # in barycentric terms y = s e1 + t e2: g = s q(e1) + t q(e2) - q(s e1 + t e2)
+    a11, a22 = 2 * q(e1), 2 * q(e2)
+    a12 = np.einsum("mi,ij,mj->m", e1, h, e2)
+    det = a11 * a22 - a12**2
+    # stationary point: [a11 a12; a12 a22] [s t] = [q(e1) q(e2)]
+    b1, b2 = q(e1), q(e2)
+    s = (b1 * a22 - b2 * a12) / det
+    t = (a11 * b2 - a12 * b1) / det
+    inside = (s >= 0) & (t >= 0) & (s + t <= 1)
+    interior = s * b1 + t * b2 - 0.5 * (a11 * s * s + 2 * a12 * s * t + a22 * t * t)
+    edges = np.stack([q(e1), q(e2), q(x[:, 2] - x[:, 1])], axis=1) / 4
+    return np.where(inside, interior, edges.max(axis=1))
+
+
+def triangle_shape(points: np.ndarray, cells: np.ndarray, h: np.ndarray | None = None):
+    """Per triangle: radius ratio 2r/R (1 for equilateral) and the ratio of the longest to
+    the shortest edge measured in the metric h (Euclidean when None)."""
+    x = points[cells]
+    e = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 1], x[:, 0] - x[:, 2]], axis=1)
+    lengths = np.linalg.norm(e, axis=2)
+    area = 0.5 * np.abs(e[:, 0, 0] * e[:, 1, 1] - e[:, 0, 1] * e[:, 1, 0])
+    a, b, c = lengths.T
+    s = (a + b + c) / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = area / s
+        big_r = a * b * c / (4 * area)
+        rr = np.where(area > 0, 2 * r / big_r, 0.0)
+        hm = np.eye(points.shape[1]) if h is None else h
+        lm = np.sqrt(np.einsum("mki,ij,mkj->mk", e, hm, e))
+        ratio = lm.max(axis=1) / lm.min(axis=1)
+    return rr, ratio

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
@@ -148,4 +149,45 @@ def summary_table(records: Sequence[SweepRecord], info: dict[str, Any], title: s
         f"stopped: {info.get('stop_reason')}"
     )
     t.caption_justify = "left"
+    return t
+
+
+def histogram(values, lo: float, hi: float, bins: int, title: str, width: int = 40) -> Table:
+    """A terminal histogram: one row per bin with a bar and the count."""
+    counts, edges = np.histogram(np.clip(values, lo, hi), bins=bins, range=(lo, hi))
+    top = max(int(counts.max()), 1)
+    t = Table(title=title, title_justify="left", show_header=False, box=None, pad_edge=False)
+    t.add_column(justify="right")
+    t.add_column()
+    t.add_column(justify="right")
+    for c, a, b in zip(counts, edges[:-1], edges[1:]):
+        bar = "█" * int(round(width * c / top))
+        if c and not bar:
+            bar = "▏"
+        t.add_row(f"{a:g}-{b:g}", f"[cyan]{bar}[/cyan]", str(int(c)))
+    return t
+
+
+def quality_table(rep: dict[str, Any], title: str) -> Table:
+    """The quality report as a table."""
+    t = Table(title=title, title_justify="left", show_header=False)
+    t.add_column()
+    t.add_column(justify="right")
+    t.add_row(
+        "vertices / cells / dimension", f"{rep['vertices']} / {rep['cells']} / {rep['dimension']}"
+    )
+    t.add_row("f", str(rep["metric"]))
+    for p, v in rep["error"].items():
+        t.add_row(f"Q(T, f, {p})", f"{v:.6g}  [dim]({rep['error_method'][p]})[/dim]")
+    t.add_row("Q(T, |x|^2, 1) / lower bound", f"{rep['bound_ratio']:.4f}")
+    t.add_row("min / max angle", f"{rep['min_angle']:.2f} / {rep['max_angle']:.2f}")
+    rr, er = rep["radius_ratio"], rep["edge_ratio"]
+    t.add_row(
+        "radius ratio min / mean / max", f"{rr['min']:.3f} / {rr['mean']:.3f} / {rr['max']:.3f}"
+    )
+    t.add_row(
+        "edge ratio in the metric min / mean / max",
+        f"{er['min']:.3f} / {er['mean']:.3f} / {er['max']:.3f}",
+    )
+    t.add_row("inverted / degenerate cells", f"{rep['inverted']} / {rep['degenerate']}")
     return t

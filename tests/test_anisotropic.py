@@ -22,7 +22,10 @@ LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/{w})**2)+0.5*((x+0.1)**2+(y+0.1
 
 def mesh_with_data(tmp_path, pts, cells, **point_data):
     path = tmp_path / "m.vtu"
-    meshio.write(path, meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)], point_data=point_data))
+    meshio.write(
+        path,
+        meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)], point_data=point_data),
+    )
     return odtmesh.read(path)
 
 
@@ -97,7 +100,10 @@ def test_expression_code_never_runs(tmp_path):
 
     shutil.copy(SAMPLES / "square.vtu", mesh)
     flag = tmp_path / "PWNED"
-    for spec in (f"expr:__import__('os').system('touch {flag}')", f"expr:exec('open(\"{flag}\",\"w\")')"):
+    for spec in (
+        f"expr:__import__('os').system('touch {flag}')",
+        f'expr:exec(\'open("{flag}","w")\')',
+    ):
         r = CliRunner().invoke(cli, ["smooth", str(mesh), "--metric", spec])
         assert r.exit_code == 2 and "Traceback" not in r.stderr
     assert not flag.exists()
@@ -196,7 +202,9 @@ def test_odt2_layer_beats_isotropic_and_matches_reference():
     got = fine_errors(r.mesh, f)
     assert got[0] <= 0.6 * iso[0] and got[1] <= 0.6 * iso[1]
     assert np.all(r.mesh.volumes > 0)
-    ls = fine_errors(odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=10, line_search=True).mesh, f)
+    ls = fine_errors(
+        odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=10, line_search=True).mesh, f
+    )
     assert ls[0] <= 0.6 * iso[0]
 
 
@@ -227,7 +235,9 @@ def test_line_search_on_quadratic_takes_the_full_odt_step():
     m = odtmesh.Mesh(pts, cells)
     # an expression whose Hessian is not constant-detected: add a tiny cubic
     a = odtmesh.smooth(m, "odt2", "expr:x**2+y**2+1e-12*x**3", sweeps=2, swap=False)
-    b = odtmesh.smooth(m, "odt2", "expr:x**2+y**2+1e-12*x**3", sweeps=2, swap=False, line_search=True)
+    b = odtmesh.smooth(
+        m, "odt2", "expr:x**2+y**2+1e-12*x**3", sweeps=2, swap=False, line_search=True
+    )
     assert np.max(np.abs(a.mesh.points - b.mesh.points)) < 1e-9
     e = [x.error for x in b.records]
     assert all(y <= x * (1 + 1e-9) for x, y in zip(e, e[1:]))
@@ -245,8 +255,12 @@ def test_constant_density_cvt2_is_cvt1(tmp_path):
 def test_density_refusals(tmp_path):
     pts, cells = paper_square(6, per_side=8, interior=50)
     m = mesh_with_data(tmp_path, pts, cells, rho=np.where(pts[:, 0] > 0.5, 1.0, -1.0))
-    for spec, word in (("expr:x-0.5", "positive"), ("field:rho", "positive"), ("field:nope", "no point data"),
-                       ("expr:log(x-2)", "not finite")):
+    for spec, word in (
+        ("expr:x-0.5", "positive"),
+        ("field:rho", "positive"),
+        ("field:nope", "no point data"),
+        ("expr:log(x-2)", "not finite"),
+    ):
         with pytest.raises(odtmesh.MetricError, match=word):
             odtmesh.smooth(m, "cvt2", density=spec, sweeps=1)
     with pytest.raises(odtmesh.OdtmeshError, match="cvt2"):
@@ -258,10 +272,16 @@ def test_field_refusals(tmp_path):
     bad = np.ones(len(pts))
     bad[5] = np.nan
     m = mesh_with_data(tmp_path, pts, cells, two=np.ones((len(pts), 2)), nan=bad)
-    for spec, word in (("field:two", "expected 1 component"), ("field:nan", "NaN"), ("field:zz", "no point data")):
+    for spec, word in (
+        ("field:two", "expected 1 component"),
+        ("field:nan", "NaN"),
+        ("field:zz", "no point data"),
+    ):
         with pytest.raises(odtmesh.MetricError, match=word):
             odtmesh.smooth(m, "odt1", spec, sweeps=1)
-    r = CliRunner().invoke(cli, ["smooth", str(m.source.path), "--metric", "field:zz", "-o", str(tmp_path / "o.vtu")])
+    r = CliRunner().invoke(
+        cli, ["smooth", str(m.source.path), "--metric", "field:zz", "-o", str(tmp_path / "o.vtu")]
+    )
     assert r.exit_code == 1 and r.stderr.startswith("odtmesh: error: field:zz")
     assert not (tmp_path / "o.vtu").exists()
 
@@ -272,8 +292,23 @@ def test_cli_expr_and_options(tmp_path):
     out = tmp_path / "o.vtu"
     r = CliRunner().invoke(
         cli,
-        ["smooth", str(SAMPLES / "square.vtu"), "-o", str(out), "-s", "odt2", "-n", "3",
-         "--metric", "expr:" + LAYER.format(w=0.1), "--lp", "2", "--hessian-floor", "0.01", "--line-search"],
+        [
+            "smooth",
+            str(SAMPLES / "square.vtu"),
+            "-o",
+            str(out),
+            "-s",
+            "odt2",
+            "-n",
+            "3",
+            "--metric",
+            "expr:" + LAYER.format(w=0.1),
+            "--lp",
+            "2",
+            "--hessian-floor",
+            "0.01",
+            "--line-search",
+        ],
     )
     assert r.exit_code == 0, r.stderr
     assert "quadrature" in r.stderr

@@ -1,0 +1,114 @@
+"""``odtmesh quality``: the error-based quality Q(T, f, p), its bound, and geometry."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from . import kernels
+from .errors import MeshError, MetricError
+from .geometry import triangle_angles
+from .metrics import Expression, Field, Quadratic
+from .quality import (
+    ERROR_RULE_LEVEL,
+    SUP_LATTICE,
+    interpolation_errors,
+    quadratic_cell_errors,
+    quadratic_sup_errors,
+    regular_simplex_constant,
+    sup_errors,
+    triangle_shape,
+)
+
+
+def _f_of(metric):
+    if isinstance(metric, Quadratic):
+        h = metric.hessian
+        return lambda x: 0.5 * np.einsum("pi,ij,pj->p", x, h, x)
+    if isinstance(metric, Expression):
+        return metric.fn.values
+    return None
+
+
+def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> dict[str, Any]:
+    """The quality report of a triangle mesh as stored (cells in either orientation).
+
+    ``ps``: the p of Q(T, f, p) = ||f - f_I||_Lp wanted (math.inf for the sup norm).
+    """
+    if points.shape[1] != 2 or cells.shape[1] != 3:
+        raise MeshError("odtmesh quality handles triangle meshes")
+    used = np.bincount(cells.ravel(), minlength=len(points)) > 0
+    if not np.all(np.isfinite(points[used])):
+        raise MeshError("points have NaN or infinite coordinates")
+    vol = kernels.signed_volumes(np.ascontiguousarray(points), cells)
+    extent = float(np.ptp(points[used], axis=0).max())
+    degenerate = np.abs(vol) <= 1e-14 * extent**2
+    orient = np.sign(np.sum(np.sign(vol[~degenerate]))) or 1.0
+    inverted = (~degenerate) & (np.sign(vol) == -orient)
+    ok = ~degenerate
+    pts = np.ascontiguousarray(points)
+    good = np.ascontiguousarray(cells[ok])
+    ang = triangle_angles(pts, cells)
+    rr, ratio = triangle_shape(
+        pts, cells, metric.hessian if isinstance(metric, Quadratic) else None
+    )
+    f = _f_of(metric)
+    errors: dict[str, float] = {}
+    methods: dict[str, str] = {}
+    for p in ps:
+        key = "inf" if math.isinf(p) else f"{p:g}"
+        if isinstance(metric, Field):
+            if p != 1:
+                raise MetricError(
+                    f"-p {key}: a field: metric knows only the Hessian, so only the "
+                    "metric-based p = 1 error is available"
+                )
+            errors[key] = metric.error(pts, good, np.arange(len(pts)))
+            methods[key] = metric.error_kind
+        elif isinstance(metric, Quadratic) and p == 1:
+            errors[key] = float(quadratic_cell_errors(pts, good, metric.hessian).sum())
+            methods[key] = "exact (Lemma 1)"
+        elif isinstance(metric, Quadratic) and p == 2:
+            # (f - f_I)^2 has degree 4: Dunavant's 6-point rule (level 0) is exact
+            errors[key] = float(interpolation_errors(pts, good, f, 2.0, level=0).sum() ** 0.5)
+            methods[key] = "exact (degree-4 Dunavant rule)"
+        elif isinstance(metric, Quadratic) and math.isinf(p):
+            errors[key] = float(quadratic_sup_errors(pts, good, metric.hessian).max())
+            methods[key] = "exact (stationary point or edge midpoints)"
+        elif math.isinf(p):
+            errors[key] = float(sup_errors(pts, good, f).max())
+            methods[key] = f"max over the order-{SUP_LATTICE} barycentric lattice of each cell"
+        else:
+            errors[key] = float(interpolation_errors(pts, good, f, p).sum() ** (1 / p))
+            methods[key] = (
+                f"quadrature: Dunavant's 6-point rule on 4^{ERROR_RULE_LEVEL} subtriangles"
+            )
+    # how far from optimal: Q(T, |x|^2, 1) over C_n |Omega|^(1+2/n) / M^(2/n)
+    q_iso = float(quadratic_cell_errors(pts, good, 2 * np.eye(2)).sum())
+    area = float(np.abs(vol[ok]).sum())
+    m = int(ok.sum())
+    bound = regular_simplex_constant(2) * area**2 / m if m else float("nan")
+    return {
+        "vertices": int(used.sum()),
+        "cells": int(len(cells)),
+        "dimension": 2,
+        "metric": metric.description,
+        "error": errors,
+        "error_method": methods,
+        "bound_ratio": q_iso / bound if m else float("nan"),
+        "min_angle": float(ang.min()),
+        "max_angle": float(ang.max()),
+        "radius_ratio": {"min": float(rr.min()), "mean": float(rr.mean()), "max": float(rr.max())},
+        "edge_ratio": {
+            "min": float(ratio[ok].min()),
+            "mean": float(ratio[ok].mean()),
+            "max": float(ratio[ok].max()),
+        },
+        "inverted": int(inverted.sum()),
+        "degenerate": int(degenerate.sum()),
+        "area": area,
+        "_angles": ang.ravel(),
+        "_radius_ratio": rr,
+    }

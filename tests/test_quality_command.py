@@ -1,0 +1,165 @@
+"""odtmesh quality: errors against independent evaluations, geometry and counts exact."""
+
+from __future__ import annotations
+
+import json
+
+import meshio
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLES, paper_square
+
+from odtmesh.cli import cli
+from odtmesh.expr import Function
+from odtmesh.metrics import parse_metric
+from odtmesh.report_quality import assess
+
+LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.05)**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
+
+
+def run_json(*args):
+    r = CliRunner().invoke(cli, ["quality", *map(str, args), "--json"])
+    assert r.exit_code == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def fine_reference(points, cells, f, p, levels=6):
+    """An independent composite rule: the centroid rule on 4**levels subtriangles."""
+    total = 0.0
+    for tri in points[cells]:
+        sub = [tri]
+        for _ in range(levels):
+            nxt = []
+            for t in sub:
+                a, b, c = t
+                ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+                nxt += [np.array(x) for x in ([a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca])]
+            sub = nxt
+        sub = np.array(sub)
+        cen = sub.mean(axis=1)
+        # f_I at the centroids: barycentric coordinates in the big triangle
+        m = np.array([tri[1] - tri[0], tri[2] - tri[0]]).T
+        lam12 = np.linalg.solve(m, (cen - tri[0]).T).T
+        lam = np.c_[1 - lam12.sum(1), lam12]
+        fi = lam @ f(tri)
+        area = abs(np.linalg.det(m)) / 2
+        total += area / len(sub) * np.sum(np.abs(f(cen) - fi) ** p)
+    return total ** (1 / p)
+
+
+def test_quadratic_errors_exact(tmp_path):
+    pts, cells = paper_square(2, per_side=6, interior=25)
+    h = np.array([[20.0, 3.0], [3.0, 2.0]])
+    f = lambda x: 0.5 * np.einsum("pi,ij,pj->p", x, h, x)  # noqa: E731
+    rep = assess(pts, cells, parse_metric("quad:20,3,2", 2), [1, 2, np.inf])
+    # p = 1: Theorem 2 with the exact integral of f over the unit square
+    integral = (20 / 3 + 2 * 3 / 4 + 2 / 3) / 2
+    u, v = pts[cells[:, 1]] - pts[cells[:, 0]], pts[cells[:, 2]] - pts[cells[:, 0]]
+    area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    t2 = np.sum(area * f(pts)[cells].sum(axis=1)) / 3 - integral
+    assert abs(rep["error"]["1"] - t2) < 1e-9 * t2
+    # p = 2 against an independent fine rule (the integrand is smooth: converges fast)
+    ref2 = fine_reference(pts, cells, f, 2, levels=5)
+    assert abs(rep["error"]["2"] / ref2 - 1) < 1e-3
+    # inf: the sampled maximum never exceeds the exact one, and comes close
+    rng = np.random.default_rng(0)
+    best = 0.0
+    for tri in pts[cells]:
+        lam = rng.dirichlet([1, 1, 1], 4000)
+        x = lam @ tri
+        best = max(best, np.max(lam @ f(tri) - f(x)))
+    assert best <= rep["error"]["inf"] * (1 + 1e-12) and best > 0.99 * rep["error"]["inf"]
+
+
+def test_layer_errors_within_one_percent_of_fine_quadrature(tmp_path):
+    pts, cells = paper_square(4, per_side=8, interior=60)
+    fn = Function(LAYER, 2)
+    rep = assess(pts, cells, parse_metric("expr:" + LAYER, 2), [1, 2, np.inf])
+    for p in (1, 2):
+        ref = fine_reference(pts, cells, fn.values, p)
+        assert abs(rep["error"][str(p)] / ref - 1) < 0.01, p
+    rng = np.random.default_rng(1)
+    best = 0.0
+    for tri in pts[cells]:
+        lam = rng.dirichlet([1, 1, 1], 3000)
+        best = max(best, np.max(np.abs(lam @ fn.values(tri) - fn.values(lam @ tri))))
+    assert rep["error"]["inf"] >= 0.97 * best
+
+
+def test_angles_counts_and_inverted_exact(tmp_path):
+    pts, cells = paper_square(5, per_side=6, interior=30)
+    cells = cells.copy()
+    cells[:7] = cells[:7, ::-1]  # seven cells stored the other way round
+    path = tmp_path / "m.vtu"
+    meshio.write(path, meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)]))
+    rep = run_json(path)
+    x = pts[cells]
+    angles = []
+    for k in range(3):
+        a = np.linalg.norm(x[:, (k + 1) % 3] - x[:, (k + 2) % 3], axis=1)
+        b = np.linalg.norm(x[:, k] - x[:, (k + 1) % 3], axis=1)
+        c = np.linalg.norm(x[:, k] - x[:, (k + 2) % 3], axis=1)
+        angles.append(np.degrees(np.arccos((b**2 + c**2 - a**2) / (2 * b * c))))
+    angles = np.array(angles)
+    assert (
+        abs(rep["min_angle"] - angles.min()) < 1e-9 and abs(rep["max_angle"] - angles.max()) < 1e-9
+    )
+    assert rep["inverted"] == 7 and rep["degenerate"] == 0
+    assert rep["vertices"] == len(pts) and rep["cells"] == len(cells) and rep["dimension"] == 2
+    assert set(rep["error"]) == {"1", "2", "inf"}
+    assert rep["bound_ratio"] > 1
+
+
+def test_bound_ratio_is_one_for_equilateral_mesh(tmp_path):
+    # a patch of equilateral triangles: Q(T, |x|^2, 1) equals the bound
+    s = np.sqrt(3) / 2
+    pts = np.array([[0, 0], [1, 0], [0.5, s], [1.5, s], [2, 0]])
+    cells = np.array([[0, 1, 2], [1, 3, 2], [1, 4, 3]])
+    rep = assess(pts.astype(float), cells, parse_metric("iso", 2), [1])
+    assert abs(rep["bound_ratio"] - 1) < 1e-12
+
+
+def test_quality_bad_input(tmp_path):
+    sq = SAMPLES / "square.vtu"
+    for bad in (["-p", "0.5"], ["-p", "abc"]):
+        r = CliRunner().invoke(cli, ["quality", str(sq), *bad])
+        assert r.exit_code == 2
+    r = CliRunner().invoke(cli, ["quality", str(sq), "--metric", "quad:1,0,1,0,0,1"])
+    assert r.exit_code == 1 and r.stderr.startswith("odtmesh: error:")
+    r = CliRunner().invoke(cli, ["quality", str(tmp_path / "missing.vtu")])
+    assert r.exit_code == 1 and "no such file" in r.stderr
+
+
+def test_quality_human_output_has_histograms():
+    r = CliRunner().invoke(cli, ["quality", str(SAMPLES / "square.vtu")])
+    assert r.exit_code == 0
+    assert (
+        "angles (degrees)" in r.stdout and "radius ratio" in r.stdout and "Q(T, f, 1)" in r.stdout
+    )
+    assert r.stderr == ""
+
+
+@pytest.mark.parametrize("spec", ["iso", "quad:20,0,2", "expr:" + LAYER])
+def test_smooth_log_error_matches_quality(tmp_path, spec):
+    out, log = tmp_path / "o.vtu", tmp_path / "l.jsonl"
+    r = CliRunner().invoke(
+        cli,
+        [
+            "smooth",
+            str(SAMPLES / "square.vtu"),
+            "-o",
+            str(out),
+            "-n",
+            "3",
+            "--metric",
+            spec,
+            "--log",
+            str(log),
+            "-q",
+        ],
+    )
+    assert r.exit_code == 0, r.stderr
+    last = json.loads(log.read_text().splitlines()[-1])
+    rep = run_json(out, "--metric", spec, "-p", "1")
+    assert abs(last["error"] / rep["error"]["1"] - 1) < 1e-9
