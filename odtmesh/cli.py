@@ -396,6 +396,39 @@ def quality(mesh: Path, metric: str, ps: list[float], as_json: bool) -> None:
     console.print(histogram(rep["_radius_ratio"], 0, 1, 10, "radius ratio 2r/R"))
 
 
+@cli.command(epilog=EXIT_CODES)
+@click.argument("mesh", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(path_type=Path, dir_okay=False),
+    required=True,
+    help="The picture to write (PNG).",
+)
+@click.option(
+    "--log",
+    "logs",
+    multiple=True,
+    type=click.Path(path_type=Path),
+    help="An odtmesh log (.csv or .jsonl) whose error per sweep is drawn beside the "
+    "mesh; repeat to compare runs.",
+)
+@handle_errors
+def plot(mesh: Path, output: Path, logs: tuple[Path, ...]) -> None:
+    """Draw the 2D mesh MESH, cells coloured by radius ratio, to a PNG.
+
+    Needs the optional extra: pip install 'odtmesh[plot]'.
+    """
+    from .io import read_raw
+    from .plots import plot as draw
+    from .plots import read_log
+
+    if output.suffix.lower() != ".png":
+        raise click.BadParameter("the picture must be a .png file", param_hint="'-o'")
+    pts, cells = read_raw(mesh)
+    draw(pts, cells, output, [(p.stem, read_log(p)) for p in logs], title=mesh.name)
+
+
 def _smooth_one(inp, out, log, options, console, quiet, no_timings):
     for p in [out] + ([log] if log else []):
         parent = p.parent if str(p.parent) else Path(".")

@@ -1,0 +1,133 @@
+"""Reproduce the paper's Section 5 (Figures 5-9 and Table 1) with odtmesh.
+
+    pip install -e ".[plot]" && python examples/section5.py
+
+Writes docs/figure5.png ... docs/figure9.png and docs/table1.md, and refreshes the
+"Section 5 reproduced" block of README.md. Uses the shipped sample_meshes/square.vtu
+(the paper's first example: 437 vertices).
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+import odtmesh  # noqa: E402
+from odtmesh.expr import Function  # noqa: E402
+from odtmesh.plots import draw_mesh  # noqa: E402
+from odtmesh.quality import interpolation_errors  # noqa: E402
+
+DOCS = ROOT / "docs"
+LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.05)**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
+
+
+def save(fig, name):
+    fig.tight_layout()
+    fig.savefig(DOCS / name, dpi=80)
+    plt.close(fig)
+
+
+def main() -> None:
+    DOCS.mkdir(exist_ok=True)
+    mesh = odtmesh.read(ROOT / "sample_meshes" / "square.vtu")
+    pts = np.asarray(mesh.points)
+    runs = {s: odtmesh.smooth(mesh, s, sweeps=10) for s in ("laplace", "cvt1", "odt1")}
+
+    fig, axes = plt.subplots(2, 2, figsize=(9, 9))
+    draw_mesh(axes[0, 0], pts, mesh.cells, "(a) original mesh")
+    for ax, (s, r) in zip(axes.ravel()[1:], runs.items()):
+        draw_mesh(ax, np.asarray(r.mesh.points), r.mesh.cells, f"{s}, 10 sweeps with swaps")
+    save(fig, "figure5.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for s, r in runs.items():
+        ax.plot([x.sweep + 1 for x in r.records], [x.error for x in r.records], "o-", label=s)
+    ax.set_xlabel("step (1 = input)")
+    ax.set_ylabel("Q(T, |x|^2, 1)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    save(fig, "figure6.png")
+
+    # Table 1: seconds per sweep of the moves alone (the paper leaves out the swaps)
+    rows = []
+    times = {}
+    for s in runs:
+        rep = [odtmesh.smooth(mesh, s, sweeps=10, swap=False).records[1:] for _ in range(5)]
+        times[s] = [statistics.median(r[k].seconds for r in rep) * 1e3 for k in range(10)]
+    for k in range(10):
+        rows.append(f"| {k + 1} | " + " | ".join(f"{times[s][k]:.3f}" for s in runs) + " |")
+    table = "| step | laplace (ms) | cvt1 (ms) | odt1 (ms) |\n|---|---|---|---|\n" + "\n".join(rows)
+    (DOCS / "table1.md").write_text(table + "\n")
+
+    aniso = {n: odtmesh.smooth(mesh, "odt1", "quad:20,0,2", sweeps=n) for n in (1, 5, 20)}
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.5))
+    for ax, (n, r) in zip(axes, aniso.items()):
+        draw_mesh(ax, np.asarray(r.mesh.points), r.mesh.cells, f"f = 10x^2 + y^2, {n} sweeps")
+    save(fig, "figure7.png")
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot([x.sweep for x in aniso[20].records], [x.error for x in aniso[20].records], "o-")
+    ax.set_xlabel("sweep")
+    ax.set_ylabel("Q(T, f, 1), f = 10x^2 + y^2")
+    ax.grid(alpha=0.3)
+    save(fig, "figure8.png")
+
+    f = Function(LAYER, 2)
+    lay = odtmesh.smooth(mesh, "odt2", "expr:" + LAYER, sweeps=10)
+    iso = runs["odt1"]
+    e_l = interpolation_errors(np.asarray(lay.mesh.points), lay.mesh.cells, f.values, level=4).sum()
+    e_i = interpolation_errors(np.asarray(iso.mesh.points), iso.mesh.cells, f.values, level=4).sum()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5))
+    draw_mesh(axes[0], np.asarray(iso.mesh.points), iso.mesh.cells, f"odt1 (isotropic): L1 error {e_i:.2e}")
+    draw_mesh(axes[1], np.asarray(lay.mesh.points), lay.mesh.cells, f"odt2 on the layer: L1 error {e_l:.2e}")
+    save(fig, "figure9.png")
+
+    block = f"""<!-- section5 -->
+Made by `python examples/section5.py` (437-vertex sample mesh, boundary fixed).
+
+![Figure 5](docs/figure5.png)
+
+Figure 5: the input and the meshes after 10 sweeps of laplace, cvt1 and odt1, cells
+coloured by radius ratio. Final errors: laplace {runs['laplace'].records[-1].error:.3e},
+cvt1 {runs['cvt1'].records[-1].error:.3e}, odt1 {runs['odt1'].records[-1].error:.3e}.
+
+![Figure 6](docs/figure6.png)
+
+Table 1: milliseconds per sweep of the moves alone (no swaps), median of 5 runs, on the
+machine of benchmarks/README.md:
+
+{table}
+
+![Figure 7](docs/figure7.png)
+![Figure 8](docs/figure8.png)
+
+Figures 7 and 8: f = 10x^2 + y^2 after 1, 5 and 20 sweeps, and its error per sweep.
+Here the boundary stays fixed; the paper frees it (see `--free-boundary` once available).
+
+![Figure 9](docs/figure9.png)
+
+Figure 9-like: the layer of width 0.05, odt2, 10 sweeps (right) against isotropic odt1
+(left); L1 error (fine quadrature) {e_l:.2e} against {e_i:.2e}.
+<!-- /section5 -->"""
+    readme = ROOT / "README.md"
+    text = readme.read_text()
+    a, b = "<!-- section5 -->", "<!-- /section5 -->"
+    if a in text:
+        text = text[: text.index(a)] + block + text[text.index(b) + len(b) :]
+    else:
+        text = text.replace("## Python API", "## Section 5 reproduced\n\n" + block + "\n\n## Python API")
+    readme.write_text(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,101 @@
+"""Pictures (optional extra ``plot``: matplotlib): the mesh coloured by cell quality and
+the error per sweep (the paper's Figures 5-8)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import OdtmeshError, OutputError
+from .io import write_atomic
+from .quality import triangle_shape
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError:
+        raise OdtmeshError(
+            "plotting needs matplotlib, which is not installed: pip install 'odtmesh[plot]'"
+        ) from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def read_log(path: Path) -> list[dict]:
+    """Rows of an odtmesh log (.csv or .jsonl)."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise OdtmeshError(f"cannot read the log '{path}': {exc.strerror}") from None
+    try:
+        if Path(path).suffix.lower() in (".jsonl", ".ndjson"):
+            rows = [json.loads(line) for line in text.splitlines() if line.strip()]
+        else:
+            rows = list(csv.DictReader(text.splitlines()))
+        return [{"sweep": int(r["sweep"]), "error": float(r["error"])} for r in rows]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise OdtmeshError(f"'{path}' is not an odtmesh log: {exc}") from None
+
+
+def draw_mesh(ax, points: np.ndarray, cells: np.ndarray, title: str = "", colour: bool = True):
+    """The triangles, edges in black, filled by radius ratio (1 = equilateral)."""
+    rr, _ = triangle_shape(points, cells)
+    if colour:
+        pc = ax.tripcolor(
+            points[:, 0],
+            points[:, 1],
+            cells,
+            facecolors=rr,
+            cmap="viridis",
+            vmin=0,
+            vmax=1,
+            edgecolors="k",
+            linewidth=0.2,
+        )
+    else:
+        pc = ax.triplot(points[:, 0], points[:, 1], cells, color="k", linewidth=0.3)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    ax.set_title(title, fontsize=9)
+    return pc
+
+
+def plot(
+    points: np.ndarray,
+    cells: np.ndarray,
+    out: Path,
+    logs: list[tuple[str, list[dict]]] = (),
+    title: str = "",
+) -> None:
+    """Write a PNG: the mesh coloured by radius ratio, and beside it the error per sweep
+    of each log (semilog), as in the paper's Figure 6."""
+    out = Path(out)
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError(f"cannot write '{out}': directory '{parent}' does not exist")
+    plt = _pyplot()
+    if points.shape[1] != 2:
+        raise OdtmeshError("plot: only 2D meshes are drawn")
+    ncol = 2 if logs else 1
+    fig, axes = plt.subplots(1, ncol, figsize=(5.5 * ncol, 5), squeeze=False)
+    pc = draw_mesh(axes[0, 0], points, cells, title)
+    fig.colorbar(pc, ax=axes[0, 0], shrink=0.7, label="radius ratio 2r/R")
+    if logs:
+        ax = axes[0, 1]
+        for name, rows in logs:
+            ax.semilogy(
+                [r["sweep"] for r in rows], [r["error"] for r in rows], "o-", ms=3, label=name
+            )
+        ax.set_xlabel("sweep")
+        ax.set_ylabel("interpolation error Q(T, f, 1)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    write_atomic(out, lambda tmp: fig.savefig(tmp, format="png", dpi=120))
+    plt.close(fig)
