@@ -15,6 +15,7 @@ import traceback
 from pathlib import Path
 
 import click
+import numpy as np
 from rich.console import Console
 
 from . import __version__
@@ -322,7 +323,14 @@ def smooth(
                 soft_wrap=True,
             )
         else:
-            console.print(summary_table(result.records, info, f"{inp} -> {out}"))
+            from .report_quality import assess
+
+            iso_metric = parse_metric("iso", 2)
+            shapes = [
+                assess(np.asarray(m.points), np.asarray(m.cells), iso_metric, [])
+                for m in (result.input, result.mesh)
+            ]
+            console.print(summary_table(result.records, info, f"{inp} -> {out}", shapes))
     if many and not quiet:
         console.print(f"{len(jobs)} files: {len(jobs) - failed} smoothed, {failed} failed")
     if failed:

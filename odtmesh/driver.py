@@ -64,6 +64,8 @@ class Result:
     #: "sweeps" (all done), "converged" (nothing moved or flipped), "callback"
     stop_reason: str
     info: dict[str, Any] = field(default_factory=dict)
+    #: the mesh that was smoothed
+    input: Mesh | None = None
 
 
 def smooth(
@@ -112,7 +114,7 @@ def smooth(
     records = [state.record(0, 0, 0, 0.0)]
     stop = "sweeps"
     if callback is not None and callback(records[0]) is False:
-        return Result(mesh, records, "callback", state.info(sm))
+        return Result(mesh, records, "callback", state.info(sm), mesh)
     for s in range(1, sweeps + 1):
         t0 = time.perf_counter()
         moved = state.sweep(sm)
@@ -126,7 +128,7 @@ def smooth(
             stop = "converged"
             break
     out = Mesh._trusted(mesh, *state.arrays())
-    return Result(out, records, stop, state.info(sm))
+    return Result(out, records, stop, state.info(sm), mesh)
 
 
 class _State:

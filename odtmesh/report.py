@@ -129,8 +129,13 @@ class Reporter:
             )
 
 
-def summary_table(records: Sequence[SweepRecord], info: dict[str, Any], title: str) -> Table:
-    """Before/after table: error, angles, flips, time."""
+def summary_table(
+    records: Sequence[SweepRecord],
+    info: dict[str, Any],
+    title: str,
+    shapes: Sequence[dict[str, Any]] | None = None,
+) -> Table:
+    """Before/after table: error, angles, shape (from ``odtmesh quality``), flips, time."""
     first, last = records[0], records[-1]
     t = Table(title=title, title_justify="left")
     t.add_column("")
@@ -140,6 +145,12 @@ def summary_table(records: Sequence[SweepRecord], info: dict[str, Any], title: s
     t.add_row("error Q(T, f, 1)", f"{first.error:.6g}", f"{last.error:.6g} ({change:+.1f}%)")
     t.add_row("min angle", f"{first.min_angle:.2f}", f"{last.min_angle:.2f}")
     t.add_row("max angle", f"{first.max_angle:.2f}", f"{last.max_angle:.2f}")
+    if shapes:
+        a, b = shapes
+        t.add_row("Q(T, |x|^2, 1) / bound", f"{a['bound_ratio']:.4f}", f"{b['bound_ratio']:.4f}")
+        t.add_row(
+            "min radius ratio", f"{a['radius_ratio']['min']:.3f}", f"{b['radius_ratio']['min']:.3f}"
+        )
     t.add_row("sweeps", "", str(last.sweep))
     t.add_row("flips", "", str(sum(r.flips for r in records)))
     t.add_row("time (s)", "", f"{sum(r.seconds for r in records):.3f}")
