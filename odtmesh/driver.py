@@ -26,7 +26,7 @@ from .smoothers._sweep import sweep as sweep_kernel
 
 #: a move may shrink a cell of the star to this fraction of the star's mean cell volume
 #: and no further: targets that would invert or flatten a cell are pulled back
-MIN_VOLUME_FRACTION = 0.1
+MIN_VOLUME_FRACTION = 0.01
 #: steps along blocking constraints towards the projection (18) of an infeasible target
 SLIDES = 3
 #: cap on the flips of one Lawson pass, per cell. With one quadratic f each flip lowers
