@@ -366,6 +366,21 @@ def signed_volumes(points, cells):
     return out
 
 
+@njit(cache=True, inline="always")
+def _opposite_local(cells, t, k, u):
+    """Local index in cell u of its vertex off the facet k of cell t (u shares it)."""
+    c = cells.shape[1]
+    for q in range(c):
+        w = cells[u, q]
+        inside = False
+        for j in range(c):
+            if j != k and cells[t, j] == w:
+                inside = True
+        if not inside:
+            return q
+    return -1
+
+
 @njit(cache=True)
 def facet_neighbours(cells, n):
     """Neighbour across each local facet (M, d+1), -1 on the boundary.
@@ -408,14 +423,7 @@ def facet_neighbours(cells, n):
             if found == 1:
                 nbr[t, k] = other
                 # the same facet seen from the other cell
-                for q in range(c):
-                    w = cells[other, q]
-                    inside = False
-                    for j in range(c):
-                        if j != k and cells[t, j] == w:
-                            inside = True
-                    if not inside:
-                        nbr[other, q] = t
+                nbr[other, _opposite_local(cells, t, k, other)] = t
     return nbr, -1, -1
 
 
@@ -433,15 +441,7 @@ def first_fold(points, cells, nbr):
             u = nbr[t, k]
             if u <= t:
                 continue
-            other = -1
-            for q in range(c):
-                w = cells[u, q]
-                inside = False
-                for j in range(c):
-                    if j != k and cells[t, j] == w:
-                        inside = True
-                if not inside:
-                    other = w
+            other = cells[u, _opposite_local(cells, t, k, u)]
             x0 = points[other, 0]
             x1 = points[other, 1]
             x2 = points[other, 2] if d == 3 else 0.0

@@ -96,6 +96,17 @@ def composite_rule(level: int) -> tuple[np.ndarray, np.ndarray]:
 ERROR_RULE_LEVEL = 2
 
 
+def _pointwise_errors(points, cells, f, lam, chunk):
+    """For chunks of cells: (first cell, |f - f_I| at the barycentric points ``lam``)."""
+    fv = f(points)
+    for lo in range(0, len(cells), chunk):
+        c = cells[lo : lo + chunk]
+        x = np.einsum("qk,mkd->mqd", lam, points[c])
+        fi = np.einsum("qk,mk->mq", lam, fv[c])
+        fx = f(x.reshape(-1, points.shape[1])).reshape(len(c), -1)
+        yield lo, np.abs(fx - fi)
+
+
 def interpolation_errors(
     points: np.ndarray,
     cells: np.ndarray,
@@ -107,15 +118,10 @@ def interpolation_errors(
     """Per triangle ``∫ |f - f_I|^p`` (p finite) by the composite rule of ``level``;
     ``f`` maps (Q, 2) points to (Q,) values. Q(T, f, p) = (sum of these) ** (1/p)."""
     lam, w = composite_rule(level)
-    fv = f(points)
     vol = np.abs(signed_volumes(points, cells))
     out = np.empty(len(cells))
-    for lo in range(0, len(cells), chunk):
-        c = cells[lo : lo + chunk]
-        x = np.einsum("qk,mkd->mqd", lam, points[c])
-        fi = np.einsum("qk,mk->mq", lam, fv[c])
-        fx = f(x.reshape(-1, points.shape[1])).reshape(len(c), -1)
-        out[lo : lo + chunk] = vol[lo : lo + chunk] * (np.abs(fx - fi) ** p @ w)
+    for lo, err in _pointwise_errors(points, cells, f, lam, chunk):
+        out[lo : lo + len(err)] = vol[lo : lo + len(err)] * (err**p @ w)
     return out
 
 
@@ -133,15 +139,9 @@ def sup_errors(
     points: np.ndarray, cells: np.ndarray, f, k: int = SUP_LATTICE, chunk: int = 5000
 ) -> np.ndarray:
     """Per triangle, max |f - f_I| over the order-k barycentric lattice of the triangle."""
-    lam = lattice_points(k)
-    fv = f(points)
     out = np.empty(len(cells))
-    for lo in range(0, len(cells), chunk):
-        c = cells[lo : lo + chunk]
-        x = np.einsum("qk,mkd->mqd", lam, points[c])
-        fi = np.einsum("qk,mk->mq", lam, fv[c])
-        fx = f(x.reshape(-1, points.shape[1])).reshape(len(c), -1)
-        out[lo : lo + chunk] = np.abs(fx - fi).max(axis=1)
+    for lo, err in _pointwise_errors(points, cells, f, lattice_points(k), chunk):
+        out[lo : lo + len(err)] = err.max(axis=1)
     return out
 
 
