@@ -19,6 +19,8 @@ import numpy as np
 from rich.console import Console
 
 from . import __version__
+from .boundary import CORNER_ANGLE
+from .boundary import pins as boundary_pins
 from .driver import smooth as run_smooth
 from .errors import MetricError, OdtmeshError
 from .expr import parse as parse_expr
@@ -200,6 +202,29 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     help="With -s odt2 and an expr: metric: choose each step by the true local error E(x).",
 )
 @click.option(
+    "--free-boundary",
+    is_flag=True,
+    help="Let boundary and interface vertices slide along the input's polyline "
+    "(corners stay fixed).",
+)
+@click.option(
+    "--corner-angle",
+    type=click.FloatRange(0, 180, min_open=True, max_open=True),
+    default=CORNER_ANGLE,
+    show_default=True,
+    help="With --free-boundary: a curve vertex where the boundary turns by more than this "
+    "many degrees is a corner and stays fixed.",
+)
+@click.option(
+    "--fix-tag",
+    "fix_tags",
+    multiple=True,
+    metavar="NAME[=VALUE]",
+    help="With --free-boundary: pin the vertices of a gmsh physical group or cell set "
+    "(NAME), or of cells or points whose integer data NAME equals VALUE "
+    "(e.g. gmsh:physical=10). Repeatable.",
+)
+@click.option(
     "--swap/--no-swap",
     default=True,
     show_default=True,
@@ -230,6 +255,9 @@ def smooth(
     lp: float | None,
     density: str | None,
     line_search: bool,
+    free_boundary: bool,
+    corner_angle: float,
+    fix_tags: tuple[str, ...],
     swap: bool,
     log_path: Path | None,
     no_timings: bool,
@@ -300,11 +328,15 @@ def smooth(
         "lp": lp,
         "density": density,
         "line_search": line_search,
+        "free_boundary": free_boundary,
+        "corner_angle": corner_angle,
     }
+    if fix_tags and not free_boundary:
+        raise click.UsageError("--fix-tag pins vertices that --free-boundary would move; add it")
     failed = 0
     for inp, out, log in jobs:
         try:
-            result = _smooth_one(inp, out, log, options, console, quiet, no_timings)
+            result = _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags)
         except OdtmeshError as exc:
             if not many:
                 raise
@@ -437,14 +469,15 @@ def plot(mesh: Path, output: Path, logs: tuple[Path, ...]) -> None:
     draw(pts, cells, output, [(p.stem, read_log(p)) for p in logs], title=mesh.name)
 
 
-def _smooth_one(inp, out, log, options, console, quiet, no_timings):
+def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=()):
     for p in [out] + ([log] if log else []):
         parent = p.parent if str(p.parent) else Path(".")
         if not parent.is_dir():
             raise OdtmeshError(f"cannot write '{p}': directory '{parent}' does not exist")
     mesh = read(inp)
+    pin = boundary_pins(mesh, list(fix_tags)) if fix_tags else None
     with Reporter(console, options["sweeps"], inp.name, quiet) as rep:
-        result = run_smooth(mesh, callback=rep, **options)
+        result = run_smooth(mesh, callback=rep, pin=pin, **options)
     write(result.mesh, out)
     if log is not None:
         meta = {"version": __version__, "command": " ".join(["odtmesh", *sys.argv[1:]])}

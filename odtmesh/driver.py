@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from . import flips, kernels
+from .boundary import CORNER_ANGLE, Curves, curves, slide
 from .errors import OdtmeshError
 from .geometry import angle_range, spatial_order, volume_gradients
 from .mesh import Mesh
@@ -50,6 +51,8 @@ class SweepRecord:
     max_angle: float
     #: wall time of the sweep (moves and flips)
     seconds: float
+    #: boundary and interface vertices that slid along their curve (--free-boundary)
+    boundary_moved: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -79,6 +82,9 @@ def smooth(
     hessian_floor: float = HESSIAN_FLOOR,
     lp: float | None = None,
     line_search: bool = False,
+    free_boundary: bool = False,
+    corner_angle: float = CORNER_ANGLE,
+    pin: np.ndarray | None = None,
 ) -> Result:
     """Smooth ``mesh`` by ``sweeps`` Gauss-Seidel sweeps of ``smoother``.
 
@@ -89,7 +95,10 @@ def smooth(
     |tau|^(-n/2), eq. 14). ``line_search``: for ``odt2`` with an ``expr:`` metric, choose
     each step by the true local error. ``swap``: Lawson flips after every sweep.
     ``callback(record)`` is called for sweep 0 and after every sweep; returning False
-    stops early. Boundary and interface vertices, and pinned vertices, do not move.
+    stops early. Boundary and interface vertices, and pinned vertices, do not move,
+    unless ``free_boundary``: then curve vertices slide along the input's polyline, all
+    but the corners (turning more than ``corner_angle`` degrees, junctions, and the
+    vertices marked in the boolean array ``pin``); see ``odtmesh.boundary``.
     """
     if isinstance(sweeps, bool) or not isinstance(sweeps, (int, np.integer)) or sweeps < 0:
         raise OdtmeshError(f"sweeps must be a whole number >= 0, got {sweeps!r}")
@@ -107,10 +116,20 @@ def smooth(
         raise OdtmeshError(f"a density is used by cvt2 only, not by {sm.name}")
     if line_search and not (sm.name == "odt2" and isinstance(metric, Expression)):
         raise OdtmeshError("the line search needs -s odt2 and an expr: metric (a known f)")
+    if line_search and free_boundary:
+        raise OdtmeshError("--line-search and --free-boundary cannot be combined yet")
     if swap and d != 2:
         raise OdtmeshError("edge swaps are implemented for triangle meshes only; use --no-swap")
 
-    state = _State(mesh, metric, density, line_search)
+    cv = None
+    if free_boundary:
+        pinned = (
+            np.zeros(len(mesh.points), dtype=bool) if mesh.pinned is None else np.array(mesh.pinned)
+        )
+        if pin is not None:
+            pinned |= np.asarray(pin, dtype=bool)
+        cv = curves(mesh, corner_angle, pinned)
+    state = _State(mesh, metric, density, line_search, cv)
     records = [state.record(0, 0, 0, 0.0)]
     stop = "sweeps"
     if callback is not None and callback(records[0]) is False:
@@ -119,7 +138,7 @@ def smooth(
         t0 = time.perf_counter()
         moved = state.sweep(sm)
         nflips = state.flip() if swap else 0
-        rec = state.record(s, moved, nflips, time.perf_counter() - t0)
+        rec = state.record(s, moved, nflips, time.perf_counter() - t0, state.slid)
         records.append(rec)
         if callback is not None and callback(rec) is False:
             stop = "callback"
@@ -140,9 +159,15 @@ class _State:
     """
 
     def __init__(
-        self, mesh: Mesh, metric: Metric, density: Density | None = None, line_search: bool = False
+        self,
+        mesh: Mesh,
+        metric: Metric,
+        density: Density | None = None,
+        line_search: bool = False,
+        cv: Curves | None = None,
     ) -> None:
         self.metric = metric
+        self.slid = 0
         self.density = density
         self.line_search = line_search
         pts = np.asarray(mesh.points, dtype=np.float64)
@@ -160,8 +185,12 @@ class _State:
         self.nbr = np.where(nb >= 0, cinv[np.maximum(nb, 0)], -1).astype(np.int64)
         self.cons = np.ascontiguousarray(np.asarray(mesh.constrained_facets)[self.cperm])
         self.free = np.ascontiguousarray(~np.asarray(mesh.fixed)[self.perm])
+        self.cv = cv.renumbered(inv, self.perm) if cv is not None else None
+        self.moving = self.free.copy()
+        if self.cv is not None:
+            self.moving[self.cv.sliders] = True
         ptr, inc_t, _ = kernels.incidence(self.cells, n)
-        self.col = kernels.greedy_colouring(self.cells, self.free, ptr, inc_t)
+        self.col = kernels.greedy_colouring(self.cells, self.moving, ptr, inc_t)
         self.pending = np.zeros((0, 2), dtype=np.int64)
         self.colours = int(self.col.max() + 1) if self.free.any() else 0
 
@@ -185,18 +214,24 @@ class _State:
             "colours": self.colours,
         }
 
-    def record(self, sweep: int, moved: int, nflips: int, seconds: float) -> SweepRecord:
+    def record(
+        self, sweep: int, moved: int, nflips: int, seconds: float, slid: int = 0
+    ) -> SweepRecord:
         lo, hi = angle_range(self.points, self.cells)
         err = self.metric.error(self.points, self.cells, self.perm)
-        return SweepRecord(sweep, err, moved, nflips, lo, hi, seconds)
+        return SweepRecord(sweep, err, moved, nflips, lo, hi, seconds, slid)
 
     def sweep(self, sm: Smoother) -> int:
         n, d = self.points.shape
         ptr, inc_t, inc_k = kernels.incidence(self.cells, n)
         if len(self.pending):
-            kernels.repair_colouring(self.col, self.cells, self.free, ptr, inc_t, self.pending)
+            kernels.repair_colouring(self.col, self.cells, self.moving, ptr, inc_t, self.pending)
             self.pending = np.zeros((0, 2), dtype=np.int64)
-        order, class_ptr = kernels.class_order(self.col)
+        col = self.col
+        if self.cv is not None:
+            col = col.copy()
+            col[self.cv.sliders] = -1  # the kernel moves interior vertices only
+        order, class_ptr = kernels.class_order(col)
         self.colours = max(self.colours, len(class_ptr) - 1)
         if sm.needs_ring:
             aptr, adj = kernels.adjacency(self.cells, n, ptr, inc_t)
@@ -212,6 +247,17 @@ class _State:
         args = (self.cells, ptr, inc_t, inc_k, order, class_ptr, sm.kind, h, hinv, np.eye(d),
                 dens, aptr, adj, MIN_VOLUME_FRACTION, SLIDES)  # fmt: skip
         ncls = len(class_ptr) - 1
+        self.slid = 0
+        if self.cv is not None:
+            scol = self.col[self.cv.sliders]
+            moved = 0
+            for c in range(int(self.col.max()) + 1):
+                if c < ncls:
+                    moved += int(sweep_kernel(self.points, *args, c, c + 1, True, np.zeros((0, 3))))
+                idx = np.flatnonzero(scol == c)
+                self.slid += slide(self.points, self.cells, ptr, inc_t, inc_k, self.cv, idx, h,
+                                   MIN_VOLUME_FRACTION)  # fmt: skip
+            return moved + self.slid
         if not self.line_search:
             return int(sweep_kernel(self.points, *args, 0, ncls, True, np.zeros((0, 3))))
         moved = 0

@@ -102,9 +102,9 @@ def read(path: str | os.PathLike[str], file_format: str | None = None) -> Mesh:
     Points may be 2D, or 3D with every triangle in one plane z = const (as gmsh writes
     2D meshes); the z column is kept and written back. Cells are reoriented
     counter-clockwise. A material label per cell is made from the integer cell data
-    (e.g. ``gmsh:physical``), or from the cell block when there is none. Vertices of
-    other cell blocks (lines, points, other cell types) are pinned, and edges of line
-    blocks are never flipped. Raises MeshError with a one-line reason.
+    (e.g. ``gmsh:physical``), or from the cell block when there is none. Edges of line
+    blocks are constrained (never flipped, treated like interfaces); vertices of other
+    cell blocks (points, other cell types) are pinned. Raises MeshError with a one-line reason.
     """
     p = Path(path)
     gmsh = _sniff_gmsh(p) if p.is_file() else None
@@ -171,9 +171,10 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: tuple[str, bool] | None):
         data = np.asarray(b.data)
         if data.size and np.issubdtype(data.dtype, np.integer):
             data = data[(data >= 0).all(axis=1) & (data < len(pts)).all(axis=1)]
-            pinned[data.ravel()] = True
             if b.type == "line":
-                constrained.append(data)
+                constrained.append(data)  # their vertices are curve vertices
+            else:
+                pinned[data.ravel()] = True
     cons = np.concatenate(constrained) if constrained else None
     src = Source(
         path=path or Path("mesh"),

@@ -22,7 +22,16 @@ from .driver import SweepRecord
 from .io import write_atomic
 
 #: the log's columns, in order (see README "The log")
-LOG_COLUMNS = ["sweep", "error", "moved", "flips", "min_angle", "max_angle", "seconds"]
+LOG_COLUMNS = [
+    "sweep",
+    "error",
+    "moved",
+    "flips",
+    "min_angle",
+    "max_angle",
+    "seconds",
+    "boundary_moved",
+]
 LOG_SUFFIXES = {".csv": "csv", ".jsonl": "jsonl", ".ndjson": "jsonl"}
 
 
@@ -153,6 +162,8 @@ def summary_table(
         )
     t.add_row("sweeps", "", str(last.sweep))
     t.add_row("flips", "", str(sum(r.flips for r in records)))
+    if any(r.boundary_moved for r in records):
+        t.add_row("boundary moves", "", str(sum(r.boundary_moved for r in records)))
     t.add_row("time (s)", "", f"{sum(r.seconds for r in records):.3f}")
     t.caption = (
         f"{info.get('smoother')} {info.get('equation')}; {info.get('metric')}; "
