@@ -58,18 +58,18 @@ def test_two_materials_stay_on_their_polylines(tmp_path):
     cv = curves(m)
     assert moved[cv.sliders].any()
     assert np.all(on_polyline(b.points[cv.sliders, :2], segs))
+
+    def area(mesh, tag):
+        tot = 0.0
+        for blk, phys in zip(mesh.cells, mesh.cell_data["gmsh:physical"]):
+            if blk.type == "triangle":
+                x = mesh.points[blk.data[phys == tag], :2]
+                u, v = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
+                tot += 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]).sum()
+        return tot
+
     for tag in (1, 2):
-
-        def area(mesh):
-            tot = 0.0
-            for blk, phys in zip(mesh.cells, mesh.cell_data["gmsh:physical"]):
-                if blk.type == "triangle":
-                    x = mesh.points[blk.data[phys == tag], :2]
-                    u, v = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
-                    tot += 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]).sum()
-            return tot
-
-        assert abs(area(b) / area(a) - 1) < 0.005
+        assert abs(area(b, tag) / area(a, tag) - 1) < 0.005
     for pa, pb in zip(a.cell_data["gmsh:physical"], b.cell_data["gmsh:physical"]):
         assert np.array_equal(pa, pb)
     # the line blocks (boundary 10, interface 20) are still edges of the triangulation
