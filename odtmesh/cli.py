@@ -469,12 +469,24 @@ def plot(mesh: Path, output: Path, logs: tuple[Path, ...]) -> None:
     draw(pts, cells, output, [(p.stem, read_log(p)) for p in logs], title=mesh.name)
 
 
+def _kernels_compiled() -> bool:
+    """Whether numba's cache holds the sweep kernel (else the first run compiles, ~30 s)."""
+    try:
+        from .smoothers._sweep import sweep
+
+        return os.path.exists(sweep._cache._cache_file._index_path)
+    except Exception:  # numba internals moved: say nothing
+        return True
+
+
 def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=()):
     for p in [out] + ([log] if log else []):
         parent = p.parent if str(p.parent) else Path(".")
         if not parent.is_dir():
             raise OdtmeshError(f"cannot write '{p}': directory '{parent}' does not exist")
     mesh = read(inp)
+    if not quiet and not _kernels_compiled():
+        console.print("odtmesh: compiling the kernels (first run only, about half a minute)")
     pin = boundary_pins(mesh, list(fix_tags)) if fix_tags else None
     with Reporter(console, options["sweeps"], inp.name, quiet) as rep:
         result = run_smooth(mesh, callback=rep, pin=pin, **options)

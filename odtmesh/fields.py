@@ -100,7 +100,7 @@ def recover_hessians(points, cells, values):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _bary2(points, cells, t, x0, x1, lam):
     a, b, c = cells[t, 0], cells[t, 1], cells[t, 2]
     det = (points[b, 0] - points[a, 0]) * (points[c, 1] - points[a, 1]) - (

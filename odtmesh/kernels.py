@@ -186,7 +186,7 @@ def class_order(col):
     return order, count
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def hidx(h, i):
     return 0 if h.shape[0] == 1 else i
 
@@ -366,7 +366,7 @@ def signed_volumes(points, cells):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _opposite_local(cells, t, k, u):
     """Local index in cell u of its vertex off the facet k of cell t (u shares it)."""
     c = cells.shape[1]
