@@ -24,7 +24,7 @@ from .boundary import pins as boundary_pins
 from .driver import smooth as run_smooth
 from .errors import MetricError, OdtmeshError
 from .expr import parse as parse_expr
-from .io import output_format, read, write
+from .io import gmsh_dropped, output_format, read, write
 from .metrics import HESSIAN_FLOOR, parse_metric
 from .report import Reporter, log_kind, summary_table, write_log
 from .smoothers import REGISTRY
@@ -491,6 +491,13 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=())
     with Reporter(console, options["sweeps"], inp.name, quiet) as rep:
         result = run_smooth(mesh, callback=rep, pin=pin, **options)
     write(result.mesh, out)
+    dropped = gmsh_dropped(result.mesh, out)
+    if dropped and not quiet:
+        console.print(
+            f"odtmesh: note: {out} keeps gmsh's tags but not the data "
+            f"{', '.join(dropped)} (meshio cannot write it to .msh); write .vtu to keep it",
+            soft_wrap=True,
+        )
     if log is not None:
         meta = {"version": __version__, "command": " ".join(["odtmesh", *sys.argv[1:]])}
         write_log(result.records, log, meta, timings=not no_timings)

@@ -6,6 +6,7 @@ Array convention (see ``odtmesh/__init__.py``): points (N, d), cells (M, d+1).
 from __future__ import annotations
 
 import math
+from itertools import combinations
 
 import numpy as np
 
@@ -69,10 +70,36 @@ def triangle_angles(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
     return out
 
 
+def dihedral_angles(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """The six dihedral angles (M, 6) of each tetrahedron, in degrees.
+
+    The angle at the edge shared by faces i and j (opposite vertices i and j) is pi minus
+    the angle between the faces' outward normals.
+    """
+    x = points[cells]
+    normals = []
+    for k in range(4):
+        f = np.delete(x, k, axis=1)
+        n = np.cross(f[:, 1] - f[:, 0], f[:, 2] - f[:, 0])
+        # point away from the opposite vertex
+        flip = np.einsum("ij,ij->i", n, x[:, k] - f[:, 0]) > 0
+        n[flip] *= -1
+        normals.append(n / np.linalg.norm(n, axis=1, keepdims=True))
+    out = np.empty((len(cells), 6))
+    for c, (i, j) in enumerate(combinations(range(4), 2)):
+        cos = np.clip(np.einsum("ij,ij->i", normals[i], normals[j]), -1.0, 1.0)
+        out[:, c] = 180.0 - np.degrees(np.arccos(cos))
+    return out
+
+
 def angle_range(points: np.ndarray, cells: np.ndarray) -> tuple[float, float]:
-    """(min, max) angle in degrees over the mesh: triangle angles in 2D."""
+    """(min, max) angle in degrees over the mesh: triangle angles in 2D, dihedral angles
+    of tetrahedra in 3D."""
     if len(cells) == 0:
         return float("nan"), float("nan")
+    if cells.shape[1] == 4:
+        a = dihedral_angles(points, cells)
+        return float(a.min()), float(a.max())
     if cells.shape[1] != 3 or points.shape[1] != 2:
         raise NotImplementedError("angles of simplices other than planar triangles")
     from .kernels import triangle_angle_range

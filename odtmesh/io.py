@@ -97,14 +97,16 @@ def _read_meshio(p: Path, file_format: str | None = None) -> meshio.Mesh:
 
 
 def read(path: str | os.PathLike[str], file_format: str | None = None) -> Mesh:
-    """Read a triangle mesh (any format meshio reads) into a :class:`Mesh`.
+    """Read a triangle or tetrahedral mesh (any format meshio reads) as a :class:`Mesh`.
 
     Points may be 2D, or 3D with every triangle in one plane z = const (as gmsh writes
     2D meshes); the z column is kept and written back. Cells are reoriented
     counter-clockwise. A material label per cell is made from the integer cell data
     (e.g. ``gmsh:physical``), or from the cell block when there is none. Edges of line
     blocks are constrained (never flipped, treated like interfaces); vertices of other
-    cell blocks (points, other cell types) are pinned. Raises MeshError with a one-line reason.
+    cell blocks (points, other cell types; in a tetrahedral mesh also its triangles and
+    lines) are pinned. A mesh with tetrahedra is a 3D mesh of those. Raises MeshError
+    with a one-line reason.
     """
     p = Path(path)
     gmsh = _sniff_gmsh(p) if p.is_file() else None
@@ -134,24 +136,23 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: tuple[str, bool] | None):
     if not np.issubdtype(pts.dtype, np.number):
         raise MeshError(f"{where}: point coordinates are not numbers")
     types = [b.type for b in m.cells]
-    if "tetra" in types:
-        raise MeshError(f"{where} has tetrahedra; tetrahedral meshes are not supported yet")
-    blocks = tuple(i for i, b in enumerate(m.cells) if b.type == "triangle")
+    kind = "tetra" if "tetra" in types else "triangle"
+    if kind == "tetra" and pts.shape[1] != 3:
+        raise MeshError(f"{where} has tetrahedra but {pts.shape[1]}D points")
+    blocks = tuple(i for i, b in enumerate(m.cells) if b.type == kind)
     if not blocks:
         found = ", ".join(sorted(set(types))) or "none"
-        raise MeshError(f"{where} has no triangle cells (cell types found: {found})")
+        raise MeshError(f"{where} has no triangle or tetrahedron cells (cell types found: {found})")
     cells = np.concatenate([np.asarray(m.cells[i].data) for i in blocks])
     offsets = tuple(int(x) for x in np.cumsum([0] + [len(m.cells[i].data) for i in blocks[:-1]]))
     if not np.issubdtype(cells.dtype, np.integer):
         raise MeshError(f"{where}: cell indices are not integers")
     if len(cells) and (cells.min() < 0 or cells.max() >= len(pts)):
         bad = int(cells.min() if cells.min() < 0 else cells.max())
-        raise MeshError(
-            f"{where}: a triangle refers to point {bad}, but there are {len(pts)} points"
-        )
+        raise MeshError(f"{where}: a {kind} refers to point {bad}, but there are {len(pts)} points")
     pts = pts.astype(np.float64)
     extra = None
-    if pts.shape[1] == 3:
+    if pts.shape[1] == 3 and kind == "triangle":
         z = pts[np.bincount(cells.ravel(), minlength=len(pts)) > 0, 2]
         if z.size and not np.all(np.isfinite(z)):
             raise MeshError(f"{where}: points have NaN or infinite coordinates")
@@ -171,7 +172,7 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: tuple[str, bool] | None):
         data = np.asarray(b.data)
         if data.size and np.issubdtype(data.dtype, np.integer):
             data = data[(data >= 0).all(axis=1) & (data < len(pts)).all(axis=1)]
-            if b.type == "line":
+            if b.type == "line" and kind == "triangle":
                 constrained.append(data)  # their vertices are curve vertices
             else:
                 pinned[data.ravel()] = True
@@ -216,7 +217,8 @@ def output_format(path: str | os.PathLike[str], source: Source | None = None) ->
     """The meshio format name for an output path: its suffix decides, ``.msh`` is gmsh.
 
     A ``.msh`` output keeps the input's gmsh version (2.2 or 4.1) when the input was a
-    gmsh file, and is gmsh 4.1 otherwise (meshio alone would write ANSYS's .msh).
+    gmsh file, and is gmsh 4.1 otherwise (meshio alone would write ANSYS's .msh), or 2.2
+    for a mesh of several cell types without gmsh's entity data (see ``write``).
     """
     p = Path(path)
     if p.suffix.lower() == ".msh":
@@ -256,9 +258,26 @@ def to_meshio(mesh: Mesh, fmt: str | None = None) -> meshio.Mesh:
             "point_sets": m.point_sets,
             "cell_sets": m.cell_sets,
         }
+    if fmt in ("gmsh", "gmsh22") and kw:
+        # meshio 5.3 cannot write gmsh data fields (ElementData/NodeData) that it or gmsh
+        # can read back; only gmsh's own tags go into a .msh (see ``gmsh_dropped``)
+        kw = dict(
+            kw,
+            cell_data={k: v for k, v in kw["cell_data"].items() if k.startswith("gmsh:")},
+            point_data={k: v for k, v in kw["point_data"].items() if k.startswith("gmsh:")},
+        )
     if fmt in NEEDS_3D_POINTS and out_pts.shape[1] == 2:
         out_pts = np.hstack([out_pts, np.zeros((len(out_pts), 1))])
     return meshio.Mesh(out_pts, cells, **kw)
+
+
+def gmsh_dropped(mesh: Mesh, path: str | os.PathLike[str]) -> list[str]:
+    """The point and cell data names a gmsh output of ``mesh`` at ``path`` leaves out."""
+    src: Source | None = mesh.source if isinstance(mesh.source, Source) else None
+    if src is None or output_format(path, src) not in ("gmsh", "gmsh22"):
+        return []
+    m = src.meshio_mesh
+    return sorted(k for k in [*m.point_data, *m.cell_data] if not k.startswith("gmsh:"))
 
 
 def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = None) -> None:
@@ -277,6 +296,10 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
     if p.is_dir():
         raise OutputError(f"cannot write '{p}': it is a directory")
     m = to_meshio(mesh, fmt)
+    if fmt == "gmsh" and "gmsh:dim_tags" not in m.point_data and len({b.type for b in m.cells}) > 1:
+        # meshio writes gmsh 4.1 with several cell types only given gmsh's entity data;
+        # gmsh 2.2 needs none and opens the same
+        fmt = "gmsh22"
     kwargs = {}
     if fmt in ("gmsh", "gmsh22"):
         kwargs["binary"] = bool(src.gmsh_binary) if src else False

@@ -249,6 +249,8 @@ def parse_metric(
         raise MetricError(f"the L^p exponent must be at least 1, got {lp}")
     if kind == "quad":
         return Quadratic(_parse_sym(body, dim, "quad"), spec)
+    if kind in ("expr", "field") and dim != 2:
+        raise MetricError(f"{kind}: metrics are implemented for triangle meshes only (so far)")
     if kind == "expr":
         from .expr import Function
 

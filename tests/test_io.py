@@ -206,3 +206,21 @@ def test_api_roundtrip_from_arrays(tmp_path):
     odtmesh.write(res.mesh, tmp_path / "a.vtu")
     back = odtmesh.read(tmp_path / "a.vtu")
     assert np.allclose(back.points, res.mesh.points) and np.array_equal(back.cells, res.mesh.cells)
+
+
+def test_msh_output_leaves_out_data_meshio_cannot_write(tmp_path):
+    pts, cells = paper_square(2, per_side=6, interior=20)
+    src = tmp_path / "in.vtu"
+    meshio.write(
+        src,
+        meshio.Mesh(
+            np.c_[pts, 0 * pts[:, 0]],
+            [("triangle", cells)],
+            point_data={"T": np.arange(len(pts), dtype=float)},
+        ),
+    )
+    out = tmp_path / "o.msh"
+    r = CliRunner().invoke(cli, ["smooth", str(src), "-o", str(out), "-n", "1"])
+    assert r.exit_code == 0 and "not the data T" in r.stderr
+    b = meshio.read(out)
+    assert len(b.points) == len(pts) and "T" not in b.point_data

@@ -1,0 +1,130 @@
+"""Tetrahedra: every smoother moves the lone vertex of an octahedral star where its formula
+puts it in 3D (the ring on a sphere, and stretched off it); reading and writing keep the
+surface triangles."""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import meshio
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import odtmesh
+from odtmesh.cli import cli
+
+RING = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]])
+CELLS = np.array([[0, sx, sy, sz] for sx in (1, 2) for sy in (3, 4) for sz in (5, 6)])
+
+
+def star(ring, x0):
+    return np.vstack([x0, ring]), CELLS
+
+
+def tet_volume(x):
+    return abs(np.linalg.det(np.stack([x[1] - x[0], x[2] - x[0], x[3] - x[0]]))) / 6
+
+
+def lemma1(x, h):
+    s = sum((x[i] - x[j]) @ h @ (x[i] - x[j]) for i, j in combinations(range(4), 2))
+    return tet_volume(x) * s / 40
+
+
+def brute_odt(ring, x0, h):
+    """Exact minimiser of the star's error: quadratic fit of sum Lemma 1 around x0."""
+    rng = np.random.default_rng(0)
+    offs = rng.uniform(-0.05, 0.05, (60, 3))
+    q = []
+    for o in offs:
+        p, c = star(ring, x0 + o)
+        q.append(sum(lemma1(p[t], h) for t in c))
+    x, y, z = offs.T
+    a = np.c_[np.ones_like(x), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z]
+    k = np.linalg.lstsq(a, np.array(q), rcond=None)[0]
+    hess = np.array([[2 * k[4], k[7], k[8]], [k[7], 2 * k[5], k[9]], [k[8], k[9], 2 * k[6]]])
+    return x0 + np.linalg.solve(hess, -k[1:4])
+
+
+def move(ring, x0, smoother, metric="iso"):
+    p, c = star(ring, x0)
+    r = odtmesh.smooth(odtmesh.Mesh(p, c), smoother, metric, sweeps=1, swap=False)
+    assert np.array_equal(r.mesh.points[1:], p[1:])
+    return r.mesh.points[0]
+
+
+def rel(a, b):
+    return np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300)
+
+
+STRETCH = [np.ones(3), np.array([1.3, 0.8, 1.1])]
+X0 = np.array([0.08, -0.05, 0.06])
+
+
+@pytest.mark.parametrize("scale", STRETCH)
+def test_laplace_cvt1_cvt2_in_3d(scale):
+    ring = RING * scale + [0.2, -0.1, 0.3]
+    x0 = X0 + [0.2, -0.1, 0.3]
+    assert rel(move(ring, x0, "laplace"), ring.mean(axis=0)) < 1e-12
+    p, c = star(ring, x0)
+    vols = np.array([tet_volume(p[t]) for t in c])
+    cents = np.array([p[t].mean(axis=0) for t in c])
+    assert rel(move(ring, x0, "cvt1"), (cents * vols[:, None]).sum(0) / vols.sum()) < 1e-12
+    w = vols ** (1 - 3 / 2)  # eq. (14) with n = 3: no 2D shortcut
+    assert rel(move(ring, x0, "cvt2"), (cents * w[:, None]).sum(0) / w.sum()) < 1e-12
+
+
+def test_odt1_on_a_sphere_goes_to_the_centre():
+    c = np.array([0.2, -0.1, 0.3])
+    assert rel(move(RING * 2.0 + c, X0 + c, "odt1"), c) < 1e-12
+
+
+@pytest.mark.parametrize("scale", STRETCH)
+@pytest.mark.parametrize("spec", ["iso", "quad:4,0.5,3,0.2,0.1,2"])
+def test_odt1_minimises_the_exact_error_in_3d(scale, spec):
+    h = 2 * np.eye(3)
+    if spec != "iso":
+        h = np.array([[4, 0.5, 0.2], [0.5, 3, 0.1], [0.2, 0.1, 2.0]])
+    c = np.array([0.2, -0.1, 0.3])
+    ring = RING * scale + c
+    assert rel(move(ring, X0 + c, "odt1", spec), brute_odt(ring, X0 + c, h)) < 1e-8
+
+
+def test_tetra_file_roundtrip_keeps_surface(tmp_path):
+    pts, cells = star(RING * [1.3, 0.8, 1.1], X0)
+    surf = np.array([[t[1], t[2], t[3]] for t in CELLS])
+    path = tmp_path / "t.vtu"
+    meshio.write(
+        path,
+        meshio.Mesh(
+            pts,
+            [("triangle", surf), ("tetra", cells)],
+            cell_data={"tag": [np.full(8, 7), np.full(8, 3)]},
+        ),
+    )
+    out = tmp_path / "o.msh"
+    r = CliRunner().invoke(cli, ["smooth", str(path), "-o", str(out), "--no-swap", "-n", "2", "-q"])
+    assert r.exit_code == 0, r.stderr
+    b = meshio.read(out)
+    assert [c.type for c in b.cells] == ["triangle", "tetra"]
+    vtu = tmp_path / "o.vtu"
+    r = CliRunner().invoke(cli, ["smooth", str(path), "-o", str(vtu), "--no-swap", "-n", "2", "-q"])
+    assert r.exit_code == 0 and np.array_equal(meshio.read(vtu).cell_data["tag"][1], np.full(8, 3))
+    assert np.array_equal(b.cells[0].data, surf) and np.array_equal(b.points[1:], pts[1:])
+    assert np.linalg.norm(b.points[0] - pts[0]) > 1e-3
+    # with swaps (the default) the tetrahedral flips are not there yet: a clear error
+    r = CliRunner().invoke(cli, ["smooth", str(path), "-o", str(tmp_path / "x.vtu")])
+    assert r.exit_code == 1 and "--no-swap" in r.stderr
+    r = CliRunner().invoke(
+        cli,
+        ["smooth", str(path), "-o", str(tmp_path / "x.vtu"), "--no-swap", "--metric", "expr:x**2"],
+    )
+    assert r.exit_code == 1 and "triangle meshes only" in r.stderr
+
+
+def test_dihedral_angles_by_hand():
+    from odtmesh.geometry import dihedral_angles
+
+    t = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    a = np.sort(dihedral_angles(t, np.array([[0, 1, 2, 3]]))[0])
+    assert np.allclose(a, [np.degrees(np.arccos(1 / np.sqrt(3)))] * 3 + [90] * 3, atol=1e-12)
