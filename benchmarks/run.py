@@ -12,7 +12,7 @@ random interior nodes) at each size it measures, as medians over repeats:
   ratio to the floor;
 - the swap pass alone (Lawson flips after one odt1 sweep without swaps);
 - read and write times (.vtu);
-- the whole CLI: (time for 6 sweeps - time for 1) / 5, and its peak memory (max RSS of
+- the whole CLI: (time for 6 sweeps - time for 1) / 5, and its peak memory (VmHWM of
   the process) per vertex;
 - where the gmsh module is installed, gmsh's optimize("Laplace2D") for one iteration;
 - the paper's 437-vertex mesh, 10 sweeps through the CLI, start-up included.
@@ -103,17 +103,15 @@ def median_time(fn, repeats):
 
 
 def run_cli(args):
-    """Wall time and peak RSS (bytes) of one `odtmesh ...` process."""
-    cmd = [sys.executable, "-m", "odtmesh", *args]
+    """Wall time and peak resident memory (bytes) of one `odtmesh ...` process."""
+    cmd = [sys.executable, str(HERE / "_peak.py"), *args]
     t = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(p.pid, 0)
+    p = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t
-    err = p.stderr.read().decode() if p.stderr else ""
-    p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed: {err}")
-    return wall, usage.ru_maxrss * 1024
+        raise RuntimeError(f"{' '.join(cmd)} failed: {p.stderr}")
+    peak = int(p.stderr.strip().splitlines()[-1].split()[1]) * 1024
+    return wall, peak
 
 
 def gmsh_laplace(path, repeats):
