@@ -233,7 +233,7 @@ class _State:
             col[self.cv.sliders] = -1  # the kernel moves interior vertices only
         order, class_ptr = kernels.class_order(col)
         self.colours = max(self.colours, len(class_ptr) - 1)
-        if sm.needs_ring:
+        if sm.needs_ring and d == 3:
             aptr, adj = kernels.adjacency(self.cells, n, ptr, inc_t)
         else:
             aptr = adj = np.zeros(1, dtype=np.int64)

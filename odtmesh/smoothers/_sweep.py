@@ -9,7 +9,7 @@ from numba import njit, prange
 
 from ..kernels import CVT1, CVT2, LAPLACE, ODT1, feasible, hidx
 from .cvt import centroid_target
-from .laplace import laplace_target
+from .laplace import laplace_target, laplace_target_2d
 from .odt import odt_target
 
 
@@ -46,7 +46,9 @@ def sweep(
         for j in prange(class_ptr[c], class_ptr[c + 1]):
             i = order[j]
             hi = hidx(h, i)
-            if kind == LAPLACE:
+            if kind == LAPLACE and d == 2:
+                t0, t1, t2 = laplace_target_2d(i, points, cells, ptr, inc_t, inc_k)
+            elif kind == LAPLACE:
                 t0, t1, t2 = laplace_target(i, points, aptr, adj)
             elif kind == CVT1:
                 t0, t1, t2 = centroid_target(i, points, cells, ptr, inc_t, inc_k, 0, dens)

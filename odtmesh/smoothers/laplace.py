@@ -22,6 +22,22 @@ def laplace_target(i, points, aptr, adj):
     return s0 / k, s1 / k, s2 / k
 
 
+@njit(cache=True)
+def laplace_target_2d(i, points, cells, ptr, inc_t, inc_k):
+    """Eq. (10) for an interior vertex of a triangle mesh: its star is a closed fan, so
+    every ring neighbour is one of the two other vertices of exactly two star cells."""
+    s0 = s1 = 0.0
+    for e in range(ptr[i], ptr[i + 1]):
+        t = inc_t[e]
+        k = inc_k[e]
+        a = cells[t, (k + 1) % 3]
+        b = cells[t, (k + 2) % 3]
+        s0 += points[a, 0] + points[b, 0]
+        s1 += points[a, 1] + points[b, 1]
+    k2 = 2 * (ptr[i + 1] - ptr[i])
+    return s0 / k2, s1 / k2, 0.0
+
+
 class Laplace:
     """x* = (1/k) sum of the k ring neighbours x_j of x_i (eq. 10)."""
 
@@ -29,5 +45,6 @@ class Laplace:
     equation = "(10)"
     summary = "mean of the ring neighbours"
     kind = LAPLACE
+    #: the ring (unique neighbours) is built for tetrahedra; in 2D the star gives it
     needs_ring = True
     monotone = False
