@@ -315,11 +315,15 @@ def _field(mesh, name: str, spec: str, dim: int, floor: float, lp: float | None)
             h[:, i, j] = h[:, j, i] = a[:, c]
     elif a.ndim == 3 and a.shape[1:] == (dim, dim):
         h = a
+    elif (a.ndim == 2 and a.shape[1] in (dim * dim, 9)) or (a.ndim == 3 and a.shape[1:] == (3, 3)):
+        # a flattened d x d tensor, or a VTK tensor (always 3 x 3): its d x d block
+        k = 3 if a.size == n * 9 else dim
+        h = a.reshape(n, k, k)[:, :dim, :dim]
     else:
         raise MetricError(
             f"{spec}: expected 1 component (values of f), {ncomp} (the Hessian's "
-            f"{', '.join(f'H{i + 1}{j + 1}' for i, j in SYM_ORDER[dim])}) or a ({dim}, {dim}) "
-            f"tensor per vertex, got shape {a.shape[1:]}"
+            f"{', '.join(f'H{i + 1}{j + 1}' for i, j in SYM_ORDER[dim])}), or a ({dim}, {dim}) "
+            f"or 3 x 3 tensor per vertex, got shape {a.shape[1:]}"
         )
     h = usable(h, floor, lp)
     hu = h[used]
