@@ -21,6 +21,7 @@ LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/{w})**2)+0.5*((x+0.1)**2+(y+0.1
 
 
 def mesh_with_data(tmp_path, pts, cells, **point_data):
+    tmp_path.mkdir(exist_ok=True)
     path = tmp_path / "m.vtu"
     meshio.write(
         path,
@@ -36,8 +37,8 @@ def test_quad_expr_and_tensor_field_give_the_same_mesh(tmp_path):
     a = odtmesh.smooth(m, "odt1", "quad:20,0,2", sweeps=10)
     b = odtmesh.smooth(m, "odt1", "expr:10*x**2+y**2", sweeps=10)
     c = odtmesh.smooth(m, "odt1", "field:H", sweeps=10)
-    vtk = np.tile([20.0, 0, 0, 0, 2.0, 0, 0, 0, 0], (len(pts), 1)).reshape(-1, 3, 3)
-    m9 = mesh_with_data(tmp_path, pts, cells, T=vtk)
+    vtk = np.tile([20.0, 0, 0, 0, 2.0, 0, 0, 0, 0], (len(pts), 1))  # VTK tensors: 9 components
+    m9 = mesh_with_data(tmp_path / "t9", pts, cells, T=vtk)
     d9 = odtmesh.smooth(m9, "odt1", "field:T", sweeps=10)
     for r in (b, c, d9):
         assert np.array_equal(r.mesh.cells, a.mesh.cells)
