@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import MeshError
+from .kernels import star_entries
 from .mesh import Mesh
 
 #: default corner angle in degrees: a curve vertex turning more than this stays fixed
@@ -202,13 +203,8 @@ def slide(
     # positions at a and b: inside one straight piece, so the segment between is on it
     A, B = cv.position(a), cv.position(b)
     # the star of each slider, repeated for each of its pieces
-    start, count = ptr[verts], ptr[verts + 1] - ptr[verts]
-    e_own = np.repeat(np.arange(len(verts)), count)
-    e = (
-        np.arange(count.sum())
-        - np.repeat(np.cumsum(count) - count, count)
-        + np.repeat(start, count)
-    )
+    count = ptr[verts + 1] - ptr[verts]
+    e_own, e = star_entries(ptr, verts)
     x = points[verts]
     t_cell, k = inc_t[e], inc_k[e]
     other = cells[t_cell[:, None], (k[:, None] + np.arange(1, 3)) % 3]

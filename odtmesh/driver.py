@@ -310,13 +310,7 @@ def line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, f) -> np.
 
     c = cells.shape[1]
     lam, w = composite_rule(LINE_SEARCH_RULE)
-    start, count = ptr[verts], ptr[verts + 1] - ptr[verts]
-    owner = np.repeat(np.arange(len(verts)), count)
-    e = (
-        np.arange(count.sum())
-        - np.repeat(np.cumsum(count) - count, count)
-        + np.repeat(start, count)
-    )
+    owner, e = kernels.star_entries(ptr, verts)
     t, k = inc_t[e], inc_k[e]
     x = points[verts]
     facet_ids = cells[t[:, None], (k[:, None] + np.arange(1, c)) % c]

@@ -81,6 +81,15 @@ def incidence(cells, n):
     return ptr, inc_t, inc_k
 
 
+def star_entries(ptr: np.ndarray, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For the stars of ``verts``: the position (0..V-1) of each incident entry's vertex,
+    and the entry's index into the incidence arrays (numpy, for a few vertices)."""
+    start, count = ptr[verts], ptr[verts + 1] - ptr[verts]
+    owner = np.repeat(np.arange(len(verts)), count)
+    first = np.repeat(np.cumsum(count) - count, count)
+    return owner, np.arange(count.sum()) - first + np.repeat(start, count)
+
+
 @njit(cache=True)
 def adjacency(cells, n, ptr, inc_t):
     """Vertex -> neighbour vertices (unique) in CSR form, from the incidence."""
