@@ -178,3 +178,23 @@ def test_fix_tag_pins_a_physical_group(tmp_path, tag):
         ]
     ).ravel()
     assert np.any(a.points[outer] != b.points[outer])
+
+
+def test_boundary_touching_itself_keeps_the_pinch_vertex():
+    # two squares of random interior points sharing one corner: the boundary is not a
+    # manifold curve there; that vertex is kept, the rest slides
+    a_pts, a_cells = paper_square(1, per_side=5, interior=12)
+    b_pts = a_pts + 1.0
+    pinch_a = int(np.flatnonzero(np.all(a_pts == 1.0, axis=1))[0])
+    pinch_b = int(np.flatnonzero(np.all(b_pts == 1.0, axis=1))[0])
+    keep = np.arange(len(b_pts)) != pinch_b
+    remap = np.cumsum(keep) - 1 + len(a_pts)
+    remap[pinch_b] = pinch_a
+    pts = np.vstack([a_pts, b_pts[keep]])
+    cells = np.vstack([a_cells, remap[a_cells]])
+    m = odtmesh.Mesh(pts, cells)
+    cv = curves(m)
+    assert pinch_a in cv.corners
+    r = odtmesh.smooth(m, "odt1", "quad:20,0,2", sweeps=5, free_boundary=True)
+    assert np.array_equal(r.mesh.points[pinch_a], pts[pinch_a])
+    assert np.all(r.mesh.volumes > 0) and abs(r.mesh.volumes.sum() - 2.0) < 1e-12
