@@ -199,7 +199,7 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
 @click.option(
     "--line-search",
     is_flag=True,
-    help="With -s odt2 and an expr: metric: choose each step by the true local error E(x).",
+    help="With -s odt2 and an expr: metric: choose each step by the true local L1 error.",
 )
 @click.option(
     "--free-boundary",
@@ -263,7 +263,8 @@ def smooth(
     no_timings: bool,
     quiet: bool,
 ) -> None:
-    """Smooth the triangle meshes INPUT... and write the results.
+    """Smooth the triangle (or, with --no-swap, tetrahedral) meshes INPUT... and write
+    the results.
 
     Interior vertices move by the chosen smoother in Gauss-Seidel sweeps; vertices on the
     boundary and on material interfaces (edges between cells of different integer cell

@@ -93,7 +93,7 @@ def smooth(
     ``iso``); ``hessian_floor`` and ``lp`` make a variable Hessian usable (see
     ``odtmesh.metrics``). ``density``: rho for ``cvt2`` (a spec string or Density; None:
     |tau|^(-n/2), eq. 14). ``line_search``: for ``odt2`` with an ``expr:`` metric, choose
-    each step by the true local error. ``swap``: Lawson flips after every sweep.
+    each step by the true local L1 error. ``swap``: Lawson flips after every sweep.
     ``callback(record)`` is called for sweep 0 and after every sweep; returning False
     stops early. Boundary and interface vertices, and pinned vertices, do not move,
     unless ``free_boundary``: then curve vertices slide along the input's polyline, all

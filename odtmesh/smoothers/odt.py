@@ -80,11 +80,11 @@ class ODT2:
     """ODT smoother II (eq. 19), by the paper's alternative: each vertex takes the ODT I
     step for the quadratic with its patch-averaged Hessian H_Omega_i. With a known f
     (``expr:``) and ``line_search``, the step is then chosen along the segment to the
-    ODT I point by the true local error E(x)."""
+    ODT I point by the true local L1 error (see ``driver.line_search``)."""
 
     name = "odt2"
     equation = "(19)"
-    summary = "ODT I step with the patch-averaged Hessian; optional line search on E(x)"
+    summary = "ODT I step with the patch-averaged Hessian; optional line search on the local error"
     kind = ODT1_KIND
     needs_ring = False
     monotone = True
