@@ -8,6 +8,7 @@ message); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
 from __future__ import annotations
 
 import functools
+import math
 import os
 import signal
 import sys
@@ -372,7 +373,7 @@ def smooth(
 
 def _p_values(ctx, param, values: tuple[str, ...]) -> list[float]:
     out = []
-    for v in values or ("1", "2", "inf"):
+    for v in values:
         try:
             p = float(v)
         except ValueError:
@@ -399,7 +400,7 @@ def _p_values(ctx, param, values: tuple[str, ...]) -> list[float]:
     callback=_p_values,
     metavar="P",
     help="Norm(s) of Q(T, f, p) = ||f - f_I||_Lp: p >= 1 or inf; repeat for several "
-    "[default: 1, 2, inf].",
+    "[default: 1, 2, inf; 1 for tetrahedra].",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of tables.")
 @handle_errors
@@ -426,15 +427,19 @@ def quality(mesh: Path, metric: str, ps: list[float], as_json: bool) -> None:
         met = parse_metric(spec, pts.shape[1], read(mesh))
     else:
         met = parse_metric(spec, pts.shape[1], SimpleNamespace(points=pts, cells=cells))
-    rep = assess(pts, cells, met, ps)
+    rep = assess(pts, cells, met, ps or ([1.0, 2.0, math.inf] if pts.shape[1] == 2 else [1.0]))
     if as_json:
         out = {k: v for k, v in rep.items() if not k.startswith("_")}
         click.echo(_json.dumps(out, indent=2, default=float))
         return
     console = Console(highlight=False)
     console.print(quality_table(rep, str(mesh)))
-    console.print(histogram(rep["_angles"], 0, 180, 18, "angles (degrees)"))
-    console.print(histogram(rep["_radius_ratio"], 0, 1, 10, "radius ratio 2r/R"))
+    three = rep["dimension"] == 3
+    title = "dihedral angles (degrees)" if three else "angles (degrees)"
+    console.print(histogram(rep["_angles"], 0, 180, 18, title))
+    console.print(
+        histogram(rep["_radius_ratio"], 0, 1, 10, "radius ratio " + ("3r/R" if three else "2r/R"))
+    )
 
 
 @cli.command(epilog=EXIT_CODES)
@@ -456,7 +461,8 @@ def quality(mesh: Path, metric: str, ps: list[float], as_json: bool) -> None:
 )
 @handle_errors
 def plot(mesh: Path, output: Path, logs: tuple[Path, ...]) -> None:
-    """Draw the 2D mesh MESH, cells coloured by radius ratio, to a PNG.
+    """Draw the mesh MESH, cells coloured by radius ratio, to a PNG (a tetrahedral mesh:
+    its boundary surface).
 
     Needs the optional extra: pip install 'odtmesh[plot]'.
     """

@@ -66,6 +66,41 @@ def draw_mesh(ax, points: np.ndarray, cells: np.ndarray, title: str = "", colour
     return pc
 
 
+def boundary_faces(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Faces (F, 3) of tetrahedra that belong to one tetrahedron only, and that cell."""
+    faces = np.concatenate([np.delete(cells, k, axis=1) for k in range(4)])
+    owner = np.tile(np.arange(len(cells)), 4)
+    key = np.sort(faces, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    once = counts[inverse.ravel()] == 1
+    return faces[once], owner[once]
+
+
+def draw_surface(ax, points: np.ndarray, cells: np.ndarray, title: str = ""):
+    """The boundary surface of a tetrahedral mesh, each face coloured by its cell's
+    radius ratio."""
+    from matplotlib import cm
+    from matplotlib.colors import Normalize
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    from .quality import tetra_shape
+
+    faces, owner = boundary_faces(cells)
+    rr, _ = tetra_shape(points, cells)
+    norm = Normalize(0, 1)
+    coll = Poly3DCollection(
+        points[faces], facecolors=cm.viridis(norm(rr[owner])), edgecolors="k", linewidths=0.2
+    )
+    ax.add_collection3d(coll)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ax.set_box_aspect(hi - lo + 1e-12)
+    ax.set_title(title, fontsize=9)
+    return cm.ScalarMappable(norm=norm, cmap="viridis")
+
+
 def plot(
     points: np.ndarray,
     cells: np.ndarray,
@@ -73,21 +108,26 @@ def plot(
     logs: list[tuple[str, list[dict]]] = (),
     title: str = "",
 ) -> None:
-    """Write a PNG: the mesh coloured by radius ratio, and beside it the error per sweep
-    of each log (semilog), as in the paper's Figure 6."""
+    """Write a PNG: the mesh coloured by radius ratio (a tetrahedral mesh: its boundary
+    surface), and beside it the error per sweep of each log (semilog), as in the paper's
+    Figure 6."""
     out = Path(out)
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"cannot write '{out}': directory '{parent}' does not exist")
     plt = _pyplot()
-    if points.shape[1] != 2:
-        raise OdtmeshError("plot: only 2D meshes are drawn")
     ncol = 2 if logs else 1
-    fig, axes = plt.subplots(1, ncol, figsize=(5.5 * ncol, 5), squeeze=False)
-    pc = draw_mesh(axes[0, 0], points, cells, title)
-    fig.colorbar(pc, ax=axes[0, 0], shrink=0.7, label="radius ratio 2r/R")
+    fig = plt.figure(figsize=(5.5 * ncol, 5))
+    if points.shape[1] == 2:
+        ax0 = fig.add_subplot(1, ncol, 1)
+        pc = draw_mesh(ax0, points, cells, title)
+        fig.colorbar(pc, ax=ax0, shrink=0.7, label="radius ratio 2r/R")
+    else:
+        ax0 = fig.add_subplot(1, ncol, 1, projection="3d")
+        pc = draw_surface(ax0, points, cells, title)
+        fig.colorbar(pc, ax=ax0, shrink=0.6, label="radius ratio 3r/R of the cell")
     if logs:
-        ax = axes[0, 1]
+        ax = fig.add_subplot(1, ncol, 2)
         for name, rows in logs:
             ax.semilogy(
                 [r["sweep"] for r in rows], [r["error"] for r in rows], "o-", ms=3, label=name

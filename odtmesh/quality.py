@@ -187,3 +187,36 @@ def triangle_shape(points: np.ndarray, cells: np.ndarray, h: np.ndarray | None =
         lm = np.sqrt(np.einsum("mki,ij,mkj->mk", e, hm, e))
         ratio = lm.max(axis=1) / lm.min(axis=1)
     return rr, ratio
+
+
+def tetra_shape(points: np.ndarray, cells: np.ndarray, h: np.ndarray | None = None):
+    """Per tetrahedron: radius ratio 3r/R (1 for the regular one) and the ratio of the
+    longest to the shortest edge in the metric h (Euclidean when None)."""
+    x = points[cells]
+    vol = (
+        np.abs(
+            np.einsum("ij,ij->i", x[:, 1] - x[:, 0], np.cross(x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]))
+        )
+        / 6
+    )
+    area = np.zeros(len(cells))
+    for k in range(4):
+        f = np.delete(x, k, axis=1)
+        area += 0.5 * np.linalg.norm(np.cross(f[:, 1] - f[:, 0], f[:, 2] - f[:, 0]), axis=1)
+    # circumradius: |a|^2 (b x c) + |b|^2 (c x a) + |c|^2 (a x b) over 12 V, edges from x0
+    a, b, c = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
+    num = (
+        (a * a).sum(1)[:, None] * np.cross(b, c)
+        + (b * b).sum(1)[:, None] * np.cross(c, a)
+        + (c * c).sum(1)[:, None] * np.cross(a, b)
+    )
+    pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    e = np.stack([x[:, j] - x[:, i] for i, j in pairs], axis=1)
+    hm = np.eye(3) if h is None else h
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r_in = 3 * vol / area
+        r_out = np.linalg.norm(num, axis=1) / (12 * vol)
+        rr = np.where(vol > 0, 3 * r_in / r_out, 0.0)
+        lm = np.sqrt(np.einsum("mki,ij,mkj->mk", e, hm, e))
+        ratio = lm.max(axis=1) / lm.min(axis=1)
+    return rr, ratio

@@ -202,7 +202,8 @@ def quality_table(rep: dict[str, Any], title: str) -> Table:
     for p, v in rep["error"].items():
         t.add_row(f"Q(T, f, {p})", f"{v:.6g}  [dim]({rep['error_method'][p]})[/dim]")
     t.add_row("Q(T, |x|^2, 1) / lower bound", f"{rep['bound_ratio']:.4f}")
-    t.add_row("min / max angle", f"{rep['min_angle']:.2f} / {rep['max_angle']:.2f}")
+    what = "dihedral angle" if rep["dimension"] == 3 else "angle"
+    t.add_row(f"min / max {what}", f"{rep['min_angle']:.2f} / {rep['max_angle']:.2f}")
     rr, er = rep["radius_ratio"], rep["edge_ratio"]
     t.add_row(
         "radius ratio min / mean / max", f"{rr['min']:.3f} / {rr['mean']:.3f} / {rr['max']:.3f}"

@@ -9,7 +9,7 @@ import numpy as np
 
 from . import kernels
 from .errors import MeshError, MetricError
-from .geometry import triangle_angles
+from .geometry import dihedral_angles, triangle_angles
 from .metrics import Expression, Field, Quadratic
 from .quality import (
     ERROR_RULE_LEVEL,
@@ -19,6 +19,7 @@ from .quality import (
     quadratic_sup_errors,
     regular_simplex_constant,
     sup_errors,
+    tetra_shape,
     triangle_shape,
 )
 
@@ -33,27 +34,39 @@ def _f_of(metric):
 
 
 def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> dict[str, Any]:
-    """The quality report of a triangle mesh as stored (cells in either orientation).
+    """The quality report of a triangle or tetrahedral mesh as stored (cells in either
+    orientation). In 3D the angles are dihedral angles and the radius ratio is 3r/R.
 
     ``ps``: the p of Q(T, f, p) = ||f - f_I||_Lp wanted (math.inf for the sup norm).
     """
-    if points.shape[1] != 2 or cells.shape[1] != 3:
-        raise MeshError("odtmesh quality handles triangle meshes")
+    d = points.shape[1]
+    if cells.shape[1] != d + 1 or d not in (2, 3):
+        raise MeshError("odtmesh quality handles triangle and tetrahedral meshes")
+    if d == 3:
+        for p in ps:
+            if p != 1 or not isinstance(metric, Quadratic):
+                raise MetricError(
+                    "for tetrahedra odtmesh quality reports Q(T, f, 1) of quadratic f (iso, "
+                    "quad:) so far; use -p 1"
+                )
     used = np.bincount(cells.ravel(), minlength=len(points)) > 0
     if not np.all(np.isfinite(points[used])):
         raise MeshError("points have NaN or infinite coordinates")
     vol = kernels.signed_volumes(np.ascontiguousarray(points), cells)
     extent = float(np.ptp(points[used], axis=0).max())
-    degenerate = np.abs(vol) <= 1e-14 * extent**2
+    degenerate = np.abs(vol) <= 1e-14 * extent**d
     orient = np.sign(np.sum(np.sign(vol[~degenerate]))) or 1.0
     inverted = (~degenerate) & (np.sign(vol) == -orient)
     ok = ~degenerate
     pts = np.ascontiguousarray(points)
     good = np.ascontiguousarray(cells[ok])
-    ang = triangle_angles(pts, cells)
-    rr, ratio = triangle_shape(
-        pts, cells, metric.hessian if isinstance(metric, Quadratic) else None
-    )
+    hm = metric.hessian if isinstance(metric, Quadratic) else None
+    if d == 2:
+        ang = triangle_angles(pts, cells)
+        rr, ratio = triangle_shape(pts, cells, hm)
+    else:
+        ang = dihedral_angles(pts, cells)
+        rr, ratio = tetra_shape(pts, cells, hm)
     f = _f_of(metric)
     errors: dict[str, float] = {}
     methods: dict[str, str] = {}
@@ -86,14 +99,15 @@ def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> di
                 f"quadrature: Dunavant's 6-point rule on 4^{ERROR_RULE_LEVEL} subtriangles"
             )
     # how far from optimal: Q(T, |x|^2, 1) over C_n |Omega|^(1+2/n) / M^(2/n)
-    q_iso = float(quadratic_cell_errors(pts, good, 2 * np.eye(2)).sum())
+    q_iso = float(quadratic_cell_errors(pts, good, 2 * np.eye(d)).sum())
     area = float(np.abs(vol[ok]).sum())
     m = int(ok.sum())
-    bound = regular_simplex_constant(2) * area**2 / m if m else float("nan")
+    # sum |tau|^(1+2/n) >= M (|Omega| / M)^(1+2/n) (Jensen), equality for equal volumes
+    bound = regular_simplex_constant(d) * area ** (1 + 2 / d) / m ** (2 / d) if m else float("nan")
     return {
         "vertices": int(used.sum()),
         "cells": int(len(cells)),
-        "dimension": 2,
+        "dimension": d,
         "metric": metric.description,
         "error": errors,
         "error_method": methods,
@@ -106,6 +120,7 @@ def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> di
             "mean": float(ratio[ok].mean()),
             "max": float(ratio[ok].max()),
         },
+        **({"min_dihedral": float(ang.min()), "max_dihedral": float(ang.max())} if d == 3 else {}),
         "inverted": int(inverted.sum()),
         "degenerate": int(degenerate.sum()),
         "area": area,

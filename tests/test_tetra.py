@@ -128,3 +128,48 @@ def test_dihedral_angles_by_hand():
     t = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
     a = np.sort(dihedral_angles(t, np.array([[0, 1, 2, 3]]))[0])
     assert np.allclose(a, [np.degrees(np.arccos(1 / np.sqrt(3)))] * 3 + [90] * 3, atol=1e-12)
+
+
+def test_quality_and_plot_of_a_tetrahedral_mesh(tmp_path):
+    import json
+
+    from odtmesh.quality import tetra_shape
+
+    pts, cells = star(RING * [1.3, 0.8, 1.1], X0)
+    cells = cells.copy()
+    cells[:3] = cells[:3, [1, 0, 2, 3]]  # three stored the other way round
+    path = tmp_path / "t.vtu"
+    meshio.write(path, meshio.Mesh(pts, [("tetra", cells)]))
+    r = CliRunner().invoke(cli, ["quality", str(path), "--json"])
+    assert r.exit_code == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["dimension"] == 3 and rep["cells"] == 8 and rep["inverted"] == 3
+    assert abs(rep["error"]["1"] - sum(lemma1(pts[t], 2 * np.eye(3)) for t in cells)) < 1e-12
+    # dihedral angles, independently: pi minus the angle of two outward face normals
+    angles = []
+    for t in cells:
+        x = pts[t]
+        normals = []
+        for k in range(4):
+            f = np.delete(x, k, axis=0)
+            n = np.cross(f[1] - f[0], f[2] - f[0])
+            n = n if n @ (f[0] - x[k]) > 0 else -n
+            normals.append(n / np.linalg.norm(n))
+        angles += [
+            180 - np.degrees(np.arccos(normals[i] @ normals[j]))
+            for i, j in combinations(range(4), 2)
+        ]
+    assert (
+        abs(rep["min_angle"] - min(angles)) < 1e-9 and abs(rep["max_dihedral"] - max(angles)) < 1e-9
+    )
+    reg = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1.0]])
+    right = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    one = np.array([[0, 1, 2, 3]])
+    assert abs(tetra_shape(reg, one)[0][0] - 1) < 1e-12
+    assert abs(tetra_shape(right, one)[0][0] - (np.sqrt(3) - 1)) < 1e-12
+    r = CliRunner().invoke(cli, ["quality", str(path), "-p", "2"])
+    assert r.exit_code == 1 and "-p 1" in r.stderr
+    png = tmp_path / "t.png"
+    r = CliRunner().invoke(cli, ["plot", str(path), "-o", str(png)])
+    assert r.exit_code == 0, r.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
