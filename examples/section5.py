@@ -70,10 +70,18 @@ def main() -> None:
     table = "| step | laplace (ms) | cvt1 (ms) | odt1 (ms) |\n|---|---|---|---|\n" + "\n".join(rows)
     (DOCS / "table1.md").write_text(table + "\n")
 
-    aniso = {n: odtmesh.smooth(mesh, "odt1", "quad:20,0,2", sweeps=n) for n in (1, 5, 20)}
+    aniso = {
+        n: odtmesh.smooth(mesh, "odt1", "quad:20,0,2", sweeps=n, free_boundary=True)
+        for n in (1, 5, 20)
+    }
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.5))
     for ax, (n, r) in zip(axes, aniso.items()):
-        draw_mesh(ax, np.asarray(r.mesh.points), r.mesh.cells, f"f = 10x^2 + y^2, {n} sweeps")
+        draw_mesh(
+            ax,
+            np.asarray(r.mesh.points),
+            r.mesh.cells,
+            f"f = 10x^2 + y^2, free boundary, {n} sweeps",
+        )
     save(fig, "figure7.png")
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot([x.sweep for x in aniso[20].records], [x.error for x in aniso[20].records], "o-")
@@ -88,18 +96,29 @@ def main() -> None:
     e_l = interpolation_errors(np.asarray(lay.mesh.points), lay.mesh.cells, f.values, level=4).sum()
     e_i = interpolation_errors(np.asarray(iso.mesh.points), iso.mesh.cells, f.values, level=4).sum()
     fig, axes = plt.subplots(1, 2, figsize=(10, 5))
-    draw_mesh(axes[0], np.asarray(iso.mesh.points), iso.mesh.cells, f"odt1 (isotropic): L1 error {e_i:.2e}")
-    draw_mesh(axes[1], np.asarray(lay.mesh.points), lay.mesh.cells, f"odt2 on the layer: L1 error {e_l:.2e}")
+    draw_mesh(
+        axes[0],
+        np.asarray(iso.mesh.points),
+        iso.mesh.cells,
+        f"odt1 (isotropic): L1 error {e_i:.2e}",
+    )
+    draw_mesh(
+        axes[1],
+        np.asarray(lay.mesh.points),
+        lay.mesh.cells,
+        f"odt2 on the layer: L1 error {e_l:.2e}",
+    )
     save(fig, "figure9.png")
 
     block = f"""<!-- section5 -->
-Made by `python examples/section5.py` (437-vertex sample mesh, boundary fixed).
+Made by `python examples/section5.py` (437-vertex sample mesh; boundary fixed except in
+Figures 7 and 8).
 
 ![Figure 5](docs/figure5.png)
 
 Figure 5: the input and the meshes after 10 sweeps of laplace, cvt1 and odt1, cells
-coloured by radius ratio. Final errors: laplace {runs['laplace'].records[-1].error:.3e},
-cvt1 {runs['cvt1'].records[-1].error:.3e}, odt1 {runs['odt1'].records[-1].error:.3e}.
+coloured by radius ratio. Final errors: laplace {runs["laplace"].records[-1].error:.3e},
+cvt1 {runs["cvt1"].records[-1].error:.3e}, odt1 {runs["odt1"].records[-1].error:.3e}.
 
 ![Figure 6](docs/figure6.png)
 
@@ -111,8 +130,9 @@ machine of benchmarks/README.md:
 ![Figure 7](docs/figure7.png)
 ![Figure 8](docs/figure8.png)
 
-Figures 7 and 8: f = 10x^2 + y^2 after 1, 5 and 20 sweeps, and its error per sweep.
-Here the boundary stays fixed; the paper frees it (see `--free-boundary` once available).
+Figures 7 and 8: f = 10x^2 + y^2 after 1, 5 and 20 sweeps with `--free-boundary`
+(corners fixed), and its error per sweep. Boundary vertices slide along the sides but do
+not yet move into the domain as in the paper, so each side keeps its number of vertices.
 
 ![Figure 9](docs/figure9.png)
 
@@ -125,7 +145,9 @@ Figure 9-like: the layer of width 0.05, odt2, 10 sweeps (right) against isotropi
     if a in text:
         text = text[: text.index(a)] + block + text[text.index(b) + len(b) :]
     else:
-        text = text.replace("## Python API", "## Section 5 reproduced\n\n" + block + "\n\n## Python API")
+        text = text.replace(
+            "## Python API", "## Section 5 reproduced\n\n" + block + "\n\n## Python API"
+        )
     readme.write_text(text)
 
 
