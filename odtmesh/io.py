@@ -68,7 +68,10 @@ def _one_line(exc: BaseException) -> str:
     return text if len(text) < 300 else text[:297] + "..."
 
 
-def _read_meshio(p: Path, file_format: str | None = None) -> meshio.Mesh:
+def _read_meshio(
+    p: Path, file_format: str | None = None, gmsh: tuple[str, bool] | None = None
+) -> meshio.Mesh:
+    """meshio's reading of p, with one-line errors; ``gmsh`` is ``_sniff_gmsh(p)``."""
     if not p.exists():
         raise MeshError(f"cannot read '{p}': no such file")
     if p.is_dir():
@@ -77,7 +80,7 @@ def _read_meshio(p: Path, file_format: str | None = None) -> meshio.Mesh:
         raise MeshError(f"cannot read '{p}': permission denied")
     if p.stat().st_size == 0:
         raise MeshError(f"cannot read '{p}': the file is empty")
-    fmt = file_format or ("gmsh" if _sniff_gmsh(p) else None)
+    fmt = file_format or ("gmsh" if gmsh else None)
     if fmt is None:
         try:
             meshio._helpers._filetypes_from_path(p)
@@ -110,7 +113,7 @@ def read(path: str | os.PathLike[str], file_format: str | None = None) -> Mesh:
     """
     p = Path(path)
     gmsh = _sniff_gmsh(p) if p.is_file() else None
-    m = _read_meshio(p, file_format)
+    m = _read_meshio(p, file_format, gmsh)
     return from_meshio(m, p, gmsh)
 
 
@@ -193,7 +196,7 @@ def read_raw(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
     """Points and triangles as the file stores them: no reorientation and no refusal of
     degenerate, inverted or overlapping cells (for reporting on them)."""
     p = Path(path)
-    m = _read_meshio(p)
+    m = _read_meshio(p, None, _sniff_gmsh(p) if p.is_file() else None)
     pts, cells, *_ = _extract(m, p, None)
     return pts, cells.astype(np.int64)
 

@@ -26,7 +26,6 @@ import numpy as np
 
 from . import kernels
 from .errors import MetricError
-from .quality import quadratic_cell_errors
 
 #: order of the entries of a symmetric tensor in specs and fields (MMG's .sol order)
 SYM_ORDER = {2: [(0, 0), (0, 1), (1, 1)], 3: [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)]}
@@ -66,10 +65,6 @@ class Quadratic:
     def error(self, points: np.ndarray, cells: np.ndarray, ids=None) -> float:
         """Q(T, f, 1), exact (Lemma 1 summed; equal to Theorem 2's eq. (6))."""
         return float(kernels.quadratic_error(points, cells, self.hessian[None]))
-
-    def cell_errors(self, points: np.ndarray, cells: np.ndarray) -> np.ndarray:
-        """Exact Q(tau, f, 1) of each cell (Lemma 1)."""
-        return quadratic_cell_errors(points, cells, self.hessian)
 
 
 @dataclass(frozen=True)
