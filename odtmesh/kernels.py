@@ -29,6 +29,16 @@ def star_cell(points, cells, t, k, x0, x1, x2):
     |tau| is affine in the free vertex: |tau|(y) = |tau|(x) + g . (y - x), with g the
     facet opposite k, area-weighted, divided by d and pointing towards x.
     """
+    side, g0, g1, g2 = _facet_side(points, cells, t, k, x0, x1, x2)
+    if side < 0.0:
+        return -side, -g0, -g1, -g2
+    return side, g0, g1, g2
+
+
+@njit(cache=True, inline="always")
+def _facet_side(points, cells, t, k, x0, x1, x2):
+    """star_cell before orientation: (g . (x - facet[0]), g) with g the area-weighted
+    normal over d of the facet opposite local vertex k, in the facet's stored order."""
     d = points.shape[1]
     if d == 2:
         a = cells[t, (k + 1) % 3]
@@ -53,8 +63,6 @@ def star_cell(points, cells, t, k, x0, x1, x2):
         g1 = (u2 * v0 - u0 * v2) / 6.0
         g2 = (u0 * v1 - u1 * v0) / 6.0
         side = g0 * (x0 - points[p, 0]) + g1 * (x1 - points[p, 1]) + g2 * (x2 - points[p, 2])
-    if side < 0.0:
-        return -side, -g0, -g1, -g2
     return side, g0, g1, g2
 
 
@@ -343,35 +351,19 @@ def triangle_angle_range(points, cells):
 
 @njit(cache=True, parallel=True)
 def signed_volumes(points, cells):
-    """Signed volume of every simplex (2D: triangles, 3D: tetrahedra)."""
+    """Signed volume of every simplex (2D: triangles, 3D: tetrahedra), det[x1-x0, ...]/d!."""
     m = cells.shape[0]
     d = points.shape[1]
+    # the facet opposite vertex 0 seen from vertex 0: (x1, x2, x0) is an even
+    # permutation of the triangle, (x0; x1, x2, x3) read as (facet, x) an odd one
+    sign = 1.0 if d == 2 else -1.0
     out = np.empty(m)
     for t in prange(m):
         a = cells[t, 0]
-        if d == 2:
-            b = cells[t, 1]
-            c = cells[t, 2]
-            out[t] = 0.5 * (
-                (points[b, 0] - points[a, 0]) * (points[c, 1] - points[a, 1])
-                - (points[b, 1] - points[a, 1]) * (points[c, 0] - points[a, 0])
-            )
-        else:
-            b = cells[t, 1]
-            c = cells[t, 2]
-            e = cells[t, 3]
-            u0 = points[b, 0] - points[a, 0]
-            u1 = points[b, 1] - points[a, 1]
-            u2 = points[b, 2] - points[a, 2]
-            v0 = points[c, 0] - points[a, 0]
-            v1 = points[c, 1] - points[a, 1]
-            v2 = points[c, 2] - points[a, 2]
-            w0 = points[e, 0] - points[a, 0]
-            w1 = points[e, 1] - points[a, 1]
-            w2 = points[e, 2] - points[a, 2]
-            out[t] = (
-                u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)
-            ) / 6.0
+        side, g0, g1, g2 = _facet_side(
+            points, cells, t, 0, points[a, 0], points[a, 1], points[a, 2] if d == 3 else 0.0
+        )
+        out[t] = sign * side
     return out
 
 
