@@ -81,21 +81,33 @@ def lawson(points, cells, fixed_edges, h):
     return np.array(cells), flips
 
 
+def boundary_edges(cells):
+    """Edges that belong to one triangle only."""
+    boundary = set()
+    for t in cells:
+        for k in range(3):
+            boundary ^= {frozenset((t[(k + 1) % 3], t[(k + 2) % 3]))}
+    return boundary
+
+
+def stars(cells, n):
+    """For each vertex, the indices of the triangles that contain it."""
+    star = {i: [] for i in range(n)}
+    for ti, t in enumerate(cells):
+        for v in t:
+            star[v].append(ti)
+    return star
+
+
 def smooth(points, cells, fixed, smoother, h, sweeps, swap=True):
     """Returns the points, cells and the error after each sweep (index 0: input)."""
     pts = points.astype(float).copy()
     cells = np.array(cells)
     l_t = np.linalg.cholesky(h).T
-    boundary = set()
-    for t in cells:
-        for k in range(3):
-            boundary ^= {frozenset((t[(k + 1) % 3], t[(k + 2) % 3]))}
+    boundary = boundary_edges(cells)
     errs = [error(pts, cells, h)]
     for _ in range(sweeps):
-        star = {i: [] for i in range(len(pts))}
-        for ti, t in enumerate(cells):
-            for v in t:
-                star[v].append(ti)
+        star = stars(cells, len(pts))
         for i in range(len(pts)):
             if fixed[i]:
                 continue

@@ -158,20 +158,14 @@ def fine_errors(mesh, f):
 
 def reference_odt2(pts, cells, fixed, f, sweeps, floor=1e-3):
     """Sequential ODT II with patch-averaged |H| (evaluated at centroids, area weights)."""
-    from reference import area, circumcentre
+    from reference import area, boundary_edges, circumcentre, stars
     from reference import lawson as ref_lawson
 
     pts = pts.astype(float).copy()
     cells = np.array(cells)
-    boundary = set()
-    for t in cells:
-        for k in range(3):
-            boundary ^= {frozenset((t[(k + 1) % 3], t[(k + 2) % 3]))}
+    boundary = boundary_edges(cells)
     for _ in range(sweeps):
-        star = {i: [] for i in range(len(pts))}
-        for ti, t in enumerate(cells):
-            for v in t:
-                star[v].append(ti)
+        star = stars(cells, len(pts))
         for i in range(len(pts)):
             if fixed[i]:
                 continue
