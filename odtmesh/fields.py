@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import kernels
+from .errors import MetricError
 
 
 @njit(cache=True)
@@ -151,7 +152,7 @@ class Background:
 
     def __init__(self, points: np.ndarray, cells: np.ndarray, nbr: np.ndarray, data: np.ndarray):
         if points.shape[1] != 2:
-            raise NotImplementedError("field: metrics are implemented for 2D meshes")
+            raise MetricError("field: data is implemented for triangle meshes only (so far)")
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         self.cells = np.ascontiguousarray(cells, dtype=np.int64)
         self.nbr = np.ascontiguousarray(nbr, dtype=np.int64)

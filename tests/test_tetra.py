@@ -120,6 +120,11 @@ def test_tetra_file_roundtrip_keeps_surface(tmp_path):
         ["smooth", str(path), "-o", str(tmp_path / "x.vtu"), "--no-swap", "--metric", "expr:x**2"],
     )
     assert r.exit_code == 1 and "triangle meshes only" in r.stderr
+    rho = tmp_path / "rho.vtu"
+    meshio.write(rho, meshio.Mesh(pts, [("tetra", cells)], point_data={"rho": np.ones(len(pts))}))
+    args = ["-o", str(tmp_path / "x.vtu"), "--no-swap", "-s", "cvt2", "--density", "field:rho"]
+    r = CliRunner().invoke(cli, ["smooth", str(rho), *args])
+    assert r.exit_code == 1 and "triangle meshes only" in r.stderr and "internal" not in r.stderr
 
 
 def test_dihedral_angles_by_hand():
