@@ -229,7 +229,14 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     "--swap/--no-swap",
     default=True,
     show_default=True,
-    help="Lawson edge swaps after every sweep, by the interpolation error of f.",
+    help="Flips after every sweep, by the interpolation error of f: Lawson edge swaps "
+    "(triangles), 2-3 and 3-2 flips (tetrahedra).",
+)
+@click.option(
+    "--slivers/--no-slivers",
+    default=None,
+    help="Tetrahedra: after the sweeps, raise the smallest dihedral angles by flips and "
+    "vertex perturbation, the error rising by at most 1%.  [default: on for tetrahedra]",
 )
 @click.option(
     "--log",
@@ -260,12 +267,12 @@ def smooth(
     corner_angle: float,
     fix_tags: tuple[str, ...],
     swap: bool,
+    slivers: bool | None,
     log_path: Path | None,
     no_timings: bool,
     quiet: bool,
 ) -> None:
-    """Smooth the triangle (or, with --no-swap, tetrahedral) meshes INPUT... and write
-    the results.
+    """Smooth the triangle or tetrahedral meshes INPUT... and write the results.
 
     Interior vertices move by the chosen smoother in Gauss-Seidel sweeps; vertices on the
     boundary and on material interfaces (edges between cells of different integer cell
@@ -326,6 +333,7 @@ def smooth(
         "sweeps": sweeps,
         "metric": metric,
         "swap": swap,
+        "slivers": slivers,
         "hessian_floor": hessian_floor,
         "lp": lp,
         "density": density,
@@ -359,7 +367,7 @@ def smooth(
         else:
             from .report_quality import assess
 
-            iso_metric = parse_metric("iso", 2)
+            iso_metric = parse_metric("iso", result.mesh.dim)
             shapes = [
                 assess(np.asarray(m.points), np.asarray(m.cells), iso_metric, [])
                 for m in (result.input, result.mesh)

@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from . import flips, kernels
+from . import flips, flips3d, kernels
 from .boundary import CORNER_ANGLE, Curves, curves, slide
 from .errors import OdtmeshError
-from .geometry import angle_range, spatial_order, volume_gradients
+from .geometry import angle_stats, spatial_order, volume_gradients
 from .mesh import Mesh
 from .metrics import HESSIAN_FLOOR, Density, Expression, Metric, iso, parse_density, parse_metric
 from .smoothers import Smoother, get
@@ -53,6 +53,11 @@ class SweepRecord:
     seconds: float
     #: boundary and interface vertices that slid along their curve (--free-boundary)
     boundary_moved: int = 0
+    #: cells with an angle (3D: a dihedral angle) below geometry.SMALL_ANGLE (10 degrees)
+    small_angles: int = 0
+    #: "input" (sweep 0), "sweep", or "slivers" (the 3D sliver stage after the last sweep,
+    #: in its own row with the last sweep's number; ``moved``: vertices it perturbed)
+    stage: str = "sweep"
 
     def as_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -85,6 +90,7 @@ def smooth(
     free_boundary: bool = False,
     corner_angle: float = CORNER_ANGLE,
     pin: np.ndarray | None = None,
+    slivers: bool | None = None,
 ) -> Result:
     """Smooth ``mesh`` by ``sweeps`` Gauss-Seidel sweeps of ``smoother``.
 
@@ -99,6 +105,11 @@ def smooth(
     unless ``free_boundary``: then curve vertices slide along the input's polyline, all
     but the corners (turning more than ``corner_angle`` degrees, junctions, and the
     vertices marked in the boolean array ``pin``); see ``odtmesh.boundary``.
+
+    Tetrahedra: ``swap`` makes 2-3 and 3-2 flips (``odtmesh.flips3d``), and no move or
+    flip makes the minimum dihedral angle smaller than the input's; ``slivers`` (default:
+    on in 3D) runs the sliver stage (``odtmesh.slivers``) after the last sweep, logged
+    in its own record with stage "slivers".
     """
     if isinstance(sweeps, bool) or not isinstance(sweeps, (int, np.integer)) or sweeps < 0:
         raise OdtmeshError(f"sweeps must be a whole number >= 0, got {sweeps!r}")
@@ -118,8 +129,12 @@ def smooth(
         raise OdtmeshError("the line search needs -s odt2 and an expr: metric (a known f)")
     if line_search and free_boundary:
         raise OdtmeshError("--line-search and --free-boundary cannot be combined yet")
-    if swap and d != 2:
-        raise OdtmeshError("edge swaps are implemented for triangle meshes only; use --no-swap")
+    if slivers is None:
+        slivers = d == 3
+    if slivers and d != 3:
+        raise OdtmeshError("the sliver stage is for tetrahedral meshes")
+    if free_boundary and d != 2:
+        raise OdtmeshError("--free-boundary is implemented for triangle meshes only (so far)")
 
     cv = None
     if free_boundary:
@@ -130,7 +145,7 @@ def smooth(
             pinned |= np.asarray(pin, dtype=bool)
         cv = curves(mesh, corner_angle, pinned)
     state = _State(mesh, metric, density, line_search, cv)
-    records = [state.record(0, 0, 0, 0.0)]
+    records = [state.record(0, 0, 0, 0.0, stage="input")]
     stop = "sweeps"
     if callback is not None and callback(records[0]) is False:
         return Result(mesh, records, "callback", state.info(sm), mesh)
@@ -146,6 +161,15 @@ def smooth(
         if moved == 0 and nflips == 0:
             stop = "converged"
             break
+    if slivers and stop != "callback":
+        t0 = time.perf_counter()
+        moved, nflips = state.remove_slivers()
+        rec = state.record(
+            records[-1].sweep, moved, nflips, time.perf_counter() - t0, stage="slivers"
+        )
+        records.append(rec)
+        if callback is not None:
+            callback(rec)
     out = Mesh._trusted(mesh, *state.arrays())
     return Result(out, records, stop, state.info(sm), mesh)
 
@@ -181,6 +205,9 @@ class _State:
         cinv[self.cperm] = np.arange(len(cells))
         self.points = pts[self.perm]
         self.cells = np.ascontiguousarray(cells[self.cperm])
+        #: the input cell (row of mesh.cells) each working cell comes from
+        self.origin = self.cperm.astype(np.int64)
+        self.ncells = len(cells)
         nb = np.asarray(mesh.neighbours)[self.cperm]
         self.nbr = np.where(nb >= 0, cinv[np.maximum(nb, 0)], -1).astype(np.int64)
         self.cons = np.ascontiguousarray(np.asarray(mesh.constrained_facets)[self.cperm])
@@ -193,14 +220,23 @@ class _State:
         self.col = kernels.greedy_colouring(self.cells, self.moving, ptr, inc_t)
         self.pending = np.zeros((0, 2), dtype=np.int64)
         self.colours = int(self.col.max() + 1) if self.free.any() else 0
+        # in 3D no move or flip makes a dihedral angle smaller than the input's smallest
+        d = pts.shape[1]
+        self.floor_cos = (
+            float(flips3d.min_dihedral_cos(self.points, self.cells).max()) if d == 3 else 1.0
+        )
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """Points and cells in the input's numbering and cell order."""
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Points and cells in the input's numbering and cell order, and the input cell
+        each cell comes from (None when the cells are still the input's, one for one)."""
         points = np.empty_like(self.points)
         points[self.perm] = self.points
-        cells = np.empty_like(self.cells)
-        cells[self.cperm] = self.perm[self.cells]
-        return points, cells
+        order = np.argsort(self.origin, kind="stable")
+        cells = self.perm[self.cells[order]]
+        origin = self.origin[order]
+        if len(origin) == self.ncells and np.array_equal(origin, np.arange(self.ncells)):
+            origin = None
+        return points, cells, origin
 
     def info(self, sm: Smoother) -> dict[str, Any]:
         return {
@@ -212,14 +248,22 @@ class _State:
             "density": self.density.spec if self.density is not None else None,
             "free_vertices": int(self.free.sum()),
             "colours": self.colours,
+            "dimension": int(self.points.shape[1]),
+            "cells": int(len(self.cells)),
         }
 
     def record(
-        self, sweep: int, moved: int, nflips: int, seconds: float, slid: int = 0
+        self,
+        sweep: int,
+        moved: int,
+        nflips: int,
+        seconds: float,
+        slid: int = 0,
+        stage: str = "sweep",
     ) -> SweepRecord:
-        lo, hi = angle_range(self.points, self.cells)
+        lo, hi, small = angle_stats(self.points, self.cells)
         err = self.metric.error(self.points, self.cells, self.perm)
-        return SweepRecord(sweep, err, moved, nflips, lo, hi, seconds, slid)
+        return SweepRecord(sweep, err, moved, nflips, lo, hi, seconds, slid, small, stage)
 
     def sweep(self, sm: Smoother) -> int:
         n, d = self.points.shape
@@ -245,7 +289,7 @@ class _State:
         else:
             dens = np.zeros(0)
         args = (self.cells, ptr, inc_t, inc_k, order, class_ptr, sm.kind, h, hinv, np.eye(d),
-                dens, aptr, adj, MIN_VOLUME_FRACTION, SLIDES)  # fmt: skip
+                dens, aptr, adj, MIN_VOLUME_FRACTION, SLIDES, self.floor_cos)  # fmt: skip
         ncls = len(class_ptr) - 1
         self.slid = 0
         if self.cv is not None:
@@ -278,6 +322,17 @@ class _State:
 
     def flip(self) -> int:
         fd = self.metric.flip_data(self.points, self.cells, self.perm)
+        if self.cells.shape[1] == 4:
+            self.cells, self.nbr, self.cons, self.origin, n, made, _ = flips3d.flip(
+                self.points, self.cells, self.nbr, self.cons, self.origin,
+                np.ascontiguousarray(fd.hessians, dtype=np.float64),
+                np.ascontiguousarray(fd.values, dtype=np.float64),
+                np.ascontiguousarray(fd.convex), flips3d.ERROR, self.floor_cos, 0.0,
+                np.zeros(0, dtype=np.int64), MAX_FLIPS_PER_CELL * len(self.cells),
+            )  # fmt: skip
+            if n:
+                self.pending = np.concatenate([self.pending, made])
+            return int(n)
         n, made = flips.lawson(
             self.points,
             self.cells,
@@ -291,6 +346,20 @@ class _State:
         if n:
             self.pending = np.concatenate([self.pending, made])
         return int(n)
+
+    def remove_slivers(self) -> tuple[int, int]:
+        """The 3D sliver stage (``odtmesh.slivers``): (vertices perturbed, flips)."""
+        from .slivers import remove_slivers
+
+        fd = self.metric.flip_data(self.points, self.cells, self.perm)
+        err = self.metric.error(self.points, self.cells, self.perm)
+        self.cells, self.nbr, self.cons, self.origin, nflips, moved, made, _ = remove_slivers(
+            self.points, self.cells, self.nbr, self.cons, self.origin, self.free, fd, err,
+            MIN_VOLUME_FRACTION, MAX_FLIPS_PER_CELL * len(self.cells),
+        )  # fmt: skip
+        if len(made):
+            self.pending = np.concatenate([self.pending, made])
+        return moved, nflips
 
 
 #: fractions of the step to the feasible ODT point tried by the line search

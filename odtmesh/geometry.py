@@ -92,20 +92,37 @@ def dihedral_angles(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
     return out
 
 
+#: "small" angle of the reports, degrees: cells with a (dihedral) angle below it are counted
+SMALL_ANGLE = 10.0
+
+
 def angle_range(points: np.ndarray, cells: np.ndarray) -> tuple[float, float]:
     """(min, max) angle in degrees over the mesh: triangle angles in 2D, dihedral angles
     of tetrahedra in 3D."""
+    lo, hi, _ = angle_stats(points, cells)
+    return lo, hi
+
+
+def angle_stats(
+    points: np.ndarray, cells: np.ndarray, small: float = SMALL_ANGLE
+) -> tuple[float, float, int]:
+    """(min, max) angle as ``angle_range``, and the number of cells with an angle (in 3D a
+    dihedral angle) below ``small`` degrees."""
     if len(cells) == 0:
-        return float("nan"), float("nan")
+        return float("nan"), float("nan"), 0
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    cs = float(np.cos(np.radians(small)))
     if cells.shape[1] == 4:
-        a = dihedral_angles(points, cells)
-        return float(a.min()), float(a.max())
+        from .flips3d import dihedral_stats
+
+        lo, hi, n = dihedral_stats(pts, np.ascontiguousarray(cells, dtype=np.int64), cs)
+        return float(lo), float(hi), int(n)
     if cells.shape[1] != 3 or points.shape[1] != 2:
         raise NotImplementedError("angles of simplices other than planar triangles")
     from .kernels import triangle_angle_range
 
-    lo, hi = triangle_angle_range(np.ascontiguousarray(points, dtype=np.float64), cells)
-    return float(lo), float(hi)
+    lo, hi, n = triangle_angle_range(pts, cells, cs)
+    return float(lo), float(hi), int(n)
 
 
 def _spread_bits(x: np.ndarray, d: int) -> np.ndarray:

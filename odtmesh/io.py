@@ -245,21 +245,24 @@ def to_meshio(mesh: Mesh, fmt: str | None = None) -> meshio.Mesh:
     else:
         m = src.meshio_mesh
         out_pts = pts if src.extra_columns is None else np.hstack([pts, src.extra_columns])
-        cells = []
-        for i, b in enumerate(m.cells):
-            if i in src.blocks:
-                j = src.blocks.index(i)
-                lo = src.offsets[j]
-                data = np.array(mesh.cells[lo : lo + len(b.data)]).astype(np.asarray(b.data).dtype)
-                cells.append(meshio.CellBlock(b.type, data))
-            else:
-                cells.append(b)
+        cells, rows = _blocks(mesh, src)
+        cell_data = {
+            name: [a if i not in rows else np.asarray(a)[rows[i]] for i, a in enumerate(arrays)]
+            for name, arrays in m.cell_data.items()
+        }
+        cell_sets = {
+            name: [
+                idx if i not in rows or idx is None else _remap_set(np.asarray(idx), rows[i])
+                for i, idx in enumerate(parts)
+            ]
+            for name, parts in m.cell_sets.items()
+        }
         kw = {
             "point_data": m.point_data,
-            "cell_data": m.cell_data,
+            "cell_data": cell_data,
             "field_data": m.field_data,
             "point_sets": m.point_sets,
-            "cell_sets": m.cell_sets,
+            "cell_sets": cell_sets,
         }
     if fmt in ("gmsh", "gmsh22") and kw:
         # meshio 5.3 cannot write gmsh data fields (ElementData/NodeData) that it or gmsh
@@ -272,6 +275,31 @@ def to_meshio(mesh: Mesh, fmt: str | None = None) -> meshio.Mesh:
     if fmt in NEEDS_3D_POINTS and out_pts.shape[1] == 2:
         out_pts = np.hstack([out_pts, np.zeros((len(out_pts), 1))])
     return meshio.Mesh(out_pts, cells, **kw)
+
+
+def _blocks(mesh: Mesh, src: Source) -> tuple[list, dict[int, np.ndarray]]:
+    """The output's cell blocks, and for each simplex block the source row of each of its
+    cells: a cell goes to the block of the source cell it comes from (``Mesh.origin``)."""
+    m = src.meshio_mesh
+    origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
+    cells, rows = [], {}
+    for i, b in enumerate(m.cells):
+        if i not in src.blocks:
+            cells.append(b)
+            continue
+        lo = src.offsets[src.blocks.index(i)]
+        sel = np.flatnonzero((origin >= lo) & (origin < lo + len(b.data)))
+        rows[i] = origin[sel] - lo
+        data = np.array(mesh.cells[sel]).astype(np.asarray(b.data).dtype)
+        cells.append(meshio.CellBlock(b.type, data))
+    return cells, rows
+
+
+def _remap_set(idx: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """A cell set's indices into a block after the block's cells became ``rows``."""
+    if idx.dtype == bool:
+        idx = np.flatnonzero(idx)
+    return np.flatnonzero(np.isin(rows, idx)).astype(idx.dtype if idx.size else np.int64)
 
 
 def gmsh_dropped(mesh: Mesh, path: str | os.PathLike[str]) -> list[str]:

@@ -18,6 +18,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .flips3d import max_cos
+
 #: smoother kinds understood by the sweep kernel (the registry binds names to them)
 LAPLACE, CVT1, CVT2, ODT1 = 0, 1, 2, 3
 
@@ -290,6 +292,46 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
 
 
 @njit(cache=True)
+def star_max_cos(i, points, cells, ptr, inc_t):
+    """Cosine of the smallest dihedral angle in the star of vertex i (3D)."""
+    worst = -1.0
+    for e in range(ptr[i], ptr[i + 1]):
+        t = inc_t[e]
+        worst = max(worst, max_cos(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3]))
+    return worst
+
+
+#: fractions of a 3D move tried when the whole move would make a dihedral angle too small
+GUARD_STEPS = (1.0, 0.5, 0.25, 0.125)
+
+
+@njit(cache=True)
+def dihedral_guard(i, points, cells, ptr, inc_t, p0, p1, p2, floor_cos):
+    """The move of vertex i to p, shortened if needed so that the smallest dihedral angle
+    of its star stays at least min(floor, before) (floor of cosine ``floor_cos``).
+
+    The move is a feasible point of a convex set (the star's kernel with the volume
+    floor), so every point between x and p is feasible too; for odt1 the local error
+    is convex along the segment and lower at p, so it is lower at every step tried.
+    Writes points[i] temporarily (its class shares no cell with i's star).
+    """
+    x0 = points[i, 0]
+    x1 = points[i, 1]
+    x2 = points[i, 2]
+    limit = max(floor_cos, star_max_cos(i, points, cells, ptr, inc_t))
+    for s in GUARD_STEPS:
+        points[i, 0] = x0 + s * (p0 - x0)
+        points[i, 1] = x1 + s * (p1 - x1)
+        points[i, 2] = x2 + s * (p2 - x2)
+        if star_max_cos(i, points, cells, ptr, inc_t) <= limit:
+            q0, q1, q2 = points[i, 0], points[i, 1], points[i, 2]
+            points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2
+            return q0, q1, q2
+    points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2
+    return x0, x1, x2
+
+
+@njit(cache=True)
 def _cell_quadratic_error(points, cells, t, hh):
     c = cells.shape[1]
     d = c - 1
@@ -322,8 +364,9 @@ def quadratic_error(points, cells, h):
 
 
 @njit(cache=True, parallel=True)
-def triangle_angle_range(points, cells):
-    """(min, max) interior angle of the triangles, in degrees."""
+def triangle_angle_range(points, cells, small_cos):
+    """(min, max) interior angle of the triangles in degrees, and the number of triangles
+    with an angle below the angle of cosine ``small_cos``."""
     m = cells.shape[0]
     cmax = np.full(m, -1.0)
     cmin = np.full(m, 1.0)
@@ -346,6 +389,7 @@ def triangle_angle_range(points, cells):
     return (
         math.degrees(math.acos(min(cmax.max(), 1.0))),
         math.degrees(math.acos(max(cmin.min(), -1.0))),
+        int((cmax > small_cos).sum()),
     )
 
 

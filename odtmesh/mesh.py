@@ -33,6 +33,8 @@ class Mesh:
     (for example vertices of other cell blocks). ``constrained`` (K, 2) lists edges that
     must never be flipped away. ``source`` is what ``odtmesh.write`` needs to write the
     mesh back with everything it did not touch; None for meshes built from arrays.
+    ``origin`` (M,), when the cells are no longer the source's one for one (tetrahedral
+    flips add and remove cells): the source cell whose data each cell carries.
     """
 
     points: np.ndarray
@@ -41,6 +43,7 @@ class Mesh:
     pinned: np.ndarray | None = None
     constrained: np.ndarray | None = None
     source: Any = field(default=None, repr=False)
+    origin: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
@@ -86,12 +89,14 @@ class Mesh:
         neg = vol < 0
         if np.any(neg):
             cells[neg, :2] = cells[neg, 1::-1]
-        for name in ("labels", "pinned", "constrained"):
+        for name in ("labels", "pinned", "constrained", "origin"):
             v = getattr(self, name)
             if v is not None:
                 object.__setattr__(self, name, _frozen(v))
         if self.labels is not None and self.labels.shape != (len(cells),):
             raise MeshError(f"labels must have shape ({len(cells)},), got {self.labels.shape}")
+        if self.origin is not None and self.origin.shape != (len(cells),):
+            raise MeshError(f"origin must have shape ({len(cells)},), got {self.origin.shape}")
         if self.pinned is not None and self.pinned.shape != (len(pts),):
             raise MeshError(f"pinned must have shape ({len(pts)},), got {self.pinned.shape}")
         object.__setattr__(self, "points", _frozen(pts))
@@ -99,11 +104,31 @@ class Mesh:
         _check_folds(self.points, self.cells, self.neighbours)
 
     @classmethod
-    def _trusted(cls, template: Mesh, points: np.ndarray, cells: np.ndarray) -> Mesh:
-        """A mesh like ``template`` with new arrays known to be valid (no checks)."""
+    def _trusted(
+        cls,
+        template: Mesh,
+        points: np.ndarray,
+        cells: np.ndarray,
+        origin: np.ndarray | None = None,
+    ) -> Mesh:
+        """A mesh like ``template`` with new arrays known to be valid (no checks).
+
+        ``origin``: the template's cell each new cell comes from (None: one for one)."""
         m = object.__new__(cls)
-        for name in ("labels", "pinned", "constrained", "source"):
+        for name in ("pinned", "constrained", "source"):
             object.__setattr__(m, name, getattr(template, name))
+        labels = template.labels
+        if origin is not None:
+            origin = np.asarray(origin)
+            if labels is not None:
+                labels = _frozen(np.asarray(labels)[origin])
+            if template.origin is not None:
+                origin = np.asarray(template.origin)[origin]
+            origin = _frozen(origin)
+        else:
+            origin = template.origin
+        object.__setattr__(m, "labels", labels)
+        object.__setattr__(m, "origin", origin)
         object.__setattr__(m, "points", _frozen(points))
         object.__setattr__(m, "cells", _frozen(cells))
         return m
@@ -117,8 +142,10 @@ class Mesh:
         return Mesh(points, self.cells, self.labels, self.pinned, self.constrained, self.source)
 
     def with_cells(self, cells: np.ndarray) -> Mesh:
-        """The same points with new cells (validated); labels must still fit."""
-        return Mesh(self.points, cells, self.labels, self.pinned, self.constrained, self.source)
+        """The same points with new cells (validated); labels and origin must still fit."""
+        return Mesh(
+            self.points, cells, self.labels, self.pinned, self.constrained, self.source, self.origin
+        )
 
     @cached_property
     def volumes(self) -> np.ndarray:

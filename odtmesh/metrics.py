@@ -50,8 +50,13 @@ class Quadratic:
 
     #: the log's error is exact (Lemma 1 / Theorem 2)
     exact_error = True
-    #: how flips decide (shown in the summary)
-    flip_rule = "empty-circle test in the metric H (Theorem 2 on the quadrilateral)"
+
+    @property
+    def flip_rule(self) -> str:
+        """How flips decide (shown in the summary)."""
+        if self.dim == 3:
+            return "2-3 and 3-2 flips by the empty-sphere test in the metric H (Lemma 1)"
+        return "empty-circle test in the metric H (Theorem 2 on the quadrilateral)"
 
     error_kind = "exact Q(T, f, 1) (Lemma 1 = Theorem 2)"
 

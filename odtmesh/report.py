@@ -19,6 +19,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from .driver import SweepRecord
+from .geometry import SMALL_ANGLE
 from .io import write_atomic
 
 #: the log's columns, in order (see README "The log")
@@ -31,6 +32,8 @@ LOG_COLUMNS = [
     "max_angle",
     "seconds",
     "boundary_moved",
+    "small_angles",
+    "stage",
 ]
 LOG_SUFFIXES = {".csv": "csv", ".jsonl": "jsonl", ".ndjson": "jsonl"}
 
@@ -128,6 +131,13 @@ class Reporter:
             return
         if self.progress is not None and self.task is not None:
             self.progress.update(self.task, completed=rec.sweep, error=f"{rec.error:.6g}")
+        elif rec.stage == "slivers":
+            self.console.print(
+                f"{self.label}: sliver stage error {rec.error:.6g} moved {rec.moved} "
+                f"flips {rec.flips} min angle {rec.min_angle:.2f} ({rec.seconds:.3f} s)",
+                highlight=False,
+                soft_wrap=True,
+            )
         else:
             self.console.print(
                 f"{self.label}: sweep {rec.sweep}/{self.total} error {rec.error:.6g} "
@@ -146,14 +156,29 @@ def summary_table(
 ) -> Table:
     """Before/after table: error, angles, shape (from ``odtmesh quality``), flips, time."""
     first, last = records[0], records[-1]
+    sweeps = [r for r in records if r.stage != "slivers"]
+    stage = [r for r in records if r.stage == "slivers"]
     t = Table(title=title, title_justify="left")
     t.add_column("")
     t.add_column("before", justify="right")
     t.add_column("after", justify="right")
     change = (last.error / first.error - 1) * 100 if first.error else float("nan")
     t.add_row("error Q(T, f, 1)", f"{first.error:.6g}", f"{last.error:.6g} ({change:+.1f}%)")
-    t.add_row("min angle", f"{first.min_angle:.2f}", f"{last.min_angle:.2f}")
-    t.add_row("max angle", f"{first.max_angle:.2f}", f"{last.max_angle:.2f}")
+    what = "dihedral angle" if info.get("dimension") == 3 else "angle"
+    t.add_row(f"min {what}", f"{first.min_angle:.2f}", f"{last.min_angle:.2f}")
+    t.add_row(f"max {what}", f"{first.max_angle:.2f}", f"{last.max_angle:.2f}")
+    t.add_row(
+        f"cells with {what} < {SMALL_ANGLE:g}", str(first.small_angles), str(last.small_angles)
+    )
+    if stage:
+        before, after = sweeps[-1], stage[0]
+        de = (after.error / before.error - 1) * 100 if before.error else float("nan")
+        t.add_row(
+            "sliver stage",
+            f"{before.min_angle:.2f} deg, {before.small_angles} < {SMALL_ANGLE:g}",
+            f"{after.min_angle:.2f} deg, {after.small_angles} < {SMALL_ANGLE:g}, "
+            f"error {de:+.2f}%, {after.moved} moved, {after.flips} flips",
+        )
     if shapes:
         a, b = shapes
         t.add_row("Q(T, |x|^2, 1) / bound", f"{a['bound_ratio']:.4f}", f"{b['bound_ratio']:.4f}")
@@ -161,7 +186,7 @@ def summary_table(
             "min radius ratio", f"{a['radius_ratio']['min']:.3f}", f"{b['radius_ratio']['min']:.3f}"
         )
     t.add_row("sweeps", "", str(last.sweep))
-    t.add_row("flips", "", str(sum(r.flips for r in records)))
+    t.add_row("flips", "", str(sum(r.flips for r in sweeps)))
     if any(r.boundary_moved for r in records):
         t.add_row("boundary moves", "", str(sum(r.boundary_moved for r in records)))
     t.add_row("time (s)", "", f"{sum(r.seconds for r in records):.3f}")

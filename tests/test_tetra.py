@@ -112,9 +112,12 @@ def test_tetra_file_roundtrip_keeps_surface(tmp_path):
     assert r.exit_code == 0 and np.array_equal(meshio.read(vtu).cell_data["tag"][1], np.full(8, 3))
     assert np.array_equal(b.cells[0].data, surf) and np.array_equal(b.points[1:], pts[1:])
     assert np.linalg.norm(b.points[0] - pts[0]) > 1e-3
-    # with swaps (the default) the tetrahedral flips are not there yet: a clear error
+    # with flips and the sliver stage (the defaults): the summary reports the dihedral
+    # angles and the stage
     r = CliRunner().invoke(cli, ["smooth", str(path), "-o", str(tmp_path / "x.vtu")])
-    assert r.exit_code == 1 and "--no-swap" in r.stderr
+    assert r.exit_code == 0, r.stderr
+    assert "min dihedral angle" in r.stderr and "sliver stage" in r.stderr
+    assert "cells with" in r.stderr and "2-3 and 3-2" in r.stderr
     r = CliRunner().invoke(
         cli,
         ["smooth", str(path), "-o", str(tmp_path / "x.vtu"), "--no-swap", "--metric", "expr:x**2"],

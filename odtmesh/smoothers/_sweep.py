@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from numba import njit, prange
 
-from ..kernels import CVT1, CVT2, LAPLACE, ODT1, feasible, hidx
+from ..kernels import CVT1, CVT2, LAPLACE, ODT1, dihedral_guard, feasible, hidx
 from .cvt import centroid_target
 from .laplace import laplace_target, laplace_target_2d
 from .odt import odt_target
@@ -31,6 +31,7 @@ def sweep(
     adj,
     frac,
     slides,
+    floor_cos,
     c0,
     c1,
     apply,
@@ -39,7 +40,9 @@ def sweep(
     """Colour classes c0 .. c1-1 of one Gauss-Seidel sweep, one after another, each class
     in parallel (its vertices share no cell). With ``apply`` the vertices move and the
     number moved is returned; otherwise the new positions of class c0's vertices are
-    written to ``out`` (V, 3) and nothing moves."""
+    written to ``out`` (V, 3) and nothing moves. In 3D a move never makes the smallest
+    dihedral angle of the star smaller than min(floor, before), floor_cos being the
+    floor's cosine (1: no guard)."""
     d = points.shape[1]
     moved = 0
     for c in range(c0, c1):
@@ -60,6 +63,8 @@ def sweep(
             p0, p1, p2 = feasible(
                 i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, metric, frac, slides
             )
+            if d == 3 and floor_cos < 1.0:
+                p0, p1, p2 = dihedral_guard(i, points, cells, ptr, inc_t, p0, p1, p2, floor_cos)
             if not apply:
                 out[j - class_ptr[c0], 0] = p0
                 out[j - class_ptr[c0], 1] = p1

@@ -1,0 +1,559 @@
+"""Tetrahedral reconnection: 2-3 and 3-2 flips by the interpolation-error criterion, and
+by the dihedral angle for the sliver stage.
+
+The 3D counterpart of ``odtmesh.flips`` (PAPER-NOTES.md, last fact): a flip replaces the
+tetrahedra of a small convex region by another tetrahedralisation of the same region.
+
+- 2-3: two tetrahedra (a, b, c, d) and (a, b, c, e) sharing the face abc, when the
+  segment de pierces that face, become (a, b, e, d), (b, c, e, d), (c, a, e, d);
+- 3-2: the three tetrahedra around an interior edge pq with ring c, d, e, when pq
+  pierces the triangle cde, become (c, d, e, p) and (c, d, e, q).
+
+With the error criterion a flip is made when it lowers the error of the region, as in
+2D: Theorem 2's nodal form |T| / 4 sum f(x_k) where f is convex at every vertex of the
+region (for f = |x|^2 this is the empty-sphere test: the Delaunay flips), else Lemma 1 in
+the one Hessian, or with each tetrahedron in the mean of its vertices' Hessians. Each flip
+strictly lowers a sum over the mesh, so the stack-based loop ends. A flip must also keep
+the region's smallest dihedral angle at least min(floor, its smallest before): with the
+floor at the input's smallest angle, no flip makes the mesh's minimum dihedral worse than
+the input's. The sliver criterion flips when the region's smallest dihedral angle grows
+and the error grows by no more than what is left of a budget.
+
+Flips never cross a constrained face (boundary, material interface). Cells live in slots
+with an ``origin`` (the input cell whose data they carry); a 2-3 flip takes a new slot
+with the origin of the pair (both have the same label, interfaces never flip), a 3-2
+frees one; ``flip`` returns the compacted arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+#: relative decrease of the region's error a flip must achieve
+RTOL = 1e-12
+#: each new tetrahedron must keep at least this fraction of the region's volume
+MIN_VOLUME = 1e-9
+#: criteria of ``flip``
+ERROR, DIHEDRAL = 0, 1
+#: relative growth of the region's smallest dihedral angle's cosine margin a sliver flip
+#: must achieve
+ANGLE_RTOL = 1e-9
+
+
+@njit(cache=True, inline="always")
+def _vol(p, a, b, c, d):
+    """Signed volume det[b - a, c - a, d - a] / 6."""
+    u0 = p[b, 0] - p[a, 0]
+    u1 = p[b, 1] - p[a, 1]
+    u2 = p[b, 2] - p[a, 2]
+    v0 = p[c, 0] - p[a, 0]
+    v1 = p[c, 1] - p[a, 1]
+    v2 = p[c, 2] - p[a, 2]
+    w0 = p[d, 0] - p[a, 0]
+    w1 = p[d, 1] - p[a, 1]
+    w2 = p[d, 2] - p[a, 2]
+    return (u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)) / 6.0
+
+
+@njit(cache=True, inline="always")
+def _edges_h(p, h, hi, a, b, c, d):
+    """sum over the six edges of e^T H e, H = h[hi] or the mean of the vertices' h."""
+    s = 0.0
+    vs = (a, b, c, d)
+    for i in range(4):
+        for j in range(i + 1, 4):
+            x = vs[i]
+            y = vs[j]
+            e0 = p[x, 0] - p[y, 0]
+            e1 = p[x, 1] - p[y, 1]
+            e2 = p[x, 2] - p[y, 2]
+            for r in range(3):
+                er = e0 if r == 0 else (e1 if r == 1 else e2)
+                for q in range(3):
+                    eq = e0 if q == 0 else (e1 if q == 1 else e2)
+                    if hi >= 0:
+                        hq = h[hi, r, q]
+                    else:
+                        hq = 0.25 * (h[a, r, q] + h[b, r, q] + h[c, r, q] + h[d, r, q])
+                    s += er * hq * eq
+    return s
+
+
+@njit(cache=True, inline="always")
+def tet_error(p, h, fv, mode, shift, a, b, c, d):
+    """The triangulation-dependent part of one tetrahedron's error.
+
+    mode 0: Theorem 2's nodal form |T| (f(a) + f(b) + f(c) + f(d) - 4 shift) / 4 (for
+    convex f, the error up to the integral of f, which does not depend on the
+    triangulation of a fixed region); mode 1: Lemma 1 in the one Hessian h[0],
+    |T| / 40 sum_{i<j} e_ij^T H e_ij; mode 2: Lemma 1 in the mean of the vertices' h.
+    """
+    v = abs(_vol(p, a, b, c, d))
+    if mode == 0:
+        return v * (fv[a] + fv[b] + fv[c] + fv[d] - 4.0 * shift) / 4.0
+    return v * _edges_h(p, h, 0 if mode == 1 else -1, a, b, c, d) / 40.0
+
+
+@njit(cache=True, inline="always")
+def cos_range(p, a, b, c, d):
+    """Cosines of the smallest and of the largest dihedral angle of the tetrahedron
+    (1 and 1 when it is flat)."""
+    vs = (a, b, c, d)
+    n = np.empty((4, 3))
+    for k in range(4):
+        i = vs[(k + 1) % 4]
+        j = vs[(k + 2) % 4]
+        m = vs[(k + 3) % 4]
+        u0 = p[j, 0] - p[i, 0]
+        u1 = p[j, 1] - p[i, 1]
+        u2 = p[j, 2] - p[i, 2]
+        v0 = p[m, 0] - p[i, 0]
+        v1 = p[m, 1] - p[i, 1]
+        v2 = p[m, 2] - p[i, 2]
+        n0 = u1 * v2 - u2 * v1
+        n1 = u2 * v0 - u0 * v2
+        n2 = u0 * v1 - u1 * v0
+        o = vs[k]
+        side = n0 * (p[o, 0] - p[i, 0]) + n1 * (p[o, 1] - p[i, 1]) + n2 * (p[o, 2] - p[i, 2])
+        ln = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        if ln == 0.0 or side == 0.0:
+            return 1.0, 1.0
+        sg = -1.0 / ln if side > 0.0 else 1.0 / ln  # outward
+        n[k, 0] = n0 * sg
+        n[k, 1] = n1 * sg
+        n[k, 2] = n2 * sg
+    hi = -1.0
+    lo = 1.0
+    for k in range(4):
+        for j in range(k + 1, 4):
+            # the dihedral angle at the edge of faces k and j: pi minus the angle between
+            # their outward normals
+            cs = -(n[k, 0] * n[j, 0] + n[k, 1] * n[j, 1] + n[k, 2] * n[j, 2])
+            hi = max(hi, cs)
+            lo = min(lo, cs)
+    return min(hi, 1.0), max(lo, -1.0)
+
+
+@njit(cache=True, inline="always")
+def max_cos(p, a, b, c, d):
+    """Cosine of the smallest dihedral angle of the tetrahedron (1 when flat)."""
+    return cos_range(p, a, b, c, d)[0]
+
+
+@njit(cache=True, parallel=True)
+def dihedral_stats(points, cells, small_cos):
+    """(min, max) dihedral angle in degrees and the number of tetrahedra whose smallest
+    dihedral angle is below the angle of cosine ``small_cos``."""
+    m = cells.shape[0]
+    his = np.empty(m)
+    los = np.empty(m)
+    for t in prange(m):
+        his[t], los[t] = cos_range(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
+    return (
+        math.degrees(math.acos(his.max())),
+        math.degrees(math.acos(los.min())),
+        int((his > small_cos).sum()),
+    )
+
+
+@njit(cache=True, parallel=True)
+def min_dihedral_cos(points, cells):
+    """max_cos of every tetrahedron (M,)."""
+    m = cells.shape[0]
+    out = np.empty(m)
+    for t in prange(m):
+        out[t] = max_cos(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
+    return out
+
+
+@njit(cache=True, inline="always")
+def _in(cells, t, v):
+    return cells[t, 0] == v or cells[t, 1] == v or cells[t, 2] == v or cells[t, 3] == v
+
+
+@njit(cache=True, inline="always")
+def _local(cells, t, v):
+    for q in range(4):
+        if cells[t, q] == v:
+            return q
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _mode(fv, convex, h, vs):
+    if fv.shape[0] > 0:
+        ok = True
+        for v in vs:
+            if not convex[v]:
+                ok = False
+        if ok:
+            return 0
+    return 1 if h.shape[0] == 1 else 2
+
+
+@njit(cache=True)
+def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
+    """The flip face k of cell t admits: (kind, gain, error change, u, w, a, b, c, d, e).
+
+    kind 0: none wanted; 1: 2-3 on the face abc between t = (a, b, c, d) and u (apex e);
+    2: 3-2 removing the edge ab, whose three cells are t, u and w (ring c, d, e). The
+    gain is the error decrease (crit ERROR) or the decrease of the region's largest
+    max_cos, i.e. the growth of its smallest dihedral angle (crit DIHEDRAL).
+    """
+    none = (0, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1)
+    u = nbr[t, k]
+    if u < 0 or cons[t, k]:
+        return none
+    d = cells[t, k]
+    a = cells[t, (k + 1) % 4]
+    b = cells[t, (k + 2) % 4]
+    c = cells[t, (k + 3) % 4]
+    if _vol(points, a, b, c, d) < 0.0:
+        a, b = b, a
+    e = -1
+    for q in range(4):
+        if not (cells[u, q] == a or cells[u, q] == b or cells[u, q] == c):
+            e = cells[u, q]
+    vt = _vol(points, a, b, c, d)
+    vu = -_vol(points, a, b, c, e)
+    thr = MIN_VOLUME * (vt + vu)
+    n1 = _vol(points, a, b, e, d)
+    n2 = _vol(points, b, c, e, d)
+    n3 = _vol(points, c, a, e, d)
+    if n1 > thr and n2 > thr and n3 > thr:
+        m = _mode(fv, convex, h, (a, b, c, d, e))
+        shift = fv[a] if m == 0 else 0.0
+        old = tet_error(points, h, fv, m, shift, a, b, c, d) + tet_error(
+            points, h, fv, m, shift, a, c, b, e
+        )
+        new = (
+            tet_error(points, h, fv, m, shift, a, b, e, d)
+            + tet_error(points, h, fv, m, shift, b, c, e, d)
+            + tet_error(points, h, fv, m, shift, c, a, e, d)
+        )
+        oc = max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e))
+        nc = max(
+            max(max_cos(points, a, b, e, d), max_cos(points, b, c, e, d)),
+            max_cos(points, c, a, e, d),
+        )
+        return _decide(crit, old, new, oc, nc, floor_cos, 1, u, -1, a, b, c, d, e)
+    # one new cell not positive: the segment de passes beside an edge of abc; with that
+    # edge of degree three, the 3-2 flip removes it
+    bad = (1 if n1 <= thr else 0) + (1 if n2 <= thr else 0) + (1 if n3 <= thr else 0)
+    if bad != 1:
+        return none
+    if n1 <= thr:
+        p, q, r = a, b, c
+    elif n2 <= thr:
+        p, q, r = b, c, a
+    else:
+        p, q, r = c, a, b
+    kt = _local(cells, t, r)
+    w = nbr[t, kt]
+    if w < 0 or cons[t, kt] or not _in(cells, w, e):
+        return none
+    ku = _local(cells, u, r)
+    if nbr[u, ku] != w or cons[u, ku]:
+        return none
+    v1 = _vol(points, r, d, e, p)
+    v2 = _vol(points, r, d, e, q)
+    vw = abs(_vol(points, p, q, d, e))
+    thr = MIN_VOLUME * (vt + vu + vw)
+    if v1 > thr and v2 < -thr:
+        n_p = (r, d, e, p)
+        n_q = (r, e, d, q)
+    elif v1 < -thr and v2 > thr:
+        n_p = (r, e, d, p)
+        n_q = (r, d, e, q)
+    else:
+        return none
+    m = _mode(fv, convex, h, (p, q, r, d, e))
+    shift = fv[p] if m == 0 else 0.0
+    old = (
+        tet_error(points, h, fv, m, shift, a, b, c, d)
+        + tet_error(points, h, fv, m, shift, a, c, b, e)
+        + tet_error(points, h, fv, m, shift, p, q, d, e)
+    )
+    new = tet_error(points, h, fv, m, shift, n_p[0], n_p[1], n_p[2], n_p[3]) + tet_error(
+        points, h, fv, m, shift, n_q[0], n_q[1], n_q[2], n_q[3]
+    )
+    oc = max(
+        max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e)),
+        max_cos(points, p, q, d, e),
+    )
+    nc = max(
+        max_cos(points, n_p[0], n_p[1], n_p[2], n_p[3]),
+        max_cos(points, n_q[0], n_q[1], n_q[2], n_q[3]),
+    )
+    return _decide(crit, old, new, oc, nc, floor_cos, 2, u, w, p, q, r, d, e)
+
+
+@njit(cache=True, inline="always")
+def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e):
+    """(kind, gain, error increase, u, w, a, b, c, d, e) if the flip is wanted, else kind 0."""
+    if crit == ERROR:
+        ok = old - new > RTOL * abs(old) and nc <= max(floor_cos, oc)
+        gain = old - new
+    else:
+        ok = oc - nc > ANGLE_RTOL * (1.0 - oc + 1e-300)
+        gain = oc - nc
+    if not ok:
+        return (0, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1)
+    return (kind, gain, new - old, u, w, a, b, c, d, e)
+
+
+@njit(cache=True, parallel=True)
+def _candidates(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, start):
+    """Faces whose flip is wanted, flagged in parallel: every interior face once, or the
+    faces of the cells ``start`` (row j of the flags for cell start[j])."""
+    m = cells.shape[0] if start.shape[0] == 0 else start.shape[0]
+    flag = np.zeros((m, 4), dtype=np.bool_)
+    for j in prange(m):
+        t = np.int64(j)
+        if start.shape[0] > 0:
+            t = np.int64(start[j])
+        for k in range(4):
+            u = nbr[t, k]
+            if u >= 0 and (u > t or start.shape[0] > 0) and not cons[t, k]:
+                r = evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k)
+                flag[j, k] = r[0] > 0
+    return flag
+
+
+@njit(cache=True)
+def _link(cells, nbr, cons, new, nn, ov, on, oc, no, old, nold):
+    """Neighbours of the new cells ``new[:nn]``: across the region's outer faces (vertex
+    triples ``ov[:no]`` with outer neighbour ``on`` and constraint ``oc``), else each
+    other; the outer neighbours point back to them."""
+    for i in range(nn):
+        s = new[i]
+        for j in range(4):
+            x = cells[s, (j + 1) % 4]
+            y = cells[s, (j + 2) % 4]
+            z = cells[s, (j + 3) % 4]
+            found = False
+            for f in range(no):
+                hit = 0
+                for g in range(3):
+                    v = ov[f, g]
+                    if v == x or v == y or v == z:
+                        hit += 1
+                if hit == 3:
+                    n = on[f]
+                    nbr[s, j] = n
+                    cons[s, j] = oc[f]
+                    if n >= 0:
+                        for q in range(4):
+                            w = cells[n, q]
+                            if w != x and w != y and w != z:
+                                nbr[n, q] = s
+                    found = True
+                    break
+            if found:
+                continue
+            for i2 in range(nn):
+                s2 = new[i2]
+                if s2 != s and _in(cells, s2, x) and _in(cells, s2, y) and _in(cells, s2, z):
+                    nbr[s, j] = s2
+                    cons[s, j] = False
+                    found = True
+                    break
+            if not found:
+                nbr[s, j] = -1
+                cons[s, j] = True
+    return nold
+
+
+@njit(cache=True)
+def _outer(cells, nbr, cons, old, nold, ov, on, oc):
+    """The faces of the region's cells ``old[:nold]`` that are not shared among them."""
+    no = 0
+    for i in range(nold):
+        t = old[i]
+        for k in range(4):
+            n = nbr[t, k]
+            inner = False
+            for i2 in range(nold):
+                if n == old[i2]:
+                    inner = True
+            if inner:
+                continue
+            ov[no, 0] = cells[t, (k + 1) % 4]
+            ov[no, 1] = cells[t, (k + 2) % 4]
+            ov[no, 2] = cells[t, (k + 3) % 4]
+            on[no] = n
+            oc[no] = cons[t, k]
+            no += 1
+    return no
+
+
+@njit(cache=True)
+def flip(points, cells_in, nbr_in, cons_in, origin_in, h, fv, convex, crit, floor_cos, budget,
+         start, max_flips):  # fmt: skip
+    """Flip until no face admits a wanted flip (see ``evaluate``), at most ``max_flips``.
+
+    crit ERROR: flips that lower the error and keep the region's smallest dihedral angle
+    at least min(floor, before), with floor_cos the floor's cosine. crit DIHEDRAL: flips
+    that raise the region's smallest dihedral angle, starting from the faces of the cells
+    ``start`` (the first ones are tried first), while the sum of their error increases
+    stays within ``budget``.
+    Returns (cells, nbr, cons, origin, flips, new edges (F, 2), error change).
+    """
+    m = cells_in.shape[0]
+    cap = m + m // 4 + 64
+    cells = np.empty((cap, 4), dtype=np.int64)
+    nbr = np.full((cap, 4), -1, dtype=np.int64)
+    cons = np.ones((cap, 4), dtype=np.bool_)
+    origin = np.full(cap, -1, dtype=np.int64)
+    alive = np.zeros(cap, dtype=np.bool_)
+    cells[:m] = cells_in
+    nbr[:m] = nbr_in
+    cons[:m] = cons_in
+    origin[:m] = origin_in
+    alive[:m] = True
+    used = m
+    free = np.empty(cap, dtype=np.int64)
+    nfree = 0
+    flag = _candidates(points, cells_in, nbr_in, cons_in, h, fv, convex, crit, floor_cos, start)
+    top = 0
+    nf = flag.shape[0]
+    for j in range(nf):
+        for k in range(4):
+            if flag[j, k]:
+                top += 1
+    st_t = np.empty(2 * top + 64, dtype=np.int64)
+    st_k = np.empty(2 * top + 64, dtype=np.int64)
+    top = 0
+    for j in range(nf - 1, -1, -1):  # a stack: the first cells are popped first
+        t = j if start.shape[0] == 0 else start[j]
+        for k in range(4):
+            if flag[j, k]:
+                st_t[top] = t
+                st_k[top] = k
+                top += 1
+    made = np.empty((16, 2), dtype=np.int64)
+    ov = np.empty((8, 3), dtype=np.int64)
+    on = np.empty(8, dtype=np.int64)
+    oc = np.empty(8, dtype=np.bool_)
+    old = np.empty(3, dtype=np.int64)
+    new = np.empty(3, dtype=np.int64)
+    nflips = 0
+    nmade = 0
+    derr_total = 0.0
+    while top > 0 and nflips < max_flips:
+        top -= 1
+        t = st_t[top]
+        k = st_k[top]
+        if not alive[t]:
+            continue
+        kind, gain, derr, u, w, a, b, c, d, e = evaluate(
+            points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k
+        )
+        if kind == 0:
+            continue
+        if crit == DIHEDRAL:
+            if derr > 0.0 and derr_total + derr > budget:
+                continue
+            derr_total += max(derr, 0.0)
+        else:
+            derr_total += derr
+        if kind == 1:
+            old[0], old[1] = t, u
+            no = _outer(cells, nbr, cons, old, 2, ov, on, oc)
+            if nfree > 0:
+                nfree -= 1
+                s = free[nfree]
+            else:
+                if used == cells.shape[0]:
+                    cells, nbr, cons, origin, alive, free = _grow(
+                        cells, nbr, cons, origin, alive, free
+                    )
+                s = used
+                used += 1
+            cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3] = a, b, e, d
+            cells[u, 0], cells[u, 1], cells[u, 2], cells[u, 3] = b, c, e, d
+            cells[s, 0], cells[s, 1], cells[s, 2], cells[s, 3] = c, a, e, d
+            origin[s] = origin[t]
+            alive[s] = True
+            new[0], new[1], new[2] = t, u, s
+            _link(cells, nbr, cons, new, 3, ov, on, oc, no, old, 2)
+            nn = 3
+            if nmade == made.shape[0]:
+                grown = np.empty((2 * nmade, 2), dtype=np.int64)
+                grown[:nmade] = made
+                made = grown
+            made[nmade, 0] = d
+            made[nmade, 1] = e
+            nmade += 1
+        else:
+            # a, b: the removed edge; c, d, e: the ring
+            old[0], old[1], old[2] = t, u, w
+            no = _outer(cells, nbr, cons, old, 3, ov, on, oc)
+            if _vol(points, c, d, e, a) > 0.0:
+                cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3] = c, d, e, a
+                cells[u, 0], cells[u, 1], cells[u, 2], cells[u, 3] = c, e, d, b
+            else:
+                cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3] = c, e, d, a
+                cells[u, 0], cells[u, 1], cells[u, 2], cells[u, 3] = c, d, e, b
+            alive[w] = False
+            free[nfree] = w
+            nfree += 1
+            new[0], new[1] = t, u
+            _link(cells, nbr, cons, new, 2, ov, on, oc, no, old, 3)
+            nn = 2
+        nflips += 1
+        if top + 4 * nn > st_t.shape[0]:
+            st_t2 = np.empty(2 * st_t.shape[0] + 4 * nn, dtype=np.int64)
+            st_k2 = np.empty(2 * st_t.shape[0] + 4 * nn, dtype=np.int64)
+            st_t2[:top] = st_t[:top]
+            st_k2[:top] = st_k[:top]
+            st_t, st_k = st_t2, st_k2
+        for i in range(nn):
+            for j in range(4):
+                st_t[top] = new[i]
+                st_k[top] = j
+                top += 1
+    # compact the live slots
+    index = np.full(used, -1, dtype=np.int64)
+    n_alive = 0
+    for s in range(used):
+        if alive[s]:
+            index[s] = n_alive
+            n_alive += 1
+    oc_cells = np.empty((n_alive, 4), dtype=np.int64)
+    oc_nbr = np.empty((n_alive, 4), dtype=np.int64)
+    oc_cons = np.empty((n_alive, 4), dtype=np.bool_)
+    oc_origin = np.empty(n_alive, dtype=np.int64)
+    for s in range(used):
+        i = index[s]
+        if i < 0:
+            continue
+        for j in range(4):
+            oc_cells[i, j] = cells[s, j]
+            n = nbr[s, j]
+            oc_nbr[i, j] = index[n] if n >= 0 else -1
+            oc_cons[i, j] = cons[s, j]
+        oc_origin[i] = origin[s]
+    return oc_cells, oc_nbr, oc_cons, oc_origin, nflips, made[:nmade], derr_total
+
+
+@njit(cache=True)
+def _grow(cells, nbr, cons, origin, alive, free):
+    cap = cells.shape[0]
+    n2 = 2 * cap
+    c2 = np.empty((n2, 4), dtype=np.int64)
+    b2 = np.full((n2, 4), -1, dtype=np.int64)
+    s2 = np.ones((n2, 4), dtype=np.bool_)
+    o2 = np.full(n2, -1, dtype=np.int64)
+    a2 = np.zeros(n2, dtype=np.bool_)
+    f2 = np.empty(n2, dtype=np.int64)
+    c2[:cap] = cells
+    b2[:cap] = nbr
+    s2[:cap] = cons
+    o2[:cap] = origin
+    a2[:cap] = alive
+    f2[:cap] = free
+    return c2, b2, s2, o2, a2, f2

@@ -1,0 +1,172 @@
+"""The sliver stage for tetrahedral meshes: raise the smallest dihedral angles after the
+sweeps, at a bounded cost in interpolation error.
+
+ODT minimises the interpolation error, and a sliver (four nearly coplanar vertices
+spread around a circle) has a small error but ruins finite element conditioning. The
+stage works on the tetrahedra whose smallest dihedral angle is below ``SLIVER_ANGLE``,
+in up to ``SLIVER_ROUNDS`` rounds of
+
+1. flips driven by the dihedral angle (``odtmesh.flips3d``, criterion DIHEDRAL): a 2-3 or
+   3-2 flip is made when the smallest dihedral angle of its region grows;
+2. vertex perturbation (in the spirit of CGAL's sliver perturber): each free interior
+   vertex of a sliver tries ``TRIES`` random positions at a few fractions of its
+   shortest edge and takes the one that most raises the smallest dihedral angle of its
+   star (keeping every cell above the volume floor of the sweeps).
+
+Every change raises the smallest dihedral angle of the cells it replaces, so the mesh's
+minimum dihedral angle never drops. The error may grow: the stage accepts a change only
+while the sum of the error increases stays within ``SLIVER_TOLERANCE`` of the error
+before the stage (decreases are not banked). The increases are measured with the flips'
+error (Theorem 2's nodal form or Lemma 1) and, for moves, Lemma 1 in the vertices'
+Hessians (exact for a quadratic f, the vertices' Hessians frozen for a variable one).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import flips3d, kernels
+from .flips3d import tet_error
+
+#: tetrahedra with a dihedral angle below this (degrees) are the stage's slivers
+SLIVER_ANGLE = 15.0
+#: the stage may raise the error by at most this fraction
+SLIVER_TOLERANCE = 0.01
+#: rounds of flips and perturbation
+SLIVER_ROUNDS = 5
+#: random positions each sliver vertex tries per round
+TRIES = 24
+#: seed of the random directions (the stage is deterministic)
+SEED = 2004
+#: the perturbation radii, as fractions of the vertex's shortest edge
+RADII = (0.05, 0.1, 0.2)
+
+
+@njit(cache=True)
+def _star_error(points, cells, inc_t, lo, hi, h, empty, mode):
+    e = 0.0
+    for j in range(lo, hi):
+        t = inc_t[j]
+        e += tet_error(
+            points, h, empty, mode, 0.0, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3]
+        )
+    return e
+
+
+@njit(cache=True)
+def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
+    """Move each vertex verts[j] (in that order) to the best of the positions along the
+    directions dirs[j] (T, 3), at the radii (fractions of its shortest edge) in turn: the
+    one that most raises the smallest dihedral angle of its star among those whose error
+    increase fits in what is left of ``budget``. Returns (moved, error increase)."""
+    mode = 1 if h.shape[0] == 1 else 2
+    empty = np.zeros(0)
+    spent = 0.0
+    moved = 0
+    for j in range(verts.shape[0]):
+        i = verts[j]
+        lo = ptr[i]
+        hi = ptr[i + 1]
+        if hi == lo:
+            continue
+        old_c = kernels.star_max_cos(i, points, cells, ptr, inc_t)
+        old_e = _star_error(points, cells, inc_t, lo, hi, h, empty, mode)
+        total = 0.0
+        lmin = np.inf
+        old_v = np.empty(hi - lo)
+        for e in range(lo, hi):
+            t = inc_t[e]
+            old_v[e - lo] = flips3d._vol(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
+            total += old_v[e - lo]
+            for q in range(4):
+                v = cells[t, q]
+                if v != i:
+                    ln = math.sqrt(
+                        (points[v, 0] - points[i, 0]) ** 2
+                        + (points[v, 1] - points[i, 1]) ** 2
+                        + (points[v, 2] - points[i, 2]) ** 2
+                    )
+                    lmin = min(lmin, ln)
+        floor = frac * total / (hi - lo)
+        x0, x1, x2 = points[i, 0], points[i, 1], points[i, 2]
+        best = old_c
+        best_de = 0.0
+        b0, b1, b2 = x0, x1, x2
+        for k in range(dirs.shape[1]):
+            r = lmin * radii[k % len(radii)]
+            g0 = dirs[j, k, 0]
+            g1 = dirs[j, k, 1]
+            g2 = dirs[j, k, 2]
+            gn = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+            if gn == 0.0:
+                continue
+            points[i, 0] = x0 + r * g0 / gn
+            points[i, 1] = x1 + r * g1 / gn
+            points[i, 2] = x2 + r * g2 / gn
+            # every cell stays above the volume floor, or at least as big as it was
+            ok = True
+            for e in range(lo, hi):
+                t = inc_t[e]
+                v = flips3d._vol(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
+                if v <= min(floor, old_v[e - lo]):
+                    ok = False
+                    break
+            if ok:
+                c = kernels.star_max_cos(i, points, cells, ptr, inc_t)
+                if c < best:
+                    de = _star_error(points, cells, inc_t, lo, hi, h, empty, mode) - old_e
+                    if de <= 0.0 or spent + de <= budget:
+                        best = c
+                        best_de = de
+                        b0, b1, b2 = points[i, 0], points[i, 1], points[i, 2]
+        points[i, 0], points[i, 1], points[i, 2] = b0, b1, b2
+        if best < old_c:
+            spent += max(best_de, 0.0)
+            moved += 1
+    return moved, spent
+
+
+def remove_slivers(points, cells, nbr, cons, origin, free, flip_data, error, frac, max_flips):
+    """The stage on the working arrays (points moved in place): returns (cells, nbr,
+    cons, origin, flips, moved, new edges, error increase bound)."""
+    budget = SLIVER_TOLERANCE * error
+    small = math.cos(math.radians(SLIVER_ANGLE))
+    h = np.ascontiguousarray(flip_data.hessians, dtype=np.float64)
+    fv = np.ascontiguousarray(flip_data.values, dtype=np.float64)
+    convex = np.ascontiguousarray(flip_data.convex)
+    spent = 0.0
+    nflips = moved = 0
+    made = [np.zeros((0, 2), dtype=np.int64)]
+    rng = np.random.default_rng(SEED)
+    for _ in range(SLIVER_ROUNDS):
+        ptr, inc_t, _ = kernels.incidence(cells, len(points))
+        mc = flips3d.min_dihedral_cos(points, cells)
+        bad = np.flatnonzero(mc > small)
+        if not bad.size:
+            break
+        bad = bad[np.argsort(-mc[bad], kind="stable")]  # the worst first
+        worst_first = cells[bad].ravel()
+        _, first = np.unique(worst_first, return_index=True)
+        verts = worst_first[np.sort(first)]
+        verts = verts[free[verts]]
+        dirs = rng.standard_normal((len(verts), TRIES, 3))
+        m, dm = perturb(points, cells, ptr, inc_t, verts, h, budget - spent, frac, dirs,
+                        np.array(RADII))  # fmt: skip
+        spent += dm
+        mc = flips3d.min_dihedral_cos(points, cells)
+        bad = np.flatnonzero(mc > small)
+        bad = bad[np.argsort(-mc[bad], kind="stable")]
+        cells, nbr, cons, origin, n, new_edges, de = flips3d.flip(
+            points, cells, nbr, cons, origin, h, fv, convex, flips3d.DIHEDRAL, 1.0,
+            budget - spent, bad, max_flips,
+        )  # fmt: skip
+        spent += de
+        made.append(new_edges)
+        nflips += int(n)
+        moved += int(m)
+        if n == 0 and m == 0:
+            break
+    return cells, nbr, cons, origin, nflips, moved, np.concatenate(made), spent
