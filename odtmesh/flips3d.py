@@ -89,51 +89,79 @@ def tet_error(p, h, fv, mode, shift, a, b, c, d):
     mode 0: Theorem 2's nodal form |T| (f(a) + f(b) + f(c) + f(d) - 4 shift) / 4 (for
     convex f, the error up to the integral of f, which does not depend on the
     triangulation of a fixed region); mode 1: Lemma 1 in the one Hessian h[0],
-    |T| / 40 sum_{i<j} e_ij^T H e_ij; mode 2: Lemma 1 in the mean of the vertices' h.
+    |T| / 40 sum_{i<j} e_ij^T H e_ij; mode 2: Lemma 1 in the mean of the vertices' h;
+    mode 3: the nodal form for f = (x - x_o)^T H (x - x_o) / 2 with o = ``shift``, H =
+    h[0]: it differs from mode 1 by |T| times an affine function's mean minus its
+    integral, so over a fixed region the two give the same differences, and it costs
+    four quadratic forms instead of six, with no cancellation (values ~ h^2).
     """
     v = abs(_vol(p, a, b, c, d))
     if mode == 0:
         return v * (fv[a] + fv[b] + fv[c] + fv[d] - 4.0 * shift) / 4.0
+    if mode == 3:
+        o = np.int64(shift)
+        return v * (_fc(p, h, o, a) + _fc(p, h, o, b) + _fc(p, h, o, c) + _fc(p, h, o, d)) / 4.0
     return v * _edges_h(p, h, 0 if mode == 1 else -1, a, b, c, d) / 40.0
+
+
+@njit(cache=True, inline="always")
+def _fc(p, h, o, v):
+    """f(x_v) for f = (x - x_o)^T H (x - x_o) / 2, H = h[0]."""
+    e0 = p[v, 0] - p[o, 0]
+    e1 = p[v, 1] - p[o, 1]
+    e2 = p[v, 2] - p[o, 2]
+    return 0.5 * (
+        h[0, 0, 0] * e0 * e0
+        + h[0, 1, 1] * e1 * e1
+        + h[0, 2, 2] * e2 * e2
+        + 2.0 * (h[0, 0, 1] * e0 * e1 + h[0, 0, 2] * e0 * e2 + h[0, 1, 2] * e1 * e2)
+    )
+
+
+@njit(cache=True, inline="always")
+def _outward(p, i, j, m, o):
+    """Unit normal of the face ijm pointing away from vertex o; (0, 0, 0) if degenerate."""
+    u0 = p[j, 0] - p[i, 0]
+    u1 = p[j, 1] - p[i, 1]
+    u2 = p[j, 2] - p[i, 2]
+    v0 = p[m, 0] - p[i, 0]
+    v1 = p[m, 1] - p[i, 1]
+    v2 = p[m, 2] - p[i, 2]
+    n0 = u1 * v2 - u2 * v1
+    n1 = u2 * v0 - u0 * v2
+    n2 = u0 * v1 - u1 * v0
+    side = n0 * (p[o, 0] - p[i, 0]) + n1 * (p[o, 1] - p[i, 1]) + n2 * (p[o, 2] - p[i, 2])
+    ln = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    if ln == 0.0 or side == 0.0:
+        return 0.0, 0.0, 0.0
+    sg = -1.0 / ln if side > 0.0 else 1.0 / ln
+    return n0 * sg, n1 * sg, n2 * sg
 
 
 @njit(cache=True, inline="always")
 def cos_range(p, a, b, c, d):
     """Cosines of the smallest and of the largest dihedral angle of the tetrahedron
-    (1 and 1 when it is flat)."""
-    vs = (a, b, c, d)
-    n = np.empty((4, 3))
-    for k in range(4):
-        i = vs[(k + 1) % 4]
-        j = vs[(k + 2) % 4]
-        m = vs[(k + 3) % 4]
-        u0 = p[j, 0] - p[i, 0]
-        u1 = p[j, 1] - p[i, 1]
-        u2 = p[j, 2] - p[i, 2]
-        v0 = p[m, 0] - p[i, 0]
-        v1 = p[m, 1] - p[i, 1]
-        v2 = p[m, 2] - p[i, 2]
-        n0 = u1 * v2 - u2 * v1
-        n1 = u2 * v0 - u0 * v2
-        n2 = u0 * v1 - u1 * v0
-        o = vs[k]
-        side = n0 * (p[o, 0] - p[i, 0]) + n1 * (p[o, 1] - p[i, 1]) + n2 * (p[o, 2] - p[i, 2])
-        ln = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-        if ln == 0.0 or side == 0.0:
-            return 1.0, 1.0
-        sg = -1.0 / ln if side > 0.0 else 1.0 / ln  # outward
-        n[k, 0] = n0 * sg
-        n[k, 1] = n1 * sg
-        n[k, 2] = n2 * sg
-    hi = -1.0
-    lo = 1.0
-    for k in range(4):
-        for j in range(k + 1, 4):
-            # the dihedral angle at the edge of faces k and j: pi minus the angle between
-            # their outward normals
-            cs = -(n[k, 0] * n[j, 0] + n[k, 1] * n[j, 1] + n[k, 2] * n[j, 2])
-            hi = max(hi, cs)
-            lo = min(lo, cs)
+    (1 and 1 when it is flat). The dihedral angle at the edge of two faces is pi minus
+    the angle between their outward normals."""
+    x0, x1, x2 = _outward(p, b, c, d, a)
+    y0, y1, y2 = _outward(p, a, c, d, b)
+    z0, z1, z2 = _outward(p, a, b, d, c)
+    w0, w1, w2 = _outward(p, a, b, c, d)
+    if (
+        (x0 == 0.0 and x1 == 0.0 and x2 == 0.0)
+        or (y0 == 0.0 and y1 == 0.0 and y2 == 0.0)
+        or (z0 == 0.0 and z1 == 0.0 and z2 == 0.0)
+        or (w0 == 0.0 and w1 == 0.0 and w2 == 0.0)
+    ):
+        return 1.0, 1.0
+    c1 = -(x0 * y0 + x1 * y1 + x2 * y2)
+    c2 = -(x0 * z0 + x1 * z1 + x2 * z2)
+    c3 = -(x0 * w0 + x1 * w1 + x2 * w2)
+    c4 = -(y0 * z0 + y1 * z1 + y2 * z2)
+    c5 = -(y0 * w0 + y1 * w1 + y2 * w2)
+    c6 = -(z0 * w0 + z1 * w1 + z2 * w2)
+    hi = max(max(max(c1, c2), max(c3, c4)), max(c5, c6))
+    lo = min(min(min(c1, c2), min(c3, c4)), min(c5, c6))
     return min(hi, 1.0), max(lo, -1.0)
 
 
@@ -191,7 +219,7 @@ def _mode(fv, convex, h, vs):
                 ok = False
         if ok:
             return 0
-    return 1 if h.shape[0] == 1 else 2
+    return 3 if h.shape[0] == 1 else 2
 
 
 @njit(cache=True)
@@ -225,7 +253,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     n3 = _vol(points, c, a, e, d)
     if n1 > thr and n2 > thr and n3 > thr:
         m = _mode(fv, convex, h, (a, b, c, d, e))
-        shift = fv[a] if m == 0 else 0.0
+        shift = fv[a] if m == 0 else float(a)
         old = tet_error(points, h, fv, m, shift, a, b, c, d) + tet_error(
             points, h, fv, m, shift, a, c, b, e
         )
@@ -234,11 +262,16 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
             + tet_error(points, h, fv, m, shift, b, c, e, d)
             + tet_error(points, h, fv, m, shift, c, a, e, d)
         )
-        oc = max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e))
+        if crit == ERROR and not old - new > RTOL * abs(old):
+            return none
         nc = max(
             max(max_cos(points, a, b, e, d), max_cos(points, b, c, e, d)),
             max_cos(points, c, a, e, d),
         )
+        if crit == ERROR and nc <= floor_cos:
+            oc = 1.0  # allowed whatever the angles before
+        else:
+            oc = max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e))
         return _decide(crit, old, new, oc, nc, floor_cos, 1, u, -1, a, b, c, d, e)
     # one new cell not positive: the segment de passes beside an edge of abc; with that
     # edge of degree three, the 3-2 flip removes it
@@ -271,7 +304,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     else:
         return none
     m = _mode(fv, convex, h, (p, q, r, d, e))
-    shift = fv[p] if m == 0 else 0.0
+    shift = fv[p] if m == 0 else float(p)
     old = (
         tet_error(points, h, fv, m, shift, a, b, c, d)
         + tet_error(points, h, fv, m, shift, a, c, b, e)
@@ -280,14 +313,19 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     new = tet_error(points, h, fv, m, shift, n_p[0], n_p[1], n_p[2], n_p[3]) + tet_error(
         points, h, fv, m, shift, n_q[0], n_q[1], n_q[2], n_q[3]
     )
-    oc = max(
-        max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e)),
-        max_cos(points, p, q, d, e),
-    )
+    if crit == ERROR and not old - new > RTOL * abs(old):
+        return none
     nc = max(
         max_cos(points, n_p[0], n_p[1], n_p[2], n_p[3]),
         max_cos(points, n_q[0], n_q[1], n_q[2], n_q[3]),
     )
+    if crit == ERROR and nc <= floor_cos:
+        oc = 1.0  # allowed whatever the angles before
+    else:
+        oc = max(
+            max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e)),
+            max_cos(points, p, q, d, e),
+        )
     return _decide(crit, old, new, oc, nc, floor_cos, 2, u, w, p, q, r, d, e)
 
 

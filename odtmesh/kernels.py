@@ -318,13 +318,19 @@ def dihedral_guard(i, points, cells, ptr, inc_t, p0, p1, p2, floor_cos):
     x0 = points[i, 0]
     x1 = points[i, 1]
     x2 = points[i, 2]
-    limit = max(floor_cos, star_max_cos(i, points, cells, ptr, inc_t))
+    limit = -2.0  # max(floor_cos, the star's before), computed only when needed
     for s in GUARD_STEPS:
         points[i, 0] = x0 + s * (p0 - x0)
         points[i, 1] = x1 + s * (p1 - x1)
         points[i, 2] = x2 + s * (p2 - x2)
-        if star_max_cos(i, points, cells, ptr, inc_t) <= limit:
-            q0, q1, q2 = points[i, 0], points[i, 1], points[i, 2]
+        c = star_max_cos(i, points, cells, ptr, inc_t)
+        if c > floor_cos and limit < -1.0:
+            points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2
+            limit = max(floor_cos, star_max_cos(i, points, cells, ptr, inc_t))
+        if c <= floor_cos or c <= limit:
+            q0 = x0 + s * (p0 - x0)
+            q1 = x1 + s * (p1 - x1)
+            q2 = x2 + s * (p2 - x2)
             points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2
             return q0, q1, q2
     points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2
