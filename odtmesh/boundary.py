@@ -8,7 +8,7 @@ or pieces), where it is pinned, and at one vertex of every closed curve without 
 Every other curve vertex *slides*: it moves along the input's polyline (so straight
 pieces keep their line exactly and curved ones never cut across), between its two curve
 neighbours, to the point of least local interpolation error, with its star kept valid.
-Vertices never leave or join the boundary here (no transitions).
+Vertices leaving or joining the boundary (transitions) are in ``odtmesh.transitions``.
 """
 
 from __future__ import annotations

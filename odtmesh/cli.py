@@ -209,6 +209,13 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     "(corners stay fixed).",
 )
 @click.option(
+    "--transitions/--no-transitions",
+    default=True,
+    show_default=True,
+    help="With --free-boundary: let vertices leave a straight boundary piece into the "
+    "domain, or join it, when that lowers the error.",
+)
+@click.option(
     "--corner-angle",
     type=click.FloatRange(0, 180, min_open=True, max_open=True),
     default=CORNER_ANGLE,
@@ -264,6 +271,7 @@ def smooth(
     density: str | None,
     line_search: bool,
     free_boundary: bool,
+    transitions: bool,
     corner_angle: float,
     fix_tags: tuple[str, ...],
     swap: bool,
@@ -339,6 +347,7 @@ def smooth(
         "density": density,
         "line_search": line_search,
         "free_boundary": free_boundary,
+        "transitions": transitions,
         "corner_angle": corner_angle,
     }
     if fix_tags and not free_boundary:

@@ -55,6 +55,10 @@ class SweepRecord:
     boundary_moved: int = 0
     #: cells with an angle (3D: a dihedral angle) below geometry.SMALL_ANGLE (10 degrees)
     small_angles: int = 0
+    #: boundary transitions (--free-boundary): vertices that left the boundary into the
+    #: domain, and interior vertices that joined the boundary
+    left_boundary: int = 0
+    joined_boundary: int = 0
     #: "input" (sweep 0), "sweep", or "slivers" (the 3D sliver stage after the last sweep,
     #: in its own row with the last sweep's number; ``moved``: vertices it perturbed)
     stage: str = "sweep"
@@ -91,6 +95,7 @@ def smooth(
     corner_angle: float = CORNER_ANGLE,
     pin: np.ndarray | None = None,
     slivers: bool | None = None,
+    transitions: bool = True,
 ) -> Result:
     """Smooth ``mesh`` by ``sweeps`` Gauss-Seidel sweeps of ``smoother``.
 
@@ -104,7 +109,9 @@ def smooth(
     stops early. Boundary and interface vertices, and pinned vertices, do not move,
     unless ``free_boundary``: then curve vertices slide along the input's polyline, all
     but the corners (turning more than ``corner_angle`` degrees, junctions, and the
-    vertices marked in the boolean array ``pin``); see ``odtmesh.boundary``.
+    vertices marked in the boolean array ``pin``); see ``odtmesh.boundary``. With
+    ``transitions`` (and ``free_boundary``) vertices may also leave a straight boundary
+    piece into the domain or join it (``odtmesh.transitions``).
 
     Tetrahedra: ``swap`` makes 2-3 and 3-2 flips (``odtmesh.flips3d``), and no move or
     flip makes the minimum dihedral angle smaller than the input's; ``slivers`` (default:
@@ -153,12 +160,16 @@ def smooth(
         t0 = time.perf_counter()
         moved = state.sweep(sm)
         nflips = state.flip() if swap else 0
-        rec = state.record(s, moved, nflips, time.perf_counter() - t0, state.slid)
+        left = joined = 0
+        if cv is not None and transitions:
+            left, joined = state.transitions()
+        rec = state.record(s, moved, nflips, time.perf_counter() - t0, state.slid, left=left,
+                           joined=joined)  # fmt: skip
         records.append(rec)
         if callback is not None and callback(rec) is False:
             stop = "callback"
             break
-        if moved == 0 and nflips == 0:
+        if moved == 0 and nflips == 0 and left == 0 and joined == 0:
             stop = "converged"
             break
     if slivers and stop != "callback":
@@ -170,7 +181,7 @@ def smooth(
         records.append(rec)
         if callback is not None:
             callback(rec)
-    out = Mesh._trusted(mesh, *state.arrays())
+    out = Mesh._trusted(mesh, *state.arrays(), constrained=state.constrained_out())
     return Result(out, records, stop, state.info(sm), mesh)
 
 
@@ -212,6 +223,16 @@ class _State:
         self.nbr = np.where(nb >= 0, cinv[np.maximum(nb, 0)], -1).astype(np.int64)
         self.cons = np.ascontiguousarray(np.asarray(mesh.constrained_facets)[self.cperm])
         self.free = np.ascontiguousarray(~np.asarray(mesh.fixed)[self.perm])
+        self.labels_in = None if mesh.labels is None else np.asarray(mesh.labels)
+        self.pinned_w = None if mesh.pinned is None else np.asarray(mesh.pinned)[self.perm]
+        # the constrained (line-block) edges, and the input row each one is
+        cons_in = mesh.constrained
+        self.lines = (
+            inv[np.asarray(cons_in, dtype=np.int64)] if cons_in is not None and len(cons_in)
+            else np.zeros((0, 2), dtype=np.int64)
+        )  # fmt: skip
+        self.line_origin = np.arange(len(self.lines))
+        self.lines_edited = False
         self.cv = cv.renumbered(inv, self.perm) if cv is not None else None
         self.moving = self.free.copy()
         if self.cv is not None:
@@ -226,6 +247,69 @@ class _State:
             float(flips3d.min_dihedral_cos(self.points, self.cells).max()) if d == 3 else 1.0
         )
 
+    @property
+    def labels_w(self) -> np.ndarray:
+        """The material label of every working cell."""
+        if self.labels_in is None:
+            return np.zeros(len(self.cells), dtype=np.int64)
+        return self.labels_in[self.origin]
+
+    def lines_replace(self, old: list[tuple[int, int]], new: list[tuple[int, int]]) -> None:
+        """Replace the constrained edges ``old`` (those that are) by ``new``: the first
+        keeps its row (its line element's data), the others are dropped or appended with
+        the first one's origin."""
+        if not len(self.lines):
+            return
+        srt = np.sort(self.lines, axis=1)
+        rows = [
+            int(r[0]) for e in old if (r := np.flatnonzero((srt == sorted(e)).all(axis=1))).size
+        ]
+        if not rows:
+            return
+        first = rows[0]
+        self.lines[first] = new[0]
+        keep = np.ones(len(self.lines), dtype=bool)
+        keep[rows[1:]] = False
+        org = self.line_origin[first]
+        self.lines = np.vstack([self.lines[keep], np.array(new[1:], dtype=np.int64).reshape(-1, 2)])
+        self.line_origin = np.concatenate(
+            [self.line_origin[keep], np.full(len(new) - 1, org, dtype=np.int64)]
+        )
+        self.lines_edited = True
+
+    def rebuild_topology(self) -> None:
+        """Neighbours, constrained facets, free vertices and colouring after the cells
+        changed (boundary transitions)."""
+        from .mesh import constrained_facets
+
+        n = len(self.points)
+        self.nbr, _, _ = kernels.facet_neighbours(self.cells, n)
+        self.cons = np.ascontiguousarray(
+            constrained_facets(self.cells, self.nbr, self.labels_w, self.lines)
+        )
+        fixed = np.ones(n, dtype=bool)
+        fixed[self.cells.ravel()] = False
+        for k in range(3):
+            cf = self.cons[:, k]
+            fixed[self.cells[cf, (k + 1) % 3]] = True
+            fixed[self.cells[cf, (k + 2) % 3]] = True
+        if self.pinned_w is not None:
+            fixed |= self.pinned_w
+        self.free = ~fixed
+        self.moving = self.free.copy()
+        if self.cv is not None:
+            self.moving[self.cv.sliders] = True
+        ptr, inc_t, _ = kernels.incidence(self.cells, n)
+        self.col = kernels.greedy_colouring(self.cells, self.moving, ptr, inc_t)
+        self.pending = np.zeros((0, 2), dtype=np.int64)
+
+    def transitions(self) -> tuple[int, int]:
+        """Boundary transitions (``odtmesh.transitions``): (left, joined)."""
+        from . import transitions
+
+        h = self.metric.vertex_hessians(self.points, self.cells, self.perm)
+        return transitions.run(self, np.asarray(h, dtype=np.float64), MIN_VOLUME_FRACTION)
+
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Points and cells in the input's numbering and cell order, and the input cell
         each cell comes from (None when the cells are still the input's, one for one)."""
@@ -237,6 +321,13 @@ class _State:
         if len(origin) == self.ncells and np.array_equal(origin, np.arange(self.ncells)):
             origin = None
         return points, cells, origin
+
+    def constrained_out(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The constrained edges in the input's numbering and their input rows, if
+        transitions edited them."""
+        if not self.lines_edited:
+            return None
+        return self.perm[self.lines], self.line_origin
 
     def info(self, sm: Smoother) -> dict[str, Any]:
         return {
@@ -260,10 +351,14 @@ class _State:
         seconds: float,
         slid: int = 0,
         stage: str = "sweep",
+        left: int = 0,
+        joined: int = 0,
     ) -> SweepRecord:
         lo, hi, small = angle_stats(self.points, self.cells)
         err = self.metric.error(self.points, self.cells, self.perm)
-        return SweepRecord(sweep, err, moved, nflips, lo, hi, seconds, slid, small, stage)
+        return SweepRecord(
+            sweep, err, moved, nflips, lo, hi, seconds, slid, small, left, joined, stage
+        )
 
     def sweep(self, sm: Smoother) -> int:
         n, d = self.points.shape

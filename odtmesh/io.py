@@ -45,6 +45,8 @@ class Source:
     #: "gmsh22" or "gmsh" (4.1) and ascii/binary, when the input was a gmsh file
     gmsh_format: str | None = None
     gmsh_binary: bool = False
+    #: (K, 2): for each row of Mesh.constrained as read, its line block and row there
+    line_rows: np.ndarray | None = None
 
 
 def _sniff_gmsh(path: Path) -> tuple[str, bool] | None:
@@ -168,15 +170,17 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: tuple[str, bool] | None):
         pts = pts[:, :2]
     labels = _labels(m, blocks, len(cells))
     pinned = np.zeros(len(pts), dtype=bool)
-    constrained = []
+    constrained, line_rows = [], []
     for i, b in enumerate(m.cells):
         if i in blocks:
             continue
         data = np.asarray(b.data)
         if data.size and np.issubdtype(data.dtype, np.integer):
-            data = data[(data >= 0).all(axis=1) & (data < len(pts)).all(axis=1)]
+            valid = np.flatnonzero((data >= 0).all(axis=1) & (data < len(pts)).all(axis=1))
+            data = data[valid]
             if b.type == "line" and kind == "triangle":
                 constrained.append(data)  # their vertices are curve vertices
+                line_rows.append(np.c_[np.full(len(valid), i), valid])
             else:
                 pinned[data.ravel()] = True
     cons = np.concatenate(constrained) if constrained else None
@@ -188,6 +192,7 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: tuple[str, bool] | None):
         extra_columns=extra,
         gmsh_format=gmsh[0] if gmsh else None,
         gmsh_binary=gmsh[1] if gmsh else False,
+        line_rows=np.concatenate(line_rows).astype(np.int64) if line_rows else None,
     )
     return pts, cells, labels, pinned, cons, src
 
@@ -279,11 +284,22 @@ def to_meshio(mesh: Mesh, fmt: str | None = None) -> meshio.Mesh:
 
 def _blocks(mesh: Mesh, src: Source) -> tuple[list, dict[int, np.ndarray]]:
     """The output's cell blocks, and for each simplex block the source row of each of its
-    cells: a cell goes to the block of the source cell it comes from (``Mesh.origin``)."""
+    cells: a cell goes to the block of the source cell it comes from (``Mesh.origin``).
+    Line blocks are rebuilt the same way from ``Mesh.constrained`` when boundary
+    transitions changed them (``Mesh.constrained_origin``)."""
     m = src.meshio_mesh
     origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
+    lines = mesh.constrained_origin is not None and src.line_rows is not None
     cells, rows = [], {}
     for i, b in enumerate(m.cells):
+        if lines and i in set(src.line_rows[:, 0].tolist()):
+            # boundary transitions edited the line blocks: the current constrained edges
+            lr = src.line_rows[np.asarray(mesh.constrained_origin)]
+            sel = np.flatnonzero(lr[:, 0] == i)
+            rows[i] = lr[sel, 1]
+            data = np.asarray(mesh.constrained)[sel].astype(np.asarray(b.data).dtype)
+            cells.append(meshio.CellBlock(b.type, data))
+            continue
         if i not in src.blocks:
             cells.append(b)
             continue

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
@@ -35,6 +35,8 @@ class Mesh:
     mesh back with everything it did not touch; None for meshes built from arrays.
     ``origin`` (M,), when the cells are no longer the source's one for one (tetrahedral
     flips add and remove cells): the source cell whose data each cell carries.
+    ``constrained_origin`` (K,), when boundary transitions edited the constrained edges:
+    the row of the source's constrained edges whose line element each one is.
     """
 
     points: np.ndarray
@@ -44,6 +46,7 @@ class Mesh:
     constrained: np.ndarray | None = None
     source: Any = field(default=None, repr=False)
     origin: np.ndarray | None = field(default=None, repr=False)
+    constrained_origin: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
@@ -110,13 +113,21 @@ class Mesh:
         points: np.ndarray,
         cells: np.ndarray,
         origin: np.ndarray | None = None,
+        constrained: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> Mesh:
         """A mesh like ``template`` with new arrays known to be valid (no checks).
 
-        ``origin``: the template's cell each new cell comes from (None: one for one)."""
+        ``origin``: the template's cell each new cell comes from (None: one for one).
+        ``constrained``: new constrained edges and the template's row each comes from."""
         m = object.__new__(cls)
-        for name in ("pinned", "constrained", "source"):
+        for name in ("pinned", "constrained", "source", "constrained_origin"):
             object.__setattr__(m, name, getattr(template, name))
+        if constrained is not None:
+            edges, rows = constrained
+            if template.constrained_origin is not None:
+                rows = np.asarray(template.constrained_origin)[rows]
+            object.__setattr__(m, "constrained", _frozen(edges))
+            object.__setattr__(m, "constrained_origin", _frozen(rows))
         labels = template.labels
         if origin is not None:
             origin = np.asarray(origin)
@@ -139,13 +150,11 @@ class Mesh:
 
     def with_points(self, points: np.ndarray) -> Mesh:
         """The same mesh with new point coordinates (validated)."""
-        return Mesh(points, self.cells, self.labels, self.pinned, self.constrained, self.source)
+        return replace(self, points=points)
 
     def with_cells(self, cells: np.ndarray) -> Mesh:
         """The same points with new cells (validated); labels and origin must still fit."""
-        return Mesh(
-            self.points, cells, self.labels, self.pinned, self.constrained, self.source, self.origin
-        )
+        return replace(self, cells=cells)
 
     @cached_property
     def volumes(self) -> np.ndarray:

@@ -33,6 +33,8 @@ LOG_COLUMNS = [
     "seconds",
     "boundary_moved",
     "small_angles",
+    "left_boundary",
+    "joined_boundary",
     "stage",
 ]
 LOG_SUFFIXES = {".csv": "csv", ".jsonl": "jsonl", ".ndjson": "jsonl"}
@@ -189,6 +191,10 @@ def summary_table(
     t.add_row("flips", "", str(sum(r.flips for r in sweeps)))
     if any(r.boundary_moved for r in records):
         t.add_row("boundary moves", "", str(sum(r.boundary_moved for r in records)))
+    left = sum(r.left_boundary for r in records)
+    joined = sum(r.joined_boundary for r in records)
+    if left or joined:
+        t.add_row("boundary transitions", "", f"{left} left, {joined} joined")
     t.add_row("time (s)", "", f"{sum(r.seconds for r in records):.3f}")
     t.caption = (
         f"{info.get('smoother')} {info.get('equation')}; {info.get('metric')}; "
