@@ -473,7 +473,7 @@ def line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, f) -> np.
     from .quality import composite_rule
 
     c = cells.shape[1]
-    lam, w = composite_rule(LINE_SEARCH_RULE)
+    lam, w = composite_rule(LINE_SEARCH_RULE, c - 1)
     owner, e = kernels.star_entries(ptr, verts)
     t, k = inc_t[e], inc_k[e]
     x = points[verts]

@@ -11,7 +11,6 @@ import numpy as np
 from numba import njit, prange
 
 from . import kernels
-from .errors import MetricError
 
 
 @njit(cache=True)
@@ -118,20 +117,49 @@ def _bary2(points, cells, t, x0, x1, lam):
     lam[0] = 1.0 - lam[1] - lam[2]
 
 
+@njit(cache=True, inline="always")
+def _det3(u0, u1, u2, v0, v1, v2, w0, w1, w2):
+    return u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)
+
+
+@njit(cache=True)
+def _bary3(points, cells, t, x0, x1, x2, lam):
+    """Barycentric coordinates of x in tetrahedron t (Cramer's rule)."""
+    a = cells[t, 0]
+    e = np.empty((3, 3))
+    for j in range(3):
+        v = cells[t, j + 1]
+        for r in range(3):
+            e[j, r] = points[v, r] - points[a, r]
+    y0 = x0 - points[a, 0]
+    y1 = x1 - points[a, 1]
+    y2 = x2 - points[a, 2]
+    det = _det3(e[0, 0], e[0, 1], e[0, 2], e[1, 0], e[1, 1], e[1, 2], e[2, 0], e[2, 1], e[2, 2])
+    lam[1] = _det3(y0, y1, y2, e[1, 0], e[1, 1], e[1, 2], e[2, 0], e[2, 1], e[2, 2]) / det
+    lam[2] = _det3(e[0, 0], e[0, 1], e[0, 2], y0, y1, y2, e[2, 0], e[2, 1], e[2, 2]) / det
+    lam[3] = _det3(e[0, 0], e[0, 1], e[0, 2], e[1, 0], e[1, 1], e[1, 2], y0, y1, y2) / det
+    lam[0] = 1.0 - lam[1] - lam[2] - lam[3]
+
+
 @njit(cache=True, parallel=True)
 def locate(bg_points, bg_cells, bg_nbr, query, hint):
-    """Cell of the background (2D) containing each query point, by a visibility walk
-    from ``hint`` (updated in place); barycentric coordinates (Q, 3), clipped to the
-    cell and renormalised for a point outside the background mesh."""
+    """Cell of the background (triangles or tetrahedra) containing each query point, by a
+    visibility walk from ``hint`` (updated in place): across the facet of the most
+    negative barycentric coordinate. Returns barycentric coordinates (Q, d+1), clipped to
+    the cell and renormalised for a point outside the background mesh."""
     q = query.shape[0]
-    lam_out = np.empty((q, 3))
+    c = bg_cells.shape[1]
+    lam_out = np.empty((q, c))
     for i in prange(q):
-        lam = np.empty(3)
+        lam = np.empty(c)
         t = hint[i]
         for _ in range(10000):
-            _bary2(bg_points, bg_cells, t, query[i, 0], query[i, 1], lam)
+            if c == 3:
+                _bary2(bg_points, bg_cells, t, query[i, 0], query[i, 1], lam)
+            else:
+                _bary3(bg_points, bg_cells, t, query[i, 0], query[i, 1], query[i, 2], lam)
             k = 0
-            for j in range(1, 3):
+            for j in range(1, c):
                 if lam[j] < lam[k]:
                     k = j
             if lam[k] >= -1e-12 or bg_nbr[t, k] < 0:
@@ -139,10 +167,10 @@ def locate(bg_points, bg_cells, bg_nbr, query, hint):
             t = bg_nbr[t, k]
         hint[i] = t
         s = 0.0
-        for j in range(3):
+        for j in range(c):
             lam[j] = max(lam[j], 0.0)
             s += lam[j]
-        for j in range(3):
+        for j in range(c):
             lam_out[i, j] = lam[j] / s
     return lam_out
 
@@ -151,8 +179,6 @@ class Background:
     """The input mesh as a fixed background carrying one value per vertex (any shape)."""
 
     def __init__(self, points: np.ndarray, cells: np.ndarray, nbr: np.ndarray, data: np.ndarray):
-        if points.shape[1] != 2:
-            raise MetricError("field: data is implemented for triangle meshes only (so far)")
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         self.cells = np.ascontiguousarray(cells, dtype=np.int64)
         self.nbr = np.ascontiguousarray(nbr, dtype=np.int64)
@@ -160,7 +186,7 @@ class Background:
         self._hint = None
         # a starting cell for every vertex: one of its own cells
         first = np.zeros(len(points), dtype=np.int64)
-        first[self.cells[::-1].ravel()] = np.repeat(np.arange(len(cells))[::-1], 3)
+        first[self.cells[::-1].ravel()] = np.repeat(np.arange(len(cells))[::-1], cells.shape[1])
         self.vertex_cell = first
 
     def at(self, query: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:

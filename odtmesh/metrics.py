@@ -157,12 +157,9 @@ class Expression(Variable):
 
     @property
     def error_kind(self) -> str:
-        from .quality import ERROR_RULE_LEVEL
+        from .quality import rule_text
 
-        return (
-            f"||f - f_I||_L1 by quadrature (Dunavant's 6-point rule on 4^{ERROR_RULE_LEVEL} "
-            "subtriangles of each cell)"
-        )
+        return f"||f - f_I||_L1 by quadrature ({rule_text(self.dim)})"
 
     def cell_hessians(self, points, cells, ids=None):
         cen = points[cells].mean(axis=1)
@@ -249,8 +246,6 @@ def parse_metric(
         raise MetricError(f"the L^p exponent must be at least 1, got {lp}")
     if kind == "quad":
         return Quadratic(_parse_sym(body, dim, "quad"), spec)
-    if kind in ("expr", "field") and dim != 2:
-        raise MetricError(f"{kind}: metrics are implemented for triangle meshes only (so far)")
     if kind == "expr":
         from .expr import Function
 
@@ -327,8 +322,9 @@ def _field(mesh, name: str, spec: str, dim: int, floor: float, lp: float | None)
         )
     h = usable(h, floor, lp)
     hu = h[used]
-    if np.all(hu == hu[:1]):
-        return Quadratic(np.array(hu[0]), spec)
+    # the same everywhere (up to the recovery's rounding): a quadratic f
+    if np.allclose(hu, hu[:1], rtol=1e-9, atol=1e-12 * float(np.abs(hu).max())):
+        return Quadratic(np.array(hu.mean(axis=0) if recovered else hu[0]), spec)
     h[~used] = np.eye(dim)
     return Field(Background(pts, cells, np.asarray(mesh.neighbours), h), spec, floor, lp, recovered)
 

@@ -74,9 +74,43 @@ DUNAVANT6 = (
 )
 
 
-def composite_rule(level: int) -> tuple[np.ndarray, np.ndarray]:
+_KA, _KB = 0.5854101966249685, 0.1381966011250105
+#: the 4-point rule of degree 2 on a tetrahedron (positive weights; Keast)
+KEAST4 = (
+    np.full((4, 4), _KB) + np.eye(4) * (_KA - _KB),
+    np.full(4, 0.25),
+)
+
+
+def _tet_children(t: np.ndarray) -> list[np.ndarray]:
+    """The 8 children of equal volume of a tetrahedron (rows: barycentric vertices): its
+    four corners and the octahedron cut along the diagonal m02-m13."""
+    m = {(i, j): (t[i] + t[j]) / 2 for i in range(4) for j in range(i + 1, 4)}
+    return [
+        np.array(x)
+        for x in (
+            [t[0], m[0, 1], m[0, 2], m[0, 3]],
+            [m[0, 1], t[1], m[1, 2], m[1, 3]],
+            [m[0, 2], m[1, 2], t[2], m[2, 3]],
+            [m[0, 3], m[1, 3], m[2, 3], t[3]],
+            [m[0, 1], m[0, 2], m[0, 3], m[1, 3]],
+            [m[0, 1], m[0, 2], m[1, 2], m[1, 3]],
+            [m[0, 2], m[0, 3], m[1, 3], m[2, 3]],
+            [m[0, 2], m[1, 2], m[1, 3], m[2, 3]],
+        )
+    ]
+
+
+def composite_rule(level: int, dim: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Barycentric points and weights (summing to 1) of Dunavant's 6-point rule on each
-    of the 4**level similar subtriangles of a triangle."""
+    of the 4**level similar subtriangles of a triangle; in 3D, of the 4-point degree-2
+    rule on each of the 8**level children of a tetrahedron (exact for quadratics)."""
+    if dim == 3:
+        tets = [np.eye(4)]
+        for _ in range(level):
+            tets = [c for t in tets for c in _tet_children(t)]
+        lam, w = KEAST4
+        return np.concatenate([lam @ t for t in tets]), np.tile(w, len(tets)) / len(tets)
     tris = [np.eye(3)]
     for _ in range(level):
         nxt = []
@@ -94,6 +128,17 @@ def composite_rule(level: int) -> tuple[np.ndarray, np.ndarray]:
 
 #: the rule the log and ``odtmesh quality`` use for non-quadratic f (stated in the README)
 ERROR_RULE_LEVEL = 2
+#: the same for tetrahedra (8 children with 4 points each)
+ERROR_RULE_LEVEL_3D = 1
+
+
+def rule_text(dim: int) -> str:
+    """How the error of a non-quadratic f is integrated (for the summary and reports)."""
+    if dim == 3:
+        return (
+            f"the 4-point degree-2 rule on the 8^{ERROR_RULE_LEVEL_3D} children of each tetrahedron"
+        )
+    return f"Dunavant's 6-point rule on 4^{ERROR_RULE_LEVEL} subtriangles of each cell"
 
 
 def _pointwise_errors(points, cells, f, lam, chunk):
@@ -112,12 +157,16 @@ def interpolation_errors(
     cells: np.ndarray,
     f,
     p: float = 1.0,
-    level: int = ERROR_RULE_LEVEL,
+    level: int | None = None,
     chunk: int = 20000,
 ) -> np.ndarray:
-    """Per triangle ``∫ |f - f_I|^p`` (p finite) by the composite rule of ``level``;
-    ``f`` maps (Q, 2) points to (Q,) values. Q(T, f, p) = (sum of these) ** (1/p)."""
-    lam, w = composite_rule(level)
+    """Per cell ``∫ |f - f_I|^p`` (p finite) by the composite rule of ``level`` (default
+    ERROR_RULE_LEVEL, ERROR_RULE_LEVEL_3D for tetrahedra); ``f`` maps (Q, d) points to
+    (Q,) values. Q(T, f, p) = (sum of these) ** (1/p)."""
+    dim = cells.shape[1] - 1
+    if level is None:
+        level = ERROR_RULE_LEVEL_3D if dim == 3 else ERROR_RULE_LEVEL
+    lam, w = composite_rule(level, dim)
     vol = np.abs(signed_volumes(points, cells))
     out = np.empty(len(cells))
     for lo, err in _pointwise_errors(points, cells, f, lam, chunk):

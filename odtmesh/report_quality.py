@@ -12,12 +12,12 @@ from .errors import MeshError, MetricError
 from .geometry import dihedral_angles, triangle_angles
 from .metrics import Expression, Field, Quadratic
 from .quality import (
-    ERROR_RULE_LEVEL,
     SUP_LATTICE,
     interpolation_errors,
     quadratic_cell_errors,
     quadratic_sup_errors,
     regular_simplex_constant,
+    rule_text,
     sup_errors,
     tetra_shape,
     triangle_shape,
@@ -44,10 +44,10 @@ def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> di
         raise MeshError("odtmesh quality handles triangle and tetrahedral meshes")
     if d == 3:
         for p in ps:
-            if p != 1 or not isinstance(metric, Quadratic):
+            if math.isinf(p) or (p != 1 and not isinstance(metric, Expression)):
                 raise MetricError(
-                    "for tetrahedra odtmesh quality reports Q(T, f, 1) of quadratic f (iso, "
-                    "quad:) so far; use -p 1"
+                    "for tetrahedra odtmesh quality reports Q(T, f, p) for finite p with an "
+                    "expr: metric, and Q(T, f, 1) otherwise; use -p 1"
                 )
     used = np.bincount(cells.ravel(), minlength=len(points)) > 0
     if not np.all(np.isfinite(points[used])):
@@ -83,7 +83,7 @@ def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> di
         elif isinstance(metric, Quadratic) and p == 1:
             errors[key] = float(quadratic_cell_errors(pts, good, metric.hessian).sum())
             methods[key] = "exact (Lemma 1)"
-        elif isinstance(metric, Quadratic) and p == 2:
+        elif isinstance(metric, Quadratic) and p == 2 and d == 2:
             # (f - f_I)^2 has degree 4: Dunavant's 6-point rule (level 0) is exact
             errors[key] = float(interpolation_errors(pts, good, f, 2.0, level=0).sum() ** 0.5)
             methods[key] = "exact (degree-4 Dunavant rule)"
@@ -95,9 +95,7 @@ def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> di
             methods[key] = f"max over the order-{SUP_LATTICE} barycentric lattice of each cell"
         else:
             errors[key] = float(interpolation_errors(pts, good, f, p).sum() ** (1 / p))
-            methods[key] = (
-                f"quadrature: Dunavant's 6-point rule on 4^{ERROR_RULE_LEVEL} subtriangles"
-            )
+            methods[key] = f"quadrature: {rule_text(d)}"
     # how far from optimal: Q(T, |x|^2, 1) over C_n |Omega|^(1+2/n) / M^(2/n)
     q_iso = float(quadratic_cell_errors(pts, good, 2 * np.eye(d)).sum())
     area = float(np.abs(vol[ok]).sum())

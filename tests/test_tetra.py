@@ -122,11 +122,19 @@ def test_tetra_file_roundtrip_keeps_surface(tmp_path):
         cli,
         ["smooth", str(path), "-o", str(tmp_path / "x.vtu"), "--no-swap", "--metric", "expr:x**2"],
     )
-    assert r.exit_code == 1 and "triangle meshes only" in r.stderr
+    assert r.exit_code == 0, r.stderr  # a 3D expression (x, y, z)
+    r = CliRunner().invoke(
+        cli, ["smooth", str(path), "-o", str(tmp_path / "x.vtu"), "--metric", "quad:1,0,1"]
+    )
+    assert r.exit_code == 1 and "6 numbers" in r.stderr and "H33" in r.stderr
     rho = tmp_path / "rho.vtu"
     meshio.write(rho, meshio.Mesh(pts, [("tetra", cells)], point_data={"rho": np.ones(len(pts))}))
     args = ["-o", str(tmp_path / "x.vtu"), "--no-swap", "-s", "cvt2", "--density", "field:rho"]
     r = CliRunner().invoke(cli, ["smooth", str(rho), *args])
+    assert r.exit_code == 0, r.stderr  # a density field on a tetrahedral mesh
+    r = CliRunner().invoke(
+        cli, ["smooth", str(rho), "-o", str(tmp_path / "y.vtu"), "--free-boundary"]
+    )
     assert r.exit_code == 1 and "triangle meshes only" in r.stderr and "internal" not in r.stderr
 
 
