@@ -205,8 +205,9 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
 @click.option(
     "--free-boundary",
     is_flag=True,
-    help="Let boundary and interface vertices slide along the input's polyline "
-    "(corners stay fixed).",
+    help="Let boundary and interface vertices slide along the input's polyline, all but "
+    "the corners (tetrahedra: within planar boundary patches and along straight feature "
+    "edges).",
 )
 @click.option(
     "--transitions/--no-transitions",

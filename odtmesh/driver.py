@@ -140,18 +140,21 @@ def smooth(
         slivers = d == 3
     if slivers and d != 3:
         raise OdtmeshError("the sliver stage is for tetrahedral meshes")
-    if free_boundary and d != 2:
-        raise OdtmeshError("--free-boundary is implemented for triangle meshes only (so far)")
 
-    cv = None
+    cv = surf = None
     if free_boundary:
         pinned = (
             np.zeros(len(mesh.points), dtype=bool) if mesh.pinned is None else np.array(mesh.pinned)
         )
         if pin is not None:
             pinned |= np.asarray(pin, dtype=bool)
-        cv = curves(mesh, corner_angle, pinned)
-    state = _State(mesh, metric, density, line_search, cv)
+        if d == 2:
+            cv = curves(mesh, corner_angle, pinned)
+        else:
+            from .surface import constraints
+
+            surf = constraints(mesh, pinned)
+    state = _State(mesh, metric, density, line_search, cv, surf)
     records = [state.record(0, 0, 0, 0.0, stage="input")]
     stop = "sweeps"
     if callback is not None and callback(records[0]) is False:
@@ -200,6 +203,7 @@ class _State:
         density: Density | None = None,
         line_search: bool = False,
         cv: Curves | None = None,
+        surf: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         self.metric = metric
         self.slid = 0
@@ -237,6 +241,13 @@ class _State:
         self.moving = self.free.copy()
         if self.cv is not None:
             self.moving[self.cv.sliders] = True
+        # 3D --free-boundary: boundary vertices moving in their plane or along their line
+        self.ckind = np.zeros(0, dtype=np.int64)
+        self.cdir = np.zeros((0, 3))
+        if surf is not None:
+            self.ckind = np.ascontiguousarray(surf[0][self.perm])
+            self.cdir = np.ascontiguousarray(surf[1][self.perm])
+            self.moving |= self.ckind > 0
         ptr, inc_t, _ = kernels.incidence(self.cells, n)
         self.col = kernels.greedy_colouring(self.cells, self.moving, ptr, inc_t)
         self.pending = np.zeros((0, 2), dtype=np.int64)
@@ -338,6 +349,9 @@ class _State:
             "error_kind": self.metric.error_kind,
             "density": self.density.spec if self.density is not None else None,
             "free_vertices": int(self.free.sum()),
+            "boundary_sliders": int(
+                len(self.cv.sliders) if self.cv is not None else (self.ckind > 0).sum()
+            ),
             "colours": self.colours,
             "dimension": int(self.points.shape[1]),
             "cells": int(len(self.cells)),
@@ -384,7 +398,8 @@ class _State:
         else:
             dens = np.zeros(0)
         args = (self.cells, ptr, inc_t, inc_k, order, class_ptr, sm.kind, h, hinv, np.eye(d),
-                dens, aptr, adj, MIN_VOLUME_FRACTION, SLIDES, self.floor_cos)  # fmt: skip
+                dens, aptr, adj, MIN_VOLUME_FRACTION, SLIDES, self.floor_cos, self.ckind,
+                self.cdir)  # fmt: skip
         ncls = len(class_ptr) - 1
         self.slid = 0
         if self.cv is not None:
@@ -398,7 +413,11 @@ class _State:
                                    MIN_VOLUME_FRACTION)  # fmt: skip
             return moved + self.slid
         if not self.line_search:
-            return int(sweep_kernel(self.points, *args, 0, ncls, True, np.zeros((0, 3))))
+            on = np.flatnonzero(self.ckind > 0)
+            before = self.points[on].copy()
+            moved = int(sweep_kernel(self.points, *args, 0, ncls, True, np.zeros((0, 3))))
+            self.slid = int(np.any(self.points[on] != before, axis=1).sum())
+            return moved
         moved = 0
         fn = self.metric.fn
         fv = fn.values(self.points)

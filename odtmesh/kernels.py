@@ -292,6 +292,51 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
 
 
 @njit(cache=True)
+def on_surface(i, points, t0, t1, t2, ckind, cdir, minv, m):
+    """The target t of boundary vertex i projected onto its plane (ckind 1, unit normal
+    cdir[i]) or line (ckind 2, unit direction cdir[i]), orthogonally in the metric
+    ``minv``^-1 = ``m`` (the H of odt1, so the projection is the exact minimiser of the
+    star's quadratic error there). The component along the normal (off the line) is then
+    removed once more in Euclidean terms, so that a move in an axis plane keeps that
+    coordinate exactly."""
+    x0 = points[i, 0]
+    x1 = points[i, 1]
+    x2 = points[i, 2]
+    d0 = t0 - x0
+    d1 = t1 - x1
+    d2 = t2 - x2
+    u0 = cdir[i, 0]
+    u1 = cdir[i, 1]
+    u2 = cdir[i, 2]
+    if not (math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)):
+        return x0, x1, x2
+    if ckind == 1:
+        q0 = minv[0, 0] * u0 + minv[0, 1] * u1 + minv[0, 2] * u2
+        q1 = minv[1, 0] * u0 + minv[1, 1] * u1 + minv[1, 2] * u2
+        q2 = minv[2, 0] * u0 + minv[2, 1] * u1 + minv[2, 2] * u2
+        lam = (u0 * d0 + u1 * d1 + u2 * d2) / (u0 * q0 + u1 * q1 + u2 * q2)
+        d0 -= lam * q0
+        d1 -= lam * q1
+        d2 -= lam * q2
+        off = u0 * d0 + u1 * d1 + u2 * d2
+        d0 -= off * u0
+        d1 -= off * u1
+        d2 -= off * u2
+        if u0 == 0.0 and u1 == 0.0:
+            d2 = 0.0
+        elif u0 == 0.0 and u2 == 0.0:
+            d1 = 0.0
+        elif u1 == 0.0 and u2 == 0.0:
+            d0 = 0.0
+        return x0 + d0, x1 + d1, x2 + d2
+    q0 = m[0, 0] * u0 + m[0, 1] * u1 + m[0, 2] * u2
+    q1 = m[1, 0] * u0 + m[1, 1] * u1 + m[1, 2] * u2
+    q2 = m[2, 0] * u0 + m[2, 1] * u1 + m[2, 2] * u2
+    s = (q0 * d0 + q1 * d1 + q2 * d2) / (u0 * q0 + u1 * q1 + u2 * q2)
+    return x0 + s * u0, x1 + s * u1, x2 + s * u2
+
+
+@njit(cache=True)
 def star_max_cos(i, points, cells, ptr, inc_t):
     """Cosine of the smallest dihedral angle in the star of vertex i (3D)."""
     worst = -1.0

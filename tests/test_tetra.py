@@ -135,7 +135,9 @@ def test_tetra_file_roundtrip_keeps_surface(tmp_path):
     r = CliRunner().invoke(
         cli, ["smooth", str(rho), "-o", str(tmp_path / "y.vtu"), "--free-boundary"]
     )
-    assert r.exit_code == 1 and "triangle meshes only" in r.stderr and "internal" not in r.stderr
+    # --free-boundary: the octahedron's vertices are all corners, they stay
+    assert r.exit_code == 0, r.stderr
+    assert np.array_equal(meshio.read(tmp_path / "y.vtu").points[1:], pts[1:])
 
 
 def test_dihedral_angles_by_hand():

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from numba import njit, prange
 
-from ..kernels import CVT1, CVT2, LAPLACE, ODT1, dihedral_guard, feasible, hidx
+from ..kernels import CVT1, CVT2, LAPLACE, ODT1, dihedral_guard, feasible, hidx, on_surface
 from .cvt import centroid_target
 from .laplace import laplace_target, laplace_target_2d
 from .odt import odt_target
@@ -32,6 +32,8 @@ def sweep(
     frac,
     slides,
     floor_cos,
+    ckind,
+    cdir,
     c0,
     c1,
     apply,
@@ -42,7 +44,9 @@ def sweep(
     number moved is returned; otherwise the new positions of class c0's vertices are
     written to ``out`` (V, 3) and nothing moves. In 3D a move never makes the smallest
     dihedral angle of the star smaller than min(floor, before), floor_cos being the
-    floor's cosine (1: no guard)."""
+    floor's cosine (1: no guard). ``ckind``/``cdir`` (3D --free-boundary, else empty):
+    boundary vertices of kind 1 move within the plane of normal cdir[i], of kind 2 along
+    the line of direction cdir[i] (``odtmesh.surface``)."""
     d = points.shape[1]
     moved = 0
     for c in range(c0, c1):
@@ -60,8 +64,14 @@ def sweep(
             else:
                 t0, t1, t2 = odt_target(i, points, cells, ptr, inc_t, inc_k, h[hi], hinv[hi])
             metric = hinv[hi] if kind == ODT1 else eye
+            nslides = slides
+            if ckind.shape[0] > 0 and ckind[i] > 0:
+                t0, t1, t2 = on_surface(
+                    i, points, t0, t1, t2, ckind[i], cdir, metric, h[hi] if kind == ODT1 else eye
+                )
+                nslides = 0  # the slides could leave the plane
             p0, p1, p2 = feasible(
-                i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, metric, frac, slides
+                i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, metric, frac, nslides
             )
             if d == 3 and floor_cos < 1.0:
                 p0, p1, p2 = dihedral_guard(i, points, cells, ptr, inc_t, p0, p1, p2, floor_cos)
