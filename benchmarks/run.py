@@ -15,7 +15,11 @@ random interior nodes) at each size it measures, as medians over repeats:
 - the whole CLI: (time for 6 sweeps - time for 1) / 5, and its peak memory (VmHWM of
   the process) per vertex;
 - where the gmsh module is installed, gmsh's optimize("Laplace2D") for one iteration;
-- the paper's 437-vertex mesh, 10 sweeps through the CLI, start-up included.
+- the paper's 437-vertex mesh, 10 sweeps through the CLI, start-up included;
+- a tetrahedral mesh of the unit cube (about 10^5 vertices by default, ``--tetra``):
+  seconds per odt1 sweep with reconnection (2-3/3-2 flips), the flip pass alone, the
+  sliver stage, a numpy Jacobi sweep on its edges, and the cost per vertex against the
+  2D odt1 sweep's at the largest 2D size of the same run.
 """
 
 from __future__ import annotations
@@ -211,6 +215,110 @@ def bench_size(n, repeats, tmp, log):
     return row
 
 
+def cube_mesh(n: int, seed: int = 0):
+    """Random Delaunay mesh of the unit cube: a jittered grid on the faces (kept in their
+    planes) and uniformly random interior points, Morton-numbered; flat cells dropped."""
+    rng = np.random.default_rng(seed)
+    k = max(int(round(n ** (1 / 3) / 1.5)), 3)
+    g = np.linspace(0.0, 1.0, k)
+    grid = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
+    b = grid[(grid == 0).any(axis=1) | (grid == 1).any(axis=1)]
+    jitter = rng.uniform(-0.3, 0.3, b.shape) / k
+    b = b + np.where((b == 0) | (b == 1), 0.0, jitter)
+    pts = np.vstack([b, rng.uniform(0.0, 1.0, (n - len(b), 3))])
+    pts = pts[spatial_order(pts)]
+    cells = Delaunay(pts).simplices
+    x = pts[cells]
+    vol = np.einsum("ij,ij->i", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), x[:, 3] - x[:, 0])
+    cells = cells[np.abs(vol) > 1e-13]
+    return pts, cells[np.argsort(cells.min(axis=1), kind="stable")]
+
+
+def jacobi_floor_3d(points, cells, repeats):
+    """One vectorised Jacobi Laplacian sweep over the unique edges of a tetrahedral mesh."""
+    e = np.concatenate([cells[:, [i, j]] for i in range(4) for j in range(i + 1, 4)])
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    u, v = e[:, 0], e[:, 1]
+    n = len(points)
+    deg = np.bincount(u, minlength=n) + np.bincount(v, minlength=n)
+
+    def once():
+        cols = [np.bincount(u, points[v, j], n) + np.bincount(v, points[u, j], n) for j in range(3)]
+        return np.stack(cols, axis=1) / deg[:, None]
+
+    return median_time(once, repeats)
+
+
+def bench_tetra(n, repeats, log):
+    from odtmesh import flips3d
+
+    pts, cells = cube_mesh(n)
+    mesh = odtmesh.Mesh(pts, cells)
+    nv = len(pts)
+    row = {"vertices": nv, "cells": len(mesh.cells)}
+    row["floor"] = jacobi_floor_3d(np.asarray(mesh.points), np.asarray(mesh.cells), max(repeats, 5))
+    res = odtmesh.smooth(mesh, "odt1", sweeps=6)
+    sweeps = [r for r in res.records if r.stage == "sweep"]
+    row["odt1"] = statistics.median(r.seconds for r in sweeps[1:])
+    row["slivers"] = res.records[-1].seconds
+    row["sliver_row"] = res.records[-1]
+    row["before"] = res.records[0]
+    row["last_sweep"] = sweeps[-1]
+    moved = odtmesh.smooth(mesh, "odt1", sweeps=1, swap=False, slivers=False).mesh
+    m2 = odtmesh.Mesh(moved.points, moved.cells)
+
+    def flip_pass():
+        t = time.perf_counter()
+        flips3d.flip(
+            np.array(m2.points),
+            np.array(m2.cells, dtype=np.int64),
+            np.array(m2.neighbours, dtype=np.int64),
+            np.array(m2.constrained_facets),
+            np.arange(len(m2.cells), dtype=np.int64),
+            2 * np.eye(3)[None],
+            np.zeros(0),
+            np.zeros(0, dtype=bool),
+            flips3d.ERROR,
+            1.0,
+            0.0,
+            np.zeros(0, dtype=np.int64),
+            10**9,
+        )
+        return time.perf_counter() - t
+
+    row["swap"] = statistics.median(flip_pass() for _ in range(repeats))
+    log(
+        f"  tetra {nv} vertices: odt1 {row['odt1'] * 1e3:.0f} ms/sweep, flips "
+        f"{row['swap'] * 1e3:.0f} ms, slivers {row['slivers'] * 1e3:.0f} ms, numpy Jacobi "
+        f"{row['floor'] * 1e3:.1f} ms"
+    )
+    return row
+
+
+def tetra_table(t, rows):
+    per_3d = t["odt1"] / t["vertices"]
+    big = max(rows, key=lambda r: r["vertices"]) if rows else None
+    ratio = f"{per_3d / (big['odt1'] / big['vertices']):.1f}x" if big else "n/a"
+    b, s, a = t["before"], t["last_sweep"], t["sliver_row"]
+    lines = [
+        "| tetra vertices | cells | numpy Jacobi (ms) | odt1 + flips (ms/sweep) | odt1 / Jacobi "
+        "| flip pass (ms) | sliver stage (ms) | us/vertex | vs 2D per vertex |",
+        "|" + "---|" * 9,
+        f"| {t['vertices']:,} | {t['cells']:,} | {fmt_ms(t['floor'])} | {fmt_ms(t['odt1'])} "
+        f"| {t['odt1'] / t['floor']:.1f}x | {fmt_ms(t['swap'])} | {fmt_ms(t['slivers'])} "
+        f"| {per_3d * 1e6:.2f} | {ratio} |",
+        "",
+        f"Tetrahedra, 6 sweeps then the sliver stage: error {b.error:.6g} -> {s.error:.6g} "
+        f"(sweeps) -> {a.error:.6g} (slivers); min dihedral angle {b.min_angle:.3f} -> "
+        f"{s.min_angle:.3f} -> {a.min_angle:.3f} deg; cells with a dihedral angle < 10 deg "
+        f"{b.small_angles} -> {s.small_angles} -> {a.small_angles}. The 2D reference for the "
+        f"per-vertex ratio is the odt1 sweep at {big['vertices']:,} vertices"
+        if big
+        else "",
+    ]
+    return "\n".join(lines)
+
+
 def fmt_ms(x):
     return "n/a" if x is None else f"{x * 1e3:.2f}"
 
@@ -246,6 +354,9 @@ def main() -> None:
     ap.add_argument("--sizes", default="1e3,1e4,1e5,1e6", help="comma-separated vertex counts")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument(
+        "--tetra", default="1e5", help="vertices of the tetrahedral cube (0: leave it out)"
+    )
+    ap.add_argument(
         "--no-write", action="store_true", help="print the table, leave README.md alone"
     )
     a = ap.parse_args()
@@ -274,6 +385,8 @@ def main() -> None:
         )
         rows = [bench_size(n, a.repeats, tmp, log) for n in sizes]
     text = table(rows, small)
+    if int(float(a.tetra)):
+        text += "\n\n" + tetra_table(bench_tetra(int(float(a.tetra)), a.repeats, log), rows)
     print(text)
     if not a.no_write:
         readme = HERE / "README.md"
@@ -281,7 +394,8 @@ def main() -> None:
         start, end = "<!-- results -->", "<!-- /results -->"
         block = (
             f"{start}\nMachine: {machine()}.\n\nCommand: `python benchmarks/run.py "
-            f"--sizes {a.sizes} --repeats {a.repeats}` ({time.strftime('%Y-%m-%d')})."
+            f"--sizes {a.sizes} --repeats {a.repeats} --tetra {a.tetra}` "
+            f"({time.strftime('%Y-%m-%d')})."
             f"\n\n{text}\n{end}"
         )
         if start in body and end in body:

@@ -549,11 +549,15 @@ def flip(points, cells_in, nbr_in, cons_in, origin_in, h, fv, convex, crit, floo
             st_t2[:top] = st_t[:top]
             st_k2[:top] = st_k[:top]
             st_t, st_k = st_t2, st_k2
+        # the region's outer faces may have become flippable (its inner faces cannot:
+        # flipping them would undo this flip or make an existing edge again)
         for i in range(nn):
             for j in range(4):
-                st_t[top] = new[i]
-                st_k[top] = j
-                top += 1
+                n = nbr[new[i], j]
+                if n != new[0] and n != new[1] and (nn == 2 or n != new[2]):
+                    st_t[top] = new[i]
+                    st_k[top] = j
+                    top += 1
     # compact the live slots
     index = np.full(used, -1, dtype=np.int64)
     n_alive = 0
