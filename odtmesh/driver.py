@@ -134,8 +134,6 @@ def smooth(
         raise OdtmeshError(f"a density is used by cvt2 only, not by {sm.name}")
     if line_search and not (sm.name == "odt2" and isinstance(metric, Expression)):
         raise OdtmeshError("the line search needs -s odt2 and an expr: metric (a known f)")
-    if line_search and free_boundary:
-        raise OdtmeshError("--line-search and --free-boundary cannot be combined yet")
     if slivers is None:
         slivers = d == 3
     if slivers and d != 3:
@@ -402,26 +400,12 @@ class _State:
                 self.cdir)  # fmt: skip
         ncls = len(class_ptr) - 1
         self.slid = 0
-        if self.cv is not None:
-            scol = self.col[self.cv.sliders]
-            moved = 0
-            for c in range(int(self.col.max()) + 1):
-                if c < ncls:
-                    moved += int(sweep_kernel(self.points, *args, c, c + 1, True, np.zeros((0, 3))))
-                idx = np.flatnonzero(scol == c)
-                self.slid += slide(self.points, self.cells, ptr, inc_t, inc_k, self.cv, idx, h,
-                                   MIN_VOLUME_FRACTION)  # fmt: skip
-            return moved + self.slid
-        if not self.line_search:
-            on = np.flatnonzero(self.ckind > 0)
-            before = self.points[on].copy()
-            moved = int(sweep_kernel(self.points, *args, 0, ncls, True, np.zeros((0, 3))))
-            self.slid = int(np.any(self.points[on] != before, axis=1).sum())
-            return moved
-        moved = 0
-        fn = self.metric.fn
-        fv = fn.values(self.points)
-        for c in range(ncls):
+        fn = self.metric.fn if self.line_search else None
+
+        def interior(c: int) -> int:
+            """Move colour class c of the interior vertices; return how many moved."""
+            if fn is None:
+                return int(sweep_kernel(self.points, *args, c, c + 1, True, np.zeros((0, 3))))
             verts = order[class_ptr[c] : class_ptr[c + 1]]
             out = np.empty((len(verts), 3))
             sweep_kernel(self.points, *args, c, c + 1, False, out)
@@ -431,7 +415,30 @@ class _State:
             go = np.any(new != self.points[verts], axis=1)
             self.points[verts[go]] = new[go]
             fv[verts[go]] = fn.values(new[go])
-            moved += int(go.sum())
+            return int(go.sum())
+
+        fv = fn.values(self.points) if fn is not None else None
+        if self.cv is not None:
+            scol = self.col[self.cv.sliders]
+            moved = 0
+            for c in range(int(self.col.max()) + 1):
+                if c < ncls:
+                    moved += interior(c)
+                idx = np.flatnonzero(scol == c)
+                slid = slide(self.points, self.cells, ptr, inc_t, inc_k, self.cv, idx, h,
+                             MIN_VOLUME_FRACTION)  # fmt: skip
+                if slid and fv is not None:
+                    sv = self.cv.sliders[idx]
+                    fv[sv] = fn.values(self.points[sv])
+                self.slid += slid
+            return moved + self.slid
+        on = np.flatnonzero(self.ckind > 0)
+        before = self.points[on].copy()
+        if fn is None:
+            moved = int(sweep_kernel(self.points, *args, 0, ncls, True, np.zeros((0, 3))))
+        else:
+            moved = sum(interior(c) for c in range(ncls))
+        self.slid = int(np.any(self.points[on] != before, axis=1).sum())
         return moved
 
     def flip(self) -> int:

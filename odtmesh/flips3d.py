@@ -105,6 +105,15 @@ def tet_error(p, h, fv, mode, shift, a, b, c, d):
 
 
 @njit(cache=True, inline="always")
+def _nodal(p, h, fv, mode, o, v):
+    """The nodal value of the region's f at vertex v: fv[v] - fv[o] (mode 0) or f centred
+    at vertex o (mode 3); constants and affine parts cancel over a fixed region."""
+    if mode == 0:
+        return fv[v] - fv[o]
+    return _fc(p, h, o, v)
+
+
+@njit(cache=True, inline="always")
 def _fc(p, h, o, v):
     """f(x_v) for f = (x - x_o)^T H (x - x_o) / 2, H = h[0]."""
     e0 = p[v, 0] - p[o, 0]
@@ -253,15 +262,26 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     n3 = _vol(points, c, a, e, d)
     if n1 > thr and n2 > thr and n3 > thr:
         m = _mode(fv, convex, h, (a, b, c, d, e))
-        shift = fv[a] if m == 0 else float(a)
-        old = tet_error(points, h, fv, m, shift, a, b, c, d) + tet_error(
-            points, h, fv, m, shift, a, c, b, e
-        )
-        new = (
-            tet_error(points, h, fv, m, shift, a, b, e, d)
-            + tet_error(points, h, fv, m, shift, b, c, e, d)
-            + tet_error(points, h, fv, m, shift, c, a, e, d)
-        )
+        if m == 0 or m == 3:
+            # nodal forms: the values once, the volumes already known
+            fa = _nodal(points, h, fv, m, a, a)
+            fb = _nodal(points, h, fv, m, a, b)
+            fc = _nodal(points, h, fv, m, a, c)
+            fd = _nodal(points, h, fv, m, a, d)
+            fe = _nodal(points, h, fv, m, a, e)
+            old = 0.25 * (vt * (fa + fb + fc + fd) + vu * (fa + fb + fc + fe))
+            new = 0.25 * (
+                n1 * (fa + fb + fe + fd) + n2 * (fb + fc + fe + fd) + n3 * (fc + fa + fe + fd)
+            )
+        else:
+            old = tet_error(points, h, fv, m, 0.0, a, b, c, d) + tet_error(
+                points, h, fv, m, 0.0, a, c, b, e
+            )
+            new = (
+                tet_error(points, h, fv, m, 0.0, a, b, e, d)
+                + tet_error(points, h, fv, m, 0.0, b, c, e, d)
+                + tet_error(points, h, fv, m, 0.0, c, a, e, d)
+            )
         if crit == ERROR and not old - new > RTOL * abs(old):
             return none
         nc = max(
@@ -304,15 +324,24 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     else:
         return none
     m = _mode(fv, convex, h, (p, q, r, d, e))
-    shift = fv[p] if m == 0 else float(p)
-    old = (
-        tet_error(points, h, fv, m, shift, a, b, c, d)
-        + tet_error(points, h, fv, m, shift, a, c, b, e)
-        + tet_error(points, h, fv, m, shift, p, q, d, e)
-    )
-    new = tet_error(points, h, fv, m, shift, n_p[0], n_p[1], n_p[2], n_p[3]) + tet_error(
-        points, h, fv, m, shift, n_q[0], n_q[1], n_q[2], n_q[3]
-    )
+    if m == 0 or m == 3:
+        fp = _nodal(points, h, fv, m, p, p)
+        fq = _nodal(points, h, fv, m, p, q)
+        fr = _nodal(points, h, fv, m, p, r)
+        fd = _nodal(points, h, fv, m, p, d)
+        fe = _nodal(points, h, fv, m, p, e)
+        fabc = fp + fq + fr
+        old = 0.25 * (vt * (fabc + fd) + vu * (fabc + fe) + vw * (fp + fq + fd + fe))
+        new = 0.25 * (abs(v1) * (fr + fd + fe + fp) + abs(v2) * (fr + fd + fe + fq))
+    else:
+        old = (
+            tet_error(points, h, fv, m, 0.0, a, b, c, d)
+            + tet_error(points, h, fv, m, 0.0, a, c, b, e)
+            + tet_error(points, h, fv, m, 0.0, p, q, d, e)
+        )
+        new = tet_error(points, h, fv, m, 0.0, n_p[0], n_p[1], n_p[2], n_p[3]) + tet_error(
+            points, h, fv, m, 0.0, n_q[0], n_q[1], n_q[2], n_q[3]
+        )
     if crit == ERROR and not old - new > RTOL * abs(old):
         return none
     nc = max(

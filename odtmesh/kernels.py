@@ -211,7 +211,7 @@ def hidx(h, i):
 
 
 @njit(cache=True)
-def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides):
+def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides, total=-1.0):
     """The new position of vertex i: its target t, or the best feasible point towards it.
 
     Feasible: no cell of the star falls below ``frac`` of the star's mean cell volume (so
@@ -221,7 +221,8 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
     blocking cell's constraint towards the projection of t onto it, each again stopped
     at the set's border. For odt1 the local error is E(y) = const + c ||y - t||_H^2
     (c > 0) with the connectivity fixed, so every step lowers it and the error never
-    rises. A non-finite target does not move the vertex.
+    rises. A non-finite target does not move the vertex. ``total``: the star's volume
+    if the caller knows it (else -1).
     """
     x0 = points[i, 0]
     x1 = points[i, 1]
@@ -231,10 +232,11 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
     d2 = t2 - x2
     if not (math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)):
         return x0, x1, x2
-    total = 0.0
-    for e in range(ptr[i], ptr[i + 1]):
-        vol, g0, g1, g2 = star_cell(points, cells, inc_t[e], inc_k[e], x0, x1, x2)
-        total += vol
+    if total < 0.0:
+        total = 0.0
+        for e in range(ptr[i], ptr[i + 1]):
+            vol, g0, g1, g2 = star_cell(points, cells, inc_t[e], inc_k[e], x0, x1, x2)
+            total += vol
     floor = frac * total / max(ptr[i + 1] - ptr[i], 1)
     s = 1.0
     act = -1

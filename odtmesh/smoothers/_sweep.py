@@ -53,6 +53,7 @@ def sweep(
         for j in prange(class_ptr[c], class_ptr[c + 1]):
             i = order[j]
             hi = hidx(h, i)
+            total = -1.0
             if kind == LAPLACE and d == 2:
                 t0, t1, t2 = laplace_target_2d(i, points, cells, ptr, inc_t, inc_k)
             elif kind == LAPLACE:
@@ -62,7 +63,7 @@ def sweep(
             elif kind == CVT2:
                 t0, t1, t2 = centroid_target(i, points, cells, ptr, inc_t, inc_k, 1, dens)
             else:
-                t0, t1, t2 = odt_target(i, points, cells, ptr, inc_t, inc_k, h[hi], hinv[hi])
+                t0, t1, t2, total = odt_target(i, points, cells, ptr, inc_t, inc_k, h[hi], hinv[hi])
             metric = hinv[hi] if kind == ODT1 else eye
             nslides = slides
             if ckind.shape[0] > 0 and ckind[i] > 0:
@@ -71,7 +72,7 @@ def sweep(
                 )
                 nslides = 0  # the slides could leave the plane
             p0, p1, p2 = feasible(
-                i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, metric, frac, nslides
+                i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, metric, frac, nslides, total
             )
             if d == 3 and floor_cos < 1.0:
                 p0, p1, p2 = dihedral_guard(i, points, cells, ptr, inc_t, p0, p1, p2, floor_cos)

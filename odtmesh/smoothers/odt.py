@@ -11,7 +11,8 @@ from ..kernels import star_cell
 @njit(cache=True)
 def odt_target(i, points, cells, ptr, inc_t, inc_k, h, hinv):
     """Eq. (16) with the factor 1/2 (PAPER-NOTES.md): for f(x) = x^T H x / 2,
-    x* = x_i - H^{-1} / |Omega_i| * sum_tau grad|tau| sum_{k != i} f(x_k - x_i)."""
+    x* = x_i - H^{-1} / |Omega_i| * sum_tau grad|tau| sum_{k != i} f(x_k - x_i).
+    Returns x* and |Omega_i| (the feasibility rule needs it too)."""
     d = points.shape[1]
     c = d + 1
     x0 = points[i, 0]
@@ -51,11 +52,13 @@ def odt_target(i, points, cells, ptr, inc_t, inc_k, h, hinv):
             x0 - (hinv[0, 0] * r0 + hinv[0, 1] * r1),
             x1 - (hinv[1, 0] * r0 + hinv[1, 1] * r1),
             0.0,
+            tot,
         )
     return (
         x0 - (hinv[0, 0] * r0 + hinv[0, 1] * r1 + hinv[0, 2] * r2),
         x1 - (hinv[1, 0] * r0 + hinv[1, 1] * r1 + hinv[1, 2] * r2),
         x2 - (hinv[2, 0] * r0 + hinv[2, 1] * r1 + hinv[2, 2] * r2),
+        tot,
     )
 
 
