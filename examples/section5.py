@@ -83,6 +83,24 @@ def main() -> None:
             f"f = 10x^2 + y^2, free boundary, {n} sweeps",
         )
     save(fig, "figure7.png")
+
+    def sides(r):
+        m = odtmesh.Mesh(r.mesh.points, r.mesh.cells)
+        c, nb = np.asarray(m.cells), np.asarray(m.neighbours)
+        t, k = np.nonzero(nb < 0)
+        b = np.unique(np.r_[c[t, (k + 1) % 3], c[t, (k + 2) % 3]])
+        p = np.asarray(m.points)[b]
+        return [int(np.sum(p[:, 0] == v)) for v in (0, 1)], [
+            int(np.sum(p[:, 1] == v)) for v in (0, 1)
+        ]
+
+    vert0, horiz0 = sides(odtmesh.smooth(mesh, "odt1", sweeps=0))
+    vert, horiz = sides(aniso[20])
+    fixed20 = odtmesh.smooth(mesh, "odt1", "quad:20,0,2", sweeps=20).records[-1].error
+    moves = (
+        sum(x.left_boundary for x in aniso[20].records),
+        sum(x.joined_boundary for x in aniso[20].records),
+    )
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot([x.sweep for x in aniso[20].records], [x.error for x in aniso[20].records], "o-")
     ax.set_xlabel("sweep")
@@ -131,8 +149,12 @@ machine of benchmarks/README.md:
 ![Figure 8](docs/figure8.png)
 
 Figures 7 and 8: f = 10x^2 + y^2 after 1, 5 and 20 sweeps with `--free-boundary`
-(corners fixed), and its error per sweep. Boundary vertices slide along the sides but do
-not yet move into the domain as in the paper, so each side keeps its number of vertices.
+(corners fixed), and its error per sweep. Boundary vertices slide along the sides, and
+{moves[0]} leave the boundary into the domain while {moves[1]} join it (the transitions of
+the paper's Figure 4): the vertical sides go from {vert0[0]} and {vert0[1]} vertices to
+{vert[0]} and {vert[1]}, the horizontal ones from {horiz0[0]} and {horiz0[1]} to {horiz[0]}
+and {horiz[1]}. Error after 20 sweeps {aniso[20].records[-1].error:.4e}, against
+{fixed20:.4e} with the boundary fixed.
 
 ![Figure 9](docs/figure9.png)
 

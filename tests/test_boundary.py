@@ -300,3 +300,17 @@ def test_transitions_edit_the_boundary_line_elements(tmp_path):
     assert {frozenset(e) for e in b.cells_dict["line"].tolist()} == boundary
     assert np.all(b.cell_data_dict["gmsh:physical"]["line"] == 7)
     assert abs(np.abs(om.volumes).sum() - 1.0) < 1e-12
+
+
+def test_line_search_with_free_boundary():
+    pts, cells = paper_square(10)
+    m = odtmesh.Mesh(pts, cells)
+    spec = "expr:exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.1)**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
+    r = odtmesh.smooth(m, "odt2", spec, sweeps=3, line_search=True, free_boundary=True)
+    out = odtmesh.Mesh(r.mesh.points, r.mesh.cells)
+    p = np.asarray(out.points)
+    bnd = boundary_vertices(out)
+    assert np.all((p[bnd, 0] == 0) | (p[bnd, 0] == 1) | (p[bnd, 1] == 0) | (p[bnd, 1] == 1))
+    assert abs(out.volumes.sum() - 1.0) < 1e-12
+    assert sum(x.boundary_moved for x in r.records) > 0
+    assert r.records[-1].error < r.records[0].error
