@@ -24,6 +24,19 @@ RTOL = 1e-12
 MIN_AREA = 1e-10
 
 
+@njit(cache=True)
+def push_edge(made, n, a, b):
+    """Append the edge (a, b) as row n of the growable (F, 2) array ``made``; returns it
+    (reallocated when full) and n + 1."""
+    if n == made.shape[0]:
+        grown = np.empty((2 * n + 16, 2), dtype=np.int64)
+        grown[:n] = made
+        made = grown
+    made[n, 0] = a
+    made[n, 1] = b
+    return made, n + 1
+
+
 @njit(cache=True, inline="always")
 def _area(p, a, b, c):
     return 0.5 * (
@@ -172,13 +185,7 @@ def lawson(points, cells, nbr, cons, h, fv, convex, max_flips):
             for s in range(3):
                 if nbr[n_tb, s] == t:
                     nbr[n_tb, s] = u
-        if flips == made.shape[0]:
-            grown = np.empty((2 * flips, 2), dtype=np.int64)
-            grown[:flips] = made
-            made = grown
-        made[flips, 0] = c
-        made[flips, 1] = d
-        flips += 1
+        made, flips = push_edge(made, flips, c, d)
         if top + 4 > st_t.shape[0]:
             st_t2 = np.empty(2 * st_t.shape[0], dtype=np.int64)
             st_k2 = np.empty(2 * st_t.shape[0], dtype=np.int64)

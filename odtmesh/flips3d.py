@@ -32,6 +32,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .flips import push_edge
+
 #: relative decrease of the region's error a flip must achieve
 RTOL = 1e-12
 #: each new tetrahedron must keep at least this fraction of the region's volume
@@ -44,18 +46,22 @@ ANGLE_RTOL = 1e-9
 
 
 @njit(cache=True, inline="always")
+def face_normal(p, i, j, m):
+    """(x_j - x_i) x (x_m - x_i): twice the area of the face ijm times its unit normal."""
+    u0 = p[j, 0] - p[i, 0]
+    u1 = p[j, 1] - p[i, 1]
+    u2 = p[j, 2] - p[i, 2]
+    v0 = p[m, 0] - p[i, 0]
+    v1 = p[m, 1] - p[i, 1]
+    v2 = p[m, 2] - p[i, 2]
+    return u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0
+
+
+@njit(cache=True, inline="always")
 def _vol(p, a, b, c, d):
     """Signed volume det[b - a, c - a, d - a] / 6."""
-    u0 = p[b, 0] - p[a, 0]
-    u1 = p[b, 1] - p[a, 1]
-    u2 = p[b, 2] - p[a, 2]
-    v0 = p[c, 0] - p[a, 0]
-    v1 = p[c, 1] - p[a, 1]
-    v2 = p[c, 2] - p[a, 2]
-    w0 = p[d, 0] - p[a, 0]
-    w1 = p[d, 1] - p[a, 1]
-    w2 = p[d, 2] - p[a, 2]
-    return (u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)) / 6.0
+    n0, n1, n2 = face_normal(p, a, b, c)
+    return (n0 * (p[d, 0] - p[a, 0]) + n1 * (p[d, 1] - p[a, 1]) + n2 * (p[d, 2] - p[a, 2])) / 6.0
 
 
 @njit(cache=True, inline="always")
@@ -130,15 +136,7 @@ def _fc(p, h, o, v):
 @njit(cache=True, inline="always")
 def _outward(p, i, j, m, o):
     """Unit normal of the face ijm pointing away from vertex o; (0, 0, 0) if degenerate."""
-    u0 = p[j, 0] - p[i, 0]
-    u1 = p[j, 1] - p[i, 1]
-    u2 = p[j, 2] - p[i, 2]
-    v0 = p[m, 0] - p[i, 0]
-    v1 = p[m, 1] - p[i, 1]
-    v2 = p[m, 2] - p[i, 2]
-    n0 = u1 * v2 - u2 * v1
-    n1 = u2 * v0 - u0 * v2
-    n2 = u0 * v1 - u1 * v0
+    n0, n1, n2 = face_normal(p, i, j, m)
     side = n0 * (p[o, 0] - p[i, 0]) + n1 * (p[o, 1] - p[i, 1]) + n2 * (p[o, 2] - p[i, 2])
     ln = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
     if ln == 0.0 or side == 0.0:
@@ -548,13 +546,7 @@ def flip(points, cells_in, nbr_in, cons_in, origin_in, h, fv, convex, crit, floo
             new[0], new[1], new[2] = t, u, s
             _link(cells, nbr, cons, new, 3, ov, on, oc, no, old, 2)
             nn = 3
-            if nmade == made.shape[0]:
-                grown = np.empty((2 * nmade, 2), dtype=np.int64)
-                grown[:nmade] = made
-                made = grown
-            made[nmade, 0] = d
-            made[nmade, 1] = e
-            nmade += 1
+            made, nmade = push_edge(made, nmade, d, e)
         else:
             # a, b: the removed edge; c, d, e: the ring
             old[0], old[1], old[2] = t, u, w

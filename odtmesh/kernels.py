@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .flips3d import max_cos
+from .flips3d import face_normal, max_cos
 
 #: smoother kinds understood by the sweep kernel (the registry binds names to them)
 LAPLACE, CVT1, CVT2, ODT1 = 0, 1, 2, 3
@@ -53,17 +53,10 @@ def _facet_side(points, cells, t, k, x0, x1, x2):
         side = g0 * (x0 - ax) + g1 * (x1 - ay)
     else:
         p = cells[t, (k + 1) % 4]
-        q = cells[t, (k + 2) % 4]
-        r = cells[t, (k + 3) % 4]
-        u0 = points[q, 0] - points[p, 0]
-        u1 = points[q, 1] - points[p, 1]
-        u2 = points[q, 2] - points[p, 2]
-        v0 = points[r, 0] - points[p, 0]
-        v1 = points[r, 1] - points[p, 1]
-        v2 = points[r, 2] - points[p, 2]
-        g0 = (u1 * v2 - u2 * v1) / 6.0
-        g1 = (u2 * v0 - u0 * v2) / 6.0
-        g2 = (u0 * v1 - u1 * v0) / 6.0
+        n0, n1, n2 = face_normal(points, p, cells[t, (k + 2) % 4], cells[t, (k + 3) % 4])
+        g0 = n0 / 6.0
+        g1 = n1 / 6.0
+        g2 = n2 / 6.0
         side = g0 * (x0 - points[p, 0]) + g1 * (x1 - points[p, 1]) + g2 * (x2 - points[p, 2])
     return side, g0, g1, g2
 

@@ -85,32 +85,32 @@ def test_tet_error_and_dihedral_kernels_against_formulas():
     assert np.allclose(flips3d.cos_range(reg, 0, 1, 2, 3), (1 / 3, 1 / 3), atol=1e-15)
 
 
-def test_2_3_flip_of_a_flat_bipyramid():
-    """h < 1: e lies inside the circumsphere of abcd, the two cells are not Delaunay;
-    the three cells around de are, and their error (Lemma 1) is lower."""
-    p = bipyramid(0.4)
-    two = np.array([[0, 1, 2, 3], [0, 2, 1, 4]])
-    three = np.array([[0, 1, 4, 3], [1, 2, 4, 3], [2, 0, 4, 3]])
-    assert sum(lemma1(p[t]) for t in three) < sum(lemma1(p[t]) for t in two)
-    n, _, c, origin = flipped(p, two)
-    assert n == 1 and len(c) == 3
-    assert {frozenset(t) for t in c} == {frozenset(t) for t in three}
-    assert set(origin.tolist()) <= {0, 1}
-    assert odtmesh.Mesh(p, c).volumes.min() > 0  # valid, positively oriented
+TWO = np.array([[0, 1, 2, 3], [0, 2, 1, 4]])
+THREE = np.array([[0, 1, 4, 3], [1, 2, 4, 3], [2, 0, 4, 3]])
 
 
-def test_3_2_flip_of_a_tall_bipyramid():
-    """h > 1: the three cells around de are not Delaunay; the two cells are."""
-    p = bipyramid(1.6)
-    two = np.array([[0, 1, 2, 3], [0, 2, 1, 4]])
-    three = np.array([[0, 1, 4, 3], [1, 2, 4, 3], [2, 0, 4, 3]])
-    assert sum(lemma1(p[t]) for t in two) < sum(lemma1(p[t]) for t in three)
-    n, _, c, origin = flipped(p, three)
-    assert n == 1 and len(c) == 2
-    assert {frozenset(t) for t in c} == {frozenset(t) for t in two}
-    # the same region, exactly
-    total = sum(abs(ref.vol(p[t])) for t in three)
-    assert abs(np.abs(odtmesh.Mesh(p, c).volumes).sum() - total) < 1e-15
+@pytest.mark.parametrize(
+    "h, start, want",
+    [(0.4, TWO, THREE), (1.6, THREE, TWO)],
+    ids=["2-3 flat bipyramid", "3-2 tall bipyramid"],
+)
+def test_bipyramid_flips(h, start, want):
+    """h < 1: e lies inside the circumsphere of abcd, the two cells are not Delaunay and
+    the three around de are (2-3); h > 1 the other way round (3-2). The flip is made
+    exactly when Lemma 1 says the other tetrahedralisation has the lower error, and it
+    fills the same region."""
+    p = bipyramid(h)
+    assert sum(lemma1(p[t]) for t in want) < sum(lemma1(p[t]) for t in start)
+    n, _, c, origin = flipped(p, start)
+    assert n == 1 and len(c) == len(want)
+    assert {frozenset(t) for t in c} == {frozenset(t) for t in want}
+    assert set(origin.tolist()) <= set(range(len(start)))
+    out = odtmesh.Mesh(p, c)
+    assert out.volumes.min() > 0  # valid, positively oriented
+    total = sum(abs(ref.vol(p[t])) for t in start)
+    assert abs(np.abs(out.volumes).sum() - total) < 1e-15
+    # and the result is stable: no flip back
+    assert flipped(p, c)[0] == 0
 
 
 def test_anisotropic_flip_follows_the_metric():
