@@ -109,8 +109,9 @@ def read(path: str | os.PathLike[str], file_format: str | None = None) -> Mesh:
     counter-clockwise. A material label per cell is made from the integer cell data
     (e.g. ``gmsh:physical``), or from the cell block when there is none. Edges of line
     blocks are constrained (never flipped, treated like interfaces); vertices of other
-    cell blocks (points, other cell types; in a tetrahedral mesh also its triangles and
-    lines) are pinned. A mesh with tetrahedra is a 3D mesh of those. Raises MeshError
+    cell blocks (points, other cell types; in a tetrahedral mesh its lines, and its
+    triangles that are not faces of its tetrahedra) are pinned. In a tetrahedral mesh
+    the triangles that are faces are constrained faces (never flipped). A mesh with tetrahedra is a 3D mesh of those. Raises MeshError
     with a one-line reason.
     """
     p = Path(path)
@@ -181,6 +182,13 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: tuple[str, bool] | None):
             if b.type == "line" and kind == "triangle":
                 constrained.append(data)  # their vertices are curve vertices
                 line_rows.append(np.c_[np.full(len(valid), i), valid])
+            elif b.type == "triangle" and kind == "tetra":
+                # surface triangles that are faces of the tetrahedra are constrained
+                # faces (never flipped, like the boundary and interfaces); the others pin
+                # their vertices
+                face = _are_faces(data, cells)
+                constrained.append(data[face])
+                pinned[data[~face].ravel()] = True
             else:
                 pinned[data.ravel()] = True
     cons = np.concatenate(constrained) if constrained else None
@@ -195,6 +203,20 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: tuple[str, bool] | None):
         line_rows=np.concatenate(line_rows).astype(np.int64) if line_rows else None,
     )
     return pts, cells, labels, pinned, cons, src
+
+
+def facet_keys(f: np.ndarray) -> np.ndarray:
+    """One opaque, order-independent key per row of vertex ids (for matching facets)."""
+    f = np.ascontiguousarray(np.sort(np.asarray(f, dtype=np.int64), axis=1))
+    return f.view(np.dtype((np.void, 8 * f.shape[1]))).ravel()
+
+
+def _are_faces(tris: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Which triangles (K, 3) are faces of the tetrahedra (M, 4)."""
+    if not len(tris) or not len(tets):
+        return np.zeros(len(tris), dtype=bool)
+    faces = np.concatenate([facet_keys(np.delete(tets, k, axis=1)) for k in range(4)])
+    return np.isin(facet_keys(tris), faces)
 
 
 def read_raw(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:

@@ -31,7 +31,7 @@ class Mesh:
     ``labels`` (M,) integer material label per cell: a facet between cells of different
     labels is a material interface. ``pinned`` (N,) marks vertices that must not move
     (for example vertices of other cell blocks). ``constrained`` (K, 2) lists edges that
-    must never be flipped away. ``source`` is what ``odtmesh.write`` needs to write the
+    must never be flipped away; for tetrahedra (K, 3) faces. ``source`` is what ``odtmesh.write`` needs to write the
     mesh back with everything it did not touch; None for meshes built from arrays.
     ``origin`` (M,), when the cells are no longer the source's one for one (tetrahedral
     flips add and remove cells): the source cell whose data each cell carries.
@@ -216,6 +216,12 @@ def constrained_facets(
             a, b = cells[:, (k + 1) % 3], cells[:, (k + 2) % 3]
             key = np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b)
             cf[:, k] |= np.isin(key, ckey)
+    if constrained is not None and len(constrained) and cells.shape[1] == 4:
+        from .io import facet_keys
+
+        ckey = facet_keys(constrained)
+        for k in range(4):
+            cf[:, k] |= np.isin(facet_keys(np.delete(cells, k, axis=1)), ckey)
     return cf
 
 

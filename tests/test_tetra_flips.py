@@ -247,3 +247,25 @@ def test_gmsh_tetra_with_physical_volumes_and_surfaces(tmp_path):
         v = np.abs([ref.vol(m.points[x]) for x in t])
         vols[id(m)] = [v[phys == k].sum() for k in (5, 6)]
     assert np.allclose(vols[id(before)], vols[id(after)], rtol=0, atol=1e-12)
+
+
+def test_embedded_surface_triangles_stay_faces(tmp_path):
+    """Triangles of a tetrahedral file that are inner faces (an embedded surface in one
+    material) are never flipped away; their vertices stay put."""
+    pts, cells = cube_mesh(8, 20, 200)
+    m = odtmesh.Mesh(pts, cells)
+    nb = np.asarray(m.neighbours)
+    c = np.asarray(m.cells)
+    t, k = np.nonzero(nb >= 0)
+    pick = np.random.default_rng(0).choice(len(t), 40, replace=False)
+    tris = np.array([np.delete(c[t[j]], k[j]) for j in pick])
+    src = tmp_path / "emb.vtu"
+    meshio.write(src, meshio.Mesh(pts, [("tetra", cells), ("triangle", tris)]))
+    out = tmp_path / "out.vtu"
+    res = CliRunner().invoke(cli, ["smooth", str(src), "-o", str(out), "-n", "4", "-q"])
+    assert res.exit_code == 0, res.stderr
+    b = meshio.read(out)
+    tets = b.cells_dict["tetra"]
+    faces = {frozenset(np.delete(x, j).tolist()) for x in tets for j in range(4)}
+    assert all(frozenset(f) in faces for f in b.cells_dict["triangle"].tolist())
+    assert np.array_equal(b.points[np.unique(tris)], pts[np.unique(tris)])
