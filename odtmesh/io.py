@@ -111,8 +111,8 @@ def read(path: str | os.PathLike[str], file_format: str | None = None) -> Mesh:
     blocks are constrained (never flipped, treated like interfaces); vertices of other
     cell blocks (points, other cell types; in a tetrahedral mesh its lines, and its
     triangles that are not faces of its tetrahedra) are pinned. In a tetrahedral mesh
-    the triangles that are faces are constrained faces (never flipped). A mesh with tetrahedra is a 3D mesh of those. Raises MeshError
-    with a one-line reason.
+    the triangles that are faces are constrained faces (never flipped). A mesh with
+    tetrahedra is a 3D mesh of those. Raises MeshError with a one-line reason.
     """
     p = Path(path)
     gmsh = _sniff_gmsh(p) if p.is_file() else None

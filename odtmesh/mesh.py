@@ -31,8 +31,9 @@ class Mesh:
     ``labels`` (M,) integer material label per cell: a facet between cells of different
     labels is a material interface. ``pinned`` (N,) marks vertices that must not move
     (for example vertices of other cell blocks). ``constrained`` (K, 2) lists edges that
-    must never be flipped away; for tetrahedra (K, 3) faces. ``source`` is what ``odtmesh.write`` needs to write the
-    mesh back with everything it did not touch; None for meshes built from arrays.
+    must never be flipped away; for tetrahedra (K, 3) faces. ``source`` is what
+    ``odtmesh.write`` needs to write the mesh back with everything it did not touch;
+    None for meshes built from arrays.
     ``origin`` (M,), when the cells are no longer the source's one for one (tetrahedral
     flips add and remove cells): the source cell whose data each cell carries.
     ``constrained_origin`` (K,), when boundary transitions edited the constrained edges:
