@@ -87,3 +87,41 @@ def test_curved_boundary_pieces_stay_fixed():
     assert np.all(kind[inner] == FIXED)
     r = odtmesh.smooth(m, "odt1", sweeps=3, free_boundary=True, slivers=False)
     assert np.array_equal(np.asarray(r.mesh.points)[inner], pts[inner])
+
+
+def test_gmsh_box_with_surface_triangles(tmp_path):
+    """A gmsh volume mesh with a physical surface: --free-boundary moves the surface
+    vertices within the box's faces and along its edges; the triangles stay the same
+    faces of the tetrahedra."""
+    import meshio
+    import pytest
+    from click.testing import CliRunner
+
+    from odtmesh.cli import cli
+
+    gmsh = pytest.importorskip("gmsh")
+    path = tmp_path / "box.msh"
+    gmsh.initialize(["-v", "0"])
+    try:
+        gmsh.model.add("box")
+        gmsh.model.occ.addBox(0, 0, 0, 1, 1, 1)
+        gmsh.model.occ.synchronize()
+        gmsh.model.addPhysicalGroup(3, [1], 5)
+        gmsh.model.addPhysicalGroup(2, [s for _, s in gmsh.model.getEntities(2)], 9)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 0.25)
+        gmsh.model.mesh.generate(3)
+        gmsh.write(str(path))
+    finally:
+        gmsh.finalize()
+    out = tmp_path / "o.msh"
+    r = CliRunner().invoke(cli, ["smooth", str(path), "-o", str(out), "--free-boundary", "-q"])
+    assert r.exit_code == 0, r.stderr
+    a, b = meshio.read(path), meshio.read(out)
+    tri = b.cells_dict["triangle"]
+    assert np.array_equal(a.cells_dict["triangle"], tri)
+    faces = {frozenset(np.delete(x, j).tolist()) for x in b.cells_dict["tetra"] for j in range(4)}
+    assert all(frozenset(f) in faces for f in tri.tolist())
+    v = np.unique(tri)
+    exact = np.isin(a.points[v], [0.0, 1.0])
+    assert np.array_equal(b.points[v][exact], a.points[v][exact])
+    assert np.any(b.points[v] != a.points[v])
