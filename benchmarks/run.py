@@ -268,13 +268,19 @@ def bench_tetra(n, repeats, log):
     m2 = odtmesh.Mesh(moved.points, moved.cells)
 
     def flip_pass():
+        c = len(m2.cells)
+        cap = [np.zeros((c + c // 4, 4), dtype=np.int64) for _ in range(2)]
+        cap[0][:c], cap[1][:c] = m2.cells, m2.neighbours
+        cons = np.ones((len(cap[0]), 4), dtype=bool)
+        cons[:c] = m2.constrained_facets
         t = time.perf_counter()
         flips3d.flip(
             np.array(m2.points),
-            np.array(m2.cells, dtype=np.int64),
-            np.array(m2.neighbours, dtype=np.int64),
-            np.array(m2.constrained_facets),
-            np.arange(len(m2.cells), dtype=np.int64),
+            cap[0],
+            cap[1],
+            cons,
+            np.arange(len(cap[0]), dtype=np.int64),
+            c,
             2 * np.eye(3)[None],
             np.zeros(0),
             np.zeros(0, dtype=bool),

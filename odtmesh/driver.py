@@ -444,13 +444,15 @@ class _State:
     def flip(self) -> int:
         fd = self.metric.flip_data(self.points, self.cells, self.perm)
         if self.cells.shape[1] == 4:
-            self.cells, self.nbr, self.cons, self.origin, n, made, _ = flips3d.flip(
-                self.points, self.cells, self.nbr, self.cons, self.origin,
+            cap, m = self._capacity()
+            *cap, m, n, made, _ = flips3d.flip(
+                self.points, *cap, m,
                 np.ascontiguousarray(fd.hessians, dtype=np.float64),
                 np.ascontiguousarray(fd.values, dtype=np.float64),
                 np.ascontiguousarray(fd.convex), flips3d.ERROR, self.floor_cos, 0.0,
-                np.zeros(0, dtype=np.int64), MAX_FLIPS_PER_CELL * len(self.cells),
+                np.zeros(0, dtype=np.int64), MAX_FLIPS_PER_CELL * m,
             )  # fmt: skip
+            self._set_capacity(cap, m)
             if n:
                 self.pending = np.concatenate([self.pending, made])
             return int(n)
@@ -468,16 +470,39 @@ class _State:
             self.pending = np.concatenate([self.pending, made])
         return int(n)
 
+    def _capacity(self) -> tuple[list[np.ndarray], int]:
+        """The 3D cell arrays with spare rows for the flips (made on first use), and the
+        number of cells; self.cells and friends are views of their first rows."""
+        m = len(self.cells)
+        cap = getattr(self, "_cap", None)
+        if cap is None or cap[0][:m].base is not self.cells.base or cap[0].shape[0] < m:
+            rows = m + m // 4 + 64
+            cap = [
+                np.empty((rows, 4), dtype=np.int64),
+                np.full((rows, 4), -1, dtype=np.int64),
+                np.ones((rows, 4), dtype=np.bool_),
+                np.full(rows, -1, dtype=np.int64),
+            ]
+            for a, v in zip(cap, (self.cells, self.nbr, self.cons, self.origin)):
+                a[:m] = v
+        return cap, m
+
+    def _set_capacity(self, cap: list[np.ndarray], m: int) -> None:
+        self._cap = cap
+        self.cells, self.nbr, self.cons, self.origin = (a[:m] for a in cap)
+
     def remove_slivers(self) -> tuple[int, int]:
         """The 3D sliver stage (``odtmesh.slivers``): (vertices perturbed, flips)."""
         from .slivers import remove_slivers
 
         fd = self.metric.flip_data(self.points, self.cells, self.perm)
         err = self.metric.error(self.points, self.cells, self.perm)
-        self.cells, self.nbr, self.cons, self.origin, nflips, moved, made, _ = remove_slivers(
-            self.points, self.cells, self.nbr, self.cons, self.origin, self.free, fd, err,
-            MIN_VOLUME_FRACTION, MAX_FLIPS_PER_CELL * len(self.cells),
+        cap, m = self._capacity()
+        cap, m, nflips, moved, made, _ = remove_slivers(
+            self.points, cap, m, self.free, fd, err, MIN_VOLUME_FRACTION,
+            MAX_FLIPS_PER_CELL * m,
         )  # fmt: skip
+        self._set_capacity(cap, m)
         if len(made):
             self.pending = np.concatenate([self.pending, made])
         return moved, nflips

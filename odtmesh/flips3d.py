@@ -456,8 +456,8 @@ def _outer(cells, nbr, cons, old, nold, ov, on, oc):
 
 
 @njit(cache=True)
-def flip(points, cells_in, nbr_in, cons_in, origin_in, h, fv, convex, crit, floor_cos, budget,
-         start, max_flips):  # fmt: skip
+def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, budget, start,
+         max_flips):  # fmt: skip
     """Flip until no face admits a wanted flip (see ``evaluate``), at most ``max_flips``.
 
     crit ERROR: flips that lower the error and keep the region's smallest dihedral angle
@@ -465,24 +465,20 @@ def flip(points, cells_in, nbr_in, cons_in, origin_in, h, fv, convex, crit, floo
     that raise the region's smallest dihedral angle, starting from the faces of the cells
     ``start`` (the first ones are tried first), while the sum of their error increases
     stays within ``budget``.
-    Returns (cells, nbr, cons, origin, flips, new edges (F, 2), error change).
+
+    The arrays are worked on in place: rows 0 .. m-1 are the cells, the rows after them
+    spare capacity (grown, and then returned anew, when a 2-3 flip needs more). Returns
+    (cells, nbr, cons, origin, new m, flips, new edges (F, 2), error change): rows 0 ..
+    new m - 1 are the cells afterwards, the slots freed by 3-2 flips filled with the
+    last cells.
     """
-    m = cells_in.shape[0]
-    cap = m + m // 4 + 64
-    cells = np.empty((cap, 4), dtype=np.int64)
-    nbr = np.full((cap, 4), -1, dtype=np.int64)
-    cons = np.ones((cap, 4), dtype=np.bool_)
-    origin = np.full(cap, -1, dtype=np.int64)
+    cap = cells.shape[0]
     alive = np.zeros(cap, dtype=np.bool_)
-    cells[:m] = cells_in
-    nbr[:m] = nbr_in
-    cons[:m] = cons_in
-    origin[:m] = origin_in
     alive[:m] = True
     used = m
     free = np.empty(cap, dtype=np.int64)
     nfree = 0
-    flag = _candidates(points, cells_in, nbr_in, cons_in, h, fv, convex, crit, floor_cos, start)
+    flag = _candidates(points, cells[:m], nbr[:m], cons[:m], h, fv, convex, crit, floor_cos, start)
     top = 0
     nf = flag.shape[0]
     for j in range(nf):
@@ -579,28 +575,29 @@ def flip(points, cells_in, nbr_in, cons_in, origin_in, h, fv, convex, crit, floo
                     st_t[top] = new[i]
                     st_k[top] = j
                     top += 1
-    # compact the live slots
-    index = np.full(used, -1, dtype=np.int64)
-    n_alive = 0
-    for s in range(used):
-        if alive[s]:
-            index[s] = n_alive
-            n_alive += 1
-    oc_cells = np.empty((n_alive, 4), dtype=np.int64)
-    oc_nbr = np.empty((n_alive, 4), dtype=np.int64)
-    oc_cons = np.empty((n_alive, 4), dtype=np.bool_)
-    oc_origin = np.empty(n_alive, dtype=np.int64)
-    for s in range(used):
-        i = index[s]
-        if i < 0:
-            continue
+    # fill the holes left by 3-2 flips with the last live cells
+    holes = np.sort(free[:nfree])
+    last = used - 1
+    for hole in holes:
+        while last > hole and not alive[last]:
+            last -= 1
+        if last <= hole:
+            break
         for j in range(4):
-            oc_cells[i, j] = cells[s, j]
-            n = nbr[s, j]
-            oc_nbr[i, j] = index[n] if n >= 0 else -1
-            oc_cons[i, j] = cons[s, j]
-        oc_origin[i] = origin[s]
-    return oc_cells, oc_nbr, oc_cons, oc_origin, nflips, made[:nmade], derr_total
+            cells[hole, j] = cells[last, j]
+            nbr[hole, j] = nbr[last, j]
+            cons[hole, j] = cons[last, j]
+            n = nbr[last, j]
+            if n >= 0:
+                for q in range(4):
+                    if nbr[n, q] == last:
+                        nbr[n, q] = hole
+        origin[hole] = origin[last]
+        alive[hole] = True
+        alive[last] = False
+        last -= 1
+    m_new = used - nfree
+    return cells, nbr, cons, origin, m_new, nflips, made[:nmade], derr_total
 
 
 @njit(cache=True)

@@ -129,9 +129,10 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
     return moved, spent
 
 
-def remove_slivers(points, cells, nbr, cons, origin, free, flip_data, error, frac, max_flips):
-    """The stage on the working arrays (points moved in place): returns (cells, nbr,
-    cons, origin, flips, moved, new edges, error increase bound)."""
+def remove_slivers(points, cap, m, free, flip_data, error, frac, max_flips):
+    """The stage on the working arrays (points moved in place; ``cap``: cells, nbr,
+    cons, origin with spare rows, m cells, as ``flips3d.flip`` takes them): returns
+    (cap, m, flips, moved, new edges, error increase bound)."""
     budget = SLIVER_TOLERANCE * error
     small = math.cos(math.radians(SLIVER_ANGLE))
     h = np.ascontiguousarray(flip_data.hessians, dtype=np.float64)
@@ -142,6 +143,7 @@ def remove_slivers(points, cells, nbr, cons, origin, free, flip_data, error, fra
     made = [np.zeros((0, 2), dtype=np.int64)]
     rng = np.random.default_rng(SEED)
     for _ in range(SLIVER_ROUNDS):
+        cells = cap[0][:m]
         ptr, inc_t, _ = kernels.incidence(cells, len(points))
         mc = flips3d.min_dihedral_cos(points, cells)
         bad = np.flatnonzero(mc > small)
@@ -153,20 +155,20 @@ def remove_slivers(points, cells, nbr, cons, origin, free, flip_data, error, fra
         verts = worst_first[np.sort(first)]
         verts = verts[free[verts]]
         dirs = rng.standard_normal((len(verts), TRIES, 3))
-        m, dm = perturb(points, cells, ptr, inc_t, verts, h, budget - spent, frac, dirs,
+        mv, dm = perturb(points, cells, ptr, inc_t, verts, h, budget - spent, frac, dirs,
                         np.array(RADII))  # fmt: skip
         spent += dm
         mc = flips3d.min_dihedral_cos(points, cells)
         bad = np.flatnonzero(mc > small)
         bad = bad[np.argsort(-mc[bad], kind="stable")]
-        cells, nbr, cons, origin, n, new_edges, de = flips3d.flip(
-            points, cells, nbr, cons, origin, h, fv, convex, flips3d.DIHEDRAL, 1.0,
-            budget - spent, bad, max_flips,
+        *cap, m, n, new_edges, de = flips3d.flip(
+            points, *cap, m, h, fv, convex, flips3d.DIHEDRAL, 1.0, budget - spent, bad,
+            max_flips,
         )  # fmt: skip
         spent += de
         made.append(new_edges)
         nflips += int(n)
-        moved += int(m)
-        if n == 0 and m == 0:
+        moved += int(mv)
+        if n == 0 and mv == 0:
             break
-    return cells, nbr, cons, origin, nflips, moved, np.concatenate(made), spent
+    return cap, m, nflips, moved, np.concatenate(made), spent
