@@ -34,6 +34,8 @@ from numba import njit, prange
 
 from .flips import push_edge
 
+#: as kernels.FAST (kernels imports this module, so it is spelled out here)
+FAST = {"contract", "arcp", "nsz", "reassoc", "afn"}
 #: relative decrease of the region's error a flip must achieve
 RTOL = 1e-12
 #: each new tetrahedron must keep at least this fraction of the region's volume
@@ -229,7 +231,7 @@ def _mode(fv, convex, h, vs):
     return 3 if h.shape[0] == 1 else 2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     """The flip face k of cell t admits: (kind, gain, error change, u, w, a, b, c, d, e).
 
@@ -370,7 +372,7 @@ def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e):
     return (kind, gain, new - old, u, w, a, b, c, d, e)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FAST)
 def _candidates(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, start):
     """Faces whose flip is wanted, flagged in parallel: every interior face once, or the
     faces of the cells ``start`` (row j of the flags for cell start[j])."""

@@ -20,6 +20,10 @@ from numba import njit, prange
 
 from .flips3d import face_normal, max_cos
 
+#: numba's floating-point relaxations for the hot kernels: fused multiply-add and free
+#: reassociation, but NaN and infinity kept (the kernels test for them)
+FAST = {"contract", "arcp", "nsz", "reassoc", "afn"}
+
 #: smoother kinds understood by the sweep kernel (the registry binds names to them)
 LAPLACE, CVT1, CVT2, ODT1 = 0, 1, 2, 3
 
@@ -203,7 +207,7 @@ def hidx(h, i):
     return 0 if h.shape[0] == 1 else i
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides, total=-1.0):
     """The new position of vertex i: its target t, or the best feasible point towards it.
 
@@ -286,7 +290,7 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
     return p0, p1, p2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def on_surface(i, points, t0, t1, t2, ckind, cdir, minv, m):
     """The target t of boundary vertex i projected onto its plane (ckind 1, unit normal
     cdir[i]) or line (ckind 2, unit direction cdir[i]), orthogonally in the metric
@@ -331,7 +335,7 @@ def on_surface(i, points, t0, t1, t2, ckind, cdir, minv, m):
     return x0 + s * u0, x1 + s * u1, x2 + s * u2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def star_max_cos(i, points, cells, ptr, inc_t):
     """Cosine of the smallest dihedral angle in the star of vertex i (3D)."""
     worst = -1.0
@@ -345,7 +349,7 @@ def star_max_cos(i, points, cells, ptr, inc_t):
 GUARD_STEPS = (1.0, 0.5, 0.25, 0.125)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def dihedral_guard(i, points, cells, ptr, inc_t, p0, p1, p2, floor_cos):
     """The move of vertex i to p, shortened if needed so that the smallest dihedral angle
     of its star stays at least min(floor, before) (floor of cosine ``floor_cos``).

@@ -7,13 +7,23 @@ from __future__ import annotations
 
 from numba import njit, prange
 
-from ..kernels import CVT1, CVT2, LAPLACE, ODT1, dihedral_guard, feasible, hidx, on_surface
+from ..kernels import (
+    CVT1,
+    CVT2,
+    FAST,
+    LAPLACE,
+    ODT1,
+    dihedral_guard,
+    feasible,
+    hidx,
+    on_surface,
+)
 from .cvt import centroid_target
 from .laplace import laplace_target, laplace_target_2d
 from .odt import odt_target
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FAST)
 def sweep(
     points,
     cells,

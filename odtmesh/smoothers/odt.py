@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from numba import njit
 
+from ..kernels import FAST, star_cell
 from ..kernels import ODT1 as ODT1_KIND
-from ..kernels import star_cell
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def odt_target(i, points, cells, ptr, inc_t, inc_k, h, hinv):
     """Eq. (16) with the factor 1/2 (PAPER-NOTES.md): for f(x) = x^T H x / 2,
     x* = x_i - H^{-1} / |Omega_i| * sum_tau grad|tau| sum_{k != i} f(x_k - x_i).
