@@ -235,6 +235,7 @@ def quality_table(rep: dict[str, Any], title: str) -> Table:
     t.add_row("Q(T, |x|^2, 1) / lower bound", f"{rep['bound_ratio']:.4f}")
     what = "dihedral angle" if rep["dimension"] == 3 else "angle"
     t.add_row(f"min / max {what}", f"{rep['min_angle']:.2f} / {rep['max_angle']:.2f}")
+    t.add_row(f"cells with {what} < {SMALL_ANGLE:g}", str(rep["small_angles"]))
     rr, er = rep["radius_ratio"], rep["edge_ratio"]
     t.add_row(
         "radius ratio min / mean / max", f"{rr['min']:.3f} / {rr['mean']:.3f} / {rr['max']:.3f}"

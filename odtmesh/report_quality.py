@@ -9,7 +9,7 @@ import numpy as np
 
 from . import kernels
 from .errors import MeshError, MetricError
-from .geometry import dihedral_angles, triangle_angles
+from .geometry import SMALL_ANGLE, dihedral_angles, triangle_angles
 from .metrics import Expression, Field, Quadratic
 from .quality import (
     SUP_LATTICE,
@@ -112,6 +112,8 @@ def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> di
         "bound_ratio": q_iso / bound if m else float("nan"),
         "min_angle": float(ang.min()),
         "max_angle": float(ang.max()),
+        # cells with an angle (in 3D a dihedral angle) below geometry.SMALL_ANGLE
+        "small_angles": int((ang.min(axis=1) < SMALL_ANGLE).sum()),
         "radius_ratio": {"min": float(rr.min()), "mean": float(rr.mean()), "max": float(rr.max())},
         "edge_ratio": {
             "min": float(ratio[ok].min()),

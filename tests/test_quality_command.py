@@ -105,6 +105,7 @@ def test_angles_counts_and_inverted_exact(tmp_path):
     assert (
         abs(rep["min_angle"] - angles.min()) < 1e-9 and abs(rep["max_angle"] - angles.max()) < 1e-9
     )
+    assert rep["small_angles"] == int((angles.min(axis=0) < 10).sum())
     assert rep["inverted"] == 7 and rep["degenerate"] == 0
     assert rep["vertices"] == len(pts) and rep["cells"] == len(cells) and rep["dimension"] == 2
     assert set(rep["error"]) == {"1", "2", "inf"}
