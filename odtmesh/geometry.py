@@ -96,18 +96,11 @@ def dihedral_angles(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
 SMALL_ANGLE = 10.0
 
 
-def angle_range(points: np.ndarray, cells: np.ndarray) -> tuple[float, float]:
-    """(min, max) angle in degrees over the mesh: triangle angles in 2D, dihedral angles
-    of tetrahedra in 3D."""
-    lo, hi, _ = angle_stats(points, cells)
-    return lo, hi
-
-
 def angle_stats(
     points: np.ndarray, cells: np.ndarray, small: float = SMALL_ANGLE
 ) -> tuple[float, float, int]:
-    """(min, max) angle as ``angle_range``, and the number of cells with an angle (in 3D a
-    dihedral angle) below ``small`` degrees."""
+    """(min, max) angle in degrees over the mesh (triangle angles in 2D, dihedral angles
+    of tetrahedra in 3D) and the number of cells with an angle below ``small`` degrees."""
     if len(cells) == 0:
         return float("nan"), float("nan"), 0
     pts = np.ascontiguousarray(points, dtype=np.float64)

@@ -29,7 +29,6 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels
-from .mesh import constrained_facets
 
 #: relative tolerance for "straight": the knots between a and b are within this of the line
 STRAIGHT = 1e-10
@@ -310,6 +309,3 @@ def run(state, h: np.ndarray, frac: float) -> tuple[int, int]:
     if p.leave or p.join:
         p.apply()
     return len(p.leave), len(p.join)
-
-
-__all__ = ["run", "constrained_facets"]
