@@ -92,6 +92,7 @@ class Pass:
         self.corner = np.zeros(n, dtype=bool)
         self.corner[self.cv.corners] = True
         self.touched = np.zeros(n, dtype=bool)
+        self.labels = state.labels_w
         self.add: list[tuple[int, int, int, int]] = []  # new cells (a, b, c, origin)
         self.remove: list[int] = []
         self.leave: list[tuple[int, int, int]] = []  # (i, a, b)
@@ -136,7 +137,7 @@ class Pass:
 
     def _free_star(self, t) -> bool:
         verts = np.unique(self.st.cells[t])
-        return not self.touched[verts].any() and len(np.unique(self.st.labels_w[t])) == 1
+        return not self.touched[verts].any() and len(np.unique(self.labels[t])) == 1
 
     # -- the two transitions ------------------------------------------------------
     def try_leave(self, j: int, h: np.ndarray, frac: float) -> bool:
