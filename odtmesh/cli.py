@@ -238,7 +238,7 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     default=True,
     show_default=True,
     help="Flips after every sweep, by the interpolation error of f: Lawson edge swaps "
-    "(triangles), 2-3 and 3-2 flips (tetrahedra).",
+    "(triangles), 2-3, 3-2 and 4-4 flips (tetrahedra).",
 )
 @click.option(
     "--slivers/--no-slivers",

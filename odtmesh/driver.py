@@ -113,7 +113,7 @@ def smooth(
     ``transitions`` (and ``free_boundary``) vertices may also leave a straight boundary
     piece into the domain or join it (``odtmesh.transitions``).
 
-    Tetrahedra: ``swap`` makes 2-3 and 3-2 flips (``odtmesh.flips3d``), and no move or
+    Tetrahedra: ``swap`` makes 2-3, 3-2 and 4-4 flips (``odtmesh.flips3d``), and no move or
     flip makes the minimum dihedral angle smaller than the input's; ``slivers`` (default:
     on in 3D) runs the sliver stage (``odtmesh.slivers``) after the last sweep, logged
     in its own record with stage "slivers".

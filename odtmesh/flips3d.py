@@ -1,4 +1,4 @@
-"""Tetrahedral reconnection: 2-3 and 3-2 flips by the interpolation-error criterion, and
+"""Tetrahedral reconnection: 2-3, 3-2 and 4-4 flips by the interpolation-error criterion, and
 by the dihedral angle for the sliver stage.
 
 The 3D counterpart of ``odtmesh.flips`` (PAPER-NOTES.md, last fact): a flip replaces the
@@ -7,7 +7,9 @@ tetrahedra of a small convex region by another tetrahedralisation of the same re
 - 2-3: two tetrahedra (a, b, c, d) and (a, b, c, e) sharing the face abc, when the
   segment de pierces that face, become (a, b, e, d), (b, c, e, d), (c, a, e, d);
 - 3-2: the three tetrahedra around an interior edge pq with ring c, d, e, when pq
-  pierces the triangle cde, become (c, d, e, p) and (c, d, e, q).
+  pierces the triangle cde, become (c, d, e, p) and (c, d, e, q);
+- 4-4: where the segment de of a 2-3 passes through an edge pq of the face (p, q, d, e
+  coplanar) and pq has four cells (ring r, d, f, e), they become the four around de.
 
 With the error criterion a flip is made when it lowers the error of the region, as in
 2D: Theorem 2's nodal form |T| / 4 sum f(x_k) where f is convex at every vertex of the
@@ -240,7 +242,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     gain is the error decrease (crit ERROR) or the decrease of the region's largest
     max_cos, i.e. the growth of its smallest dihedral angle (crit DIHEDRAL).
     """
-    none = (0, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1)
+    none = (0, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1, -1, -1)
     u = nbr[t, k]
     if u < 0 or cons[t, k]:
         return none
@@ -292,7 +294,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
             oc = 1.0  # allowed whatever the angles before
         else:
             oc = max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e))
-        return _decide(crit, old, new, oc, nc, floor_cos, 1, u, -1, a, b, c, d, e)
+        return _decide(crit, old, new, oc, nc, floor_cos, 1, u, -1, a, b, c, d, e, -1, -1)
     # one new cell not positive: the segment de passes beside an edge of abc; with that
     # edge of degree three, the 3-2 flip removes it
     bad = (1 if n1 <= thr else 0) + (1 if n2 <= thr else 0) + (1 if n3 <= thr else 0)
@@ -306,7 +308,15 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
         p, q, r = c, a, b
     kt = _local(cells, t, r)
     w = nbr[t, kt]
-    if w < 0 or cons[t, kt] or not _in(cells, w, e):
+    if w < 0 or cons[t, kt]:
+        return none
+    if not _in(cells, w, e):
+        nd = _vol(points, p, q, e, d)
+        if abs(nd) <= thr:  # p, q, d, e coplanar: the edge pq may have degree four
+            return _evaluate44(
+                points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, w, p, q, r,
+                d, e, vt, vu,
+            )  # fmt: skip
         return none
     ku = _local(cells, u, r)
     if nbr[u, ku] != w or cons[u, ku]:
@@ -355,12 +365,96 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
             max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e)),
             max_cos(points, p, q, d, e),
         )
-    return _decide(crit, old, new, oc, nc, floor_cos, 2, u, w, p, q, r, d, e)
+    return _decide(crit, old, new, oc, nc, floor_cos, 2, u, w, p, q, r, d, e, -1, -1)
+
+
+@njit(cache=True, fastmath=FAST)
+def _evaluate44(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, w1, p, q, r, d,
+                e, vt, vu):  # fmt: skip
+    """The 4-4 flip: the four cells t, u, w1, w2 around the edge pq (ring r, d, f, e), with
+    p, q, d, e coplanar, become the four around de: (d, e, p, r), (d, e, r, q), (d, e, q, f),
+    (d, e, f, p). This is the flip a 2-3 needs when de passes through the edge pq."""
+    none = (0, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1, -1, -1)
+    ku = _local(cells, u, r)
+    w2 = nbr[u, ku]
+    if w2 < 0 or cons[u, ku] or w2 == w1:
+        return none
+    f = -1
+    for j in range(4):
+        v = cells[w1, j]
+        if v != p and v != q and v != d:
+            f = v
+    if f < 0 or not _in(cells, w2, f):
+        return none
+    kd = _local(cells, w1, d)
+    if nbr[w1, kd] != w2 or cons[w1, kd]:
+        return none
+    v1 = abs(_vol(points, p, q, d, f))
+    v2 = abs(_vol(points, p, q, e, f))
+    total = vt + vu + v1 + v2
+    thr = MIN_VOLUME * total
+    n1 = _vol(points, d, e, p, r)
+    n2 = _vol(points, d, e, r, q)
+    n3 = _vol(points, d, e, q, f)
+    n4 = _vol(points, d, e, f, p)
+    # the four new cells must have one orientation and fill the same region
+    if n1 < 0.0:
+        n1, n2, n3, n4 = -n1, -n2, -n3, -n4
+    if not (n1 > thr and n2 > thr and n3 > thr and n4 > thr):
+        return none
+    if abs(n1 + n2 + n3 + n4 - total) > 1e-9 * total:
+        return none
+    m = _mode(fv, convex, h, (p, q, r, d, e))
+    if m == 0 and not convex[f]:
+        m = 1 if h.shape[0] == 1 else 2
+    if m == 0 or m == 3:
+        fp = _nodal(points, h, fv, m, p, p)
+        fq = _nodal(points, h, fv, m, p, q)
+        fr = _nodal(points, h, fv, m, p, r)
+        fd = _nodal(points, h, fv, m, p, d)
+        fe = _nodal(points, h, fv, m, p, e)
+        ff = _nodal(points, h, fv, m, p, f)
+        old = 0.25 * (
+            vt * (fp + fq + fr + fd) + vu * (fp + fq + fr + fe) + v1 * (fp + fq + fd + ff)
+            + v2 * (fp + fq + fe + ff)
+        )  # fmt: skip
+        new = 0.25 * (
+            n1 * (fd + fe + fp + fr) + n2 * (fd + fe + fr + fq) + n3 * (fd + fe + fq + ff)
+            + n4 * (fd + fe + ff + fp)
+        )  # fmt: skip
+    else:
+        old = (
+            tet_error(points, h, fv, m, 0.0, p, q, r, d)
+            + tet_error(points, h, fv, m, 0.0, p, q, r, e)
+            + tet_error(points, h, fv, m, 0.0, p, q, d, f)
+            + tet_error(points, h, fv, m, 0.0, p, q, e, f)
+        )
+        new = (
+            tet_error(points, h, fv, m, 0.0, d, e, p, r)
+            + tet_error(points, h, fv, m, 0.0, d, e, r, q)
+            + tet_error(points, h, fv, m, 0.0, d, e, q, f)
+            + tet_error(points, h, fv, m, 0.0, d, e, f, p)
+        )
+    if crit == ERROR and not old - new > RTOL * abs(old):
+        return none
+    nc = max(
+        max(max_cos(points, d, e, p, r), max_cos(points, d, e, r, q)),
+        max(max_cos(points, d, e, q, f), max_cos(points, d, e, f, p)),
+    )
+    if crit == ERROR and nc <= floor_cos:
+        oc = 1.0
+    else:
+        oc = max(
+            max(max_cos(points, p, q, r, d), max_cos(points, p, q, r, e)),
+            max(max_cos(points, p, q, d, f), max_cos(points, p, q, e, f)),
+        )
+    return _decide(crit, old, new, oc, nc, floor_cos, 3, u, w1, p, q, r, d, e, w2, f)
 
 
 @njit(cache=True, inline="always")
-def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e):
-    """(kind, gain, error increase, u, w, a, b, c, d, e) if the flip is wanted, else kind 0."""
+def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e, w2, f):
+    """(kind, gain, error increase, u, w, a, b, c, d, e, w2, f) if the flip is wanted,
+    else kind 0."""
     if crit == ERROR:
         ok = old - new > RTOL * abs(old) and nc <= max(floor_cos, oc)
         gain = old - new
@@ -368,8 +462,8 @@ def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e):
         ok = oc - nc > ANGLE_RTOL * (1.0 - oc + 1e-300)
         gain = oc - nc
     if not ok:
-        return (0, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1)
-    return (kind, gain, new - old, u, w, a, b, c, d, e)
+        return (0, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1, -1, -1)
+    return (kind, gain, new - old, u, w, a, b, c, d, e, w2, f)
 
 
 @njit(cache=True, parallel=True, fastmath=FAST)
@@ -501,8 +595,8 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
     ov = np.empty((8, 3), dtype=np.int64)
     on = np.empty(8, dtype=np.int64)
     oc = np.empty(8, dtype=np.bool_)
-    old = np.empty(3, dtype=np.int64)
-    new = np.empty(3, dtype=np.int64)
+    old = np.empty(4, dtype=np.int64)
+    new = np.empty(4, dtype=np.int64)
     nflips = 0
     nmade = 0
     derr_total = 0.0
@@ -512,7 +606,7 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
         k = st_k[top]
         if not alive[t]:
             continue
-        kind, gain, derr, u, w, a, b, c, d, e = evaluate(
+        kind, gain, derr, u, w, a, b, c, d, e, w2, f = evaluate(
             points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k
         )
         if kind == 0:
@@ -545,7 +639,7 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
             _link(cells, nbr, cons, new, 3, ov, on, oc, no, old, 2)
             nn = 3
             made, nmade = push_edge(made, nmade, d, e)
-        else:
+        elif kind == 2:
             # a, b: the removed edge; c, d, e: the ring
             old[0], old[1], old[2] = t, u, w
             no = _outer(cells, nbr, cons, old, 3, ov, on, oc)
@@ -561,6 +655,18 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
             new[0], new[1] = t, u
             _link(cells, nbr, cons, new, 2, ov, on, oc, no, old, 3)
             nn = 2
+        else:
+            # 4-4: the edge ab (ring c, d, f, e) becomes de
+            old[0], old[1], old[2], old[3] = t, u, w, w2
+            no = _outer(cells, nbr, cons, old, 4, ov, on, oc)
+            _set_positive(points, cells, t, d, e, a, c)
+            _set_positive(points, cells, u, d, e, c, b)
+            _set_positive(points, cells, w, d, e, b, f)
+            _set_positive(points, cells, w2, d, e, f, a)
+            new[0], new[1], new[2], new[3] = t, u, w, w2
+            _link(cells, nbr, cons, new, 4, ov, on, oc, no, old, 4)
+            nn = 4
+            made, nmade = push_edge(made, nmade, d, e)
         nflips += 1
         if top + 4 * nn > st_t.shape[0]:
             st_t2 = np.empty(2 * st_t.shape[0] + 4 * nn, dtype=np.int64)
@@ -573,7 +679,11 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
         for i in range(nn):
             for j in range(4):
                 n = nbr[new[i], j]
-                if n != new[0] and n != new[1] and (nn == 2 or n != new[2]):
+                inner = False
+                for i2 in range(nn):
+                    if n == new[i2]:
+                        inner = True
+                if not inner:
                     st_t[top] = new[i]
                     st_k[top] = j
                     top += 1
@@ -600,6 +710,14 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
         last -= 1
     m_new = used - nfree
     return cells, nbr, cons, origin, m_new, nflips, made[:nmade], derr_total
+
+
+@njit(cache=True, inline="always")
+def _set_positive(points, cells, s, a, b, c, d):
+    """Cell s := (a, b, c, d), or (b, a, c, d) if that is the positive orientation."""
+    if _vol(points, a, b, c, d) < 0.0:
+        a, b = b, a
+    cells[s, 0], cells[s, 1], cells[s, 2], cells[s, 3] = a, b, c, d
 
 
 @njit(cache=True)

@@ -55,7 +55,7 @@ class Quadratic:
     def flip_rule(self) -> str:
         """How flips decide (shown in the summary)."""
         if self.dim == 3:
-            return "2-3 and 3-2 flips by the empty-sphere test in the metric H (Lemma 1)"
+            return "2-3, 3-2 and 4-4 flips by the empty-sphere test in the metric H (Lemma 1)"
         return "empty-circle test in the metric H (Theorem 2 on the quadrilateral)"
 
     error_kind = "exact Q(T, f, 1) (Lemma 1 = Theorem 2)"

@@ -117,7 +117,7 @@ def test_tetra_file_roundtrip_keeps_surface(tmp_path):
     r = CliRunner().invoke(cli, ["smooth", str(path), "-o", str(tmp_path / "x.vtu")])
     assert r.exit_code == 0, r.stderr
     assert "min dihedral angle" in r.stderr and "sliver stage" in r.stderr
-    assert "cells with" in r.stderr and "2-3 and 3-2" in r.stderr
+    assert "cells with" in r.stderr and "2-3, 3-2 and 4-4" in r.stderr
     r = CliRunner().invoke(
         cli,
         ["smooth", str(path), "-o", str(tmp_path / "x.vtu"), "--no-swap", "--metric", "expr:x**2"],

@@ -1,4 +1,4 @@
-"""Tetrahedral reconnection (2-3 and 3-2 flips by the error), the dihedral guard, the
+"""Tetrahedral reconnection (2-3, 3-2 and 4-4 flips by the error), the dihedral guard, the
 sliver stage, and cell data through flips that add and remove cells."""
 
 from __future__ import annotations
@@ -111,6 +111,29 @@ def test_bipyramid_flips(h, start, want):
     assert abs(np.abs(out.volumes).sum() - total) < 1e-15
     # and the result is stable: no flip back
     assert flipped(p, c)[0] == 0
+
+
+@pytest.mark.parametrize("height", [1.5, 0.7])
+def test_4_4_flip_of_an_octahedron(height):
+    """Four cells around the edge pq of an octahedron whose ring vertices d, e are
+    coplanar with p and q: the 2-3 flip is blocked (de passes through pq), the 4-4 flip
+    replaces pq by de exactly when that lowers the error (Lemma 1, computed here)."""
+    p, q = [0, 0, height], [0, 0, -height]
+    r, d, f, e = [1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0], [0, -1.0, 0]
+    pts = np.array([p, q, r, d, f, e], dtype=float)
+    P, Q, R, D, F, E = range(6)
+    around_pq = np.array([[P, Q, R, D], [P, Q, D, F], [P, Q, F, E], [P, Q, E, R]])
+    around_de = np.array([[D, E, P, R], [D, E, R, Q], [D, E, Q, F], [D, E, F, P]])
+    old = sum(lemma1(pts[t]) for t in around_pq)
+    new = sum(lemma1(pts[t]) for t in around_de)
+    n, _, c, _ = flipped(pts, around_pq)
+    if new < old:
+        assert n == 1 and {frozenset(t) for t in c} == {frozenset(t) for t in around_de}
+    else:
+        assert n == 0 and {frozenset(t) for t in c} == {frozenset(t) for t in around_pq}
+    out = odtmesh.Mesh(pts, c)
+    assert out.volumes.min() > 0
+    assert abs(out.volumes.sum() - sum(abs(ref.vol(pts[t])) for t in around_pq)) < 1e-14
 
 
 def test_anisotropic_flip_follows_the_metric():
