@@ -292,3 +292,43 @@ def test_embedded_surface_triangles_stay_faces(tmp_path):
     faces = {frozenset(np.delete(x, j).tolist()) for x in tets for j in range(4)}
     assert all(frozenset(f) in faces for f in b.cells_dict["triangle"].tolist())
     assert np.array_equal(b.points[np.unique(tris)], pts[np.unique(tris)])
+
+
+def kuhn_cube(n):
+    """The unit cube's n^3 grid of small cubes, each cut into six tetrahedra (Kuhn)."""
+    g = np.linspace(0, 1, n + 1)
+    pts = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
+    idx = np.arange((n + 1) ** 3).reshape(n + 1, n + 1, n + 1)
+    cells = []
+    perms = [(0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)]
+    for i in range(n):
+        for j in range(n):
+            for k in range(n):
+                for perm in perms:
+                    v = np.array([i, j, k])
+                    path = [idx[tuple(v)]]
+                    for ax in perm:
+                        v = v.copy()
+                        v[ax] += 1
+                        path.append(idx[tuple(v)])
+                    cells.append(path)
+    return pts, np.array(cells)
+
+
+def test_structured_kuhn_mesh_with_coplanar_configurations():
+    """A structured mesh (every cube in six tetrahedra: coplanar and cospherical vertex
+    sets everywhere) with its interior jittered: odt1 with flips keeps it valid, the
+    error never rises and no dihedral angle falls below the input's smallest."""
+    pts, cells = kuhn_cube(4)
+    inner = np.all((pts > 0) & (pts < 1), axis=1)
+    pts = pts.copy()
+    pts[inner] += np.random.default_rng(1).uniform(-0.05, 0.05, (inner.sum(), 3))
+    m = odtmesh.Mesh(pts, cells)
+    r = odtmesh.smooth(m, "odt1", sweeps=6)
+    out = odtmesh.Mesh(r.mesh.points, r.mesh.cells)
+    assert abs(np.abs(out.volumes).sum() - 1) < 1e-12
+    errs = [x.error for x in r.records if x.stage != "slivers"]
+    assert all(b <= a * (1 + 1e-12) for a, b in zip(errs, errs[1:]))
+    assert errs[-1] < errs[0]
+    lo = dihedral_angles(pts, cells).min()
+    assert dihedral_angles(np.asarray(out.points), np.asarray(out.cells)).min() >= lo - 1e-9
