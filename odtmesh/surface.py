@@ -70,6 +70,8 @@ def constraints(mesh: Mesh, pinned: np.ndarray | None = None) -> tuple[np.ndarra
             direction[v] = _snap(direction[v])
         elif len(groups) == 2:
             e = np.cross(normals[groups[0][0]], normals[groups[1][0]])
+            if np.linalg.norm(e) <= PLANAR:  # opposite patches (the boundary touches itself)
+                continue
             e /= np.linalg.norm(e)
             # the feature edges at v: edges of faces of both groups; they must be two and
             # lie on the line through v along e

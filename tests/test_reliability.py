@@ -229,3 +229,53 @@ def test_fuzz_cli(tmp_path, mesh, extra):
         assert np.all(out.volumes > 0)
     else:
         assert "out.vtu" not in names
+
+
+@st.composite
+def tet_meshes(draw):
+    """Random point sets in 3D, tetrahedralised (flat cells dropped), with a random
+    two-material split, sometimes on a coarse lattice (coplanar and cospherical sets)."""
+    from scipy.spatial import Delaunay
+
+    n = draw(st.integers(8, 60))
+    rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
+    pts = rng.uniform(0, 1, (n, 3))
+    if draw(st.booleans()):
+        pts = np.unique(np.round(pts * 3) / 3, axis=0)
+    if len(pts) < 5:
+        pts = np.vstack([pts, np.eye(3), np.zeros((1, 3)), np.ones((1, 3))])
+        pts = np.unique(pts, axis=0)
+    cells = Delaunay(pts).simplices
+    x = pts[cells]
+    vol = np.einsum("ij,ij->i", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), x[:, 3] - x[:, 0])
+    cells = cells[np.abs(vol) > 1e-9]
+    labels = (pts[cells].mean(axis=1)[:, 0] > draw(st.floats(0.2, 1.2))).astype(np.int64)
+    return pts, cells, labels
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    tet_meshes(),
+    st.sampled_from(["laplace", "cvt1", "cvt2", "odt1", "odt2"]),
+    st.sampled_from(["iso", "quad:5,1,1,0.5,0,2", "expr:exp(x)+y**2+z**4"]),
+    st.booleans(),
+)
+def test_fuzz_tetrahedra(mesh, smoother, metric, free_boundary):
+    """Every 3D path (flips, guard, sliver stage, surface sliding) on random meshes: a
+    valid mesh of the same volume per material, fixed vertices put, the minimum dihedral
+    angle never below the input's, odt1's sweeps never raising the error."""
+    pts, cells, labels = mesh
+    if len(cells) == 0:
+        return
+    m = odtmesh.Mesh(pts, cells, labels=labels)
+    r = odtmesh.smooth(m, smoother, metric, sweeps=3, free_boundary=free_boundary)
+    out = odtmesh.Mesh(r.mesh.points, r.mesh.cells, labels=r.mesh.labels)
+    assert np.all(out.volumes > 0)
+    for k in (0, 1):
+        assert abs(out.volumes[out.labels == k].sum() - m.volumes[m.labels == k].sum()) < 1e-12
+    if not free_boundary:
+        assert np.array_equal(out.points[m.fixed], m.points[m.fixed])
+    assert r.records[-1].min_angle >= r.records[0].min_angle - 1e-9
+    if smoother == "odt1" and metric != "expr:exp(x)+y**2+z**4":
+        e = [x.error for x in r.records if x.stage != "slivers"]
+        assert all(b <= a * (1 + 1e-12) + 1e-300 for a, b in zip(e, e[1:]))
