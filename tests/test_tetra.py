@@ -191,3 +191,35 @@ def test_quality_and_plot_of_a_tetrahedral_mesh(tmp_path):
     r = CliRunner().invoke(cli, ["plot", str(path), "-o", str(png)])
     assert r.exit_code == 0, r.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_tetrahedral_input(tmp_path):
+    """Inverted tetrahedra are reoriented (a documented repair); zero-volume ones, a
+    tetrahedron with 2D points and a wrong-sized 3D metric are one-line errors."""
+    pts, cells = star(RING, X0)
+    flipped = cells.copy()
+    flipped[:3, :2] = flipped[:3, 1::-1]  # three inverted cells
+    path = tmp_path / "inv.vtu"
+    meshio.write(path, meshio.Mesh(pts, [("tetra", flipped)]))
+    r = CliRunner().invoke(cli, ["smooth", str(path), "-o", str(tmp_path / "o.vtu"), "-q"])
+    assert r.exit_code == 0, r.stderr
+    out = odtmesh.read(tmp_path / "o.vtu")
+    assert np.all(out.volumes > 0)
+
+    def fails(mesh, *args):
+        p = tmp_path / "bad.vtu"
+        meshio.write(p, mesh)
+        res = CliRunner().invoke(cli, ["smooth", str(p), "-o", str(tmp_path / "x.vtu"), *args])
+        lines = res.stderr.strip().splitlines()
+        assert res.exit_code == 1 and len(lines) == 1, res.stderr
+        assert lines[0].startswith("odtmesh: error: ") and not (tmp_path / "x.vtu").exists()
+        return lines[0]
+
+    two = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0.0]])
+    # the second cell's four vertices lie in the plane z = 0
+    assert "zero volume" in fails(
+        meshio.Mesh(two, [("tetra", np.array([[0, 1, 2, 3], [0, 1, 2, 4]]))])
+    )
+    assert "6 numbers" in fails(meshio.Mesh(pts, [("tetra", cells)]), "--metric", "quad:1,0,1")
+    mixed = meshio.Mesh(pts, [("tetra", cells)], point_data={"h": np.ones((len(pts), 3))})
+    assert "H33" in fails(mixed, "--metric", "field:h")
