@@ -495,7 +495,7 @@ def plot(mesh: Path, output: Path, logs: tuple[Path, ...]) -> None:
 
 
 def _kernels_compiled() -> bool:
-    """Whether numba's cache holds the sweep kernel (else the first run compiles, ~30 s)."""
+    """Whether numba's cache holds the sweep kernel (else the first run compiles, ~40 s)."""
     try:
         from .smoothers._sweep import sweep
 
@@ -511,7 +511,7 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=())
             raise OdtmeshError(f"cannot write '{p}': directory '{parent}' does not exist")
     mesh = read(inp)
     if not quiet and not _kernels_compiled():
-        console.print("odtmesh: compiling the kernels (first run only, about half a minute)")
+        console.print("odtmesh: compiling the kernels (first run only, under a minute)")
     pin = boundary_pins(mesh, list(fix_tags)) if fix_tags else None
     with Reporter(console, options["sweeps"], inp.name, quiet) as rep:
         result = run_smooth(mesh, callback=rep, pin=pin, **options)
