@@ -283,9 +283,10 @@ def smooth(
 ) -> None:
     """Smooth the triangle or tetrahedral meshes INPUT... and write the results.
 
-    Interior vertices move by the chosen smoother in Gauss-Seidel sweeps; vertices on the
-    boundary and on material interfaces (edges between cells of different integer cell
-    data, e.g. gmsh physical groups) stay fixed. Point data, cell data, cell sets and
+    Interior vertices move by the chosen smoother in Gauss-Seidel sweeps, with flips
+    after each sweep; vertices on the boundary and on material interfaces (facets between
+    cells of different integer cell data, e.g. gmsh physical groups) stay fixed unless
+    --free-boundary. Point data, cell data, cell sets and
     other cell blocks are kept. Input files are never changed; outputs are written
     atomically. With several inputs, a file that fails is reported and the others go on;
     the exit status is then 1.
@@ -297,6 +298,8 @@ def smooth(
       odtmesh smooth in.msh --metric quad:20,0,2 # anisotropic f = 10x^2 + y^2
       odtmesh smooth in.msh -s odt2 --metric 'expr:exp(-((sqrt(x**2+y**2)-0.5)/0.05)**2)'
       odtmesh smooth in.vtu -s odt2 --metric field:hessian
+      odtmesh smooth in.msh --free-boundary      # boundary vertices slide (corners fixed)
+      odtmesh smooth volume.msh                  # tetrahedra: flips and the sliver stage
       odtmesh smooth meshes/*.msh --output-dir smoothed/ --log logs/{stem}.csv
     """
     many = len(inputs) > 1
