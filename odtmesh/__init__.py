@@ -13,18 +13,58 @@ neighbour".
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from . import geometry, metrics, smoothers
-from .driver import Result, SweepRecord, smooth
-from .errors import MeshError, MetricError, OdtmeshError, OutputError
-from .io import read, write
-from .mesh import Mesh
+if TYPE_CHECKING:  # the names below are loaded on first use (a light `import odtmesh`)
+    from . import geometry, metrics, smoothers
+    from .driver import Result, SweepRecord, smooth
+    from .errors import MeshError, MetricError, OdtmeshError, OutputError
+    from .io import read, write
+    from .mesh import Mesh
 
-try:
-    __version__ = version("odtmesh")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0+unknown"
+_WHERE = {
+    "geometry": None,
+    "metrics": None,
+    "smoothers": None,
+    "Result": "driver",
+    "SweepRecord": "driver",
+    "smooth": "driver",
+    "MeshError": "errors",
+    "MetricError": "errors",
+    "OdtmeshError": "errors",
+    "OutputError": "errors",
+    "read": "io",
+    "write": "io",
+    "Mesh": "mesh",
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Load the public names lazily, so that the command line starts (and can be
+    interrupted cleanly) before numpy and the kernels are imported."""
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("odtmesh")
+        except PackageNotFoundError:  # pragma: no cover - running from a source tree
+            value = "0+unknown"
+    elif name in _WHERE:
+        module = _WHERE[name]
+        if module is None:
+            value = importlib.import_module(f".{name}", __name__)
+        else:
+            value = getattr(importlib.import_module(f".{module}", __name__), name)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = [
     "Mesh",

@@ -1,5 +1,26 @@
-"""``python -m odtmesh``: the same as the ``odtmesh`` command."""
+"""The ``odtmesh`` command (``python -m odtmesh`` is the same).
 
-from .cli import main
+The signal handlers go in before the command's modules are imported, so that a Ctrl-C
+at any moment ends with one line and status 130, never a traceback."""
 
-main()
+from __future__ import annotations
+
+import sys
+
+from . import _signals
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console-script entry point."""
+    _signals.install()
+    try:
+        from .cli import main as run
+    except (KeyboardInterrupt, _signals.Terminated):
+        code, word = _signals.pending() or (130, "interrupted")
+        sys.stderr.write(f"odtmesh: {word}\n")
+        sys.exit(code)
+    run(argv)
+
+
+if __name__ == "__main__":
+    main()

@@ -10,7 +10,6 @@ from __future__ import annotations
 import functools
 import math
 import os
-import signal
 import sys
 import traceback
 from pathlib import Path
@@ -19,7 +18,7 @@ import click
 import numpy as np
 from rich.console import Console
 
-from . import __version__
+from . import __version__, _signals
 from .boundary import CORNER_ANGLE
 from .boundary import pins as boundary_pins
 from .driver import smooth as run_smooth
@@ -56,14 +55,6 @@ class Interrupted(click.ClickException):
         click.echo(f"odtmesh: {self.message}", err=True)
 
 
-class _Terminated(BaseException):
-    """Raised from the SIGTERM handler so that clean-ups run."""
-
-
-def _on_sigterm(signum, frame) -> None:  # noqa: ARG001
-    raise _Terminated()
-
-
 def handle_errors(fn):
     """Map library errors to one stderr line and the documented exit status."""
 
@@ -73,13 +64,13 @@ def handle_errors(fn):
             return fn(*args, **kwargs)
         except OdtmeshError as exc:
             raise DataError(str(exc)) from None
-        except KeyboardInterrupt:
-            raise Interrupted(130, "interrupted") from None
-        except _Terminated:
-            raise Interrupted(143, "terminated") from None
+        except (KeyboardInterrupt, _signals.Terminated):
+            raise Interrupted(*(_signals.pending() or (130, "interrupted"))) from None
         except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise
         except Exception as exc:  # a bug: one line, the traceback only on request
+            if _signals.pending():  # a library turned the signal into another error
+                raise Interrupted(*_signals.pending()) from None
             if os.environ.get("ODTMESH_DEBUG"):
                 traceback.print_exc()
             msg = " ".join(str(exc).split())
@@ -517,7 +508,13 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=())
         console.print("odtmesh: compiling the kernels (first run only, under a minute)")
     pin = boundary_pins(mesh, list(fix_tags)) if fix_tags else None
     with Reporter(console, options["sweeps"], inp.name, quiet) as rep:
-        result = run_smooth(mesh, callback=rep, pin=pin, **options)
+
+        def record(rec):  # a signal swallowed by a library is raised again here
+            _signals.check()
+            return rep(rec)
+
+        result = run_smooth(mesh, callback=record, pin=pin, **options)
+    _signals.check()
     write(result.mesh, out)
     dropped = gmsh_dropped(result.mesh, out)
     if dropped and not quiet:
@@ -533,10 +530,11 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=())
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console-script entry point."""
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    """Run the command line (the console script is ``odtmesh.__main__:main``)."""
+    _signals.install()
     try:
         cli.main(args=argv, prog_name="odtmesh")
-    except KeyboardInterrupt:  # outside a command (e.g. while importing or parsing)
-        click.echo("odtmesh: interrupted", err=True)
-        sys.exit(130)
+    except (KeyboardInterrupt, _signals.Terminated):  # outside a command (parsing)
+        code, word = _signals.pending() or (130, "interrupted")
+        click.echo(f"odtmesh: {word}", err=True)
+        sys.exit(code)

@@ -59,6 +59,61 @@ def test_many_files_usage_errors(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.vtu"]
 
 
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_swallowed_signal_is_not_lost(monkeypatch, sig, code):
+    """numba catches a Ctrl-C while it compiles and raises a RuntimeError instead, or
+    carries on: the signal is remembered, so the command still ends with its status."""
+    from odtmesh import _signals
+    from odtmesh.cli import Interrupted, handle_errors
+
+    monkeypatch.setattr(_signals, "_received", [])
+    old = {s: signal.getsignal(s) for s in _signals.EXIT}
+    _signals.install()
+    try:
+        try:
+            os.kill(os.getpid(), sig)
+            time.sleep(1)  # the handler runs here
+        except (KeyboardInterrupt, _signals.Terminated):
+            pass  # what a library might do
+        assert _signals.pending() == (code, _signals.EXIT[sig][1])
+        with pytest.raises(BaseException) as info:
+            _signals.check()
+        assert isinstance(info.value, KeyboardInterrupt if code == 130 else _signals.Terminated)
+
+        @handle_errors
+        def mangled():
+            raise RuntimeError("no compiled object yet")
+
+        with pytest.raises(Interrupted) as info:
+            mangled()
+        assert info.value.exit_code == code
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        sys.unraisablehook = sys.__unraisablehook__
+
+
+def test_interrupt_while_starting_is_one_line(tmp_path):
+    """A Ctrl-C at once, while the command's modules load: one line, status 130."""
+    src = tmp_path / "s.vtu"
+    shutil.copy(SAMPLES / "square.vtu", src)
+    for delay in (0.05, 0.2):
+        p = subprocess.Popen(
+            [sys.executable, "-m", "odtmesh", "smooth", str(src), "-o", str(tmp_path / "o.vtu")],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        time.sleep(delay)
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+        if p.returncode == 0:  # finished before the signal came (a very fast machine)
+            continue
+        assert p.returncode in (130, -signal.SIGINT), err
+        assert err.strip() == "odtmesh: interrupted", err
+    assert sorted(x.name for x in tmp_path.iterdir()) in (["s.vtu"], ["o.vtu", "s.vtu"])
+
+
 def test_same_command_same_bytes_and_log_records_version(tmp_path):
     src = tmp_path / "s.msh"
     shutil.copy(SAMPLES / "two_materials.msh", src)

@@ -1,0 +1,50 @@
+"""Ctrl-C and SIGTERM on the command line.
+
+A signal is remembered as well as raised: a library that catches the KeyboardInterrupt
+and carries on, or turns it into another exception (numba does both while it compiles),
+cannot lose it. This module imports nothing heavy, so that the handlers are in place
+before numpy and the kernels load."""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+#: exit status and word of each signal handled: 128 + the signal's number
+EXIT = {signal.SIGINT: (130, "interrupted"), signal.SIGTERM: (143, "terminated")}
+
+_received: list[int] = []
+
+
+class Terminated(BaseException):
+    """Raised from the SIGTERM handler so that clean-ups (temporary files) run."""
+
+
+def _handler(signum: int, frame: object) -> None:  # noqa: ARG001 - signal's signature
+    _received.append(signum)
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def _unraisable(info) -> None:  # noqa: ANN001 - sys.UnraisableHookArgs
+    """Keep quiet about a signal raised inside a callback that cannot pass it on (a
+    ctypes callback of llvmlite): it is remembered and raised again by check()."""
+    if not isinstance(info.exc_value, (KeyboardInterrupt, Terminated)):
+        sys.__unraisablehook__(info)
+
+
+def install() -> None:
+    """Handle SIGINT and SIGTERM from now on (the main thread only)."""
+    for sig in EXIT:
+        signal.signal(sig, _handler)
+    sys.unraisablehook = _unraisable
+
+
+def pending() -> tuple[int, str] | None:
+    """The exit status and word of the first signal received, if any."""
+    return EXIT[_received[0]] if _received else None
+
+
+def check() -> None:
+    """Raise again a signal that was received but swallowed on the way."""
+    if _received:
+        raise Terminated() if _received[0] == signal.SIGTERM else KeyboardInterrupt()
