@@ -24,6 +24,9 @@ from .mesh import Mesh
 #: default corner angle in degrees: a curve vertex turning more than this stays fixed
 CORNER_ANGLE = 30.0
 
+#: largest relative change of a material's area that sliding on curved pieces may make
+AREA_TOLERANCE = 0.0025
+
 
 @dataclass
 class Curves:
@@ -43,6 +46,9 @@ class Curves:
     corners: np.ndarray  # (C,) fixed curve vertices
     lo_fix: np.ndarray  # (S,) arclength of the chain's first knot if prev is a corner, else nan
     hi_fix: np.ndarray  # (S,) the same for next and the chain's last knot
+    #: (K,) area budget per unit length of each knot's chain: min over the materials
+    #: beside it of AREA_TOLERANCE * area / perimeter (see ``slide``)
+    budget: np.ndarray
 
     def renumbered(self, inv: np.ndarray, perm: np.ndarray) -> Curves:
         """The same curves with vertex v called inv[v] (perm = the inverse permutation)."""
@@ -56,6 +62,7 @@ class Curves:
             inv[self.corners],
             self.lo_fix,
             self.hi_fix,
+            self.budget,
         )
 
     def bounds(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -111,15 +118,36 @@ def curves(
     cosang = np.einsum("ij,ij->i", u, w) / (np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1))
     turn = np.degrees(np.arccos(np.clip(cosang, -1, 1)))
     corner[two[turn > corner_angle]] = True
-    return _chains(pts, nb, d[:, 1], start, on_curve, corner)
+    return _chains(pts, nb, d[:, 1], start, on_curve, corner, _edge_budget(mesh, edges))
 
 
-def _chains(pts, nb, targets, start, on_curve, corner) -> Curves:
+def _edge_budget(mesh: Mesh, edges: np.ndarray) -> dict[tuple[int, int], float]:
+    """AREA_TOLERANCE * min(area / perimeter) over the materials beside each feature edge:
+    deviations bounded by it per unit length add up to at most AREA_TOLERANCE of each
+    material's area (the perimeter counts every feature edge of the material)."""
+    cells = np.asarray(mesh.cells)
+    pts = np.asarray(mesh.points)
+    labels = np.zeros(len(cells), np.int64) if mesh.labels is None else np.asarray(mesh.labels)
+    _, lab = np.unique(labels, return_inverse=True)
+    area = np.bincount(lab, weights=np.abs(np.asarray(mesh.volumes)))
+    t, k = np.nonzero(np.asarray(mesh.constrained_facets))
+    e = np.sort(np.stack([cells[t, (k + 1) % 3], cells[t, (k + 2) % 3]], axis=1), axis=1)
+    length = np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1)
+    perimeter = np.bincount(lab[t], weights=length, minlength=len(area))
+    ratio = AREA_TOLERANCE * area[lab[t]] / np.maximum(perimeter[lab[t]], 1e-300)
+    uniq, inv = np.unique(e, axis=0, return_inverse=True)
+    least = np.full(len(uniq), np.inf)
+    np.minimum.at(least, inv.ravel(), ratio)
+    return dict(zip(map(tuple, uniq.tolist()), least.tolist()))
+
+
+def _chains(pts, nb, targets, start, on_curve, corner, edge_budget) -> Curves:
     """Walk the curves from corner to corner; closed curves get one corner."""
     n = len(pts)
     seen = np.zeros(n, dtype=bool)
     s = np.full(n, np.nan)
     knots, knot_xy, sliders, prev, nxt, lo_fix, hi_fix = [], [], [], [], [], [], []
+    budget = []
     offset = 0.0
     gap = 1.0 + (float(np.ptp(pts, axis=0).max()) if n else 0.0)
 
@@ -133,6 +161,8 @@ def _chains(pts, nb, targets, start, on_curve, corner) -> Curves:
         arc = offset + np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))]
         knots.extend(arc)
         knot_xy.extend(xy)
+        pairs = zip(chain[:-1], chain[1:])
+        budget.extend([min(edge_budget[min(u, v), max(u, v)] for u, v in pairs)] * len(chain))
         inner = chain[1:-1]
         s[inner] = arc[1:-1]
         sliders.extend(inner)
@@ -164,6 +194,7 @@ def _chains(pts, nb, targets, start, on_curve, corner) -> Curves:
         corners=np.flatnonzero(corner),
         lo_fix=np.array(lo_fix, dtype=float),
         hi_fix=np.array(hi_fix, dtype=float),
+        budget=np.array(budget, dtype=float),
     )
 
 
@@ -243,6 +274,7 @@ def slide(
     np.minimum.at(thi, pc[da < 0], bound[da < 0])
     bad = np.zeros(owner.size, dtype=bool)
     np.logical_or.at(bad, pc[(da == 0) & (area_ab[:, 0] < fl)], True)
+    _area_budget(cv, idx, owner, a, b, A, B, lo, hi, points, tlo, thi, bad)
     ok = (tlo <= thi) & ~bad
     coef = q @ _VINV.T  # c0 + c1 t + c2 t^2 + c3 t^3
     cands = [tlo, thi]
@@ -270,6 +302,59 @@ def slide(
     points[cv.sliders[v_ids]] = A[pick] + tbest[pick, None] * (B[pick] - A[pick])
     cv.s[cv.sliders[v_ids]] = new_s
     return int(pick.size)
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def _area_budget(cv, idx, owner, a, b, A, B, lo, hi, points, tlo, thi, bad) -> None:
+    """Narrow each piece's range [tlo, thi] so that the slider's two curve edges stay
+    close to the input polyline in area.
+
+    On a curved piece a vertex off the knots cuts across the polyline's bends, and the
+    materials beside it gain or lose the area between each edge (u, w) and the polyline
+    from u to w. The shoelace formula makes that area affine in the slider's position,
+    hence in t: keeping |area| <= budget * (s_w - s_u) for every edge, a condition
+    linear in t, bounds each material's change by AREA_TOLERANCE of its area. Straight
+    pieces have zero area and are not narrowed."""
+    knots, kxy = cv.knots, cv.knot_xy
+    ccum = np.r_[0.0, np.cumsum(_cross(kxy[:-1], kxy[1:]))]
+    o = idx[owner]
+    P, N = points[cv.prev[o]], points[cv.next[o]]
+    sp, sn = lo[owner], hi[owner]
+    rate = cv.budget[np.clip(np.searchsorted(knots, a, side="right") - 1, 0, len(knots) - 1)]
+
+    def twice_area(u, su, x, first):
+        """Twice the signed area between the chord u-x and the polyline u..x (first:
+        u before x on the arclength axis; else x before u)."""
+        if first:
+            i = np.searchsorted(knots, su, side="right")
+            j = np.searchsorted(knots, a, side="right") - 1
+        else:
+            i = np.searchsorted(knots, b, side="left")
+            j = np.searchsorted(knots, su, side="left") - 1
+        has = i <= j
+        i, j = np.minimum(i, len(knots) - 1), np.clip(j, 0, len(knots) - 1)
+        if first:
+            val = _cross(u, kxy[i]) + (ccum[j] - ccum[i]) + _cross(kxy[j], x) + _cross(x, u)
+        else:
+            val = _cross(x, kxy[i]) + (ccum[j] - ccum[i]) + _cross(kxy[j], u) + _cross(u, x)
+        return np.where(has, val, 0.0)
+
+    for u, su, first in ((P, sp, True), (N, sn, False)):
+        g = []
+        for x, sx in ((A, a), (B, b)):
+            area2 = twice_area(u, su, x, first)
+            cap = 2 * rate * np.abs(sx - su) * (1 + 1e-9) + 1e-300
+            g.append((area2 - cap, -area2 - cap))
+        for g0, g1 in zip(*g):
+            dg = g1 - g0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                bound = -g0 / dg
+            thi[dg > 0] = np.minimum(thi[dg > 0], bound[dg > 0])
+            tlo[dg < 0] = np.maximum(tlo[dg < 0], bound[dg < 0])
+            bad |= (dg == 0) & (g0 > 0)
 
 
 def _local_error(points, cells, other, vol, e_own, h, verts, nv) -> np.ndarray:

@@ -166,7 +166,7 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     callback=_metric_spec,
     help="The function f whose interpolation error is minimised: 'iso' (f = |x|^2); "
     "'quad:H11,H12,H22', a constant positive definite Hessian (f = x^T H x / 2); "
-    "'expr:EXPR', an expression in x, y (e.g. expr:10*x**2+y**2); 'field:NAME', point "
+    "'expr:EXPR', an expression in x, y (e.g. expr:10*x^2+y^2); 'field:NAME', point "
     "data of INPUT: sampled f (1 component) or its Hessian (H11,H12,H22 or 2x2).",
 )
 @click.option(
@@ -197,8 +197,8 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     "--free-boundary",
     is_flag=True,
     help="Let boundary and interface vertices slide along the input's polyline, all but "
-    "the corners (tetrahedra: within planar boundary patches and along straight feature "
-    "edges).",
+    "the corners; on curved pieces each material's area changes by at most 0.25% "
+    "(tetrahedra: within planar boundary patches and along straight feature edges).",
 )
 @click.option(
     "--transitions/--no-transitions",

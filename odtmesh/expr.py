@@ -1,9 +1,10 @@
 """User expressions for f and densities: parsed with a whitelist, never evaluated as code.
 
 The text is parsed by Python's ``ast`` into a tree that may hold only numbers, the
-coordinate names, ``+ - * / **``, unary minus and plus, parentheses, the constants
-``pi`` and ``e`` and calls of the functions in ``FUNCTIONS``; everything else is refused
-with a message naming the offending part. The tree is turned into a sympy expression
+coordinate names, ``+ - * / **`` (``^`` is read as ``**``, as gmsh and MATLAB write it),
+unary minus and plus, parentheses, the constants ``pi`` and ``e`` and calls of the
+functions in ``FUNCTIONS``; everything else is refused with a message naming the
+offending part. The tree is turned into a sympy expression
 node by node (no ``sympify``, which would ``eval``), differentiated symbolically, and
 evaluated on numpy arrays by walking the sympy tree (no ``lambdify``, which would ``exec``).
 """
@@ -50,6 +51,7 @@ def parse(text: str, dim: int, what: str = "expr") -> object:
         raise MetricError(f"{what}: the expression is longer than {MAX_LENGTH} characters")
     if not text.strip():
         raise MetricError(f"{what}: the expression is empty")
+    text = text.replace("^", "**")  # x^2 as gmsh and MATLAB write it (^ is not xor here)
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:

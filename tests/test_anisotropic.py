@@ -74,6 +74,15 @@ def test_expression_hessian_is_exact():
     assert np.allclose(q[:, 0, 0], hxx, rtol=1e-9, atol=1e-6 * np.abs(hxx).max())
 
 
+def test_caret_is_a_power_with_the_power_precedence():
+    """x^2+1 is (x**2)+1, not Python's x xor 3; 2^3^2 is 2^(3^2) = 512."""
+    p = np.array([[0.3, -1.7], [2.0, 0.5]])
+    x, y = p[:, 0], p[:, 1]
+    assert np.allclose(Function("x^2+1 + 2^3^2*y^2", 2).hessians(p)[:, 1, 1], 2 * 512)
+    got, want = Function("-x^2*y^3", 2).hessians(p), Function("-(x**2)*y**3", 2).hessians(p)
+    assert np.array_equal(got, want) and np.allclose(got[:, 0, 1], -6 * x * y**2)
+
+
 @pytest.mark.parametrize(
     ("text", "word"),
     [

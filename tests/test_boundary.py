@@ -314,3 +314,56 @@ def test_line_search_with_free_boundary():
     assert abs(out.volumes.sum() - 1.0) < 1e-12
     assert sum(x.boundary_moved for x in r.records) > 0
     assert r.records[-1].error < r.records[0].error
+
+
+def coarse_disc_mesh(path, size):
+    """A gmsh mesh of an ellipse (about 20 edges) inside a rectangle, two materials."""
+    import gmsh
+
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        occ = gmsh.model.occ
+        box, disc = occ.addRectangle(0, 0, 0, 2, 1.5), occ.addDisk(0.9, 0.7, 0, 0.35, 0.25)
+        occ.fragment([(2, box)], [(2, disc)])
+        occ.synchronize()
+        surfs = sorted((occ.getMass(2, t), t) for _, t in gmsh.model.getEntities(2))
+        gmsh.model.addPhysicalGroup(2, [surfs[0][1]], 1)
+        gmsh.model.addPhysicalGroup(2, [surfs[1][1]], 2)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", size)
+        gmsh.model.mesh.generate(2)
+        gmsh.write(str(path))
+    finally:
+        gmsh.finalize()
+
+
+def material_areas(m):
+    x = np.asarray(m.points)[np.asarray(m.cells)]
+    u, v = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
+    a = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    return {int(g): a[np.asarray(m.labels) == g].sum() for g in np.unique(m.labels)}
+
+
+@pytest.mark.parametrize("metric", ["iso", "quad:10,0,1", "expr:exp(3*x)*y**2"])
+def test_sliding_on_curves_keeps_each_material_area(tmp_path, monkeypatch, metric):
+    """On a curved interface a vertex off the input's knots cuts across the polyline's
+    bends: each material's area may change by at most AREA_TOLERANCE. Without the budget
+    the same run changes the disc's area by far more (the case is not trivially met)."""
+    from odtmesh import boundary
+
+    src = tmp_path / "disc.msh"
+    coarse_disc_mesh(src, 0.09)
+    m = odtmesh.read(src)
+    before = material_areas(m)
+    segs = np.asarray(m.points)[feature_edges(m)]
+    change, tolerance = {}, boundary.AREA_TOLERANCE
+    for tol in (tolerance, 1.0):
+        monkeypatch.setattr(boundary, "AREA_TOLERANCE", tol)
+        r = odtmesh.smooth(m, "odt1", metric=metric, sweeps=20, free_boundary=True)
+        out = r.mesh
+        assert np.all(on_polyline(np.asarray(out.points)[np.unique(feature_edges(out))], segs))
+        after = material_areas(out)
+        change[tol] = max(abs(after[g] / before[g] - 1) for g in before)
+        assert abs(sum(after.values()) - sum(before.values())) < 1e-12
+    assert 0 < change[tolerance] <= tolerance + 1e-12
+    assert change[1.0] > 1.4 * tolerance
