@@ -229,13 +229,15 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     default=True,
     show_default=True,
     help="Flips after every sweep, by the interpolation error of f: Lawson edge swaps "
-    "(triangles), 2-3, 3-2 and 4-4 flips (tetrahedra).",
+    "(triangles), 2-3, 3-2 and 4-4 flips (tetrahedra). --no-swap moves the vertices "
+    "only (and, for tetrahedra, skips the sliver stage unless --slivers is given).",
 )
 @click.option(
     "--slivers/--no-slivers",
     default=None,
     help="Tetrahedra: after the sweeps, raise the smallest dihedral angles by flips and "
-    "vertex perturbation, the error rising by at most 1%.  [default: on for tetrahedra]",
+    "vertex perturbation, the error rising by at most 1%.  [default: on for tetrahedra, "
+    "off with --no-swap]",
 )
 @click.option(
     "--log",

@@ -115,7 +115,8 @@ def smooth(
 
     Tetrahedra: ``swap`` makes 2-3, 3-2 and 4-4 flips (``odtmesh.flips3d``), and no move or
     flip makes the minimum dihedral angle smaller than the input's; ``slivers`` (default:
-    on in 3D) runs the sliver stage (``odtmesh.slivers``) after the last sweep, logged
+    on in 3D with ``swap``; off with ``swap=False``, which asks for the moves alone) runs
+    the sliver stage (``odtmesh.slivers``) after the last sweep, logged
     in its own record with stage "slivers".
     """
     if isinstance(sweeps, bool) or not isinstance(sweeps, (int, np.integer)) or sweeps < 0:
@@ -134,8 +135,8 @@ def smooth(
         raise OdtmeshError(f"a density is used by cvt2 only, not by {sm.name}")
     if line_search and not (sm.name == "odt2" and isinstance(metric, Expression)):
         raise OdtmeshError("the line search needs -s odt2 and an expr: metric (a known f)")
-    if slivers is None:
-        slivers = d == 3
+    if slivers is None:  # the stage perturbs and flips: not for a moves-only run
+        slivers = d == 3 and swap
     if slivers and d != 3:
         raise OdtmeshError("the sliver stage is for tetrahedral meshes")
 

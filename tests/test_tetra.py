@@ -223,3 +223,36 @@ def test_bad_tetrahedral_input(tmp_path):
     assert "6 numbers" in fails(meshio.Mesh(pts, [("tetra", cells)]), "--metric", "quad:1,0,1")
     mixed = meshio.Mesh(pts, [("tetra", cells)], point_data={"h": np.ones((len(pts), 3))})
     assert "H33" in fails(mixed, "--metric", "field:h")
+
+
+def test_no_swap_on_a_skewed_star_is_the_formula_alone(tmp_path):
+    """A stretched, skewed octahedral star whose cells are thin enough for the sliver
+    stage: `--no-swap` leaves the lone vertex where each formula puts it (the stage is
+    off), and `--no-swap --slivers` runs the stage."""
+    rng = np.random.default_rng(1)
+    for _ in range(4):  # the fourth draw of this generator is such a star
+        scale = rng.uniform(0.2, 3, 3)
+        ring = RING * scale + rng.normal(0, 0.15, RING.shape) * scale
+        x0 = rng.uniform(-0.2, 0.2, 3) * scale
+    p, c = star(ring, x0)
+    src = tmp_path / "star.vtu"
+    meshio.write(src, meshio.Mesh(p, [("tetra", c)]))
+    vols = np.array([tet_volume(p[t]) for t in c])
+    cents = np.array([p[t].mean(axis=0) for t in c])
+    want = {
+        "laplace": ring.mean(axis=0),
+        "cvt1": (cents * vols[:, None]).sum(0) / vols.sum(),
+        "odt1": brute_odt(ring, x0, 2 * np.eye(3)),
+    }
+    for smoother, x in want.items():
+        out, log = tmp_path / f"{smoother}.vtu", tmp_path / f"{smoother}.csv"
+        args = ["smooth", str(src), "-o", str(out), "-s", smoother, "-n", "1", "--no-swap"]
+        r = CliRunner().invoke(cli, [*args, "-q", "--log", str(log)])
+        assert r.exit_code == 0, r.stderr
+        assert rel(meshio.read(out).points[0], x) < 1e-8, smoother
+        assert "slivers" not in log.read_text()
+        r = CliRunner().invoke(cli, [*args, "-q", "--slivers", "--log", str(log)])
+        assert r.exit_code == 0, r.stderr
+        assert "slivers" in log.read_text()
+        moved = rel(meshio.read(out).points[0], x)
+        assert moved > 1e-3, smoother  # the stage perturbed the vertex: the case is real
