@@ -68,6 +68,7 @@ def test_a_swallowed_signal_is_not_lost(monkeypatch, sig, code):
 
     monkeypatch.setattr(_signals, "_received", [])
     old = {s: signal.getsignal(s) for s in _signals.EXIT}
+    monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)  # restored afterwards
     _signals.install()
     try:
         try:
@@ -90,7 +91,6 @@ def test_a_swallowed_signal_is_not_lost(monkeypatch, sig, code):
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-        sys.unraisablehook = sys.__unraisablehook__
 
 
 def test_interrupt_while_starting_is_one_line(tmp_path):
