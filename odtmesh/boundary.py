@@ -399,7 +399,11 @@ def pins(mesh: Mesh, specs: list[str]) -> np.ndarray:
                 raise MeshError(
                     f"--fix-tag {spec}: no cell or point data {name!r} (there is: {have})"
                 )
-        elif name in (m.field_data or {}) and "gmsh:physical" in m.cell_data:
+        elif (
+            name in (m.field_data or {})
+            and not name.startswith("gmsh:")
+            and "gmsh:physical" in m.cell_data
+        ):
             tag, dim = (list(np.asarray(m.field_data[name]).ravel()) + [None])[:2]
             for block, data in zip(m.cells, m.cell_data["gmsh:physical"]):
                 bdim = {"vertex": 0, "line": 1, "triangle": 2, "tetra": 3}.get(block.type)
@@ -410,7 +414,11 @@ def pins(mesh: Mesh, specs: list[str]) -> np.ndarray:
             for block, rows in zip(m.cells, m.cell_sets[name]):
                 hit[np.asarray(block.data)[np.asarray(rows, dtype=np.int64)].ravel()] = True
         else:
-            names = sorted(set(m.field_data or {}) | set(m.cell_sets or {}))
+            names = sorted(  # meshio's own gmsh: entries are not the user's groups
+                k
+                for k in set(m.field_data or {}) | set(m.cell_sets or {})
+                if not k.startswith("gmsh:")
+            )
             raise MeshError(
                 f"--fix-tag {spec}: no physical group or cell set {name!r} "
                 f"(there is: {', '.join(names) or 'none'}); or use NAME=VALUE"

@@ -201,6 +201,8 @@ def test_boundary_bad_input(tmp_path):
             tag,
             r.stderr,
         )
+        if tag == "nope":  # the groups the user can name, not meshio's gmsh: entries
+            assert "(there is: boundary, disc, interface, outer)" in r.stderr, r.stderr
     assert list(tmp_path.iterdir()) == []
 
 
