@@ -27,6 +27,7 @@ from .expr import parse as parse_expr
 from .io import gmsh_dropped, output_format, read, write
 from .metrics import HESSIAN_FLOOR, parse_metric
 from .report import Reporter, log_kind, summary_table, write_log
+from .slivers import SLIVER_TOLERANCE
 from .smoothers import REGISTRY
 
 EXIT_CODES = """\b
@@ -236,8 +237,19 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     "--slivers/--no-slivers",
     default=None,
     help="Tetrahedra: after the sweeps, raise the smallest dihedral angles by flips and "
-    "vertex perturbation, the error rising by at most 1%.  [default: on for tetrahedra, "
+    "vertex perturbation, the error rising by at most --sliver-tolerance.  [default: on "
+    "for tetrahedra, "
     "off with --no-swap]",
+)
+@click.option(
+    "--sliver-tolerance",
+    type=click.FloatRange(0, 100),
+    default=100 * SLIVER_TOLERANCE,
+    show_default=True,
+    metavar="PERCENT",
+    help="Tetrahedra: how far the sliver stage may raise the error, in percent of the "
+    "error after the sweeps (0: only changes that do not raise it; more removes more "
+    "slivers).",
 )
 @click.option(
     "--log",
@@ -270,6 +282,7 @@ def smooth(
     fix_tags: tuple[str, ...],
     swap: bool,
     slivers: bool | None,
+    sliver_tolerance: float,
     log_path: Path | None,
     no_timings: bool,
     quiet: bool,
@@ -339,6 +352,7 @@ def smooth(
         "metric": metric,
         "swap": swap,
         "slivers": slivers,
+        "sliver_tolerance": sliver_tolerance / 100,
         "hessian_floor": hessian_floor,
         "lp": lp,
         "density": density,

@@ -9,6 +9,7 @@ never raises the error.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from .errors import OdtmeshError
 from .geometry import angle_stats, spatial_order, volume_gradients
 from .mesh import Mesh
 from .metrics import HESSIAN_FLOOR, Density, Expression, Metric, iso, parse_density, parse_metric
+from .slivers import SLIVER_TOLERANCE
 from .smoothers import Smoother, get
 from .smoothers._sweep import sweep as sweep_kernel
 
@@ -96,6 +98,7 @@ def smooth(
     pin: np.ndarray | None = None,
     slivers: bool | None = None,
     transitions: bool = True,
+    sliver_tolerance: float = SLIVER_TOLERANCE,
 ) -> Result:
     """Smooth ``mesh`` by ``sweeps`` Gauss-Seidel sweeps of ``smoother``.
 
@@ -117,7 +120,8 @@ def smooth(
     flip makes the minimum dihedral angle smaller than the input's; ``slivers`` (default:
     on in 3D with ``swap``; off with ``swap=False``, which asks for the moves alone) runs
     the sliver stage (``odtmesh.slivers``) after the last sweep, logged
-    in its own record with stage "slivers".
+    in its own record with stage "slivers"; its changes raise the error by at most
+    ``sliver_tolerance`` (a fraction, default 0.01) of the error before it.
     """
     if isinstance(sweeps, bool) or not isinstance(sweeps, (int, np.integer)) or sweeps < 0:
         raise OdtmeshError(f"sweeps must be a whole number >= 0, got {sweeps!r}")
@@ -139,6 +143,8 @@ def smooth(
         slivers = d == 3 and swap
     if slivers and d != 3:
         raise OdtmeshError("the sliver stage is for tetrahedral meshes")
+    if not (isinstance(sliver_tolerance, (int, float)) and 0 <= sliver_tolerance < math.inf):
+        raise OdtmeshError(f"the sliver tolerance must be >= 0, got {sliver_tolerance!r}")
 
     cv = surf = None
     if free_boundary:
@@ -176,7 +182,7 @@ def smooth(
             break
     if slivers and stop != "callback":
         t0 = time.perf_counter()
-        moved, nflips = state.remove_slivers()
+        moved, nflips = state.remove_slivers(float(sliver_tolerance))
         rec = state.record(
             records[-1].sweep, moved, nflips, time.perf_counter() - t0, stage="slivers"
         )
@@ -492,7 +498,7 @@ class _State:
         self._cap = cap
         self.cells, self.nbr, self.cons, self.origin = (a[:m] for a in cap)
 
-    def remove_slivers(self) -> tuple[int, int]:
+    def remove_slivers(self, tolerance: float) -> tuple[int, int]:
         """The 3D sliver stage (``odtmesh.slivers``): (vertices perturbed, flips)."""
         from .slivers import remove_slivers
 
@@ -501,7 +507,7 @@ class _State:
         cap, m = self._capacity()
         cap, m, nflips, moved, made, _ = remove_slivers(
             self.points, cap, m, self.free, fd, err, MIN_VOLUME_FRACTION,
-            MAX_FLIPS_PER_CELL * m,
+            MAX_FLIPS_PER_CELL * m, tolerance,
         )  # fmt: skip
         self._set_capacity(cap, m)
         if len(made):

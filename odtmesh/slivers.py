@@ -129,11 +129,14 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
     return moved, spent
 
 
-def remove_slivers(points, cap, m, free, flip_data, error, frac, max_flips):
+def remove_slivers(
+    points, cap, m, free, flip_data, error, frac, max_flips, tolerance=SLIVER_TOLERANCE
+):
     """The stage on the working arrays (points moved in place; ``cap``: cells, nbr,
-    cons, origin with spare rows, m cells, as ``flips3d.flip`` takes them): returns
+    cons, origin with spare rows, m cells, as ``flips3d.flip`` takes them), its error
+    increases summing to at most ``tolerance`` times ``error``: returns
     (cap, m, flips, moved, new edges, error increase bound)."""
-    budget = SLIVER_TOLERANCE * error
+    budget = tolerance * error
     small = math.cos(math.radians(SLIVER_ANGLE))
     h = np.ascontiguousarray(flip_data.hessians, dtype=np.float64)
     fv = np.ascontiguousarray(flip_data.values, dtype=np.float64)

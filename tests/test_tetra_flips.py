@@ -3,6 +3,7 @@ sliver stage, and cell data through flips that add and remove cells."""
 
 from __future__ import annotations
 
+import csv
 from itertools import combinations
 
 import meshio
@@ -193,6 +194,32 @@ def test_guard_and_sliver_stage_never_lower_the_minimum_dihedral_angle():
     small = (dihedral_angles(r.mesh.points, np.asarray(r.mesh.cells)).min(axis=1) < 10).sum()
     assert stage.small_angles == small
     assert abs(stage.error - ref.error(np.asarray(r.mesh.points), np.asarray(r.mesh.cells))) < 1e-12
+
+
+def test_sliver_tolerance_bounds_the_stage_error(tmp_path):
+    """--sliver-tolerance: 0 admits only changes that do not raise the error; a larger
+    budget removes more slivers and stays within it."""
+    pts, cells = cube_mesh(5, 50, 500)
+    rows = {}
+    for tol in (0.0, 0.1):
+        r = odtmesh.smooth(odtmesh.Mesh(pts, cells), "odt1", sweeps=3, sliver_tolerance=tol)
+        last, stage = r.records[-2], r.records[-1]
+        assert stage.stage == "slivers"
+        assert stage.error <= last.error * (1 + tol) * (1 + 1e-12)
+        rows[tol] = (last, stage)
+    assert rows[0.0][1].error <= rows[0.0][0].error * (1 + 1e-12)
+    assert rows[0.1][1].small_angles < rows[0.0][1].small_angles
+    src, out, log = tmp_path / "c.vtu", tmp_path / "o.vtu", tmp_path / "l.csv"
+    meshio.write(src, meshio.Mesh(pts, [("tetra", cells)]))
+    args = ["smooth", str(src), "-o", str(out), "-n", "3", "-q", "--log", str(log)]
+    res = CliRunner().invoke(cli, [*args, "--sliver-tolerance", "10"])
+    assert res.exit_code == 0, res.stderr
+    with log.open() as fh:
+        stage = list(csv.DictReader(fh))[-1]
+    assert stage["stage"] == "slivers"
+    assert int(stage["small_angles"]) == rows[0.1][1].small_angles
+    with pytest.raises(odtmesh.OdtmeshError, match="tolerance"):
+        odtmesh.smooth(odtmesh.Mesh(pts, cells), "odt1", sweeps=1, sliver_tolerance=-0.1)
 
 
 def test_ten_sweeps_of_odt1_against_a_delaunay_reference():
