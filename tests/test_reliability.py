@@ -334,3 +334,61 @@ def test_fuzz_tetrahedra(mesh, smoother, metric, free_boundary):
     if smoother == "odt1" and metric != "expr:exp(x)+y**2+z**4":
         e = [x.error for x in r.records if x.stage != "slivers"]
         assert all(b <= a * (1 + 1e-12) + 1e-300 for a, b in zip(e, e[1:]))
+
+
+@st.composite
+def curved_two_material_meshes(draw):
+    """A disc of random centre, radius and resolution inside a square: Delaunay of a
+    jittered circle polygon, the square's sides and random fill; cells whose centroid
+    is inside the circle are material 1, so the interface is a curved (and sometimes
+    jagged) polyline."""
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
+    k = draw(st.integers(8, 40))
+    r = draw(st.floats(0.15, 0.35))
+    c = np.array([draw(st.floats(0.4, 0.6)), draw(st.floats(0.4, 0.6))])
+    a = 2 * np.pi * (np.arange(k) + rng.uniform(-0.3, 0.3, k)) / k
+    ring = c + r * np.c_[np.cos(a), np.sin(a)]
+    side = np.linspace(0, 1, draw(st.integers(4, 15)), endpoint=False)
+    box = np.vstack([np.c_[side, 0 * side], np.c_[1 + 0 * side, side],
+                     np.c_[1 - side, 1 + 0 * side], np.c_[0 * side, 1 - side]])  # fmt: skip
+    inner = c + rng.uniform(-1, 1, (int(0.7 * k), 2)) * r * 0.5
+    outer = rng.uniform(0.02, 0.98, (3 * k, 2))
+    outer = outer[np.linalg.norm(outer - c, axis=1) > r * 1.25]
+    pts = np.vstack([ring, box, inner, outer])
+    cells = Delaunay(pts).simplices
+    cen = pts[cells].mean(axis=1) - c
+    labels = (np.linalg.norm(cen, axis=1) < r * np.cos(np.pi / k) * 0.999).astype(np.int64)
+    return pts, cells, labels
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    curved_two_material_meshes(),
+    st.sampled_from(["laplace", "cvt1", "odt1", "odt2"]),
+    st.sampled_from(["iso", "quad:10,0,1", "expr:exp(2*x)*y^2+x^2"]),
+)
+def test_fuzz_free_boundary(mesh, smoother, metric):
+    """Sliding on curved interfaces and straight sides, with transitions: a valid mesh
+    of the same total area whose curve vertices lie on the input's polylines, each
+    material's area within the budget, odt1's error never rising."""
+    from test_boundary import material_areas, on_polyline
+
+    from odtmesh.boundary import AREA_TOLERANCE, feature_edges
+
+    pts, cells, labels = mesh
+    m = odtmesh.Mesh(pts, cells, labels=labels)
+    segs = np.asarray(m.points)[feature_edges(m)]
+    r = odtmesh.smooth(m, smoother, metric, sweeps=4, free_boundary=True)
+    out = r.mesh
+    assert np.all(np.asarray(out.volumes) > 0)
+    before, after = material_areas(m), material_areas(out)
+    assert abs(sum(after.values()) - sum(before.values())) < 1e-12
+    for g in before:
+        assert abs(after[g] / before[g] - 1) <= AREA_TOLERANCE + 1e-12
+    curve = np.unique(feature_edges(out))
+    assert np.all(on_polyline(np.asarray(out.points)[curve], segs))
+    if smoother == "odt1" and metric == "iso":
+        e = [x.error for x in r.records]
+        assert all(b <= a * (1 + 1e-12) + 1e-300 for a, b in zip(e, e[1:]))
