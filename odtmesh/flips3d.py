@@ -49,7 +49,7 @@ ERROR, DIHEDRAL = 0, 1
 ANGLE_RTOL = 1e-9
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def face_normal(p, i, j, m):
     """(x_j - x_i) x (x_m - x_i): twice the area of the face ijm times its unit normal."""
     u0 = p[j, 0] - p[i, 0]
@@ -61,14 +61,14 @@ def face_normal(p, i, j, m):
     return u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _vol(p, a, b, c, d):
     """Signed volume det[b - a, c - a, d - a] / 6."""
     n0, n1, n2 = face_normal(p, a, b, c)
     return (n0 * (p[d, 0] - p[a, 0]) + n1 * (p[d, 1] - p[a, 1]) + n2 * (p[d, 2] - p[a, 2])) / 6.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _edges_h(p, h, hi, a, b, c, d):
     """sum over the six edges of e^T H e, H = h[hi] or the mean of the vertices' h."""
     s = 0.0
@@ -92,7 +92,7 @@ def _edges_h(p, h, hi, a, b, c, d):
     return s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tet_error(p, h, fv, mode, shift, a, b, c, d):
     """The triangulation-dependent part of one tetrahedron's error.
 
@@ -114,7 +114,7 @@ def tet_error(p, h, fv, mode, shift, a, b, c, d):
     return v * _edges_h(p, h, 0 if mode == 1 else -1, a, b, c, d) / 40.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _nodal(p, h, fv, mode, o, v):
     """The nodal value of the region's f at vertex v: fv[v] - fv[o] (mode 0) or f centred
     at vertex o (mode 3); constants and affine parts cancel over a fixed region."""
@@ -123,7 +123,7 @@ def _nodal(p, h, fv, mode, o, v):
     return _fc(p, h, o, v)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _fc(p, h, o, v):
     """f(x_v) for f = (x - x_o)^T H (x - x_o) / 2, H = h[0]."""
     e0 = p[v, 0] - p[o, 0]
@@ -137,7 +137,7 @@ def _fc(p, h, o, v):
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _outward(p, i, j, m, o):
     """Unit normal of the face ijm pointing away from vertex o; (0, 0, 0) if degenerate."""
     n0, n1, n2 = face_normal(p, i, j, m)
@@ -149,7 +149,7 @@ def _outward(p, i, j, m, o):
     return n0 * sg, n1 * sg, n2 * sg
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def cos_range(p, a, b, c, d):
     """Cosines of the smallest and of the largest dihedral angle of the tetrahedron
     (1 and 1 when it is flat). The dihedral angle at the edge of two faces is pi minus
@@ -176,7 +176,7 @@ def cos_range(p, a, b, c, d):
     return min(hi, 1.0), max(lo, -1.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def max_cos(p, a, b, c, d):
     """Cosine of the smallest dihedral angle of the tetrahedron (1 when flat)."""
     return cos_range(p, a, b, c, d)[0]
@@ -208,12 +208,12 @@ def min_dihedral_cos(points, cells):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _in(cells, t, v):
     return cells[t, 0] == v or cells[t, 1] == v or cells[t, 2] == v or cells[t, 3] == v
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _local(cells, t, v):
     for q in range(4):
         if cells[t, q] == v:
@@ -221,7 +221,7 @@ def _local(cells, t, v):
     return -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _mode(fv, convex, h, vs):
     if fv.shape[0] > 0:
         ok = True
@@ -451,7 +451,7 @@ def _evaluate44(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, 
     return _decide(crit, old, new, oc, nc, floor_cos, 3, u, w1, p, q, r, d, e, w2, f)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e, w2, f):
     """(kind, gain, error increase, u, w, a, b, c, d, e, w2, f) if the flip is wanted,
     else kind 0."""
@@ -712,7 +712,7 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
     return cells, nbr, cons, origin, m_new, nflips, made[:nmade], derr_total
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _set_positive(points, cells, s, a, b, c, d):
     """Cell s := (a, b, c, d), or (b, a, c, d) if that is the positive orientation."""
     if _vol(points, a, b, c, d) < 0.0:
