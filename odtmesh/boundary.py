@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import MeshError
+from .geometry import cross2, volume_gradients
 from .kernels import star_entries
 from .mesh import Mesh
 
@@ -216,8 +217,6 @@ def slide(
     """
     if idx.size == 0:
         return 0
-    from .geometry import volume_gradients
-
     verts = cv.sliders[idx]
     lo, hi = cv.bounds(idx)
     # pieces: the interval split at the polyline's knots inside it
@@ -304,10 +303,6 @@ def slide(
     return int(pick.size)
 
 
-def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-
 def _area_budget(cv, idx, owner, a, b, A, B, lo, hi, points, tlo, thi, bad) -> None:
     """Narrow each piece's range [tlo, thi] so that the slider's two curve edges stay
     close to the input polyline in area.
@@ -319,7 +314,7 @@ def _area_budget(cv, idx, owner, a, b, A, B, lo, hi, points, tlo, thi, bad) -> N
     linear in t, bounds each material's change by AREA_TOLERANCE of its area. Straight
     pieces have zero area and are not narrowed."""
     knots, kxy = cv.knots, cv.knot_xy
-    ccum = np.r_[0.0, np.cumsum(_cross(kxy[:-1], kxy[1:]))]
+    ccum = np.r_[0.0, np.cumsum(cross2(kxy[:-1], kxy[1:]))]
     o = idx[owner]
     P, N = points[cv.prev[o]], points[cv.next[o]]
     sp, sn = lo[owner], hi[owner]
@@ -337,9 +332,9 @@ def _area_budget(cv, idx, owner, a, b, A, B, lo, hi, points, tlo, thi, bad) -> N
         has = i <= j
         i, j = np.minimum(i, len(knots) - 1), np.clip(j, 0, len(knots) - 1)
         if first:
-            val = _cross(u, kxy[i]) + (ccum[j] - ccum[i]) + _cross(kxy[j], x) + _cross(x, u)
+            val = cross2(u, kxy[i]) + (ccum[j] - ccum[i]) + cross2(kxy[j], x) + cross2(x, u)
         else:
-            val = _cross(x, kxy[i]) + (ccum[j] - ccum[i]) + _cross(kxy[j], u) + _cross(u, x)
+            val = cross2(x, kxy[i]) + (ccum[j] - ccum[i]) + cross2(kxy[j], u) + cross2(u, x)
         return np.where(has, val, 0.0)
 
     for u, su, first in ((P, sp, True), (N, sn, False)):

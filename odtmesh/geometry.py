@@ -55,6 +55,11 @@ def volume_gradients(x: np.ndarray, facet: np.ndarray) -> tuple[np.ndarray, np.n
     return np.abs(side), g
 
 
+def cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The 2D cross product u_x v_y - u_y v_x over the last axis."""
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
 def triangle_angles(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
     """Interior angles (M, 3) in degrees of triangles; angle k at local vertex k."""
     x = points[cells]
@@ -63,7 +68,7 @@ def triangle_angles(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
         u = x[:, (k + 1) % 3] - x[:, k]
         v = x[:, (k + 2) % 3] - x[:, k]
         if x.shape[2] == 2:
-            cr = np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+            cr = np.abs(cross2(u, v))
         else:
             cr = np.linalg.norm(np.cross(u, v), axis=1)
         out[:, k] = np.degrees(np.arctan2(cr, np.einsum("ij,ij->i", u, v)))

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels
+from .geometry import cross2
 
 #: relative tolerance for "straight": the knots between a and b are within this of the line
 STRAIGHT = 1e-10
@@ -42,13 +43,9 @@ MIN_ANGLE = 20.0
 LEAVE_STEPS = (1.0, 0.5, 0.25)
 
 
-def _cross(u, v):
-    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-
 def _lemma1(x, p, q, h):
     """Lemma 1 of the triangles (x, p_k, q_k) in one Hessian h; signed area."""
-    area = 0.5 * _cross(p - x, q - x)
+    area = 0.5 * cross2(p - x, q - x)
     s = sum(np.einsum("...i,ij,...j->...", u, h, u) for u in (p - x, q - x, p - q))
     return area, area * s / 24.0
 
@@ -61,7 +58,7 @@ def _min_angle(x, p, q, h):
     worst = 180.0
     for a, b, c in ((x, p, q), (p, q, x), (q, x, p)):
         u, v = b - a, c - a
-        ang = np.degrees(np.arctan2(np.abs(_cross(u, v)), np.einsum("ki,ki->k", u, v)))
+        ang = np.degrees(np.arctan2(np.abs(cross2(u, v)), np.einsum("ki,ki->k", u, v)))
         worst = min(worst, float(ang.min()))
     return worst
 
@@ -75,7 +72,7 @@ def _odt_point(x, p, q, h):
     fp = 0.5 * np.einsum("ki,ij,kj->k", p - x, h, p - x)
     fq = 0.5 * np.einsum("ki,ij,kj->k", q - x, h, q - x)
     big = (g * (fp + fq)[:, None]).sum(axis=0)
-    area = 0.5 * _cross(p - x, q - x).sum()
+    area = 0.5 * cross2(p - x, q - x).sum()
     return x - np.linalg.solve(h, big) / area, area, big
 
 
@@ -111,7 +108,7 @@ class Pass:
         ln = float(np.hypot(*d))
         if ln == 0 or not inner.size:
             return ln > 0
-        dist = np.abs(_cross(d, inner - pa)) / ln
+        dist = np.abs(cross2(d, inner - pa)) / ln
         return bool(dist.max() <= STRAIGHT * ln)
 
     def _arc(self, a: int, b: int) -> tuple[float, float]:
