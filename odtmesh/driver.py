@@ -23,7 +23,7 @@ from .errors import OdtmeshError
 from .geometry import angle_stats, spatial_order, volume_gradients
 from .mesh import Mesh
 from .metrics import HESSIAN_FLOOR, Density, Expression, Metric, iso, parse_density, parse_metric
-from .slivers import SLIVER_TOLERANCE
+from .slivers import SLIVER_TOLERANCE, remove_slivers
 from .smoothers import Smoother, get
 from .smoothers._sweep import sweep as sweep_kernel
 
@@ -500,8 +500,6 @@ class _State:
 
     def remove_slivers(self, tolerance: float) -> tuple[int, int]:
         """The 3D sliver stage (``odtmesh.slivers``): (vertices perturbed, flips)."""
-        from .slivers import remove_slivers
-
         fd = self.metric.flip_data(self.points, self.cells, self.perm)
         err = self.metric.error(self.points, self.cells, self.perm)
         cap, m = self._capacity()
