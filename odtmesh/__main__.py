@@ -5,8 +5,6 @@ at any moment ends with one line and status 130, never a traceback."""
 
 from __future__ import annotations
 
-import sys
-
 from . import _signals
 
 
@@ -16,9 +14,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         from .cli import main as run
     except (KeyboardInterrupt, _signals.Terminated):
-        code, word = _signals.pending() or (130, "interrupted")
-        sys.stderr.write(f"odtmesh: {word}\n")
-        sys.exit(code)
+        _signals.leave()
     run(argv)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import signal
 import sys
+from typing import NoReturn
 
 #: exit status and word of each signal handled: 128 + the signal's number
 EXIT = {signal.SIGINT: (130, "interrupted"), signal.SIGTERM: (143, "terminated")}
@@ -20,9 +21,13 @@ class Terminated(BaseException):
     """Raised from the SIGTERM handler so that clean-ups (temporary files) run."""
 
 
+def _exception(signum: int) -> BaseException:
+    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
 def _handler(signum: int, frame: object) -> None:  # noqa: ARG001 - signal's signature
     _received.append(signum)
-    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+    raise _exception(signum)
 
 
 def _unraisable(info) -> None:  # noqa: ANN001 - sys.UnraisableHookArgs
@@ -44,7 +49,20 @@ def pending() -> tuple[int, str] | None:
     return EXIT[_received[0]] if _received else None
 
 
+def status() -> tuple[int, str]:
+    """The exit status and word for an interruption: the signal's, else Ctrl-C's (a
+    KeyboardInterrupt raised while no handler of ours was installed)."""
+    return pending() or EXIT[signal.SIGINT]
+
+
+def leave() -> NoReturn:
+    """End the process for an interruption: one line on stderr and the status."""
+    code, word = status()
+    sys.stderr.write(f"odtmesh: {word}\n")
+    sys.exit(code)
+
+
 def check() -> None:
     """Raise again a signal that was received but swallowed on the way."""
     if _received:
-        raise Terminated() if _received[0] == signal.SIGTERM else KeyboardInterrupt()
+        raise _exception(_received[0])

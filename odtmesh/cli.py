@@ -66,12 +66,12 @@ def handle_errors(fn):
         except OdtmeshError as exc:
             raise DataError(str(exc)) from None
         except (KeyboardInterrupt, _signals.Terminated):
-            raise Interrupted(*(_signals.pending() or (130, "interrupted"))) from None
+            raise Interrupted(*_signals.status()) from None
         except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise
         except Exception as exc:  # a bug: one line, the traceback only on request
             if _signals.pending():  # a library turned the signal into another error
-                raise Interrupted(*_signals.pending()) from None
+                raise Interrupted(*_signals.status()) from None
             if os.environ.get("ODTMESH_DEBUG"):
                 traceback.print_exc()
             msg = " ".join(str(exc).split())
@@ -237,9 +237,8 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     "--slivers/--no-slivers",
     default=None,
     help="Tetrahedra: after the sweeps, raise the smallest dihedral angles by flips and "
-    "vertex perturbation, the error rising by at most --sliver-tolerance.  [default: on "
-    "for tetrahedra, "
-    "off with --no-swap]",
+    "vertex perturbation, the error rising by at most --sliver-tolerance.  "
+    "[default: on for tetrahedra, off with --no-swap]",
 )
 @click.option(
     "--sliver-tolerance",
@@ -551,6 +550,4 @@ def main(argv: list[str] | None = None) -> None:
     try:
         cli.main(args=argv, prog_name="odtmesh")
     except (KeyboardInterrupt, _signals.Terminated):  # outside a command (parsing)
-        code, word = _signals.pending() or (130, "interrupted")
-        click.echo(f"odtmesh: {word}", err=True)
-        sys.exit(code)
+        _signals.leave()
