@@ -13,7 +13,7 @@ def main(argv: list[str] | None = None) -> None:
     _signals.install()
     try:
         from .cli import main as run
-    except (KeyboardInterrupt, _signals.Terminated):
+    except (KeyboardInterrupt, _signals.Stopped):
         _signals.leave()
     run(argv)
 

@@ -1,9 +1,11 @@
 """Ctrl-C and SIGTERM on the command line.
 
-A signal is remembered as well as raised: a library that catches the KeyboardInterrupt
-and carries on, or turns it into another exception (numba does both while it compiles),
-cannot lose it. This module imports nothing heavy, so that the handlers are in place
-before numpy and the kernels load."""
+A signal is remembered as well as raised: a library that catches the exception and
+carries on, or turns it into another exception (numba does both while it compiles),
+cannot lose it. Both signals raise ``Stopped``, not KeyboardInterrupt, which click
+would turn into "Aborted!" and status 1 while it parses the arguments. This module
+imports nothing heavy, so that the handlers are in place before numpy and the kernels
+load."""
 
 from __future__ import annotations
 
@@ -17,23 +19,20 @@ EXIT = {signal.SIGINT: (130, "interrupted"), signal.SIGTERM: (143, "terminated")
 _received: list[int] = []
 
 
-class Terminated(BaseException):
-    """Raised from the SIGTERM handler so that clean-ups (temporary files) run."""
-
-
-def _exception(signum: int) -> BaseException:
-    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+class Stopped(BaseException):
+    """Raised from the handlers so that clean-ups (temporary files) run; what ended the
+    run is ``pending()``."""
 
 
 def _handler(signum: int, frame: object) -> None:  # noqa: ARG001 - signal's signature
     _received.append(signum)
-    raise _exception(signum)
+    raise Stopped()
 
 
 def _unraisable(info) -> None:  # noqa: ANN001 - sys.UnraisableHookArgs
     """Keep quiet about a signal raised inside a callback that cannot pass it on (a
     ctypes callback of llvmlite): it is remembered and raised again by check()."""
-    if not isinstance(info.exc_value, (KeyboardInterrupt, Terminated)):
+    if not isinstance(info.exc_value, Stopped):
         sys.__unraisablehook__(info)
 
 
@@ -65,4 +64,4 @@ def leave() -> NoReturn:
 def check() -> None:
     """Raise again a signal that was received but swallowed on the way."""
     if _received:
-        raise _exception(_received[0])
+        raise Stopped()

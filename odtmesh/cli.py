@@ -65,7 +65,7 @@ def handle_errors(fn):
             return fn(*args, **kwargs)
         except OdtmeshError as exc:
             raise DataError(str(exc)) from None
-        except (KeyboardInterrupt, _signals.Terminated):
+        except (KeyboardInterrupt, _signals.Stopped):
             raise Interrupted(*_signals.status()) from None
         except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise
@@ -549,5 +549,5 @@ def main(argv: list[str] | None = None) -> None:
     _signals.install()
     try:
         cli.main(args=argv, prog_name="odtmesh")
-    except (KeyboardInterrupt, _signals.Terminated):  # outside a command (parsing)
+    except (KeyboardInterrupt, _signals.Stopped):  # outside a command (parsing)
         _signals.leave()

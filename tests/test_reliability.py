@@ -74,12 +74,12 @@ def test_a_swallowed_signal_is_not_lost(monkeypatch, sig, code):
         try:
             os.kill(os.getpid(), sig)
             time.sleep(1)  # the handler runs here
-        except (KeyboardInterrupt, _signals.Terminated):
+        except (KeyboardInterrupt, _signals.Stopped):
             pass  # what a library might do
         assert _signals.pending() == (code, _signals.EXIT[sig][1])
         with pytest.raises(BaseException) as info:
             _signals.check()
-        assert isinstance(info.value, KeyboardInterrupt if code == 130 else _signals.Terminated)
+        assert isinstance(info.value, _signals.Stopped)
 
         @handle_errors
         def mangled():
@@ -91,6 +91,36 @@ def test_a_swallowed_signal_is_not_lost(monkeypatch, sig, code):
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_while_click_parses_is_ours_not_clicks(monkeypatch, capsys, sig, code):
+    """click catches a KeyboardInterrupt raised while it parses the arguments and ends
+    with "Aborted!" and status 1; our signals pass through it to our own line."""
+    import click
+
+    from odtmesh import _signals
+    from odtmesh.cli import main
+
+    monkeypatch.setattr(_signals, "_received", [])
+    monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)
+    old = {s: signal.getsignal(s) for s in _signals.EXIT}
+    parse = click.Command.make_context
+
+    def make_context(self, *a, **k):
+        os.kill(os.getpid(), sig)
+        time.sleep(1)
+        return parse(self, *a, **k)
+
+    monkeypatch.setattr(click.Command, "make_context", make_context)
+    try:
+        with pytest.raises(SystemExit) as info:
+            main(["smooth", str(SAMPLES / "square.vtu"), "-n", "1"])
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    assert info.value.code == code
+    assert capsys.readouterr().err.strip() == f"odtmesh: {_signals.EXIT[sig][1]}"
 
 
 def test_interrupt_while_starting_is_one_line(tmp_path):
