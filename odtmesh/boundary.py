@@ -318,11 +318,10 @@ def _area_budget(cv, idx, owner, a, b, A, B, lo, hi, points, tlo, thi, bad) -> N
     o = idx[owner]
     P, N = points[cv.prev[o]], points[cv.next[o]]
     sp, sn = lo[owner], hi[owner]
-    rate = cv.budget[np.clip(np.searchsorted(knots, a, side="right") - 1, 0, len(knots) - 1)]
-
-    def twice_area(u, su, x, first):
-        """Twice the signed area between the chord u-x and the polyline u..x (first:
-        u before x on the arclength axis; else x before u)."""
+    last = len(knots) - 1
+    rate = cv.budget[np.clip(np.searchsorted(knots, a, side="right") - 1, 0, last)]
+    for u, su, first in ((P, sp, True), (N, sn, False)):
+        # the knots strictly between u and the piece, the same for every x on it
         if first:
             i = np.searchsorted(knots, su, side="right")
             j = np.searchsorted(knots, a, side="right") - 1
@@ -330,17 +329,14 @@ def _area_budget(cv, idx, owner, a, b, A, B, lo, hi, points, tlo, thi, bad) -> N
             i = np.searchsorted(knots, b, side="left")
             j = np.searchsorted(knots, su, side="left") - 1
         has = i <= j
-        i, j = np.minimum(i, len(knots) - 1), np.clip(j, 0, len(knots) - 1)
-        if first:
-            val = cross2(u, kxy[i]) + (ccum[j] - ccum[i]) + cross2(kxy[j], x) + cross2(x, u)
-        else:
-            val = cross2(x, kxy[i]) + (ccum[j] - ccum[i]) + cross2(kxy[j], u) + cross2(u, x)
-        return np.where(has, val, 0.0)
-
-    for u, su, first in ((P, sp, True), (N, sn, False)):
+        ki, kj = kxy[np.minimum(i, last)], kxy[np.clip(j, 0, last)]
+        inner = ccum[np.clip(j, 0, last)] - ccum[np.minimum(i, last)]
         g = []
         for x, sx in ((A, a), (B, b)):
-            area2 = twice_area(u, su, x, first)
+            start, end = (u, x) if first else (x, u)
+            # twice the signed area of the polygon start, knots i..j, end (shoelace)
+            area2 = cross2(start, ki) + inner + cross2(kj, end) + cross2(end, start)
+            area2 = np.where(has, area2, 0.0)
             cap = 2 * rate * np.abs(sx - su) * (1 + 1e-9) + 1e-300
             g.append((area2 - cap, -area2 - cap))
         for g0, g1 in zip(*g):
