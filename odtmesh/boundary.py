@@ -81,13 +81,17 @@ class Curves:
         return a + t[:, None] * (b - a)
 
 
+def _facet_edges(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """For every constrained facet of a cell: the cell and the edge (sorted ends)."""
+    cells = np.asarray(mesh.cells)
+    t, k = np.nonzero(np.asarray(mesh.constrained_facets))
+    e = np.stack([cells[t, (k + 1) % 3], cells[t, (k + 2) % 3]], axis=1)
+    return t, np.sort(e, axis=1)
+
+
 def feature_edges(mesh: Mesh) -> np.ndarray:
     """Unique edges (E, 2) on the boundary, on material interfaces or constrained."""
-    cf = np.asarray(mesh.constrained_facets)
-    cells = np.asarray(mesh.cells)
-    t, k = np.nonzero(cf)
-    e = np.stack([cells[t, (k + 1) % 3], cells[t, (k + 2) % 3]], axis=1)
-    return np.unique(np.sort(e, axis=1), axis=0)
+    return np.unique(_facet_edges(mesh)[1], axis=0)
 
 
 def curves(
@@ -119,20 +123,19 @@ def curves(
     cosang = np.einsum("ij,ij->i", u, w) / (np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1))
     turn = np.degrees(np.arccos(np.clip(cosang, -1, 1)))
     corner[two[turn > corner_angle]] = True
-    return _chains(pts, nb, d[:, 1], start, on_curve, corner, _edge_budget(mesh, edges))
+    return _chains(pts, nb, d[:, 1], start, on_curve, corner, _edge_budget(mesh))
 
 
-def _edge_budget(mesh: Mesh, edges: np.ndarray) -> dict[tuple[int, int], float]:
+def _edge_budget(mesh: Mesh) -> dict[tuple[int, int], float]:
     """AREA_TOLERANCE * min(area / perimeter) over the materials beside each feature edge:
     deviations bounded by it per unit length add up to at most AREA_TOLERANCE of each
     material's area (the perimeter counts every feature edge of the material)."""
-    cells = np.asarray(mesh.cells)
     pts = np.asarray(mesh.points)
-    labels = np.zeros(len(cells), np.int64) if mesh.labels is None else np.asarray(mesh.labels)
+    n_cells = len(mesh.cells)
+    labels = np.zeros(n_cells, np.int64) if mesh.labels is None else np.asarray(mesh.labels)
     _, lab = np.unique(labels, return_inverse=True)
     area = np.bincount(lab, weights=np.abs(np.asarray(mesh.volumes)))
-    t, k = np.nonzero(np.asarray(mesh.constrained_facets))
-    e = np.sort(np.stack([cells[t, (k + 1) % 3], cells[t, (k + 2) % 3]], axis=1), axis=1)
+    t, e = _facet_edges(mesh)
     length = np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1)
     perimeter = np.bincount(lab[t], weights=length, minlength=len(area))
     ratio = AREA_TOLERANCE * area[lab[t]] / np.maximum(perimeter[lab[t]], 1e-300)
