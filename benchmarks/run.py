@@ -43,7 +43,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
 import odtmesh  # noqa: E402
-from odtmesh import flips  # noqa: E402
+from odtmesh import flips, kernels  # noqa: E402
 from odtmesh.geometry import spatial_order  # noqa: E402
 
 SMOOTHERS = ["laplace", "cvt1", "cvt2", "odt1"]
@@ -175,6 +175,9 @@ def bench_size(n, repeats, tmp, log):
     moved = odtmesh.smooth(mesh, "odt1", sweeps=1, swap=False).mesh
     m2 = odtmesh.Mesh(moved.points, moved.cells)
 
+    h_iso = 2 * np.eye(2)[None]
+    floor = float(kernels.cells_max_cos(np.array(mesh.points), np.array(mesh.cells), h_iso).max())
+
     def swaps():
         c = np.array(m2.cells, dtype=np.int64)
         nb = np.array(m2.neighbours, dtype=np.int64)
@@ -188,6 +191,8 @@ def bench_size(n, repeats, tmp, log):
             2 * np.eye(2)[None],
             np.zeros(0),
             np.zeros(0, dtype=bool),
+            2 * np.eye(2)[None],
+            floor,  # the angle guard, as in a run
             10**9,
         )
         return time.perf_counter() - t

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
+from .angles import GUARD_TOL
 from .errors import MeshError
 from .geometry import cross2, volume_gradients
 from .kernels import star_entries
@@ -208,7 +210,16 @@ _VINV = np.linalg.inv(np.vander(_T, 4, increasing=True))
 
 
 def slide(
-    points, cells, ptr, inc_t, inc_k, cv: Curves, idx: np.ndarray, h: np.ndarray, frac: float
+    points,
+    cells,
+    ptr,
+    inc_t,
+    inc_k,
+    cv: Curves,
+    idx: np.ndarray,
+    h: np.ndarray,
+    frac: float,
+    floor_cos: float = 1.0,
 ) -> int:
     """Move the sliders ``cv.sliders[idx]`` (one colour class) along their polylines.
 
@@ -216,7 +227,10 @@ def slide(
     local error sum_tau Q(tau, f, 1) over its star, Lemma 1 with the vertex's Hessian:
     exact for quadratic f, where the error is a cubic in the position along each straight
     piece of the polyline, minimised exactly (endpoints and roots of its derivative).
-    Cells keep at least ``frac`` of the star's mean area. Returns how many moved.
+    Cells keep at least ``frac`` of the star's mean area, and the star's smallest angle
+    in the metric of f (``kernels.tri_max_cos`` with ``h``) at least min(floor, before),
+    the floor of cosine ``floor_cos``: a slide that would break that is not made.
+    Returns how many moved.
     """
     if idx.size == 0:
         return 0
@@ -299,10 +313,16 @@ def slide(
     stay = _local_error(points, cells, other, vol, e_own, h, verts, len(verts))
     go = here[owner[pick]] < stay[owner[pick]] * (1 - 1e-12)
     pick = pick[go]
-    new_s = a[pick] + tbest[pick] * (b[pick] - a[pick])
     v_ids = idx[owner[pick]]
-    points[cv.sliders[v_ids]] = A[pick] + tbest[pick, None] * (B[pick] - A[pick])
-    cv.s[cv.sliders[v_ids]] = new_s
+    sv = cv.sliders[v_ids]
+    before = kernels.stars_max_cos(points, cells, ptr, inc_t, h, sv)
+    old = points[sv].copy()
+    points[sv] = A[pick] + tbest[pick, None] * (B[pick] - A[pick])
+    after = kernels.stars_max_cos(points, cells, ptr, inc_t, h, sv)
+    ok = after <= np.maximum(floor_cos, before) + GUARD_TOL
+    points[sv[~ok]] = old[~ok]
+    pick, sv = pick[ok], sv[ok]
+    cv.s[sv] = a[pick] + tbest[pick] * (b[pick] - a[pick])
     return int(pick.size)
 
 

@@ -251,6 +251,14 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     "slivers).",
 )
 @click.option(
+    "--guard/--no-guard",
+    default=True,
+    show_default=True,
+    help="Never let a move or flip make a cell's smallest angle (triangles: in the metric "
+    "of f; tetrahedra: dihedral) smaller than the input's smallest, so the output is never "
+    "worse than the input. --no-guard moves each vertex by its smoother's formula alone.",
+)
+@click.option(
     "--log",
     "log_path",
     type=click.Path(path_type=Path, dir_okay=False),
@@ -282,6 +290,7 @@ def smooth(
     swap: bool,
     slivers: bool | None,
     sliver_tolerance: float,
+    guard: bool,
     log_path: Path | None,
     no_timings: bool,
     quiet: bool,
@@ -359,6 +368,7 @@ def smooth(
         "free_boundary": free_boundary,
         "transitions": transitions,
         "corner_angle": corner_angle,
+        "guard": guard,
     }
     if fix_tags and not free_boundary:
         raise click.UsageError("--fix-tag pins vertices that --free-boundary would move; add it")

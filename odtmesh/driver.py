@@ -99,6 +99,7 @@ def smooth(
     slivers: bool | None = None,
     transitions: bool = True,
     sliver_tolerance: float = SLIVER_TOLERANCE,
+    guard: bool = True,
 ) -> Result:
     """Smooth ``mesh`` by ``sweeps`` Gauss-Seidel sweeps of ``smoother``.
 
@@ -116,8 +117,13 @@ def smooth(
     ``transitions`` (and ``free_boundary``) vertices may also leave a straight boundary
     piece into the domain or join it (``odtmesh.transitions``).
 
-    Tetrahedra: ``swap`` makes 2-3, 3-2 and 4-4 flips (``odtmesh.flips3d``), and no move or
-    flip makes the minimum dihedral angle smaller than the input's; ``slivers`` (default:
+    ``guard`` (default on): no move and no flip makes a cell's smallest angle smaller than
+    min(the input's smallest angle, the cell's before): for triangles measured in the
+    metric of f (the Hessians the moves use), for tetrahedra the dihedral angle; so the
+    output's smallest angle is never below the input's. ``guard=False``: each vertex goes
+    where its smoother's formula (and the feasibility rule) puts it.
+
+    Tetrahedra: ``swap`` makes 2-3, 3-2 and 4-4 flips (``odtmesh.flips3d``); ``slivers`` (default:
     on in 3D with ``swap``; off with ``swap=False``, which asks for the moves alone) runs
     the sliver stage (``odtmesh.slivers``) after the last sweep, logged
     in its own record with stage "slivers"; its changes raise the error by at most
@@ -139,6 +145,8 @@ def smooth(
         raise OdtmeshError(f"a density is used by cvt2 only, not by {sm.name}")
     if line_search and not (sm.name == "odt2" and isinstance(metric, Expression)):
         raise OdtmeshError("the line search needs -s odt2 and an expr: metric (a known f)")
+    if mesh.keep_topology:  # e.g. higher-order cells: their nodes sit on the edges
+        swap = transitions = slivers = False
     if slivers is None:  # the stage perturbs and flips: not for a moves-only run
         slivers = d == 3 and swap
     if slivers and d != 3:
@@ -159,11 +167,13 @@ def smooth(
             from .surface import constraints
 
             surf = constraints(mesh, pinned)
-    state = _State(mesh, metric, density, line_search, cv, surf)
+    state = _State(mesh, metric, density, line_search, cv, surf, guard)
     records = [state.record(0, 0, 0, 0.0, stage="input")]
     stop = "sweeps"
     if callback is not None and callback(records[0]) is False:
-        return Result(mesh, records, "callback", state.info(sm), mesh)
+        return Result(
+            mesh, records, "callback", dict(state.info(sm), keep_topology=mesh.keep_topology), mesh
+        )
     for s in range(1, sweeps + 1):
         t0 = time.perf_counter()
         moved = state.sweep(sm)
@@ -190,7 +200,8 @@ def smooth(
         if callback is not None:
             callback(rec)
     out = Mesh._trusted(mesh, *state.arrays(), constrained=state.constrained_out())
-    return Result(out, records, stop, state.info(sm), mesh)
+    info = dict(state.info(sm), keep_topology=mesh.keep_topology)
+    return Result(out, records, stop, info, mesh)
 
 
 class _State:
@@ -209,6 +220,7 @@ class _State:
         line_search: bool = False,
         cv: Curves | None = None,
         surf: tuple[np.ndarray, np.ndarray] | None = None,
+        guard: bool = True,
     ) -> None:
         self.metric = metric
         self.slid = 0
@@ -257,11 +269,18 @@ class _State:
         self.col = kernels.greedy_colouring(self.cells, self.moving, ptr, inc_t)
         self.pending = np.zeros((0, 2), dtype=np.int64)
         self.colours = int(self.col.max() + 1) if self.free.any() else 0
-        # in 3D no move or flip makes a dihedral angle smaller than the input's smallest
-        d = pts.shape[1]
-        self.floor_cos = (
-            float(flips3d.min_dihedral_cos(self.points, self.cells).max()) if d == 3 else 1.0
-        )
+        # the angle guard: no move or flip makes an angle (triangles: in the metric of f;
+        # tetrahedra: a dihedral angle) smaller than the input's smallest (cosine 1: off)
+        self.floor_cos = 1.0
+        if guard:
+            cos = kernels.cells_max_cos(self.points, self.cells, self.guard_metric())
+            self.floor_cos = float(cos.max())
+
+    def guard_metric(self) -> np.ndarray:
+        """The Hessians (1, d, d) or (N, d, d) in which the angle guard measures triangle
+        angles: the ones the moves use."""
+        h = self.metric.vertex_hessians(self.points, self.cells, self.perm)
+        return np.ascontiguousarray(h, dtype=np.float64)
 
     @property
     def labels_w(self) -> np.ndarray:
@@ -395,15 +414,14 @@ class _State:
             aptr, adj = kernels.adjacency(self.cells, n, ptr, inc_t)
         else:
             aptr = adj = np.zeros(1, dtype=np.int64)
-        h = self.metric.vertex_hessians(self.points, self.cells, self.perm)
-        h = np.ascontiguousarray(h, dtype=np.float64)
+        h = self.guard_metric()
         hinv = np.linalg.inv(h)
         if self.density is not None:
             dens = self.density.cell_values(self.points, self.cells, self.perm)
         else:
             dens = np.zeros(0)
         args = (self.cells, ptr, inc_t, inc_k, order, class_ptr, sm.kind, h, hinv, np.eye(d),
-                dens, aptr, adj, MIN_VOLUME_FRACTION, SLIDES, self.floor_cos, self.ckind,
+                dens, aptr, adj, MIN_VOLUME_FRACTION, SLIDES, self.floor_cos, h, self.ckind,
                 self.cdir)  # fmt: skip
         ncls = len(class_ptr) - 1
         self.slid = 0
@@ -433,7 +451,7 @@ class _State:
                     moved += interior(c)
                 idx = np.flatnonzero(scol == c)
                 slid = slide(self.points, self.cells, ptr, inc_t, inc_k, self.cv, idx, h,
-                             MIN_VOLUME_FRACTION)  # fmt: skip
+                             MIN_VOLUME_FRACTION, self.floor_cos)  # fmt: skip
                 if slid and fv is not None:
                     sv = self.cv.sliders[idx]
                     fv[sv] = fn.values(self.points[sv])
@@ -471,6 +489,8 @@ class _State:
             np.ascontiguousarray(fd.hessians, dtype=np.float64),
             np.ascontiguousarray(fd.values, dtype=np.float64),
             np.ascontiguousarray(fd.convex),
+            self.guard_metric(),
+            self.floor_cos,
             MAX_FLIPS_PER_CELL * len(self.cells),
         )
         if n:

@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .angles import GUARD_TOL, tri_max_cos
+
 #: relative decrease of the pair's error a flip must achieve (cocircular quads never cycle)
 RTOL = 1e-12
 #: new triangles must keep at least this fraction of the quadrilateral's area
@@ -75,8 +77,13 @@ def _nodal(p, fv, fmin, a, b, c):
 
 
 @njit(cache=True, inline="always")
-def _gain(points, cells, nbr, h, fv, convex, t, k):
+def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d).
+
+    A flip is never made when it would make the pair's smallest angle, measured in the
+    metric ``gh`` of f (``kernels.tri_max_cos``), smaller than min(floor, before), the
+    floor of cosine ``floor_cos`` (1: no guard). For one Hessian the error test is the
+    empty-circle test in its metric, which never lowers the pair's smallest angle there.
 
     One Hessian (h of shape (1, 2, 2)): Lemma 1 in it, i.e. the empty-circle test in that
     metric. One per vertex: Theorem 2 on the nodal values ``fv`` where f is convex at all
@@ -111,30 +118,36 @@ def _gain(points, cells, nbr, h, fv, convex, t, k):
         new = _lemma1_own(points, h, c, a, d) + _lemma1_own(points, h, d, b, c)
     if not old - new > RTOL * abs(old):
         return 0.0, u, j, d
+    if floor_cos < 1.0:
+        oc = max(tri_max_cos(points, gh, c, a, b), tri_max_cos(points, gh, d, b, a))
+        nc = max(tri_max_cos(points, gh, c, a, d), tri_max_cos(points, gh, d, b, c))
+        if nc > max(floor_cos, oc) + GUARD_TOL:
+            return 0.0, u, j, d
     return old - new, u, j, d
 
 
 @njit(cache=True, parallel=True)
-def _candidates(points, cells, nbr, cons, h, fv, convex):
+def _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos):
     """Interior edges (each once) whose flip lowers the error, flagged in parallel."""
     m = cells.shape[0]
     flag = np.zeros((m, 3), dtype=np.bool_)
     for t in prange(m):
         for k in range(3):
             if nbr[t, k] > t and not cons[t, k]:
-                g, u, j, d = _gain(points, cells, nbr, h, fv, convex, t, k)
+                g, u, j, d = _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k)
                 flag[t, k] = g > 0.0
     return flag
 
 
 @njit(cache=True)
-def lawson(points, cells, nbr, cons, h, fv, convex, max_flips):
-    """Flip until no flip lowers the interpolation error of f (see ``_gain``).
+def lawson(points, cells, nbr, cons, h, fv, convex, gh, floor_cos, max_flips):
+    """Flip until no flip lowers the interpolation error of f (see ``_gain``), each flip
+    kept by the angle guard (``gh``, ``floor_cos``; see ``_gain``).
 
     Returns the number of flips and the new edges (F, 2) they made.
     """
     m = cells.shape[0]
-    flag = _candidates(points, cells, nbr, cons, h, fv, convex)
+    flag = _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos)
     cap = 64
     for t in range(m):
         for k in range(3):
@@ -158,7 +171,7 @@ def lawson(points, cells, nbr, cons, h, fv, convex, max_flips):
         k = st_k[top]
         if nbr[t, k] < 0 or cons[t, k]:
             continue
-        g, u, j, d = _gain(points, cells, nbr, h, fv, convex, t, k)
+        g, u, j, d = _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k)
         if not g > 0.0:
             continue
         c = cells[t, k]

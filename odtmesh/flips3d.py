@@ -34,10 +34,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .angles import FAST
 from .flips import push_edge
 
-#: as kernels.FAST (kernels imports this module, so it is spelled out here)
-FAST = {"contract", "arcp", "nsz", "reassoc", "afn"}
 #: relative decrease of the region's error a flip must achieve
 RTOL = 1e-12
 #: each new tetrahedron must keep at least this fraction of the region's volume

@@ -25,6 +25,12 @@ def signed_volumes(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
     return det / math.factorial(d)
 
 
+def facet_keys(f: np.ndarray) -> np.ndarray:
+    """One opaque, order-independent key per row of vertex ids (for matching facets)."""
+    f = np.ascontiguousarray(np.sort(np.asarray(f, dtype=np.int64), axis=1))
+    return f.view(np.dtype((np.void, 8 * f.shape[1]))).ravel()
+
+
 def facet_normals(facet: np.ndarray) -> np.ndarray:
     """Area-weighted normals of facets given as (P, d, d) vertex coordinates.
 

@@ -1,13 +1,19 @@
-"""Reading and writing meshes through meshio, keeping everything odtmesh does not touch.
+"""Reading and writing meshes, keeping everything odtmesh does not touch.
 
-``read`` builds a :class:`~odtmesh.mesh.Mesh` of the simplex cells (triangles) and keeps
-the meshio mesh it came from; ``write`` puts the smoothed points and cells back into it:
-other cell blocks, unreferenced points, point data, cell data, field data and cell and
-point sets are written as they were read. Points are never renumbered and a cell keeps
-its row through flips, so per-cell data stays attached to its cell. Point data stays
-attached to its vertex (it is the input's data at that vertex, not re-interpolated).
+``read`` builds a :class:`~odtmesh.mesh.Mesh` of the simplex cells (triangles or
+tetrahedra, of any order: higher-order cells are smoothed as their first-order skeleton,
+see ``odtmesh.highorder``) and keeps the file it came from; ``write`` puts the smoothed
+points and cells back into it: other cell blocks, unreferenced points, point data, cell
+data, field data and cell and point sets are written as they were read. Points are never
+renumbered and a cell keeps its row through flips, so per-cell data stays attached to its
+cell, and its orientation as stored (a clockwise surface stays clockwise). Point data
+stays attached to its vertex (it is the input's data at that vertex, not re-interpolated).
 
-Writes are atomic: a temporary file in the target directory, then a rename.
+gmsh files (``.msh`` 2.2 and 4.1, ASCII and binary) are read and written by
+``odtmesh.msh``, every other format by meshio. Writes are atomic: the output is written
+under its own name into a temporary directory beside the target (formats of several
+files, such as XDMF with its HDF5 file or TetGen's .node and .ele, stay consistent), then
+renamed into place.
 """
 
 from __future__ import annotations
@@ -15,20 +21,39 @@ from __future__ import annotations
 import contextlib
 import io as _io
 import os
+import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import meshio
 import numpy as np
 
+from . import highorder, msh
 from .errors import MeshError, OutputError
+from .geometry import facet_keys, signed_volumes
 from .mesh import Mesh
 
 #: cell types odtmesh smooths, by dimension
 SIMPLEX = {2: "triangle", 3: "tetra"}
 #: formats whose points must have three coordinates
-NEEDS_3D_POINTS = {"gmsh", "gmsh22", "vtu", "vtk", "xdmf", "med", "exodus"}
+NEEDS_3D_POINTS = {"gmsh", "gmsh22", "vtu", "vtk", "xdmf", "med", "exodus", "su2", "tetgen"}
+#: cell data whose name contains one of these words (case-insensitively) names materials,
+#: regions or subdomains, as in the files of common tools (gmsh:physical and
+#: gmsh:geometrical, medit:ref, CellEntityIds, MaterialIds, region attributes, ...)
+MATERIAL_WORDS = (
+    "physical", "geometrical", "partition", "ref", "mat", "region", "domain", "zone",
+    "attribute", "entit", "block", "group", "label", "tag",
+)  # fmt: skip
+#: cell data that numbers or flags cells, never a material (VTK's, FLAC3D's, ...)
+NOT_MATERIALS = ("vtkoriginalcellids", "vtkghosttype", "cell_ids", "cellids", "globalcellids",
+                 "globalids", "ids", "id", "gmsh:bounding_entities")  # fmt: skip
+#: a label array with more distinct values than this fraction of the cells (and more
+#: than MATERIAL_MIN_IDS) numbers cells; it is not a material
+MATERIAL_ID_FRACTION = 0.5
+MATERIAL_MIN_IDS = 64
+#: what to install for the formats that need more than odtmesh's own dependencies
+EXTRA_FOR = {"h5py": "formats", "netCDF4": "formats"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,27 +67,18 @@ class Source:
     offsets: tuple[int, ...]
     #: the input's point coordinates beyond the mesh's dimension (the z column), or None
     extra_columns: np.ndarray | None
-    #: "gmsh22" or "gmsh" (4.1) and ascii/binary, when the input was a gmsh file
-    gmsh_format: str | None = None
-    gmsh_binary: bool = False
+    #: the gmsh file as read (a .msh input), written back by ``odtmesh.msh``
+    gmsh: msh.MshFile | None = None
     #: (K, 2): for each row of Mesh.constrained as read, its line block and row there
     line_rows: np.ndarray | None = None
-
-
-def _sniff_gmsh(path: Path) -> tuple[str, bool] | None:
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(256)
-    except OSError:
-        return None
-    if not head.startswith(b"$MeshFormat"):
-        return None
-    parts = head.split(b"\n", 2)[1].split() if b"\n" in head else []
-    if not parts:
-        return None
-    version = parts[0].decode(errors="replace")
-    binary = len(parts) > 1 and parts[1] == b"1"
-    return ("gmsh22" if version.startswith("2") else "gmsh"), binary
+    #: (M,) bool: the cell was stored with negative orientation (written back so)
+    reversed: np.ndarray | None = None
+    #: the non-vertex nodes of higher-order cells
+    high_order: highorder.HighOrder | None = None
+    #: the names of the cell data used as material labels
+    materials: tuple[str, ...] = ()
+    #: what ``read`` noticed and the user should hear (one line each)
+    notes: tuple[str, ...] = field(default=())
 
 
 def _one_line(exc: BaseException) -> str:
@@ -70,10 +86,58 @@ def _one_line(exc: BaseException) -> str:
     return text if len(text) < 300 else text[:297] + "..."
 
 
-def _read_meshio(
-    p: Path, file_format: str | None = None, gmsh: tuple[str, bool] | None = None
-) -> meshio.Mesh:
-    """meshio's reading of p, with one-line errors; ``gmsh`` is ``_sniff_gmsh(p)``."""
+def format_suffix(path: str | os.PathLike[str]) -> str:
+    """The file's format suffix: the longest ending meshio knows (``.vol.gz``, ``.vtu``),
+    else the last suffix."""
+    p = Path(path)
+    sfx = [s.lower() for s in p.suffixes]
+    for k in range(len(sfx)):
+        cand = "".join(sfx[k:])
+        if cand in meshio.extension_to_filetypes:
+            return "".join(p.suffixes[k:])
+    return p.suffix
+
+
+def default_output(path: Path) -> Path:
+    """``<stem>.smoothed<suffix>`` beside ``path``, the suffix as ``format_suffix``."""
+    sfx = format_suffix(path)
+    stem = path.name[: len(path.name) - len(sfx)] if sfx else path.name
+    return path.with_name(f"{stem}.smoothed{sfx}")
+
+
+def _formats(path: Path) -> list[str]:
+    """meshio's format names for a path's suffix (empty if unknown)."""
+    sfx = format_suffix(path).lower()
+    return list(meshio.extension_to_filetypes.get(sfx, []))
+
+
+def _missing_module(exc: ModuleNotFoundError, what: str) -> str:
+    name = exc.name or str(exc)
+    extra = EXTRA_FOR.get(name)
+    if extra:
+        return f"{what} needs the Python package {name}: pip install 'odtmesh[{extra}]'"
+    return f"{what} needs the Python package {name}, which is not installed"
+
+
+def _read_meshio(p: Path, file_format: str | None = None) -> meshio.Mesh:
+    """meshio's reading of p, with one-line errors."""
+    _check_readable(p)
+    if file_format is None and not _formats(p):
+        raise MeshError(f"cannot read '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'")
+    said = _io.StringIO()
+    try:
+        with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
+            return meshio.read(p, file_format=file_format)
+    except ModuleNotFoundError as exc:
+        raise MeshError(f"cannot read '{p}': {_missing_module(exc, 'this format')}") from None
+    except (Exception, SystemExit) as exc:  # meshio raises many kinds, and may sys.exit
+        reason = _one_line(exc) if not isinstance(exc, SystemExit) else ""
+        said_text = " ".join(said.getvalue().split()).removeprefix("Error: ")[:300]
+        reason = reason or said_text or "not a valid mesh file"
+        raise MeshError(f"cannot read '{p}': {reason}") from None
+
+
+def _check_readable(p: Path) -> None:
     if not p.exists():
         raise MeshError(f"cannot read '{p}': no such file")
     if p.is_dir():
@@ -82,59 +146,82 @@ def _read_meshio(
         raise MeshError(f"cannot read '{p}': permission denied")
     if p.stat().st_size == 0:
         raise MeshError(f"cannot read '{p}': the file is empty")
-    fmt = file_format or ("gmsh" if gmsh else None)
-    if fmt is None:
-        try:
-            meshio._helpers._filetypes_from_path(p)
-        except meshio.ReadError:
-            raise MeshError(
-                f"cannot read '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'"
-            ) from None
-    said = _io.StringIO()
-    try:
-        with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
-            return meshio.read(p, file_format=fmt)
-    except (Exception, SystemExit) as exc:  # meshio raises many kinds, and may sys.exit
-        reason = _one_line(exc) if not isinstance(exc, SystemExit) else ""
-        said_text = " ".join(said.getvalue().split()).removeprefix("Error: ")[:300]
-        reason = reason or said_text or "not a valid mesh file"
-        raise MeshError(f"cannot read '{p}': {reason}") from None
 
 
-def read(path: str | os.PathLike[str], file_format: str | None = None) -> Mesh:
+def _read_any(p: Path, file_format: str | None) -> tuple[meshio.Mesh, msh.MshFile | None]:
+    sniffed = msh.sniff(p) if file_format is None and p.is_file() else None
+    if sniffed is not None and sniffed[0] in ("2.2", "4.1"):
+        _check_readable(p)
+        g = msh.read(p)
+        return msh.to_meshio(g), g
+    fmt = file_format or ("gmsh" if sniffed else None)
+    return _read_meshio(p, fmt), None
+
+
+def read(
+    path: str | os.PathLike[str], file_format: str | None = None, material: str | None = None
+) -> Mesh:
     """Read a triangle or tetrahedral mesh (any format meshio reads) as a :class:`Mesh`.
 
     Points may be 2D, or 3D with every triangle in one plane z = const (as gmsh writes
-    2D meshes); the z column is kept and written back. Cells are reoriented
-    counter-clockwise. A material label per cell is made from the integer cell data
-    (e.g. ``gmsh:physical``), or from the cell block when there is none. Edges of line
-    blocks are constrained (never flipped, treated like interfaces); vertices of other
-    cell blocks (points, other cell types; in a tetrahedral mesh its lines, and its
-    triangles that are not faces of its tetrahedra) are pinned. In a tetrahedral mesh
-    the triangles that are faces are constrained faces (never flipped). A mesh with
+    2D meshes); the z column is kept and written back. Cells are reoriented to positive
+    volume (and written back as they were stored). A material label per cell is made
+    from the cell data that names materials (``MATERIAL_WORDS``: gmsh's physical and
+    elementary tags, medit's refs, region attributes), or the integer cell data
+    ``material`` names, or from the cell block when there is none. Edges of line blocks
+    are constrained (never flipped, treated like interfaces); vertices of other cell
+    blocks (points, other cell types; in a tetrahedral mesh its lines, and its triangles
+    that are not faces of its tetrahedra) are pinned. In a tetrahedral mesh the
+    triangles that are faces are constrained faces (never flipped). A mesh with
     tetrahedra is a 3D mesh of those. Raises MeshError with a one-line reason.
     """
     p = Path(path)
-    gmsh = _sniff_gmsh(p) if p.is_file() else None
-    m = _read_meshio(p, file_format, gmsh)
-    return from_meshio(m, p, gmsh)
+    m, g = _read_any(p, file_format)
+    return from_meshio(m, p, g, material)
 
 
 def from_meshio(
-    m: meshio.Mesh, path: Path | None = None, gmsh: tuple[str, bool] | None = None
+    m: meshio.Mesh,
+    path: Path | None = None,
+    gmsh: msh.MshFile | None = None,
+    material: str | None = None,
 ) -> Mesh:
     """Build a Mesh from a meshio mesh (see ``read``)."""
     where = f"'{path}'" if path is not None else "the mesh"
-    pts, cells, labels, pinned, cons, src = _extract(m, path, gmsh)
+    pts, cells, labels, pinned, cons, src = _extract(m, path, gmsh, material)
+    keep = "higher-order cells keep their connectivity" if src.high_order is not None else None
     try:
-        return Mesh(pts, cells, labels, pinned, cons, src)
+        return Mesh(pts, cells, labels, pinned, cons, src, keep_topology=keep)
     except MeshError as exc:
         raise MeshError(f"{where}: {exc}") from None
 
 
-def _extract(m: meshio.Mesh, path: Path | None, gmsh: tuple[str, bool] | None):
-    """Points (2D), triangles as stored, labels, pinned vertices, constrained edges and
-    the Source of a meshio mesh, with the checks that need no geometry."""
+def _integer_array(a: np.ndarray) -> np.ndarray | None:
+    """``a`` as int64 if it holds whole numbers (any integer type, or floats that are
+    whole, as meshio reads some unsigned VTK arrays), else None."""
+    a = np.asarray(a)
+    if np.issubdtype(a.dtype, np.integer):
+        return a.astype(np.int64)
+    if np.issubdtype(a.dtype, np.floating) and a.size and np.all(np.isfinite(a)):
+        if np.all(a == np.round(a)) and np.abs(a).max() < 2**53:
+            return a.astype(np.int64)
+    if a.size == 0:
+        return a.astype(np.int64)
+    return None
+
+
+def _family(name: str) -> int:
+    """2 for triangle types, 3 for tetrahedron types (any order), 0 otherwise."""
+    if name.startswith("triangle"):
+        return 2
+    if name.startswith("tetra"):
+        return 3
+    return 0
+
+
+def _extract(m: meshio.Mesh, path: Path | None, gmsh: msh.MshFile | None, material: str | None):
+    """Points, simplices as stored (vertices only), labels, pinned vertices, constrained
+    facets and the Source of a meshio mesh, with the checks that need no geometry."""
     where = f"'{path}'" if path is not None else "the mesh"
     pts = np.asarray(m.points)
     if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) == 0:
@@ -142,73 +229,109 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: tuple[str, bool] | None):
     if not np.issubdtype(pts.dtype, np.number):
         raise MeshError(f"{where}: point coordinates are not numbers")
     types = [b.type for b in m.cells]
-    kind = "tetra" if "tetra" in types else "triangle"
-    if kind == "tetra" and pts.shape[1] != 3:
+    d = 3 if any(_family(t) == 3 for t in types) else 2
+    if d == 3 and pts.shape[1] != 3:
         raise MeshError(f"{where} has tetrahedra but {pts.shape[1]}D points")
-    blocks = tuple(i for i, b in enumerate(m.cells) if b.type == kind)
+    blocks = tuple(i for i, t in enumerate(types) if _family(t) == d)
     if not blocks:
         found = ", ".join(sorted(set(types))) or "none"
-        raise MeshError(f"{where} has no triangle or tetrahedron cells (cell types found: {found})")
-    cells = np.concatenate([np.asarray(m.cells[i].data) for i in blocks])
-    offsets = tuple(int(x) for x in np.cumsum([0] + [len(m.cells[i].data) for i in blocks[:-1]]))
-    if not np.issubdtype(cells.dtype, np.integer):
-        raise MeshError(f"{where}: cell indices are not integers")
-    if len(cells) and (cells.min() < 0 or cells.max() >= len(pts)):
-        bad = int(cells.min() if cells.min() < 0 else cells.max())
-        raise MeshError(f"{where}: a {kind} refers to point {bad}, but there are {len(pts)} points")
+        raise MeshError(
+            f"{where} holds no triangles or tetrahedra (cell types: {found}); odtmesh smooths "
+            "triangle and tetrahedral meshes of any order"
+        )
+    raw = []
+    for i in blocks:
+        a = _integer_array(m.cells[i].data)
+        if a is None:
+            raise MeshError(f"{where}: cell indices are not integers")
+        raw.append(a.reshape(len(a), -1))
+    offsets = tuple(int(x) for x in np.cumsum([0] + [len(a) for a in raw[:-1]]))
+    cells = np.concatenate([a[:, : d + 1] for a in raw])
+    allnodes = np.concatenate([a.ravel() for a in raw])
+    if len(allnodes) and (allnodes.min() < 0 or allnodes.max() >= len(pts)):
+        bad = int(allnodes.min() if allnodes.min() < 0 else allnodes.max())
+        raise MeshError(f"{where}: a cell refers to point {bad}, but there are {len(pts)} points")
     pts = pts.astype(np.float64)
     extra = None
-    if pts.shape[1] == 3 and kind == "triangle":
-        z = pts[np.bincount(cells.ravel(), minlength=len(pts)) > 0, 2]
+    if pts.shape[1] == 3 and d == 2:
+        z = pts[np.bincount(allnodes, minlength=len(pts)) > 0, 2]
         if z.size and not np.all(np.isfinite(z)):
             raise MeshError(f"{where}: points have NaN or infinite coordinates")
         if z.size and z.min() != z.max():
             raise MeshError(
                 f"{where}: the triangles are not planar: their z ranges from {z.min():.6g} "
-                f"to {z.max():.6g} (odtmesh smooths 2D meshes in a plane z = const)"
+                f"to {z.max():.6g} (odtmesh smooths 2D meshes in a plane z = const and "
+                "tetrahedral meshes, not surfaces curved in 3D)"
             )
         extra = pts[:, 2:].copy()
         pts = pts[:, :2]
-    labels = _labels(m, blocks, len(cells))
+    labels, materials, notes = _labels(m, blocks, len(cells), material, where)
     pinned = np.zeros(len(pts), dtype=bool)
     constrained, line_rows = [], []
     for i, b in enumerate(m.cells):
         if i in blocks:
             continue
-        data = np.asarray(b.data)
-        if data.size and np.issubdtype(data.dtype, np.integer):
-            valid = np.flatnonzero((data >= 0).all(axis=1) & (data < len(pts)).all(axis=1))
-            data = data[valid]
-            if b.type == "line" and kind == "triangle":
-                constrained.append(data)  # their vertices are curve vertices
-                line_rows.append(np.c_[np.full(len(valid), i), valid])
-            elif b.type == "triangle" and kind == "tetra":
-                # surface triangles that are faces of the tetrahedra are constrained
-                # faces (never flipped, like the boundary and interfaces); the others pin
-                # their vertices
-                face = _are_faces(data, cells)
-                constrained.append(data[face])
-                pinned[data[~face].ravel()] = True
-            else:
-                pinned[data.ravel()] = True
+        data = _integer_array(b.data)
+        if data is None or not data.size:
+            continue
+        data = data.reshape(len(data), -1)
+        valid = np.flatnonzero((data >= 0).all(axis=1) & (data < len(pts)).all(axis=1))
+        data = data[valid]
+        fam = 1 if b.type.startswith("line") else _family(b.type)
+        if fam == 1 and d == 2:
+            constrained.append(data[:, :2])  # their vertices are curve vertices
+            line_rows.append(np.c_[np.full(len(valid), i), valid])
+        elif fam == 2 and d == 3:
+            # surface triangles that are faces of the tetrahedra are constrained faces
+            # (never flipped, like the boundary and interfaces); the others pin theirs
+            face = _are_faces(data[:, :3], cells)
+            constrained.append(data[face, :3])
+            pinned[data[~face].ravel()] = True
+        else:
+            pinned[data.ravel()] = True
+    ho = _high_order(pts, cells, raw, d)
+    if ho is not None:
+        pins, facets = highorder.pins_and_facets(ho, cells)
+        pinned[pins] = True
+        constrained.append(facets)
+        if ho.curved.any():
+            notes += (
+                f"{int(ho.curved.sum())} curved cells are kept as they are (their vertices fixed)",
+            )
     cons = np.concatenate(constrained) if constrained else None
+    vol = signed_volumes(pts, cells) if len(pts) and pts.shape[1] == d else np.zeros(0)
     src = Source(
         path=path or Path("mesh"),
         meshio_mesh=m,
         blocks=blocks,
         offsets=offsets,
         extra_columns=extra,
-        gmsh_format=gmsh[0] if gmsh else None,
-        gmsh_binary=gmsh[1] if gmsh else False,
+        gmsh=gmsh,
         line_rows=np.concatenate(line_rows).astype(np.int64) if line_rows else None,
+        reversed=vol < 0 if np.any(vol < 0) else None,
+        high_order=ho,
+        materials=materials,
+        notes=notes,
     )
     return pts, cells, labels, pinned, cons, src
 
 
-def facet_keys(f: np.ndarray) -> np.ndarray:
-    """One opaque, order-independent key per row of vertex ids (for matching facets)."""
-    f = np.ascontiguousarray(np.sort(np.asarray(f, dtype=np.int64), axis=1))
-    return f.view(np.dtype((np.void, 8 * f.shape[1]))).ravel()
+def _high_order(pts, cells, raw, d) -> highorder.HighOrder | None:
+    """The higher-order nodes of the simplex blocks, or None if all are first order."""
+    k = max(a.shape[1] for a in raw) - (d + 1)
+    if k <= 0:
+        return None
+    extra = np.zeros((len(cells), k), dtype=np.int64)
+    used = np.zeros((len(cells), k), dtype=bool)
+    order = np.ones(len(cells), dtype=np.int64)
+    row = 0
+    for a in raw:
+        n, w = a.shape
+        extra[row : row + n, : w - d - 1] = a[:, d + 1 :]
+        used[row : row + n, : w - d - 1] = True
+        order[row : row + n] = highorder.order_of(w, d)
+        row += n
+    return highorder.analyse(pts, cells, extra, used, order)
 
 
 def _are_faces(tris: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -220,57 +343,96 @@ def _are_faces(tris: np.ndarray, tets: np.ndarray) -> np.ndarray:
 
 
 def read_raw(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Points and triangles as the file stores them: no reorientation and no refusal of
-    degenerate, inverted or overlapping cells (for reporting on them)."""
+    """Points and first-order simplices as the file stores them: no reorientation and no
+    refusal of degenerate, inverted or overlapping cells (for reporting on them)."""
     p = Path(path)
-    m = _read_meshio(p, None, _sniff_gmsh(p) if p.is_file() else None)
-    pts, cells, *_ = _extract(m, p, None)
+    m, g = _read_any(p, None)
+    pts, cells, *_ = _extract(m, p, g, None)
     return pts, cells.astype(np.int64)
 
 
-def _labels(m: meshio.Mesh, blocks: tuple[int, ...], ncells: int) -> np.ndarray:
-    cols = []
-    for arrays in m.cell_data.values():
+def _labels(
+    m: meshio.Mesh, blocks: tuple[int, ...], ncells: int, material: str | None, where: str
+) -> tuple[np.ndarray, tuple[str, ...], tuple[str, ...]]:
+    """Material labels (0..L-1 per cell), the cell data names they come from, and notes."""
+    notes: tuple[str, ...] = ()
+    if material is not None:
+        if material not in m.cell_data:
+            have = ", ".join(sorted(m.cell_data)) or "none"
+            raise MeshError(f"{where}: no cell data {material!r} to take materials from (there "
+                            f"is: {have})")  # fmt: skip
+        names = [material]
+    else:
+        names = [k for k in m.cell_data if is_material_name(k)]
+    cols, used = [], []
+    for name in names:
+        arrays = m.cell_data[name]
         parts = [np.asarray(arrays[i]) for i in blocks]
-        if all(a.ndim == 1 and np.issubdtype(a.dtype, np.integer) for a in parts):
-            cols.append(np.concatenate(parts).astype(np.int64))
+        parts = [a[:, 0] if a.ndim == 2 and a.shape[1] == 1 else a for a in parts]
+        ints = [_integer_array(a) if a.ndim == 1 else None for a in parts]
+        if any(a is None for a in ints):
+            if material is not None:
+                raise MeshError(f"{where}: the cell data {name!r} is not one integer per cell")
+            continue
+        col = np.concatenate(ints)
+        distinct = len(np.unique(col))
+        if distinct > max(MATERIAL_MIN_IDS, MATERIAL_ID_FRACTION * ncells):
+            notes += (f"cell data {name!r} gives {distinct} of {ncells} cells their own value: "
+                      "read as cell ids, not materials",)  # fmt: skip
+            continue
+        cols.append(col)
+        used.append(name)
     if not cols:
         cols = [np.repeat(np.arange(len(blocks)), [len(m.cells[i].data) for i in blocks])]
     if len(cols) == 1:
         _, labels = np.unique(cols[0], return_inverse=True)
     else:
         _, labels = np.unique(np.stack(cols, axis=1), axis=0, return_inverse=True)
-    return labels.reshape(ncells).astype(np.int64)
+    return labels.reshape(ncells).astype(np.int64), tuple(used), notes
+
+
+def is_material_name(name: str) -> bool:
+    """Whether cell data of this name is read as material labels (``MATERIAL_WORDS``)."""
+    low = name.lower()
+    return low not in NOT_MATERIALS and any(w in low for w in MATERIAL_WORDS)
 
 
 def output_format(path: str | os.PathLike[str], source: Source | None = None) -> str:
-    """The meshio format name for an output path: its suffix decides, ``.msh`` is gmsh.
+    """The format name for an output path: its suffix decides, ``.msh`` is gmsh.
 
-    A ``.msh`` output keeps the input's gmsh version (2.2 or 4.1) when the input was a
-    gmsh file, and is gmsh 4.1 otherwise (meshio alone would write ANSYS's .msh), or 2.2
-    for a mesh of several cell types without gmsh's entity data (see ``write``).
+    A ``.msh`` output keeps the input's gmsh version (2.2 or 4.1, ASCII or binary) when
+    the input was a gmsh file, and is gmsh 4.1 otherwise (meshio alone would write
+    ANSYS's .msh).
     """
     p = Path(path)
     if p.suffix.lower() == ".msh":
-        return source.gmsh_format if source and source.gmsh_format else "gmsh"
-    try:
-        return meshio._helpers._filetypes_from_path(p)[0]
-    except meshio.ReadError:
+        return "gmsh"
+    fmts = _formats(p)
+    if not fmts:
         raise OutputError(
             f"cannot write '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'"
-        ) from None
+        )
+    return fmts[0]
 
 
 def to_meshio(mesh: Mesh, fmt: str | None = None) -> meshio.Mesh:
     """The meshio mesh of ``mesh``: its source with the new points and simplices put back."""
+    return _to_meshio(mesh, fmt)[0]
+
+
+def _to_meshio(mesh: Mesh, fmt: str | None) -> tuple[meshio.Mesh, dict[int, np.ndarray]]:
+    """``to_meshio``, and for each changed cell block the source row of each of its cells."""
     src: Source | None = mesh.source if isinstance(mesh.source, Source) else None
     pts = np.asarray(mesh.points)
+    rows: dict[int, np.ndarray] = {}
     if src is None:
         out_pts = pts
         cells = [meshio.CellBlock(SIMPLEX[mesh.dim], np.array(mesh.cells))]
         kw: dict = {}
     else:
         m = src.meshio_mesh
+        if src.high_order is not None:
+            pts = highorder.place(src.high_order, pts, np.asarray(mesh.cells))
         out_pts = pts if src.extra_columns is None else np.hstack([pts, src.extra_columns])
         cells, rows = _blocks(mesh, src)
         cell_data = {
@@ -283,43 +445,45 @@ def to_meshio(mesh: Mesh, fmt: str | None = None) -> meshio.Mesh:
                 for i, idx in enumerate(parts)
             ]
             for name, parts in m.cell_sets.items()
+            if not name.startswith("gmsh:")
         }
+        point_data = {k: v for k, v in m.point_data.items() if k != "gmsh:dim_tags"}
         kw = {
-            "point_data": m.point_data,
+            "point_data": point_data,
             "cell_data": cell_data,
             "field_data": m.field_data,
             "point_sets": m.point_sets,
             "cell_sets": cell_sets,
         }
-    if fmt in ("gmsh", "gmsh22") and kw:
-        # meshio 5.3 cannot write gmsh data fields (ElementData/NodeData) that it or gmsh
-        # can read back; only gmsh's own tags go into a .msh (see ``gmsh_dropped``)
-        kw = dict(
-            kw,
-            cell_data={k: v for k, v in kw["cell_data"].items() if k.startswith("gmsh:")},
-            point_data={k: v for k, v in kw["point_data"].items() if k.startswith("gmsh:")},
-        )
     if fmt in NEEDS_3D_POINTS and out_pts.shape[1] == 2:
         out_pts = np.hstack([out_pts, np.zeros((len(out_pts), 1))])
-    return meshio.Mesh(out_pts, cells, **kw)
+    return meshio.Mesh(out_pts, cells, **kw), rows
 
 
 def _blocks(mesh: Mesh, src: Source) -> tuple[list, dict[int, np.ndarray]]:
     """The output's cell blocks, and for each simplex block the source row of each of its
-    cells: a cell goes to the block of the source cell it comes from (``Mesh.origin``).
-    Line blocks are rebuilt the same way from ``Mesh.constrained`` when boundary
-    transitions changed them (``Mesh.constrained_origin``)."""
+    cells: a cell goes to the block of the source cell it comes from (``Mesh.origin``),
+    in the orientation that cell was stored in. Line blocks are rebuilt the same way
+    from ``Mesh.constrained`` when boundary transitions changed them
+    (``Mesh.constrained_origin``)."""
     m = src.meshio_mesh
     origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
+    out_cells = np.array(mesh.cells)
+    if src.reversed is not None:
+        flip = src.reversed[origin]
+        out_cells[flip, :2] = out_cells[flip, 1::-1]
     lines = mesh.constrained_origin is not None and src.line_rows is not None
+    line_blocks = set(src.line_rows[:, 0].tolist()) if lines else set()
     cells, rows = [], {}
     for i, b in enumerate(m.cells):
-        if lines and i in set(src.line_rows[:, 0].tolist()):
+        dtype = np.asarray(b.data).dtype
+        dtype = dtype if np.issubdtype(dtype, np.integer) else np.int64
+        if i in line_blocks:
             # boundary transitions edited the line blocks: the current constrained edges
             lr = src.line_rows[np.asarray(mesh.constrained_origin)]
             sel = np.flatnonzero(lr[:, 0] == i)
             rows[i] = lr[sel, 1]
-            data = np.asarray(mesh.constrained)[sel].astype(np.asarray(b.data).dtype)
+            data = np.asarray(mesh.constrained)[sel].astype(dtype)
             cells.append(meshio.CellBlock(b.type, data))
             continue
         if i not in src.blocks:
@@ -328,8 +492,10 @@ def _blocks(mesh: Mesh, src: Source) -> tuple[list, dict[int, np.ndarray]]:
         lo = src.offsets[src.blocks.index(i)]
         sel = np.flatnonzero((origin >= lo) & (origin < lo + len(b.data)))
         rows[i] = origin[sel] - lo
-        data = np.array(mesh.cells[sel]).astype(np.asarray(b.data).dtype)
-        cells.append(meshio.CellBlock(b.type, data))
+        data = out_cells[sel]
+        if src.high_order is not None:  # connectivity kept: the stored rows as they were
+            data = np.asarray(b.data)[rows[i]]
+        cells.append(meshio.CellBlock(b.type, np.asarray(data).astype(dtype)))
     return cells, rows
 
 
@@ -341,20 +507,22 @@ def _remap_set(idx: np.ndarray, rows: np.ndarray) -> np.ndarray:
 
 
 def gmsh_dropped(mesh: Mesh, path: str | os.PathLike[str]) -> list[str]:
-    """The point and cell data names a gmsh output of ``mesh`` at ``path`` leaves out."""
+    """The point and cell data names a gmsh output of ``mesh`` at ``path`` leaves out
+    (data read from another format: gmsh's own data sections are kept)."""
     src: Source | None = mesh.source if isinstance(mesh.source, Source) else None
-    if src is None or output_format(path, src) not in ("gmsh", "gmsh22"):
+    if src is None or output_format(path, src) != "gmsh" or src.gmsh is not None:
         return []
     m = src.meshio_mesh
     return sorted(k for k in [*m.point_data, *m.cell_data] if not k.startswith("gmsh:"))
 
 
-def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = None) -> None:
-    """Write ``mesh`` atomically (temporary file in the same directory, then rename).
+def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = None) -> list[str]:
+    """Write ``mesh`` atomically (a temporary directory beside ``path``, then a rename).
 
     The format follows the suffix (``.msh``: gmsh, see ``output_format``) unless
     ``file_format`` names a meshio format. A failure leaves no file behind and an
-    existing file at ``path`` untouched. Raises OutputError.
+    existing file at ``path`` untouched. Returns notes on what the format could not hold
+    (one line each). Raises OutputError.
     """
     p = Path(path)
     src: Source | None = mesh.source if isinstance(mesh.source, Source) else None
@@ -364,45 +532,94 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
         raise OutputError(f"cannot write '{p}': directory '{parent}' does not exist")
     if p.is_dir():
         raise OutputError(f"cannot write '{p}': it is a directory")
-    m = to_meshio(mesh, fmt)
-    if fmt == "gmsh" and "gmsh:dim_tags" not in m.point_data and len({b.type for b in m.cells}) > 1:
-        # meshio writes gmsh 4.1 with several cell types only given gmsh's entity data;
-        # gmsh 2.2 needs none and opens the same
-        fmt = "gmsh22"
-    kwargs = {}
-    if fmt in ("gmsh", "gmsh22"):
-        kwargs["binary"] = bool(src.gmsh_binary) if src else False
-    write_atomic(p, lambda tmp: meshio.write(tmp, m, file_format=fmt, **kwargs))
+    m, rows = _to_meshio(mesh, fmt)
+    notes: list[str] = []
+    if fmt == "gmsh":
+        if src is not None and src.gmsh is not None:
+            g, blocks = src.gmsh, _gmsh_blocks(src.gmsh, m, rows)
+        else:
+            try:
+                g = msh.from_meshio(m)
+            except MeshError as exc:
+                raise OutputError(f"cannot write '{p}': {exc}") from None
+            blocks = g.blocks
+        dropped: list[str] = []
+
+        def writer(tmp: Path) -> None:
+            dropped.extend(msh.write(tmp, g, np.asarray(m.points, dtype=float), blocks))
+
+        write_atomic(p, writer)
+        if dropped:
+            notes.append(f"the gmsh sections {', '.join(dropped)} no longer fit the changed "
+                         "elements and were left out")  # fmt: skip
+        return notes
+    write_atomic(p, lambda tmp: meshio.write(tmp, m, file_format=fmt))
+    return notes
+
+
+def _gmsh_blocks(g: msh.MshFile, m: meshio.Mesh, rows: dict[int, np.ndarray]) -> list[msh.Block]:
+    """The gmsh file's element blocks with the output's connectivity: element tags kept
+    for cells that stay (the first cell made from an input cell keeps its tag), new ones
+    (above the file's largest) for added cells."""
+    out = []
+    top = max((int(b.tags.max()) for b in g.blocks if len(b.tags)), default=0)
+    for i, (b, cb) in enumerate(zip(g.blocks, m.cells)):
+        if i not in rows:
+            out.append(b)
+            continue
+        data = np.asarray(cb.data)
+        name = msh.TYPES[b.gtype][0]
+        nodes = data[:, msh.TO_GMSH[name]] if name in msh.TO_GMSH else data
+        r = rows[i]
+        first = np.zeros(len(r), dtype=bool)
+        first[np.unique(r, return_index=True)[1]] = True
+        tags = b.tags[r].copy()
+        new = np.flatnonzero(~first)
+        tags[new] = top + 1 + np.arange(len(new))
+        top += len(new)
+        extra = None if b.extra is None else b.extra[r]
+        out.append(msh.Block(b.dim, b.entity, b.gtype, tags, nodes.astype(np.int64), extra))
+    return out
 
 
 def write_atomic(path: Path, writer, text: str | None = None) -> None:
-    """Run ``writer(tmp_path)`` (or write ``text``) to a temporary file, then rename it."""
+    """Run ``writer(tmp_path)`` (or write ``text``) into a temporary directory beside
+    ``path``, under ``path``'s own name, then rename what it wrote into place (the file
+    at ``path`` last)."""
     parent = path.parent if str(path.parent) else Path(".")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+        tmpdir = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
     except OSError as exc:
         raise OutputError(f"cannot write '{path}': {exc.strerror or _one_line(exc)}") from None
-    os.close(fd)
+    tmp = tmpdir / path.name
     try:
         if text is not None:
-            Path(tmp).write_text(text)
+            tmp.write_text(text)
         else:
             with (
                 contextlib.redirect_stderr(_io.StringIO()),
                 contextlib.redirect_stdout(_io.StringIO()),
             ):
                 writer(tmp)
+        made = sorted(tmpdir.iterdir(), key=lambda f: f.name == path.name)
+        if not made or made[-1].name != path.name:
+            raise OutputError(f"cannot write '{path}': the writer wrote no such file")
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
+        for f in made:
+            os.chmod(f, 0o666 & ~umask)
+            os.replace(f, parent / f.name)
     except BaseException as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
         if isinstance(exc, SystemExit):  # meshio exits on some write errors
             raise OutputError(f"cannot write '{path}': the writer gave up") from None
-        if not isinstance(exc, Exception):  # KeyboardInterrupt, termination: pass on
-            raise
+        if isinstance(exc, OutputError) or not isinstance(exc, Exception):
+            raise  # KeyboardInterrupt, termination: pass on
+        if isinstance(exc, ModuleNotFoundError):
+            raise OutputError(
+                f"cannot write '{path}': {_missing_module(exc, 'this format')}"
+            ) from None
         if isinstance(exc, OSError):
             raise OutputError(f"cannot write '{path}': {exc.strerror or _one_line(exc)}") from None
         raise OutputError(f"cannot write '{path}': {_one_line(exc)}") from None
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)

@@ -18,11 +18,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .angles import FAST, tri_max_cos
 from .flips3d import face_normal, max_cos
-
-#: numba's floating-point relaxations for the hot kernels: fused multiply-add and free
-#: reassociation, but NaN and infinity kept (the kernels test for them)
-FAST = {"contract", "arcp", "nsz", "reassoc", "afn"}
 
 #: smoother kinds understood by the sweep kernel (the registry binds names to them)
 LAPLACE, CVT1, CVT2, ODT1 = 0, 1, 2, 3
@@ -336,48 +333,86 @@ def on_surface(i, points, t0, t1, t2, ckind, cdir, minv, m):
 
 
 @njit(cache=True, fastmath=FAST)
-def star_max_cos(i, points, cells, ptr, inc_t):
-    """Cosine of the smallest dihedral angle in the star of vertex i (3D)."""
+def cell_max_cos(points, cells, t, h):
+    """Cosine of the smallest angle of cell t: a triangle's angle in the metric of f (see
+    ``tri_max_cos``), a tetrahedron's dihedral angle."""
+    if cells.shape[1] == 3:
+        return tri_max_cos(points, h, cells[t, 0], cells[t, 1], cells[t, 2])
+    return max_cos(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
+
+
+@njit(cache=True, parallel=True)
+def cells_max_cos(points, cells, h):
+    """``cell_max_cos`` of every cell (M,)."""
+    out = np.empty(cells.shape[0])
+    for t in prange(cells.shape[0]):
+        out[t] = cell_max_cos(points, cells, t, h)
+    return out
+
+
+@njit(cache=True, fastmath=FAST)
+def star_max_cos(i, points, cells, ptr, inc_t, h):
+    """Cosine of the smallest angle (``cell_max_cos``) in the star of vertex i."""
     worst = -1.0
     for e in range(ptr[i], ptr[i + 1]):
-        t = inc_t[e]
-        worst = max(worst, max_cos(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3]))
+        worst = max(worst, cell_max_cos(points, cells, inc_t[e], h))
     return worst
 
 
-#: fractions of a 3D move tried when the whole move would make a dihedral angle too small
+@njit(cache=True, parallel=True)
+def stars_max_cos(points, cells, ptr, inc_t, h, verts):
+    """``star_max_cos`` of each vertex of ``verts`` (V,)."""
+    out = np.empty(verts.shape[0])
+    for j in prange(verts.shape[0]):
+        out[j] = star_max_cos(verts[j], points, cells, ptr, inc_t, h)
+    return out
+
+
+#: fractions of a move tried when the whole move would make an angle too small
 GUARD_STEPS = (1.0, 0.5, 0.25, 0.125)
 
 
 @njit(cache=True, fastmath=FAST)
-def dihedral_guard(i, points, cells, ptr, inc_t, p0, p1, p2, floor_cos):
-    """The move of vertex i to p, shortened if needed so that the smallest dihedral angle
-    of its star stays at least min(floor, before) (floor of cosine ``floor_cos``).
+def angle_guard(i, points, cells, ptr, inc_t, h, p0, p1, p2, floor_cos):
+    """The move of vertex i to p, shortened if needed so that the smallest angle of its
+    star (triangles: in the metric of f; tetrahedra: dihedral) stays at least
+    min(floor, before), floor_cos being the floor's cosine (1: no guard).
 
     The move is a feasible point of a convex set (the star's kernel with the volume
     floor), so every point between x and p is feasible too; for odt1 the local error
     is convex along the segment and lower at p, so it is lower at every step tried.
     Writes points[i] temporarily (its class shares no cell with i's star).
     """
+    d = points.shape[1]
     x0 = points[i, 0]
     x1 = points[i, 1]
-    x2 = points[i, 2]
+    x2 = points[i, 2] if d == 3 else 0.0
     limit = -2.0  # max(floor_cos, the star's before), computed only when needed
     for s in GUARD_STEPS:
         points[i, 0] = x0 + s * (p0 - x0)
         points[i, 1] = x1 + s * (p1 - x1)
-        points[i, 2] = x2 + s * (p2 - x2)
-        c = star_max_cos(i, points, cells, ptr, inc_t)
+        if d == 3:
+            points[i, 2] = x2 + s * (p2 - x2)
+        c = star_max_cos(i, points, cells, ptr, inc_t, h)
         if c > floor_cos and limit < -1.0:
-            points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2
-            limit = max(floor_cos, star_max_cos(i, points, cells, ptr, inc_t))
+            points[i, 0] = x0
+            points[i, 1] = x1
+            if d == 3:
+                points[i, 2] = x2
+            limit = max(floor_cos, star_max_cos(i, points, cells, ptr, inc_t, h))
         if c <= floor_cos or c <= limit:
             q0 = x0 + s * (p0 - x0)
             q1 = x1 + s * (p1 - x1)
             q2 = x2 + s * (p2 - x2)
-            points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2
+            points[i, 0] = x0
+            points[i, 1] = x1
+            if d == 3:
+                points[i, 2] = x2
             return q0, q1, q2
-    points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2
+    points[i, 0] = x0
+    points[i, 1] = x1
+    if d == 3:
+        points[i, 2] = x2
     return x0, x1, x2
 
 

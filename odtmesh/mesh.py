@@ -10,6 +10,7 @@ import numpy as np
 
 from . import kernels
 from .errors import MeshError
+from .geometry import facet_keys
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -38,6 +39,7 @@ class Mesh:
     flips add and remove cells): the source cell whose data each cell carries.
     ``constrained_origin`` (K,), when boundary transitions edited the constrained edges:
     the row of the source's constrained edges whose line element each one is.
+    ``keep_topology``: a reason why smoothing must not flip (None: it may).
     """
 
     points: np.ndarray
@@ -48,6 +50,9 @@ class Mesh:
     source: Any = field(default=None, repr=False)
     origin: np.ndarray | None = field(default=None, repr=False)
     constrained_origin: np.ndarray | None = field(default=None, repr=False)
+    #: why flips and boundary transitions must keep the connectivity (higher-order
+    #: cells, whose other nodes sit on the edges), or None
+    keep_topology: str | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
@@ -121,7 +126,7 @@ class Mesh:
         ``origin``: the template's cell each new cell comes from (None: one for one).
         ``constrained``: new constrained edges and the template's row each comes from."""
         m = object.__new__(cls)
-        for name in ("pinned", "constrained", "source", "constrained_origin"):
+        for name in ("pinned", "constrained", "source", "constrained_origin", "keep_topology"):
             object.__setattr__(m, name, getattr(template, name))
         if constrained is not None:
             edges, rows = constrained
@@ -218,8 +223,6 @@ def constrained_facets(
             key = np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b)
             cf[:, k] |= np.isin(key, ckey)
     if constrained is not None and len(constrained) and cells.shape[1] == 4:
-        from .io import facet_keys
-
         ckey = facet_keys(constrained)
         for k in range(4):
             cf[:, k] |= np.isin(facet_keys(np.delete(cells, k, axis=1)), ckey)

@@ -200,6 +200,7 @@ def summary_table(
         f"{info.get('smoother')} {info.get('equation')}; {info.get('metric')}; "
         f"error: {info.get('error_kind')}; flips: {info.get('flip_rule')}; "
         f"stopped: {info.get('stop_reason')}"
+        + (f"; no flips: {info['keep_topology']}" if info.get("keep_topology") else "")
     )
     t.caption_justify = "left"
     return t

@@ -72,7 +72,7 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
         hi = ptr[i + 1]
         if hi == lo:
             continue
-        old_c = kernels.star_max_cos(i, points, cells, ptr, inc_t)
+        old_c = kernels.star_max_cos(i, points, cells, ptr, inc_t, h)
         old_e = _star_error(points, cells, inc_t, lo, hi, h, empty, mode)
         total = 0.0
         lmin = np.inf
@@ -115,7 +115,7 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
                     ok = False
                     break
             if ok:
-                c = kernels.star_max_cos(i, points, cells, ptr, inc_t)
+                c = kernels.star_max_cos(i, points, cells, ptr, inc_t, h)
                 if c < best:
                     de = _star_error(points, cells, inc_t, lo, hi, h, empty, mode) - old_e
                     if de <= 0.0 or spent + de <= budget:

@@ -26,6 +26,8 @@ topology (neighbours, constraints, colouring, curves) is then rebuilt.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import kernels
@@ -90,6 +92,10 @@ class Pass:
         self.corner[self.cv.corners] = True
         self.touched = np.zeros(n, dtype=bool)
         self.labels = state.labels_w
+        # the angle a transition keeps: MIN_ANGLE, and the driver's guard floor (the
+        # input's smallest angle) where that is larger
+        floor = math.degrees(math.acos(min(max(state.floor_cos, -1.0), 1.0)))
+        self.min_angle = max(MIN_ANGLE, floor)
         self.add: list[tuple[int, int, int, int]] = []  # new cells (a, b, c, origin)
         self.remove: list[int] = []
         self.leave: list[tuple[int, int, int]] = []  # (i, a, b)
@@ -166,7 +172,7 @@ class Pass:
         pa = np.vstack([pts[p], pts[vm]])
         qa = np.vstack([pts[q], pts[v0]])
         old = _lemma1(x, pts[p], pts[q], h)[1].sum()
-        angle = min(MIN_ANGLE, _min_angle(x, pts[p], pts[q], h))
+        angle = min(self.min_angle, _min_angle(x, pts[p], pts[q], h))
         y_star, _, _ = _odt_point(x, pa, qa, h)
         if not np.all(np.isfinite(y_star)):
             return False
@@ -218,7 +224,7 @@ class Pass:
         if ar.min() <= frac * ar.sum() / len(ar) or not err.sum() < old * (1 - RTOL):
             return False
         if _min_angle(y, pts[p[keep]], pts[q[keep]], h) < min(
-            MIN_ANGLE, _min_angle(x, pts[p], pts[q], h)
+            self.min_angle, _min_angle(x, pts[p], pts[q], h)
         ):
             return False
         st.points[i] = y

@@ -43,6 +43,8 @@ def run(points, cells, metric, labels=None, constrained=None):
         metric.hessian[None],
         np.zeros(0),
         np.zeros(0, dtype=bool),
+        metric.hessian[None],
+        1.0,  # no angle guard: Lawson's algorithm alone
         10**9,
     )
     return m, c, nbr, cons, n

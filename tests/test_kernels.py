@@ -46,6 +46,8 @@ def test_colouring_proper_and_repaired_after_flips():
         2 * np.eye(2)[None],
         np.zeros(0),
         np.zeros(0, dtype=bool),
+        2 * np.eye(2)[None],
+        1.0,
         10**9,
     )
     assert n > 0 and made.shape == (n, 2)

@@ -60,7 +60,10 @@ def brute_force_odt(ring, x0, h):
 
 def move(ring, x0, smoother, metric="iso"):
     pts, cells = star(ring, x0)
-    res = odtmesh.smooth(odtmesh.Mesh(pts, cells), smoother, metric, sweeps=1, swap=False)
+    # the formula alone: no angle guard (the star is the whole mesh, so the guard would
+    # keep its smallest angle from falling at all)
+    mesh = odtmesh.Mesh(pts, cells)
+    res = odtmesh.smooth(mesh, smoother, metric, sweeps=1, swap=False, guard=False)
     assert np.array_equal(res.mesh.points[1:], pts[1:]), "the ring must not move"
     return res.mesh.points[0]
 
@@ -159,7 +162,9 @@ def test_cli_one_sweep_matches_api(tmp_path, smoother):
     meshio.write(src, meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)]))
     out = tmp_path / "out.vtu"
     r = CliRunner().invoke(
-        cli, ["smooth", str(src), "-o", str(out), "-s", smoother, "-n", "1", "--no-swap", "-q"]
+        cli,
+        ["smooth", str(src), "-o", str(out), "-s", smoother, "-n", "1", "--no-swap", "--no-guard"]
+        + ["-q"],
     )
     assert r.exit_code == 0, r.output
     got = meshio.read(out).points[0, :2]
@@ -183,7 +188,7 @@ def test_infeasible_target_is_pulled_back_and_error_does_not_rise():
     p, c = star(ring, free)
     assert np.any(odtmesh.geometry.signed_volumes(p, c) <= 0), "the case must be infeasible"
     pts, cells = star(ring, x0)
-    res = odtmesh.smooth(odtmesh.Mesh(pts, cells), "odt1", sweeps=1, swap=False)
+    res = odtmesh.smooth(odtmesh.Mesh(pts, cells), "odt1", sweeps=1, swap=False, guard=False)
     assert np.all(res.mesh.volumes > 0)
     assert res.records[1].error < res.records[0].error
     # eq. (18): the best feasible point is the projection of the free minimiser onto the

@@ -13,7 +13,7 @@ from ..kernels import (
     FAST,
     LAPLACE,
     ODT1,
-    dihedral_guard,
+    angle_guard,
     feasible,
     hidx,
     on_surface,
@@ -42,6 +42,7 @@ def sweep(
     frac,
     slides,
     floor_cos,
+    gh,
     ckind,
     cdir,
     c0,
@@ -52,9 +53,10 @@ def sweep(
     """Colour classes c0 .. c1-1 of one Gauss-Seidel sweep, one after another, each class
     in parallel (its vertices share no cell). With ``apply`` the vertices move and the
     number moved is returned; otherwise the new positions of class c0's vertices are
-    written to ``out`` (V, 3) and nothing moves. In 3D a move never makes the smallest
-    dihedral angle of the star smaller than min(floor, before), floor_cos being the
-    floor's cosine (1: no guard). ``ckind``/``cdir`` (3D --free-boundary, else empty):
+    written to ``out`` (V, 3) and nothing moves. A move never makes the smallest angle of
+    the star (triangles: in the metric ``gh`` of f, see ``kernels.tri_max_cos``;
+    tetrahedra: dihedral) smaller than min(floor, before), floor_cos being the floor's
+    cosine (1: no guard). ``ckind``/``cdir`` (3D --free-boundary, else empty):
     boundary vertices of kind 1 move within the plane of normal cdir[i], of kind 2 along
     the line of direction cdir[i] (``odtmesh.surface``)."""
     d = points.shape[1]
@@ -84,8 +86,8 @@ def sweep(
             p0, p1, p2 = feasible(
                 i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, metric, frac, nslides, total
             )
-            if d == 3 and floor_cos < 1.0:
-                p0, p1, p2 = dihedral_guard(i, points, cells, ptr, inc_t, p0, p1, p2, floor_cos)
+            if floor_cos < 1.0:
+                p0, p1, p2 = angle_guard(i, points, cells, ptr, inc_t, gh, p0, p1, p2, floor_cos)
             if not apply:
                 out[j - class_ptr[c0], 0] = p0
                 out[j - class_ptr[c0], 1] = p1

@@ -1,0 +1,51 @@
+"""Triangle angles in the metric of f, compiled: what the 2D angle guard measures.
+
+An angle in the metric H is the angle after the map x -> H^(1/2) x: its cosine at
+vertex p is (u^T H v) / sqrt(u^T H u v^T H v), u and v the edges from p. The guard
+compares cosines: the largest cosine of a triangle is its smallest angle.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+#: numba's floating-point relaxations for every compiled kernel: fused multiply-add and
+#: free reassociation, but NaN and infinity kept (the kernels test for them)
+FAST = {"contract", "arcp", "nsz", "reassoc", "afn"}
+#: rounding allowed in the angle guard's cosines (cocircular quadrilaterals)
+GUARD_TOL = 1e-12
+
+
+@njit(cache=True, fastmath=FAST)
+def _corner_cos(points, m00, m01, m11, p, q, r):
+    """Cosine of the triangle's angle at p, in the metric m."""
+    u0 = points[q, 0] - points[p, 0]
+    u1 = points[q, 1] - points[p, 1]
+    v0 = points[r, 0] - points[p, 0]
+    v1 = points[r, 1] - points[p, 1]
+    uv = m00 * u0 * v0 + m01 * (u0 * v1 + u1 * v0) + m11 * u1 * v1
+    uu = m00 * u0 * u0 + 2.0 * m01 * u0 * u1 + m11 * u1 * u1
+    vv = m00 * v0 * v0 + 2.0 * m01 * v0 * v1 + m11 * v1 * v1
+    if not uu * vv > 0.0:
+        return 1.0
+    return uv / math.sqrt(uu * vv)
+
+
+@njit(cache=True, fastmath=FAST)
+def tri_max_cos(points, h, a, b, c):
+    """Cosine of the smallest angle of triangle (a, b, c) measured in the metric of f: the
+    one Hessian h (1, 2, 2), or the mean of its vertices' (h of shape (N, 2, 2))."""
+    if h.shape[0] == 1:
+        m00, m01, m11 = h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
+    else:
+        m00 = (h[a, 0, 0] + h[b, 0, 0] + h[c, 0, 0]) / 3.0
+        m01 = (h[a, 0, 1] + h[b, 0, 1] + h[c, 0, 1]) / 3.0
+        m11 = (h[a, 1, 1] + h[b, 1, 1] + h[c, 1, 1]) / 3.0
+    return max(
+        _corner_cos(points, m00, m01, m11, a, b, c),
+        max(
+            _corner_cos(points, m00, m01, m11, b, c, a), _corner_cos(points, m00, m01, m11, c, a, b)
+        ),
+    )

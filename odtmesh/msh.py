@@ -1,0 +1,727 @@
+"""gmsh's MSH format, versions 2.2 and 4.1, ASCII and binary, read and written by odtmesh.
+
+meshio's gmsh writer fails on files gmsh writes by default (no physical groups,
+recombined surfaces with triangles and quadrangles in one entity, partitioned meshes) and
+its reader on partitioned 4.1 files. odtmesh therefore reads a ``.msh`` into an
+:class:`MshFile` that keeps every section it does not change byte for byte (physical
+names, entities, partitioned entities, periodic links, ghost elements, data sections,
+sections of newer gmsh versions) and writes it back with the new node coordinates and
+element connectivity, in the input's version and encoding.
+
+:func:`to_meshio` gives the meshio mesh the rest of odtmesh works on: one cell block per
+element block of the file (4.1) or per run of elements of one type (2.2), node order as
+stored, cell data ``gmsh:physical`` (the entity's first physical tag, 0 if none) and
+``gmsh:geometrical`` (the entity tag), ``gmsh:partition`` for partitioned 2.2 files, and
+field data from ``$PhysicalNames`` as meshio makes it. :func:`from_meshio` makes an
+MshFile (4.1, with a ``$Entities`` section carrying the physical tags) for a mesh read
+from another format.
+
+Layout facts are from gmsh's reference manual ("MSH file format"): in 4.1 every count and
+tag of ``$Nodes`` and ``$Elements`` is a size_t, entity dimensions, tags and element
+types are ints; in 2.2 binary everything in ``$Elements`` is an int.
+"""
+
+from __future__ import annotations
+
+import io as _io
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MeshError
+
+#: gmsh element type -> (meshio cell type, number of nodes, dimension)
+TYPES: dict[int, tuple[str, int, int]] = {
+    1: ("line", 2, 1),
+    2: ("triangle", 3, 2),
+    3: ("quad", 4, 2),
+    4: ("tetra", 4, 3),
+    5: ("hexahedron", 8, 3),
+    6: ("wedge", 6, 3),
+    7: ("pyramid", 5, 3),
+    8: ("line3", 3, 1),
+    9: ("triangle6", 6, 2),
+    10: ("quad9", 9, 2),
+    11: ("tetra10", 10, 3),
+    12: ("hexahedron27", 27, 3),
+    13: ("wedge18", 18, 3),
+    14: ("pyramid14", 14, 3),
+    15: ("vertex", 1, 0),
+    16: ("quad8", 8, 2),
+    17: ("hexahedron20", 20, 3),
+    18: ("wedge15", 15, 3),
+    19: ("pyramid13", 13, 3),
+    20: ("triangle9", 9, 2),
+    21: ("triangle10", 10, 2),
+    22: ("triangle12", 12, 2),
+    23: ("triangle15", 15, 2),
+    25: ("triangle21", 21, 2),
+    26: ("line4", 4, 1),
+    27: ("line5", 5, 1),
+    28: ("line6", 6, 1),
+    29: ("tetra20", 20, 3),
+    30: ("tetra35", 35, 3),
+    31: ("tetra56", 56, 3),
+    36: ("quad16", 16, 2),
+    37: ("quad25", 25, 2),
+    38: ("quad36", 36, 2),
+    42: ("triangle28", 28, 2),
+    43: ("triangle36", 36, 2),
+    44: ("triangle45", 45, 2),
+    45: ("triangle55", 55, 2),
+    46: ("triangle66", 66, 2),
+    62: ("line7", 7, 1),
+    63: ("line8", 8, 1),
+    64: ("line9", 9, 1),
+    65: ("line10", 10, 1),
+    66: ("line11", 11, 1),
+    71: ("tetra84", 84, 3),
+    72: ("tetra120", 120, 3),
+    92: ("hexahedron64", 64, 3),
+    93: ("hexahedron125", 125, 3),
+}
+GMSH_TYPE = {name: t for t, (name, _, _) in TYPES.items()}
+
+#: node orders that differ between gmsh and meshio (VTK): meshio row = gmsh row[perm]
+TO_MESHIO = {
+    "tetra10": [0, 1, 2, 3, 4, 5, 6, 7, 9, 8],
+    "hexahedron20": [0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 13, 9, 16, 18, 19, 17, 10, 12, 14, 15],
+    "hexahedron27": [0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 13, 9, 16, 18, 19, 17, 10, 12, 14, 15,
+                     22, 23, 21, 24, 20, 25, 26],
+    "wedge15": [0, 1, 2, 3, 4, 5, 6, 9, 7, 12, 14, 13, 8, 10, 11],
+    "pyramid13": [0, 1, 2, 3, 4, 5, 8, 10, 6, 7, 9, 11, 12],
+}  # fmt: skip
+TO_GMSH = {k: list(np.argsort(v)) for k, v in TO_MESHIO.items()}
+
+
+@dataclass
+class Block:
+    """One element block: elements of one type in one entity (2.2: a run of one type)."""
+
+    dim: int
+    entity: int
+    gtype: int
+    #: (n,) element tags
+    tags: np.ndarray
+    #: (n, k) node indices (0-based rows of MshFile.points), gmsh's node order
+    nodes: np.ndarray
+    #: 2.2 only: (n, t) the element's integer tags (physical, elementary, partitions...)
+    extra: np.ndarray | None = None
+
+
+@dataclass
+class MshFile:
+    """A gmsh file as read: what odtmesh changes parsed, everything else raw."""
+
+    version: str  # "2.2" or "4.1"
+    binary: bool
+    points: np.ndarray  # (N, 3)
+    node_tags: np.ndarray  # (N,)
+    #: 4.1: (dim, entity, parametric, count, parametric coordinates or None) per node block
+    node_blocks: list[tuple[int, int, int, int, np.ndarray | None]]
+    blocks: list[Block]
+    #: (name, body) of every other section in file order; "Nodes"/"Elements" mark
+    #: where those go (body None)
+    sections: list[tuple[str, bytes | None]] = field(default_factory=list)
+    #: (dim, entity) -> physical tags, from $Entities / $PartitionedEntities (4.1)
+    physicals: dict[tuple[int, int], list[int]] = field(default_factory=dict)
+    partitioned: bool = False
+
+
+def sniff(path: Path) -> tuple[str, bool] | None:
+    """("2.2" or "4.1" or another version string, binary) if ``path`` is a gmsh file."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(256)
+    except OSError:
+        return None
+    if not head.startswith(b"$MeshFormat"):
+        return None
+    lines = head.split(b"\n")
+    parts = lines[1].split() if len(lines) > 1 else []
+    if not parts:
+        return None
+    return parts[0].decode(errors="replace"), len(parts) > 1 and parts[1] == b"1"
+
+
+# --------------------------------------------------------------------------- reading
+
+
+class _Cursor:
+    """Sequential reads from a section body, binary or ASCII tokens."""
+
+    def __init__(self, body: bytes, binary: bool) -> None:
+        self.body = body
+        self.pos = 0
+        self.binary = binary
+        self.tok: list[bytes] = [] if binary else body.split()
+        self.ti = 0
+
+    def ints(self, n: int, dtype: str = "<i4") -> np.ndarray:
+        if self.binary:
+            a = np.frombuffer(self.body, dtype=dtype, count=n, offset=self.pos)
+            self.pos += a.nbytes
+            return a.astype(np.int64)
+        a = self.tok[self.ti : self.ti + n]
+        self.ti += n
+        if len(a) < n:
+            raise ValueError("the section ends early")
+        return np.array(a, dtype=np.float64).astype(np.int64) if n else np.zeros(0, np.int64)
+
+    def floats(self, n: int) -> np.ndarray:
+        if self.binary:
+            a = np.frombuffer(self.body, dtype="<f8", count=n, offset=self.pos)
+            self.pos += a.nbytes
+            return a.astype(np.float64)
+        a = self.tok[self.ti : self.ti + n]
+        self.ti += n
+        if len(a) < n:
+            raise ValueError("the section ends early")
+        return np.array(a, dtype=np.float64)
+
+    def size(self, n: int = 1) -> np.ndarray:
+        return self.ints(n, "<u8")
+
+    def int1(self) -> int:
+        return int(self.ints(1)[0])
+
+    def size1(self) -> int:
+        return int(self.size(1)[0])
+
+
+def _sections(data: bytes) -> list[tuple[str, bytes]]:
+    """The file's sections, (name, body) in order (the body excludes both marker lines)."""
+    out = []
+    pos = 0
+    n = len(data)
+    while pos < n:
+        if data[pos : pos + 1] in (b"\n", b"\r", b" ", b"\t"):
+            pos += 1
+            continue
+        if data[pos : pos + 1] != b"$":
+            raise ValueError(f"unexpected data at byte {pos}")
+        eol = data.find(b"\n", pos)
+        eol = n if eol < 0 else eol
+        name = data[pos + 1 : eol].strip().decode(errors="replace")
+        end_mark = b"$End" + name.encode()
+        end = data.find(b"\n" + end_mark, eol)
+        if end < 0:
+            raise ValueError(f"section ${name} has no ${'End' + name}")
+        out.append((name, data[eol + 1 : end + 1]))
+        pos = end + 1 + len(end_mark)
+    return out
+
+
+def read(path: Path) -> MshFile:
+    """Read a gmsh 2.2 or 4.1 file (ASCII or binary). Raises MeshError."""
+    try:
+        data = Path(path).read_bytes()
+        return _parse(data)
+    except MeshError:
+        raise
+    except (ValueError, IndexError, KeyError, OverflowError) as exc:
+        raise MeshError(f"cannot read '{path}': not a valid gmsh file ({exc})") from None
+
+
+def _parse(data: bytes) -> MshFile:
+    secs = _sections(data)
+    if not secs or secs[0][0] != "MeshFormat":
+        raise ValueError("no $MeshFormat")
+    head = secs[0][1].split(b"\n")[0].split()
+    version, binary = head[0].decode(), len(head) > 1 and head[1] == b"1"
+    if binary and len(head) > 2 and head[2] != b"8":
+        raise MeshError(f"gmsh binary files with data size {head[2].decode()} are not supported")
+    if version not in ("2.2", "4.1"):
+        raise MeshError(
+            f"gmsh format {version} is not supported (odtmesh reads 2.2 and 4.1; "
+            "gmsh -save -format msh41 converts)"
+        )
+    if binary:
+        body = secs[0][1]
+        nl = body.find(b"\n")
+        if np.frombuffer(body, dtype="<i4", count=1, offset=nl + 1)[0] != 1:
+            raise MeshError("big-endian gmsh binary files are not supported")
+    msh = MshFile(version, binary, np.zeros((0, 3)), np.zeros(0, np.int64), [], [])
+    elements = None
+    for name, body in secs[1:]:
+        if name == "Nodes":
+            _read_nodes(msh, body)
+            msh.sections.append((name, None))
+        elif name == "Elements":
+            elements = body
+            msh.sections.append((name, None))
+        else:
+            if name == "Entities" and version == "4.1":
+                msh.physicals.update(_entity_physicals(body, binary, False))
+            elif name == "PartitionedEntities":
+                msh.physicals.update(_entity_physicals(body, binary, True))
+                msh.partitioned = True
+            msh.sections.append((name, body))
+    if not len(msh.node_tags) or elements is None:
+        raise MeshError("the gmsh file has no $Nodes or no $Elements")
+    index = _node_index(msh.node_tags)
+    if version == "4.1":
+        _read_elements41(msh, elements, index)
+    else:
+        _read_elements22(msh, elements, index)
+    return msh
+
+
+def _node_index(tags: np.ndarray):
+    """A function from node tags to row indices."""
+    hi = int(tags.max())
+    if hi < 4 * len(tags) + 1024:
+        lut = np.full(hi + 1, -1, dtype=np.int64)
+        lut[tags] = np.arange(len(tags))
+
+        def look(t: np.ndarray) -> np.ndarray:
+            if t.size and (t.min() < 0 or t.max() > hi):
+                raise ValueError("an element refers to a node that does not exist")
+            r = lut[t]
+            if r.size and r.min() < 0:
+                raise ValueError("an element refers to a node that does not exist")
+            return r
+
+        return look
+    order = np.argsort(tags)
+    st = tags[order]
+
+    def look_sorted(t: np.ndarray) -> np.ndarray:
+        i = np.clip(np.searchsorted(st, t), 0, len(st) - 1)
+        if t.size and not np.array_equal(st[i], t):
+            raise ValueError("an element refers to a node that does not exist")
+        return order[i]
+
+    return look_sorted
+
+
+def _read_nodes(msh: MshFile, body: bytes) -> None:
+    if msh.version == "2.2":
+        if msh.binary:
+            nl = body.find(b"\n")
+            n = int(body[:nl])
+            rec = np.frombuffer(
+                body, dtype=np.dtype([("t", "<i4"), ("x", "<f8", 3)]), count=n, offset=nl + 1
+            )
+            msh.node_tags = rec["t"].astype(np.int64)
+            msh.points = rec["x"].astype(np.float64)
+        else:
+            c = _Cursor(body, False)
+            n = c.int1()
+            a = c.floats(4 * n).reshape(n, 4)
+            msh.node_tags = a[:, 0].astype(np.int64)
+            msh.points = a[:, 1:].copy()
+        return
+    c = _Cursor(body, msh.binary)
+    nblocks, n, _, _ = (int(x) for x in c.size(4))
+    tags, pts = [], []
+    for _ in range(nblocks):
+        if msh.binary:
+            dim, ent, par = (int(x) for x in c.ints(3))
+        else:
+            dim, ent, par = (int(x) for x in c.ints(3))
+        k = c.size1()
+        tags.append(c.size(k))
+        ncoord = 3 + (dim if par else 0)
+        xyz = c.floats(k * ncoord).reshape(k, ncoord)
+        pts.append(xyz[:, :3])
+        msh.node_blocks.append((dim, ent, par, k, xyz[:, 3:].copy() if par else None))
+    msh.node_tags = np.concatenate(tags) if tags else np.zeros(0, np.int64)
+    msh.points = np.concatenate(pts) if pts else np.zeros((0, 3))
+    if len(msh.node_tags) != n:
+        raise ValueError(f"$Nodes announces {n} nodes but holds {len(msh.node_tags)}")
+
+
+def _entity_physicals(body: bytes, binary: bool, partitioned: bool) -> dict:
+    """(dim, tag) -> physical tags of every entity of a 4.1 $Entities or
+    $PartitionedEntities section."""
+    c = _Cursor(body, binary)
+    if partitioned:
+        c.size1()  # number of partitions
+        nghost = c.size1()
+        c.ints(2 * nghost)
+    counts = [int(x) for x in c.size(4)]
+    out = {}
+    for dim, count in enumerate(counts):
+        for _ in range(count):
+            tag = c.int1()
+            if partitioned:
+                c.ints(2)  # parent dim, parent tag
+                npart = c.size1()
+                c.ints(npart)
+            c.floats(3 if dim == 0 else 6)
+            nphys = c.size1()
+            out[(dim, tag)] = [int(x) for x in c.ints(nphys)]
+            if dim > 0:
+                nb = c.size1()
+                c.ints(nb)
+    return out
+
+
+def _read_elements41(msh: MshFile, body: bytes, index) -> None:
+    c = _Cursor(body, msh.binary)
+    nblocks, total, _, _ = (int(x) for x in c.size(4))
+    count = 0
+    for _ in range(nblocks):
+        dim, ent, gtype = (int(x) for x in c.ints(3))
+        k = c.size1()
+        if gtype not in TYPES:
+            raise MeshError(f"gmsh element type {gtype} is not supported")
+        nn = TYPES[gtype][1]
+        a = c.size(k * (nn + 1)).reshape(k, nn + 1)
+        msh.blocks.append(Block(dim, ent, gtype, a[:, 0].copy(), index(a[:, 1:]).reshape(k, nn)))
+        count += k
+    if count != total:
+        raise ValueError(f"$Elements announces {total} elements but holds {count}")
+
+
+def _read_elements22(msh: MshFile, body: bytes, index) -> None:
+    nl = body.find(b"\n")
+    total = int(body[:nl])
+    rows: list[tuple[int, int, np.ndarray]] = []  # (gtype, ntags, (k, 1+ntags+nn) array)
+    if msh.binary:
+        pos = nl + 1
+        got = 0
+        while got < total:
+            gtype, k, nt = (int(x) for x in np.frombuffer(body, "<i4", 3, pos))
+            pos += 12
+            if gtype not in TYPES:
+                raise MeshError(f"gmsh element type {gtype} is not supported")
+            w = 1 + nt + TYPES[gtype][1]
+            a = np.frombuffer(body, "<i4", k * w, pos).reshape(k, w).astype(np.int64)
+            pos += 4 * k * w
+            rows.append((gtype, nt, a))
+            got += k
+    else:
+        lines = body[nl + 1 :].split(b"\n")
+        lines = [ln for ln in lines if ln.strip()]
+        if len(lines) != total:
+            raise ValueError(f"$Elements announces {total} elements but holds {len(lines)}")
+        # group runs of lines with the same type and tag count, then parse each run at once
+        start = 0
+        while start < len(lines):
+            head = lines[start].split()
+            gtype, nt = int(head[1]), int(head[2])
+            if gtype not in TYPES:
+                raise MeshError(f"gmsh element type {gtype} is not supported")
+            w = 3 + nt + TYPES[gtype][1]
+            end = start + 1
+            while end < len(lines):
+                h = lines[end].split(None, 3)
+                if h[1] != head[1] or h[2] != head[2]:
+                    break
+                end += 1
+            tok = b" ".join(lines[start:end]).split()
+            if len(tok) != w * (end - start):
+                raise ValueError("an element line has the wrong number of entries")
+            a = np.array(tok, dtype=np.float64).astype(np.int64).reshape(end - start, w)
+            rows.append((gtype, nt, np.delete(a, [1, 2], axis=1)))
+            start = end
+    # merge consecutive runs of one type and tag count into blocks
+    for gtype, nt, a in rows:
+        last = msh.blocks[-1] if msh.blocks else None
+        if last is not None and last.gtype == gtype and last.extra.shape[1] == nt:
+            last.tags = np.concatenate([last.tags, a[:, 0]])
+            last.extra = np.concatenate([last.extra, a[:, 1 : 1 + nt]])
+            last.nodes = np.concatenate([last.nodes, index(a[:, 1 + nt :])])
+            continue
+        ent = int(a[0, 2]) if nt >= 2 else 0
+        msh.blocks.append(
+            Block(TYPES[gtype][2], ent, gtype, a[:, 0].copy(), index(a[:, 1 + nt :]),
+                  a[:, 1 : 1 + nt].copy())
+        )  # fmt: skip
+
+
+# --------------------------------------------------------------------------- meshio view
+
+
+def _meshio_knows(name: str, nodes: int, dim: int) -> None:
+    """Make sure meshio accepts cell blocks of type ``name``: gmsh's incomplete types
+    (triangle9, triangle12) are missing from meshio's tables of cell types, and meshio
+    keeps those tables in private modules; where they are not found, such a file is
+    refused in one line."""
+    import meshio
+
+    try:
+        from meshio import _common, _mesh
+
+        if name not in _mesh.topological_dimension:
+            _mesh.topological_dimension[name] = dim
+            _common.num_nodes_per_cell[name] = nodes
+    except (ImportError, AttributeError, TypeError):
+        pass
+    try:
+        meshio.CellBlock(name, np.zeros((0, nodes), dtype=np.int64))
+    except Exception:  # noqa: BLE001 - any failure means: this meshio cannot hold it
+        raise MeshError(f"gmsh {name} cells cannot be handled with this meshio version") from None
+
+
+def to_meshio(msh: MshFile):
+    """The meshio mesh of an MshFile: one cell block per element block (see module doc)."""
+    import meshio
+
+    cells, phys, geo, part = [], [], [], []
+    for b in msh.blocks:
+        name, nodes, dim = TYPES[b.gtype]
+        _meshio_knows(name, nodes, dim)
+        data = b.nodes[:, TO_MESHIO[name]] if name in TO_MESHIO else b.nodes
+        cells.append(meshio.CellBlock(name, data))
+        n = len(b.tags)
+        if b.extra is not None:  # 2.2: the tags of each element
+            t = b.extra
+            phys.append(t[:, 0] if t.shape[1] > 0 else np.zeros(n, np.int64))
+            geo.append(t[:, 1] if t.shape[1] > 1 else np.zeros(n, np.int64))
+            part.append(t[:, 3] if t.shape[1] > 3 else np.zeros(n, np.int64))
+        else:
+            p = msh.physicals.get((b.dim, b.entity), [])
+            phys.append(np.full(n, p[0] if p else 0, dtype=np.int64))
+            geo.append(np.full(n, b.entity, dtype=np.int64))
+    cell_data = {"gmsh:physical": phys, "gmsh:geometrical": geo}
+    if any(len(p) and p.any() for p in part):
+        cell_data["gmsh:partition"] = part
+    return meshio.Mesh(msh.points, cells, cell_data=cell_data, field_data=physical_names(msh))
+
+
+def physical_names(msh: MshFile) -> dict[str, np.ndarray]:
+    """meshio's field data of $PhysicalNames: name -> [tag, dim]."""
+    out = {}
+    for name, body in msh.sections:
+        if name != "PhysicalNames" or body is None:
+            continue
+        for line in body.decode(errors="replace").splitlines()[1:]:
+            parts = line.split(maxsplit=2)
+            if len(parts) == 3:
+                out[parts[2].strip().strip('"')] = np.array([int(parts[1]), int(parts[0])])
+    return out
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def write(path, msh: MshFile, points: np.ndarray, blocks: list[Block]) -> list[str]:
+    """Write ``msh`` with new ``points`` (N, 3) and element ``blocks`` (in gmsh's node
+    order). Returns the names of sections left out (see ``_data_sections``)."""
+    out = _io.BytesIO()
+    w = out.write
+    b = msh.binary
+    w(b"$MeshFormat\n" + f"{msh.version} {int(b)} 8\n".encode())
+    if b:
+        w(np.array([1], "<i4").tobytes() + b"\n")
+    w(b"$EndMeshFormat\n")
+    dropped = []
+    renumbered = _renumbered(msh, blocks)
+    for name, body in msh.sections:
+        if name == "Nodes":
+            body = _nodes41(msh, points) if msh.version == "4.1" else _nodes22(msh, points)
+        elif name == "Elements":
+            body = _elements41(msh, blocks) if msh.version == "4.1" else _elements22(msh, blocks)
+        elif renumbered and name in ("ElementData", "ElementNodeData", "GhostElements"):
+            dropped.append(name)
+            continue
+        w(f"${name}\n".encode())
+        w(body)
+        if not body.endswith(b"\n"):
+            w(b"\n")
+        w(f"$End{name}\n".encode())
+    Path(path).write_bytes(out.getvalue())
+    return sorted(set(dropped))
+
+
+def _renumbered(msh: MshFile, blocks: list[Block]) -> bool:
+    """Whether the element tags of ``blocks`` differ from the file's."""
+    if len(blocks) != len(msh.blocks):
+        return True
+    return any(not np.array_equal(a.tags, o.tags) for a, o in zip(blocks, msh.blocks))
+
+
+def _nodes22(msh: MshFile, points: np.ndarray) -> bytes:
+    n = len(points)
+    if msh.binary:
+        rec = np.empty(n, dtype=np.dtype([("t", "<i4"), ("x", "<f8", 3)]))
+        rec["t"] = msh.node_tags
+        rec["x"] = points
+        return f"{n}\n".encode() + rec.tobytes() + b"\n"
+    buf = _io.StringIO()
+    buf.write(f"{n}\n")
+    _ascii_rows(buf, np.c_[msh.node_tags, points], int_cols=1)
+    return buf.getvalue().encode()
+
+
+def _nodes41(msh: MshFile, points: np.ndarray) -> bytes:
+    tags = msh.node_tags
+    n = len(tags)
+    out = _io.BytesIO()
+    head = [len(msh.node_blocks), n, int(tags.min()) if n else 0, int(tags.max()) if n else 0]
+    _line(out, msh.binary, [], head)
+    start = 0
+    for dim, ent, par, k, pc in msh.node_blocks:
+        xyz = points[start : start + k]
+        moved = not np.array_equal(xyz, msh.points[start : start + k])
+        if par and moved:  # the parametric coordinates no longer fit: leave them out
+            par, pc = 0, None
+        _line(out, msh.binary, [dim, ent, par], [k])
+        t = tags[start : start + k]
+        coords = xyz if not par else np.c_[xyz, pc]
+        if msh.binary:
+            out.write(t.astype("<u8").tobytes())
+            out.write(np.ascontiguousarray(coords, dtype="<f8").tobytes())
+        else:
+            buf = _io.StringIO()
+            _ascii_rows(buf, t[:, None], int_cols=1)
+            _ascii_rows(buf, coords, int_cols=0)
+            out.write(buf.getvalue().encode())
+        start += k
+    if msh.binary:
+        out.write(b"\n")
+    return out.getvalue()
+
+
+def _elements41(msh: MshFile, blocks: list[Block]) -> bytes:
+    out = _io.BytesIO()
+    alltags = np.concatenate([b.tags for b in blocks]) if blocks else np.zeros(0, np.int64)
+    n = len(alltags)
+    head = [len(blocks), n, int(alltags.min()) if n else 0, int(alltags.max()) if n else 0]
+    _line(out, msh.binary, [], head)
+    for blk in blocks:
+        _line(out, msh.binary, [blk.dim, blk.entity, blk.gtype], [len(blk.tags)])
+        rows = np.c_[blk.tags, msh.node_tags[blk.nodes]]
+        if msh.binary:
+            out.write(rows.astype("<u8").tobytes())
+        else:
+            buf = _io.StringIO()
+            _ascii_rows(buf, rows, int_cols=rows.shape[1])
+            out.write(buf.getvalue().encode())
+    if msh.binary:
+        out.write(b"\n")
+    return out.getvalue()
+
+
+def _elements22(msh: MshFile, blocks: list[Block]) -> bytes:
+    total = sum(len(b.tags) for b in blocks)
+    out = _io.BytesIO()
+    out.write(f"{total}\n".encode())
+    for blk in blocks:
+        extra = blk.extra if blk.extra is not None else np.zeros((len(blk.tags), 2), np.int64)
+        k = len(blk.tags)
+        if not k:
+            continue
+        nodes = msh.node_tags[blk.nodes]
+        if msh.binary:
+            out.write(np.array([blk.gtype, k, extra.shape[1]], "<i4").tobytes())
+            out.write(np.c_[blk.tags, extra, nodes].astype("<i4").tobytes())
+        else:
+            rows = np.c_[blk.tags, np.full(k, blk.gtype), np.full(k, extra.shape[1]), extra, nodes]
+            buf = _io.StringIO()
+            _ascii_rows(buf, rows, int_cols=rows.shape[1])
+            out.write(buf.getvalue().encode())
+    if msh.binary:
+        out.write(b"\n")
+    return out.getvalue()
+
+
+def _line(out, binary: bool, ints: list[int], sizes: list[int]) -> None:
+    """A header line: ints (int32 in binary) then sizes (size_t in binary)."""
+    if binary:
+        out.write(np.array(ints, "<i4").tobytes() + np.array(sizes, "<u8").tobytes())
+    else:
+        out.write((" ".join(str(int(x)) for x in [*ints, *sizes]) + "\n").encode())
+
+
+def _ascii_rows(buf, rows: np.ndarray, int_cols: int) -> None:
+    """Rows of numbers, the first ``int_cols`` columns as integers, the rest as floats
+    with 17 significant digits (exact round trip)."""
+    if not len(rows):
+        return
+    fmt = " ".join(["%d"] * int_cols + ["%.17g"] * (rows.shape[1] - int_cols))
+    np.savetxt(buf, rows, fmt=fmt)
+
+
+# --------------------------------------------------------------------------- other sources
+
+
+def from_meshio(m) -> MshFile:
+    """An MshFile (4.1 ASCII) for a meshio mesh read from another format.
+
+    Entities: one per (dimension, gmsh:geometrical or cell block, gmsh:physical), with its
+    physical tag; ``$PhysicalNames`` from field data of the form name -> [tag, dim]."""
+    pts = np.asarray(m.points, dtype=np.float64)
+    if pts.shape[1] == 2:
+        pts = np.c_[pts, np.zeros(len(pts))]
+    msh = MshFile("4.1", False, pts, np.arange(1, len(pts) + 1), [], [])
+    ents: dict[tuple[int, int, int], int] = {}
+    next_tag = {d: 1 for d in range(4)}
+    tag = 1
+    for i, cb in enumerate(m.cells):
+        name = cb.type
+        if name not in GMSH_TYPE:
+            raise MeshError(f"gmsh's format cannot hold {name} cells")
+        gtype = GMSH_TYPE[name]
+        dim = TYPES[gtype][2]
+        data = np.asarray(cb.data)
+        n = len(data)
+        phys = _cell_ints(m, "gmsh:physical", i, n)
+        geo = _cell_ints(m, "gmsh:geometrical", i, n)
+        keys = np.c_[geo if geo is not None else np.full(n, -1 - i), phys if phys is not None
+                     else np.zeros(n, np.int64)]  # fmt: skip
+        uniq, inv = np.unique(keys, axis=0, return_inverse=True) if n else (np.zeros((0, 2)), [])
+        inv = np.asarray(inv).ravel()
+        for j, (g, p) in enumerate(uniq):
+            key = (dim, int(g), int(p))
+            if key not in ents:
+                ents[key] = next_tag[dim]
+                next_tag[dim] += 1
+            rows = np.flatnonzero(inv == j)
+            nodes = data[rows]
+            nodes = nodes[:, TO_GMSH[name]] if name in TO_GMSH else nodes
+            msh.blocks.append(
+                Block(
+                    dim, ents[key], gtype, np.arange(tag, tag + len(rows)), nodes.astype(np.int64)
+                )
+            )
+            tag += len(rows)
+    maxdim = max((b.dim for b in msh.blocks), default=0)
+    top = next((b.entity for b in msh.blocks if b.dim == maxdim), 1)
+    msh.node_blocks = [(maxdim, top, 0, len(pts), None)]
+    names = {k: v for k, v in m.field_data.items() if np.asarray(v).size == 2}
+    if names:
+        lines = [f"{len(names)}"] + [
+            f'{int(np.asarray(v)[1])} {int(np.asarray(v)[0])} "{k}"' for k, v in names.items()
+        ]
+        msh.sections.append(("PhysicalNames", ("\n".join(lines) + "\n").encode()))
+    msh.sections.append(("Entities", _entities_body(msh, ents)))
+    msh.sections += [("Nodes", None), ("Elements", None)]
+    return msh
+
+
+def _cell_ints(m, name: str, i: int, n: int) -> np.ndarray | None:
+    arrays = m.cell_data.get(name)
+    if arrays is None:
+        return None
+    a = np.asarray(arrays[i])
+    if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer):
+        return None
+    return a.astype(np.int64)
+
+
+def _entities_body(msh: MshFile, ents: dict[tuple[int, int, int], int]) -> bytes:
+    """An ASCII 4.1 $Entities body: each entity's bounding box and physical tag."""
+    per_dim: dict[int, list[str]] = {d: [] for d in range(4)}
+    for (dim, _, phys), tag in sorted(ents.items(), key=lambda kv: (kv[0][0], kv[1])):
+        nodes = np.concatenate(
+            [b.nodes.ravel() for b in msh.blocks if (b.dim, b.entity) == (dim, tag)]
+        )
+        p = msh.points[nodes]
+        ph = f"1 {phys}" if phys else "0"
+        if dim == 0:
+            x = p[0]
+            per_dim[0].append(f"{tag} {x[0]!r} {x[1]!r} {x[2]!r} {ph}")
+        else:
+            lo, hi = p.min(axis=0), p.max(axis=0)
+            box = " ".join(repr(float(v)) for v in (*lo, *hi))
+            per_dim[dim].append(f"{tag} {box} {ph} 0")
+        msh.physicals[(dim, tag)] = [phys] if phys else []
+    lines = [" ".join(str(len(per_dim[d])) for d in range(4))]
+    for d in range(4):
+        lines += per_dim[d]
+    return ("\n".join(lines) + "\n").encode()
