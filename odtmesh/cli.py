@@ -24,7 +24,7 @@ from .boundary import pins as boundary_pins
 from .driver import smooth as run_smooth
 from .errors import MetricError, OdtmeshError
 from .expr import parse as parse_expr
-from .io import gmsh_dropped, output_format, read, write
+from .io import default_output, output_format, read, verify, write
 from .metrics import HESSIAN_FLOOR, parse_metric
 from .report import Reporter, log_kind, summary_table, write_log
 from .slivers import SLIVER_TOLERANCE
@@ -168,7 +168,8 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     help="The function f whose interpolation error is minimised: 'iso' (f = |x|^2); "
     "'quad:H11,H12,H22', a constant positive definite Hessian (f = x^T H x / 2); "
     "'expr:EXPR', an expression in x, y (e.g. expr:10*x^2+y^2); 'field:NAME', point "
-    "data of INPUT: sampled f (1 component) or its Hessian (H11,H12,H22 or 2x2).",
+    "data of INPUT: sampled f (1 component) or its Hessian (H11,H12,H22 or 2x2); "
+    "'field:FILE.sol', an MMG metric file (sizes or tensors at the vertices).",
 )
 @click.option(
     "--hessian-floor",
@@ -251,6 +252,13 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
     "slivers).",
 )
 @click.option(
+    "--material",
+    metavar="NAME",
+    help="The integer cell data whose values are the materials [default: the cell data "
+    "that names them: gmsh's physical and elementary tags, medit refs, region, material "
+    "or domain attributes].",
+)
+@click.option(
     "--guard/--no-guard",
     default=True,
     show_default=True,
@@ -291,6 +299,7 @@ def smooth(
     slivers: bool | None,
     sliver_tolerance: float,
     guard: bool,
+    material: str | None,
     log_path: Path | None,
     no_timings: bool,
     quiet: bool,
@@ -337,7 +346,7 @@ def smooth(
         elif output_dir is not None:
             out = output_dir / inp.name
         else:
-            out = inp.with_name(f"{inp.stem}.smoothed{inp.suffix}")
+            out = default_output(inp)
         if out.exists() and inp.exists() and out.resolve() == inp.resolve():
             raise click.BadParameter(
                 f"the output '{out}' would overwrite the input", param_hint="'-o'"
@@ -375,7 +384,9 @@ def smooth(
     failed = 0
     for inp, out, log in jobs:
         try:
-            result = _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags)
+            result = _smooth_one(
+                inp, out, log, options, console, quiet, no_timings, fix_tags, material
+            )
         except OdtmeshError as exc:
             if not many:
                 raise
@@ -437,7 +448,7 @@ def _p_values(ctx, param, values: tuple[str, ...]) -> list[float]:
     callback=_p_values,
     metavar="P",
     help="Norm(s) of Q(T, f, p) = ||f - f_I||_Lp: p >= 1 or inf; repeat for several "
-    "[default: 1, 2, inf; 1 for tetrahedra].",
+    "[default: 1, 2, inf; 1 for tetrahedra and field: metrics].",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of tables.")
 @handle_errors
@@ -464,7 +475,9 @@ def quality(mesh: Path, metric: str, ps: list[float], as_json: bool) -> None:
         met = parse_metric(spec, pts.shape[1], read(mesh))
     else:
         met = parse_metric(spec, pts.shape[1], SimpleNamespace(points=pts, cells=cells))
-    rep = assess(pts, cells, met, ps or ([1.0, 2.0, math.inf] if pts.shape[1] == 2 else [1.0]))
+    # the metric-based error of a field is the p = 1 one; other norms need f itself
+    full = pts.shape[1] == 2 and not spec.startswith("field:")
+    rep = assess(pts, cells, met, ps or ([1.0, 2.0, math.inf] if full else [1.0]))
     if as_json:
         out = {k: v for k, v in rep.items() if not k.startswith("_")}
         click.echo(_json.dumps(out, indent=2, default=float))
@@ -523,12 +536,15 @@ def _kernels_compiled() -> bool:
         return True
 
 
-def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=()):
+def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(), material=None):
     for p in [out] + ([log] if log else []):
         parent = p.parent if str(p.parent) else Path(".")
         if not parent.is_dir():
             raise OdtmeshError(f"cannot write '{p}': directory '{parent}' does not exist")
-    mesh = read(inp)
+    mesh = read(inp, material=material)
+    if not quiet:
+        for note in getattr(mesh.source, "notes", ()):
+            console.print(f"odtmesh: note: {inp}: {note}", soft_wrap=True)
     if not quiet and not _kernels_compiled():
         console.print("odtmesh: compiling the kernels (first run only, under a minute)")
     pin = boundary_pins(mesh, list(fix_tags)) if fix_tags else None
@@ -540,14 +556,15 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=())
 
         result = run_smooth(mesh, callback=record, pin=pin, **options)
     _signals.check()
-    write(result.mesh, out)
-    dropped = gmsh_dropped(result.mesh, out)
-    if dropped and not quiet:
-        console.print(
-            f"odtmesh: note: {out} keeps gmsh's tags but not the data "
-            f"{', '.join(dropped)} (meshio cannot write it to .msh); write .vtu to keep it",
-            soft_wrap=True,
-        )
+    lost = write(result.mesh, out)
+    if not quiet:
+        m_in, m_out = len(result.input.cells), len(result.mesh.cells)
+        if m_in != m_out:
+            what = "tetrahedra" if result.mesh.dim == 3 else "triangles"
+            why = "flips replace cells" if result.mesh.dim == 3 else "boundary transitions"
+            console.print(f"odtmesh: note: {out}: {m_in} -> {m_out} {what} ({why})")
+        for text in lost + verify(result.mesh, out):
+            console.print(f"odtmesh: warning: {out}: {text}", soft_wrap=True)
     if log is not None:
         meta = {"version": __version__, "command": " ".join(["odtmesh", *sys.argv[1:]])}
         write_log(result.records, log, meta, timings=not no_timings)

@@ -23,6 +23,7 @@ import io as _io
 import os
 import shutil
 import tempfile
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,7 +44,7 @@ NEEDS_3D_POINTS = {"gmsh", "gmsh22", "vtu", "vtk", "xdmf", "med", "exodus", "su2
 #: gmsh:geometrical, medit:ref, CellEntityIds, MaterialIds, region attributes, ...)
 MATERIAL_WORDS = (
     "physical", "geometrical", "partition", "ref", "mat", "region", "domain", "zone",
-    "attribute", "entit", "block", "group", "label", "tag",
+    "attribute", "entit", "block", "group", "label", "tag", "index",
 )  # fmt: skip
 #: cell data that numbers or flags cells, never a material (VTK's, FLAC3D's, ...)
 NOT_MATERIALS = ("vtkoriginalcellids", "vtkghosttype", "cell_ids", "cellids", "globalcellids",
@@ -126,7 +127,12 @@ def _read_meshio(p: Path, file_format: str | None = None) -> meshio.Mesh:
         raise MeshError(f"cannot read '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'")
     said = _io.StringIO()
     try:
-        with contextlib.redirect_stderr(said), contextlib.redirect_stdout(said):
+        with (
+            contextlib.redirect_stderr(said),
+            contextlib.redirect_stdout(said),
+            warnings.catch_warnings(),
+        ):
+            warnings.simplefilter("ignore")  # meshio's readers warn as they guess
             return meshio.read(p, file_format=file_format)
     except ModuleNotFoundError as exc:
         raise MeshError(f"cannot read '{p}': {_missing_module(exc, 'this format')}") from None
@@ -334,6 +340,53 @@ def _high_order(pts, cells, raw, d) -> highorder.HighOrder | None:
     return highorder.analyse(pts, cells, extra, used, order)
 
 
+def read_sol(path: str | os.PathLike[str], n: int, dim: int) -> np.ndarray:
+    """An MMG metric file (Medit ``.sol``, ASCII, one solution at the vertices) as an
+    (n, dim, dim) metric tensor per vertex: a scalar size h is the metric h^-2 I, a
+    tensor is given in MMG's order (m11 m12 m22 in 2D, m11 m12 m13 m22 m23 m33 in 3D).
+    Raises MeshError with a one-line reason."""
+    p = Path(path)
+    _check_readable(p)
+    try:
+        tok = p.read_text(errors="replace").split()
+    except OSError as exc:
+        raise MeshError(f"cannot read '{p}': {exc.strerror or _one_line(exc)}") from None
+    low = [t.lower() for t in tok]
+    if "solatvertices" not in low:
+        raise MeshError(f"'{p}' is not an MMG metric file (no SolAtVertices); odtmesh reads "
+                        "ASCII .sol files")  # fmt: skip
+    try:
+        if "dimension" in low:
+            fdim = int(tok[low.index("dimension") + 1])
+            if fdim != dim:
+                raise MeshError(f"'{p}' is a {fdim}D metric, but the mesh is {dim}D")
+        k = low.index("solatvertices")
+        count, nsol, kind = int(tok[k + 1]), int(tok[k + 2]), int(tok[k + 3])
+        if nsol != 1:
+            raise MeshError(f"'{p}' holds {nsol} solutions; odtmesh reads one metric")
+        ncomp = {1: 1, 3: dim * (dim + 1) // 2}.get(kind)
+        if ncomp is None:
+            raise MeshError(f"'{p}': solution type {kind} is not a metric (1 scalar, 3 tensor)")
+        vals = np.array(tok[k + 4 : k + 4 + count * ncomp], dtype=np.float64)
+    except (ValueError, IndexError):
+        raise MeshError(f"cannot read '{p}': not a valid .sol file") from None
+    if count != n or len(vals) != count * ncomp:
+        raise MeshError(f"'{p}' holds {count} values for a mesh of {n} vertices")
+    if not np.all(np.isfinite(vals)):
+        raise MeshError(f"'{p}' has NaN or infinite values")
+    if kind == 1:
+        if np.any(vals <= 0):
+            raise MeshError(f"'{p}': sizes must be positive")
+        return np.eye(dim)[None] / vals[:, None, None] ** 2
+    order = [(0, 0), (0, 1), (1, 1)] if dim == 2 else [
+        (0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]  # fmt: skip
+    vals = vals.reshape(count, ncomp)
+    m = np.zeros((count, dim, dim))
+    for c, (i, j) in enumerate(order):
+        m[:, i, j] = m[:, j, i] = vals[:, c]
+    return m
+
+
 def _are_faces(tris: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """Which triangles (K, 3) are faces of the tetrahedra (M, 4)."""
     if not len(tris) or not len(tets):
@@ -376,7 +429,7 @@ def _labels(
             continue
         col = np.concatenate(ints)
         distinct = len(np.unique(col))
-        if distinct > max(MATERIAL_MIN_IDS, MATERIAL_ID_FRACTION * ncells):
+        if material is None and distinct > max(MATERIAL_MIN_IDS, MATERIAL_ID_FRACTION * ncells):
             notes += (f"cell data {name!r} gives {distinct} of {ncells} cells their own value: "
                       "read as cell ids, not materials",)  # fmt: skip
             continue
@@ -435,8 +488,11 @@ def _to_meshio(mesh: Mesh, fmt: str | None) -> tuple[meshio.Mesh, dict[int, np.n
             pts = highorder.place(src.high_order, pts, np.asarray(mesh.cells))
         out_pts = pts if src.extra_columns is None else np.hstack([pts, src.extra_columns])
         cells, rows = _blocks(mesh, src)
-        cell_data = {
-            name: [a if i not in rows else np.asarray(a)[rows[i]] for i, a in enumerate(arrays)]
+        cell_data = {  # as arrays (meshio's netgen reader gives lists)
+            name: [
+                np.asarray(a) if i not in rows else np.asarray(a)[rows[i]]
+                for i, a in enumerate(arrays)
+            ]  # fmt: skip
             for name, arrays in m.cell_data.items()
         }
         cell_sets = {
@@ -447,17 +503,25 @@ def _to_meshio(mesh: Mesh, fmt: str | None) -> tuple[meshio.Mesh, dict[int, np.n
             for name, parts in m.cell_sets.items()
             if not name.startswith("gmsh:")
         }
-        point_data = {k: v for k, v in m.point_data.items() if k != "gmsh:dim_tags"}
+        point_data = {k: np.asarray(v) for k, v in m.point_data.items() if k != "gmsh:dim_tags"}
         kw = {
             "point_data": point_data,
             "cell_data": cell_data,
-            "field_data": m.field_data,
+            "field_data": {k: _field_value(v) for k, v in m.field_data.items()},
             "point_sets": m.point_sets,
             "cell_sets": cell_sets,
         }
     if fmt in NEEDS_3D_POINTS and out_pts.shape[1] == 2:
         out_pts = np.hstack([out_pts, np.zeros((len(out_pts), 1))])
     return meshio.Mesh(out_pts, cells, **kw), rows
+
+
+def _field_value(v):
+    """A field data value as writers expect it: meshio's netgen reader gives lists of
+    numbers (the VTK writers need arrays); other lists (MED's names) stay lists."""
+    if isinstance(v, list) and v and all(isinstance(x, (int, float, np.number)) for x in v):
+        return np.asarray(v)
+    return v
 
 
 def _blocks(mesh: Mesh, src: Source) -> tuple[list, dict[int, np.ndarray]]:
@@ -506,14 +570,55 @@ def _remap_set(idx: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return np.flatnonzero(np.isin(rows, idx)).astype(idx.dtype if idx.size else np.int64)
 
 
-def gmsh_dropped(mesh: Mesh, path: str | os.PathLike[str]) -> list[str]:
-    """The point and cell data names a gmsh output of ``mesh`` at ``path`` leaves out
-    (data read from another format: gmsh's own data sections are kept)."""
+#: outputs with more points than this are read back only when their format differs
+#: from the input's (see ``verify``)
+VERIFY_MAX_POINTS = 2_000_000
+
+
+def verify(mesh: Mesh, path: str | os.PathLike[str]) -> list[str]:
+    """Read the written file back and name what it lost of the input: points, cells of a
+    type, and in one line the point data, cell data and cell sets it could not hold.
+    Large outputs in the input's own format are trusted (``VERIFY_MAX_POINTS``)."""
     src: Source | None = mesh.source if isinstance(mesh.source, Source) else None
-    if src is None or output_format(path, src) != "gmsh" or src.gmsh is not None:
+    p = Path(path)
+    if src is None:
         return []
+    same = format_suffix(p).lower() == format_suffix(src.path).lower()
+    if same and len(mesh.points) > VERIFY_MAX_POINTS:
+        return []
+    try:
+        back, _ = _read_any(p, None)
+    except MeshError as exc:
+        return [f"it cannot be read back ({exc})"]
     m = src.meshio_mesh
-    return sorted(k for k in [*m.point_data, *m.cell_data] if not k.startswith("gmsh:"))
+    notes = []
+    if len(back.points) != len(m.points):
+        notes.append(f"it holds {len(back.points)} points, the input {len(m.points)}")
+    simplex = {m.cells[i].type for i in src.blocks}
+    count_in: dict[str, int] = {}
+    for b in m.cells:
+        if b.type not in simplex:
+            count_in[b.type] = count_in.get(b.type, 0) + len(b.data)
+    count_out: dict[str, int] = {}
+    for b in back.cells:
+        count_out[b.type] = count_out.get(b.type, 0) + len(b.data)
+    lost = [f"{t} {n - count_out.get(t, 0)} of {n}" for t, n in count_in.items()
+            if count_out.get(t, 0) < n]  # fmt: skip
+    if lost:
+        notes.append("the format dropped cells: " + ", ".join(lost))
+    junk = ("gmsh:dim_tags", "gmsh:bounding_entities")
+    gone = []
+    for what, a, b in (
+        ("point data", m.point_data, back.point_data),
+        ("cell data", m.cell_data, back.cell_data),
+        ("cell sets", m.cell_sets, back.cell_sets),
+    ):
+        names = sorted(k for k in a if k not in b and k not in junk)
+        if names:
+            gone.append(f"{what} {', '.join(names)}")
+    if gone:
+        notes.append(f"the format cannot hold the {'; '.join(gone)}: left out (.vtu keeps them)")
+    return notes
 
 
 def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = None) -> list[str]:
@@ -553,8 +658,37 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
             notes.append(f"the gmsh sections {', '.join(dropped)} no longer fit the changed "
                          "elements and were left out")  # fmt: skip
         return notes
-    write_atomic(p, lambda tmp: meshio.write(tmp, m, file_format=fmt))
+    if fmt == "su2":
+        m = _su2_cells(m)
+    known = {b.type for b in m.cells}
+
+    def write_meshio(tmp: Path) -> None:
+        try:
+            meshio.write(tmp, m, file_format=fmt)
+        except KeyError as exc:  # meshio's writers look cell types up in their tables
+            if exc.args and exc.args[0] in known:
+                raise OutputError(
+                    f"cannot write '{p}': the {fmt} format cannot hold {exc.args[0]} cells"
+                ) from None
+            raise
+
+    write_atomic(p, write_meshio)
     return notes
+
+
+def _su2_cells(m: meshio.Mesh) -> meshio.Mesh:
+    """meshio 5.3's SU2 writer unpacks each cell block as (type, data) when it writes the
+    boundary markers, which its CellBlock no longer allows: give it blocks that do."""
+
+    class Unpackable(meshio.CellBlock):
+        def __iter__(self):
+            return iter((self.type, self.data))
+
+    try:
+        m.cells = [Unpackable(b.type, b.data) for b in m.cells]
+    except (TypeError, AttributeError):  # another meshio: write as it is
+        pass
+    return m
 
 
 def _gmsh_blocks(g: msh.MshFile, m: meshio.Mesh, rows: dict[int, np.ndarray]) -> list[msh.Block]:
@@ -599,7 +733,9 @@ def write_atomic(path: Path, writer, text: str | None = None) -> None:
             with (
                 contextlib.redirect_stderr(_io.StringIO()),
                 contextlib.redirect_stdout(_io.StringIO()),
+                warnings.catch_warnings(),
             ):
+                warnings.simplefilter("ignore")  # what a format drops is named by verify
                 writer(tmp)
         made = sorted(tmpdir.iterdir(), key=lambda f: f.name == path.name)
         if not made or made[-1].name != path.name:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from .errors import MetricError
+from .errors import MetricError, OdtmeshError
 
 #: order of the entries of a symmetric tensor in specs and fields (MMG's .sol order)
 SYM_ORDER = {2: [(0, 0), (0, 1), (1, 1)], 3: [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)]}
@@ -284,14 +284,22 @@ def point_data(mesh) -> dict:
 def _field(mesh, name: str, spec: str, dim: int, floor: float, lp: float | None):
     from .fields import Background, recover_hessians
 
-    data = point_data(mesh)
     if not name:
         raise MetricError(f"{spec}: name the point data, e.g. field:hessian")
-    if name not in data:
-        have = ", ".join(sorted(data)) or "none"
-        raise MetricError(f"{spec}: the mesh has no point data {name!r} (it has: {have})")
-    a = np.asarray(data[name], dtype=float)
     n = len(mesh.points)
+    if name.lower().endswith(".sol"):  # an MMG metric file: the metric is f's Hessian
+        from .io import read_sol
+
+        try:
+            a = read_sol(name, n, dim)
+        except OdtmeshError as exc:
+            raise MetricError(f"{spec}: {exc}") from None
+    else:
+        data = point_data(mesh)
+        if name not in data:
+            have = ", ".join(sorted(data)) or "none"
+            raise MetricError(f"{spec}: the mesh has no point data {name!r} (it has: {have})")
+        a = np.asarray(data[name], dtype=float)
     used = np.bincount(np.asarray(mesh.cells).ravel(), minlength=n) > 0
     if a.shape[0] != n:
         raise MetricError(f"{spec}: {a.shape[0]} values for {n} points")

@@ -221,6 +221,8 @@ def test_msh_output_leaves_out_data_meshio_cannot_write(tmp_path):
     )
     out = tmp_path / "o.msh"
     r = CliRunner().invoke(cli, ["smooth", str(src), "-o", str(out), "-n", "1"])
-    assert r.exit_code == 0 and "not the data T" in r.stderr
+    assert r.exit_code == 0, r.stderr
+    warn = [ln for ln in r.stderr.splitlines() if ln.startswith("odtmesh: warning:")]
+    assert len(warn) == 1 and "point data T" in warn[0], r.stderr
     b = meshio.read(out)
     assert len(b.points) == len(pts) and "T" not in b.point_data

@@ -1,0 +1,286 @@
+"""What real files need beyond the battery: gmsh sections kept byte for byte, partitions,
+formats of several files, compound suffixes, the formats extra, materials, MMG metric
+files, and the angle guard measured in the metric of f."""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import meshio
+import numpy as np
+import pytest
+from battery import gmsh_partitioned, gmsh_square, gmsh_two_materials, scipy_meshes
+from click.testing import CliRunner
+
+import odtmesh
+from odtmesh import msh
+from odtmesh.angles import tri_max_cos
+from odtmesh.cli import cli
+from odtmesh.geometry import triangle_angles
+
+
+def smooth(*args):
+    return CliRunner().invoke(cli, ["smooth", *map(str, args)])
+
+
+def sections(path):
+    return dict(msh._sections(path.read_bytes())[1:])
+
+
+@pytest.mark.parametrize("which", ["gmsh41_materials", "gmsh22b_materials"])
+def test_gmsh_sections_kept_and_zero_sweeps_is_identity(tmp_path, which):
+    src = next(c for c in gmsh_two_materials(tmp_path) if c.name == which).path
+    out = tmp_path / "out.msh"
+    r = smooth(src, "-o", out, "-n", "0", "-q")
+    assert r.exit_code == 0, r.stderr
+    ga, gb = msh.read(src), msh.read(out)  # the same nodes and elements, as numbers
+    assert np.array_equal(ga.points, gb.points) and np.array_equal(ga.node_tags, gb.node_tags)
+    for x, y in zip(ga.blocks, gb.blocks, strict=True):
+        assert (x.dim, x.entity, x.gtype) == (y.dim, y.entity, y.gtype)
+        assert np.array_equal(x.tags, y.tags) and np.array_equal(x.nodes, y.nodes)
+    r = smooth(src, "-o", out, "-q")
+    assert r.exit_code == 0, r.stderr
+    a, b = sections(src), sections(out)
+    assert list(a) == list(b)
+    for name in a:
+        if name not in ("Nodes", "Elements"):
+            assert a[name] == b[name], name
+    ga, gb = msh.read(src), msh.read(out)
+    assert ga.version == gb.version and ga.binary == gb.binary
+    assert np.array_equal(ga.node_tags, gb.node_tags)
+    assert [(x.dim, x.entity, x.gtype, len(x.tags)) for x in ga.blocks] == [
+        (x.dim, x.entity, x.gtype, len(x.tags)) for x in gb.blocks
+    ]
+    assert np.any(ga.points != gb.points)
+
+
+def test_partitioned_gmsh_keeps_partitions_and_their_interfaces(tmp_path):
+    for case in gmsh_partitioned(tmp_path):
+        out = tmp_path / f"out_{case.name}.msh"
+        r = smooth(case.path, "-o", out, "-q")
+        assert r.exit_code == 0, r.stderr
+        a, b = msh.read(case.path), msh.read(out)
+        assert a.partitioned == b.partitioned
+        assert [len(x.tags) for x in a.blocks] == [len(x.tags) for x in b.blocks]
+        if a.version == "2.2":  # partition ids per element
+            assert all(np.array_equal(x.extra, y.extra) for x, y in zip(a.blocks, b.blocks))
+        # the vertices between two partitions did not move; others did
+        tri = [x for x in a.blocks if x.gtype == 2]
+        part = np.concatenate([np.full(len(x.tags), i) for i, x in enumerate(tri)])
+        if a.version == "2.2":
+            part = np.concatenate([x.extra[:, 3] for x in tri])
+        nodes = np.concatenate([x.nodes for x in tri])
+        owner = np.full(len(a.points), -1)
+        shared = np.zeros(len(a.points), bool)
+        for p, row in zip(part, nodes):
+            shared[row[(owner[row] >= 0) & (owner[row] != p)]] = True
+            owner[row] = p
+        moved = np.any(a.points != b.points, axis=1)
+        assert shared.any() and not moved[shared].any() and moved.any()
+
+
+def test_gmsh_output_from_another_format_opens_in_gmsh(tmp_path):
+    import gmsh
+
+    src = next(c for c in scipy_meshes(tmp_path) if c.name == "scipy_jagged").path
+    out = tmp_path / "out.msh"
+    r = smooth(src, "-o", out)
+    assert r.exit_code == 0, r.stderr
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(out))
+        n = len(gmsh.model.mesh.getElementsByType(2)[0])
+    finally:
+        gmsh.finalize()
+    assert n == len(meshio.read(src).cells_dict["triangle"])
+
+
+def test_compound_suffix_default_name_and_multi_file_formats(tmp_path):
+    pts, tri = np.random.default_rng(0).random((40, 2)), None
+    from scipy.spatial import Delaunay
+
+    tri = Delaunay(pts).simplices
+    m = meshio.Mesh(np.c_[pts, 0 * pts[:, 0]], [("triangle", tri)],
+                    point_data={"u": pts[:, 0]})  # fmt: skip
+    for name in ("a.vol.gz", "a.dato.gz"):
+        meshio.write(tmp_path / name, m)
+        r = smooth(tmp_path / name, "-q")
+        assert r.exit_code == 0, r.stderr
+        stem = name.split(".")[0]
+        assert (tmp_path / f"{stem}.smoothed.{name.split('.', 1)[1]}").exists()
+    # XDMF and its HDF5 file: the .xdmf names the .h5 beside it, not a temporary one
+    meshio.write(tmp_path / "a.xdmf", m)
+    r = smooth(tmp_path / "a.xdmf", "-o", tmp_path / "b.xdmf", "-q")
+    assert r.exit_code == 0, r.stderr
+    text = (tmp_path / "b.xdmf").read_text()
+    assert "b.h5" in text and ".tmp" not in text
+    shutil.move(tmp_path / "b.xdmf", tmp_path / "moved.xdmf")  # the .h5 is found by name
+    assert len(meshio.read(tmp_path / "b.h5".replace("b.h5", "moved.xdmf")).points) == 40
+    # Medit binary reads back; no temporary file is left anywhere
+    meshio.write(tmp_path / "a.meshb", m)
+    r = smooth(tmp_path / "a.meshb", "-o", tmp_path / "b.meshb", "-q")
+    assert r.exit_code == 0, r.stderr
+    assert len(meshio.read(tmp_path / "b.meshb").points) == 40
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_tetgen_pair_written_together(tmp_path):
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(1)
+    corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], float)
+    pts = np.r_[corners, rng.uniform(0.1, 0.9, (30, 3))]
+    cells = Delaunay(pts).simplices
+    meshio.write(tmp_path / "a.node", meshio.Mesh(pts, [("tetra", cells)]))
+    r = smooth(tmp_path / "a.node", "-q")
+    assert r.exit_code == 0, r.stderr
+    assert (tmp_path / "a.smoothed.node").exists() and (tmp_path / "a.smoothed.ele").exists()
+    assert len(meshio.read(tmp_path / "a.smoothed.node").points) == len(pts)
+
+
+def test_missing_hdf5_names_the_extra(tmp_path, monkeypatch):
+    def no_h5py(*a, **k):
+        raise ModuleNotFoundError("No module named 'h5py'", name="h5py")
+
+    p = tmp_path / "a.xdmf"
+    p.write_text("<Xdmf/>")
+    monkeypatch.setattr(meshio, "read", no_h5py)
+    r = smooth(p)
+    assert r.exit_code == 1
+    assert r.stderr.strip().startswith("odtmesh: error:")
+    assert "pip install 'odtmesh[formats]'" in r.stderr
+
+
+def _mesh_with(tmp_path, cell_data):
+    g = np.linspace(0, 1, 9)
+    pts = np.array([[x, y] for x in g for y in g])
+    pts[(pts > 0) & (pts < 1)] += np.random.default_rng(2).normal(
+        0, 0.02, pts[(pts > 0) & (pts < 1)].shape
+    )
+    from scipy.spatial import Delaunay
+
+    tri = Delaunay(pts).simplices
+    cd = {k: [v(pts[tri].mean(axis=1), len(tri))] for k, v in cell_data.items()}
+    p = tmp_path / "m.vtu"
+    meshio.write(p, meshio.Mesh(np.c_[pts, 0 * pts[:, 0]], [("triangle", tri)], cell_data=cd))
+    return p
+
+
+def test_cell_ids_are_not_materials_and_material_names_one(tmp_path):
+    p = _mesh_with(tmp_path, {
+        "vtkOriginalCellIds": lambda c, n: np.arange(n),
+        "cell_ids": lambda c, n: np.arange(n) + 7,
+        "zone_flag": lambda c, n: (c[:, 0] > 0.5).astype(np.int32),
+    })  # fmt: skip
+    mesh = odtmesh.read(p)
+    assert mesh.source.materials == ("zone_flag",)
+    assert len(np.unique(mesh.labels)) == 2
+    assert np.array_equal(odtmesh.read(p, material="cell_ids").labels,
+                          np.arange(len(mesh.cells)))  # fmt: skip
+    r = smooth(p, "-o", tmp_path / "o.vtu", "--material", "nope")
+    assert r.exit_code == 1 and "no cell data 'nope'" in r.stderr
+    # an id array that is the only integer data: every interior vertex still moves
+    q = _mesh_with(tmp_path, {"GlobalCellIds": lambda c, n: np.arange(n)})
+    res = odtmesh.smooth(odtmesh.read(q), sweeps=1)
+    assert res.records[1].moved == int((~np.asarray(res.input.fixed)).sum()) > 0
+
+
+def _sol(path, n, dim, kind, rows):
+    body = "\n".join(" ".join(f"{v:.17g}" for v in np.atleast_1d(r)) for r in rows)
+    path.write_text(f"MeshVersionFormatted 2\nDimension {dim}\nSolAtVertices\n{n}\n1 {kind}\n"
+                    f"{body}\nEnd\n")  # fmt: skip
+
+
+def test_mmg_sol_sizes_and_tensors(tmp_path):
+    from odtmesh.io import read_sol
+
+    h = np.array([0.5, 0.25])
+    _sol(tmp_path / "s.sol", 2, 2, 1, h)
+    assert np.allclose(read_sol(tmp_path / "s.sol", 2, 2), [np.eye(2) * 4, np.eye(2) * 16])
+    # MMG's 3D order: m11 m12 m13 m22 m23 m33
+    _sol(tmp_path / "t.sol", 1, 3, 3, [[1, 2, 3, 4, 5, 6]])
+    assert np.array_equal(read_sol(tmp_path / "t.sol", 1, 3)[0], [[1, 2, 3], [2, 4, 5], [3, 5, 6]])
+    with pytest.raises(odtmesh.MeshError, match="holds 2 values for a mesh of 3"):
+        read_sol(tmp_path / "s.sol", 3, 2)
+    # through the CLI: a constant tensor is exactly quad:, sizes h give h^-2 I
+    p = _mesh_with(tmp_path, {})
+    n = len(meshio.read(p).points)
+    _sol(tmp_path / "m.sol", n, 2, 3, np.tile([20.0, 0.0, 2.0], (n, 1)))
+    a, b = tmp_path / "a.vtu", tmp_path / "b.vtu"
+    assert smooth(p, "-o", a, "--metric", "field:" + str(tmp_path / "m.sol"), "-q").exit_code == 0
+    assert smooth(p, "-o", b, "--metric", "quad:20,0,2", "-q").exit_code == 0
+    assert np.array_equal(meshio.read(a).points, meshio.read(b).points)
+    r = CliRunner().invoke(cli, ["quality", str(p), "--metric", "field:" + str(tmp_path / "m.sol")])
+    assert r.exit_code == 0, r.stderr
+
+
+def test_quality_with_a_field_metric_uses_p1_by_default(tmp_path):
+    p = _mesh_with(tmp_path, {})
+    m = meshio.read(p)
+    m.point_data["f"] = m.points[:, 0] ** 2 + 3 * m.points[:, 1] ** 2
+    meshio.write(p, m)
+    r = CliRunner().invoke(cli, ["quality", str(p), "--metric", "field:f", "--json"])
+    assert r.exit_code == 0, r.stderr
+    assert '"1"' in r.stdout
+
+
+def test_tri_max_cos_is_the_angle_in_the_metric():
+    """Reference: map by H^(1/2) (Cholesky), then Euclidean angles."""
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        pts = rng.random((3, 2))
+        a = rng.normal(size=(2, 2))
+        h = a @ a.T + 0.1 * np.eye(2)
+        lt = np.linalg.cholesky(h).T
+        ang = triangle_angles(pts @ lt.T, np.array([[0, 1, 2]]))[0]
+        got = tri_max_cos(pts, h[None], 0, 1, 2)
+        assert math.isclose(got, math.cos(math.radians(ang.min())), abs_tol=1e-12)
+        # per-vertex Hessians: the triangle's mean
+        hv = np.stack([h, 2 * h, 3 * h])
+        assert math.isclose(tri_max_cos(pts, hv, 0, 1, 2), got, abs_tol=1e-12)
+
+
+def test_guard_keeps_the_smallest_angle_in_the_metric(tmp_path):
+    """Anisotropic f = 10x^2 + y^2 on a Triangle quality mesh: the guard holds the
+    smallest angle measured in the metric diag(20, 2), not the Euclidean one, so the
+    cells may become thin (anisotropic), and a quality mesh stays above its input."""
+    import triangle
+
+    sq = {"vertices": np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float),
+          "segments": np.array([[0, 1], [1, 2], [2, 3], [3, 0]])}  # fmt: skip
+    t = triangle.triangulate(sq, "pqa0.004")
+    mesh = odtmesh.Mesh(t["vertices"], t["triangles"])
+    h = np.diag([20.0, 2.0])
+    lt = np.linalg.cholesky(h).T
+
+    def metric_min(m):
+        return triangle_angles(np.asarray(m.points) @ lt.T, np.asarray(m.cells)).min()
+
+    for fb in (False, True):
+        res = odtmesh.smooth(mesh, metric="quad:20,0,2", free_boundary=fb)
+        assert metric_min(res.mesh) >= metric_min(mesh) - 1e-9
+        assert res.records[-1].error < res.records[0].error
+    loose = odtmesh.smooth(mesh, metric="quad:20,0,2", guard=False)
+    assert metric_min(loose.mesh) < metric_min(mesh)  # the case is real
+    # iso: the Triangle mesh keeps its 20-something degrees (the default run gave 0.14)
+    for fb in (False, True):
+        res = odtmesh.smooth(mesh, free_boundary=fb)
+        assert res.records[-1].min_angle >= res.records[0].min_angle - 1e-9
+    assert odtmesh.smooth(mesh, guard=False).records[-1].min_angle < res.records[0].min_angle
+
+
+def test_clockwise_input_stays_clockwise(tmp_path):
+    src = next(c for c in gmsh_square(tmp_path) if c.name == "gmsh41_nophys").path
+    m = meshio.read(src)
+    tri = m.cells_dict["triangle"]
+    m2 = meshio.Mesh(m.points, [("triangle", tri[:, ::-1])])
+    p = tmp_path / "cw.vtu"
+    meshio.write(p, m2)
+    r = smooth(p, "-o", tmp_path / "o.vtu", "-q")
+    assert r.exit_code == 0, r.stderr
+    from odtmesh.geometry import signed_volumes
+
+    b = meshio.read(tmp_path / "o.vtu")
+    assert np.all(signed_volumes(b.points[:, :2], b.cells_dict["triangle"]) < 0)
