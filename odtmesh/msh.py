@@ -158,27 +158,23 @@ class _Cursor:
         self.tok: list[bytes] = [] if binary else body.split()
         self.ti = 0
 
-    def ints(self, n: int, dtype: str = "<i4") -> np.ndarray:
+    def _take(self, n: int, dtype: str) -> np.ndarray:
+        """The next n numbers (binary: of ``dtype``; ASCII: tokens, as float64)."""
         if self.binary:
             a = np.frombuffer(self.body, dtype=dtype, count=n, offset=self.pos)
             self.pos += a.nbytes
-            return a.astype(np.int64)
+            return a
         a = self.tok[self.ti : self.ti + n]
         self.ti += n
         if len(a) < n:
             raise ValueError("the section ends early")
-        return np.array(a, dtype=np.float64).astype(np.int64) if n else np.zeros(0, np.int64)
+        return np.array(a, dtype=np.float64) if n else np.zeros(0)
+
+    def ints(self, n: int, dtype: str = "<i4") -> np.ndarray:
+        return self._take(n, dtype).astype(np.int64)
 
     def floats(self, n: int) -> np.ndarray:
-        if self.binary:
-            a = np.frombuffer(self.body, dtype="<f8", count=n, offset=self.pos)
-            self.pos += a.nbytes
-            return a.astype(np.float64)
-        a = self.tok[self.ti : self.ti + n]
-        self.ti += n
-        if len(a) < n:
-            raise ValueError("the section ends early")
-        return np.array(a, dtype=np.float64)
+        return self._take(n, "<f8").astype(np.float64)
 
     def size(self, n: int = 1) -> np.ndarray:
         return self.ints(n, "<u8")
@@ -317,10 +313,7 @@ def _read_nodes(msh: MshFile, body: bytes) -> None:
     nblocks, n, _, _ = (int(x) for x in c.size(4))
     tags, pts = [], []
     for _ in range(nblocks):
-        if msh.binary:
-            dim, ent, par = (int(x) for x in c.ints(3))
-        else:
-            dim, ent, par = (int(x) for x in c.ints(3))
+        dim, ent, par = (int(x) for x in c.ints(3))
         k = c.size1()
         tags.append(c.size(k))
         ncoord = 3 + (dim if par else 0)

@@ -284,3 +284,24 @@ def test_clockwise_input_stays_clockwise(tmp_path):
 
     b = meshio.read(tmp_path / "o.vtu")
     assert np.all(signed_volumes(b.points[:, :2], b.cells_dict["triangle"]) < 0)
+
+
+def test_guard_holds_through_the_line_search():
+    """odt2 with --line-search picks a point on the segment to the guarded proposal:
+    the guard is checked again there."""
+    import triangle
+
+    sq = {"vertices": np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float),
+          "segments": np.array([[0, 1], [1, 2], [2, 3], [3, 0]])}  # fmt: skip
+    t = triangle.triangulate(sq, "pqa0.004")
+    mesh = odtmesh.Mesh(t["vertices"], t["triangles"])
+    lt = np.linalg.cholesky(np.diag([20.0, 2.0])).T
+
+    def metric_min(m):
+        return triangle_angles(np.asarray(m.points) @ lt.T, np.asarray(m.cells)).min()
+
+    spec = "expr:10*x**2+y**2+1e-12*x**3"  # not quadratic, so the line search runs
+    res = odtmesh.smooth(mesh, "odt2", spec, sweeps=4, line_search=True)
+    assert metric_min(res.mesh) >= metric_min(mesh) - 1e-6
+    loose = odtmesh.smooth(mesh, "odt2", spec, sweeps=4, line_search=True, guard=False)
+    assert metric_min(loose.mesh) < metric_min(mesh)  # the case is real
