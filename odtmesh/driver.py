@@ -551,9 +551,9 @@ LINE_SEARCH_RULE = 1
 def line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, f) -> np.ndarray:
     """For each vertex of a class, the point on the segment to its (feasible) proposal
     with the smallest true local error, the integral of |f - f_I| over its star (by
-    quadrature), among LINE_SEARCH_STEPS. For convex f this is E(x) of PAPER-NOTES.md
-    item 4 up to a constant; for other f, E(x) is a signed integral, not the error, so
-    the error itself is used. The star's feasible set is convex, so the whole segment is
+    quadrature), among LINE_SEARCH_STEPS. For convex f this is E(x) of docs/paper.md
+    (correction 3) up to a constant; for other f, E(x) is a signed integral, not the
+    error, so the error itself is used. The star's feasible set is convex, so the whole segment is
     feasible; s = 0 keeps the vertex."""
     from .quality import composite_rule
 

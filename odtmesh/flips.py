@@ -1,4 +1,4 @@
-"""Lawson edge swaps in 2D by the interpolation-error criterion (PAPER-NOTES.md, last fact).
+"""Lawson edge swaps in 2D by the interpolation-error criterion (docs/paper.md, flips).
 
 An interior edge is flipped when the other diagonal of its quadrilateral gives a lower
 interpolation error of f: Theorem 2 on the two triangles. For f = |x|^2 this is the

@@ -1,7 +1,7 @@
 """Tetrahedral reconnection: 2-3, 3-2 and 4-4 flips by the interpolation-error criterion, and
 by the dihedral angle for the sliver stage.
 
-The 3D counterpart of ``odtmesh.flips`` (PAPER-NOTES.md, last fact): a flip replaces the
+The 3D counterpart of ``odtmesh.flips`` (docs/paper.md, flips): a flip replaces the
 tetrahedra of a small convex region by another tetrahedralisation of the same region.
 
 - 2-3: two tetrahedra (a, b, c, d) and (a, b, c, e) sharing the face abc, when the

@@ -42,7 +42,7 @@ def lower_bound_iso(volumes: np.ndarray, n: int) -> float:
     """Floor of Q(T, |x|^2, 1) for these n-simplex volumes: C_n sum |tau|^(1+2/n).
 
     Equality for equilateral simplices (Lemma 1 on the regular simplex); in 2D
-    C_2 = 1/sqrt(3), so Q >= sum |tau|^2 / sqrt(3) (PAPER-NOTES.md).
+    C_2 = 1/sqrt(3), so Q >= sum |tau|^2 / sqrt(3) (docs/paper.md, the lower bound).
     """
     vol = np.abs(np.asarray(volumes, dtype=float))
     return float(regular_simplex_constant(n) * np.sum(vol ** (1 + 2 / n)))

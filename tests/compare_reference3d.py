@@ -1,5 +1,5 @@
 """Measure, by hand (not a test): odtmesh's odt1 on random Delaunay cubes against
-references that re-tetrahedralise (qhull) after every sweep, as in issue 6, acceptance 2.
+references that re-tetrahedralise (qhull) after every sweep, as the ten-sweep test does.
 
     python tests/compare_reference3d.py [--sweeps 10]
 

@@ -1,7 +1,7 @@
 """A plain sequential 3D ODT (eq. 17: the volume-weighted mean of the circumcentres),
 halving each step until the star stays valid, and a Delaunay re-tetrahedralisation
-(scipy/qhull) after every sweep: the reference of issue 6, acceptance 2. Shares no code
-with odtmesh."""
+(scipy/qhull) after every sweep: the reference of the ten-sweep tetrahedral test.
+Shares no code with odtmesh."""
 
 from __future__ import annotations
 

@@ -33,7 +33,7 @@ def boundary_vertices(mesh):
 
 
 def test_square_anisotropic_free_boundary():
-    """Issue 4, acceptance 1 (Figure 7): f = 10x^2 + y^2, 20 sweeps."""
+    """The paper's second example (Figure 7): f = 10x^2 + y^2, 20 sweeps, boundary freed."""
     pts, cells = paper_square(12)
     m = odtmesh.Mesh(pts, cells)
     fixed = odtmesh.smooth(m, "odt1", "quad:20,0,2", sweeps=20)

@@ -223,8 +223,8 @@ def test_sliver_tolerance_bounds_the_stage_error(tmp_path):
 
 
 def test_ten_sweeps_of_odt1_against_a_delaunay_reference():
-    """Issue 6, acceptance 2: valid, boundary fixed, volume exact, the sweeps' error never
-    rises, and the final error within 3% of the sequential reference that
+    """Ten odt1 sweeps with flips on a random cube: valid, boundary fixed, volume exact,
+    the sweeps' error never rises, and the final error within 3% of the sequential reference that
     re-tetrahedralises after every sweep. The reference halves an infeasible step where
     odtmesh projects it (18), so odtmesh ends lower, by about 3-4% on such meshes: the
     test bounds it from above by 3% and from below by 10%."""

@@ -10,7 +10,7 @@ from ..kernels import ODT1 as ODT1_KIND
 
 @njit(cache=True, fastmath=FAST)
 def odt_target(i, points, cells, ptr, inc_t, inc_k, h, hinv):
-    """Eq. (16) with the factor 1/2 (PAPER-NOTES.md): for f(x) = x^T H x / 2,
+    """Eq. (16) with the factor 1/2 (docs/paper.md, correction 4): for f(x) = x^T H x / 2,
     x* = x_i - H^{-1} / |Omega_i| * sum_tau grad|tau| sum_{k != i} f(x_k - x_i).
     Returns x* and |Omega_i| (the feasibility rule needs it too)."""
     d = points.shape[1]
@@ -65,7 +65,7 @@ def odt_target(i, points, cells, ptr, inc_t, inc_k, h, hinv):
 class ODT1:
     """x* = -H^{-1} / |Omega_i| * sum_tau grad|tau| * sum_{k in tau, k != i} f(x_k) (eq. 16).
 
-    With the factor 1/2 of PAPER-NOTES.md: f(x) = x^T H x / 2, so that for f = |x|^2
+    With the factor 1/2 of docs/paper.md (correction 4): f(x) = x^T H x / 2, so that for f = |x|^2
     (H = 2I) this is eq. (17). f is evaluated relative to x_i: adding an affine function to
     f changes no interpolation error, and this keeps large coordinates well conditioned.
     x* is the exact minimiser of the local error E(x) with the connectivity fixed.
