@@ -34,18 +34,50 @@ def _corner_cos(points, m00, m01, m11, p, q, r):
 
 
 @njit(cache=True, fastmath=FAST)
+def tri_metric(h, a, b, c):
+    """The metric (m00, m01, m11) of triangle (a, b, c): the one Hessian h (1, 2, 2), or
+    the mean of its vertices' (h of shape (N, 2, 2))."""
+    if h.shape[0] == 1:
+        return h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
+    m00 = (h[a, 0, 0] + h[b, 0, 0] + h[c, 0, 0]) / 3.0
+    m01 = (h[a, 0, 1] + h[b, 0, 1] + h[c, 0, 1]) / 3.0
+    m11 = (h[a, 1, 1] + h[b, 1, 1] + h[c, 1, 1]) / 3.0
+    return m00, m01, m11
+
+
+@njit(cache=True, fastmath=FAST)
 def tri_max_cos(points, h, a, b, c):
     """Cosine of the smallest angle of triangle (a, b, c) measured in the metric of f: the
     one Hessian h (1, 2, 2), or the mean of its vertices' (h of shape (N, 2, 2))."""
-    if h.shape[0] == 1:
-        m00, m01, m11 = h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
-    else:
-        m00 = (h[a, 0, 0] + h[b, 0, 0] + h[c, 0, 0]) / 3.0
-        m01 = (h[a, 0, 1] + h[b, 0, 1] + h[c, 0, 1]) / 3.0
-        m11 = (h[a, 1, 1] + h[b, 1, 1] + h[c, 1, 1]) / 3.0
+    m00, m01, m11 = tri_metric(h, a, b, c)
     return max(
         _corner_cos(points, m00, m01, m11, a, b, c),
         max(
             _corner_cos(points, m00, m01, m11, b, c, a), _corner_cos(points, m00, m01, m11, c, a, b)
         ),
     )
+
+
+@njit(cache=True, fastmath=FAST)
+def tri_exceeds_at(points, h, a, b, c, i, y0, y1, lim):
+    """Whether ``tri_max_cos`` of triangle (a, b, c), with its vertex i (one of a, b, c)
+    placed at y, is above lim, i.e. whether its smallest angle (metric of f) is below
+    t = arccos(lim). No roots and no writes: the smallest angle is opposite the shortest
+    edge, and for angles up to 90 degrees it is below t iff its sine is, where
+    sin = 2 |tau| / (product of the two longer edges): 4 |tau|^2 = det(m) cross^2."""
+    if lim < 0.0:
+        return True  # t > 90 degrees: every triangle has an angle of at most 60
+    m00, m01, m11 = tri_metric(h, a, b, c)
+    ax, ay = (y0, y1) if a == i else (points[a, 0], points[a, 1])
+    bx, by = (y0, y1) if b == i else (points[b, 0], points[b, 1])
+    cx, cy = (y0, y1) if c == i else (points[c, 0], points[c, 1])
+    u0, u1 = bx - ax, by - ay
+    v0, v1 = cx - ax, cy - ay
+    w0, w1 = cx - bx, cy - by
+    uu = m00 * u0 * u0 + 2.0 * m01 * u0 * u1 + m11 * u1 * u1
+    vv = m00 * v0 * v0 + 2.0 * m01 * v0 * v1 + m11 * v1 * v1
+    ww = m00 * w0 * w0 + 2.0 * m01 * w0 * w1 + m11 * w1 * w1
+    cross = u0 * v1 - u1 * v0
+    shortest = min(uu, min(vv, ww))
+    longer = uu * vv * ww / shortest if shortest > 0.0 else 0.0
+    return (m00 * m11 - m01 * m01) * cross * cross <= (1.0 - lim * lim) * longer

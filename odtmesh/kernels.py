@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .angles import FAST, tri_max_cos
+from .angles import FAST, tri_exceeds_at, tri_max_cos
 from .flips3d import face_normal, max_cos
 
 #: smoother kinds understood by the sweep kernel (the registry binds names to them)
@@ -373,6 +373,29 @@ GUARD_STEPS = (1.0, 0.5, 0.25, 0.125)
 
 
 @njit(cache=True, fastmath=FAST)
+def star_exceeds(i, points, cells, ptr, inc_t, h, y0, y1, y2, lim):
+    """Whether, with vertex i at y, some cell of its star has ``cell_max_cos`` above
+    ``lim``. Triangles: by ``angles.tri_exceeds_at`` (no roots, ``points`` only read);
+    tetrahedra: points[i] is set to y for the test and put back."""
+    if cells.shape[1] == 3:
+        for e in range(ptr[i], ptr[i + 1]):
+            t = inc_t[e]
+            if tri_exceeds_at(points, h, cells[t, 0], cells[t, 1], cells[t, 2], i, y0, y1, lim):
+                return True
+        return False
+    x0, x1, x2 = points[i, 0], points[i, 1], points[i, 2]
+    points[i, 0], points[i, 1], points[i, 2] = y0, y1, y2
+    out = False
+    for e in range(ptr[i], ptr[i + 1]):
+        t = inc_t[e]
+        if max_cos(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3]) > lim:
+            out = True
+            break
+    points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2
+    return out
+
+
+@njit(cache=True, fastmath=FAST)
 def angle_guard(i, points, cells, ptr, inc_t, h, p0, p1, p2, floor_cos):
     """The move of vertex i to p, shortened if needed so that the smallest angle of its
     star (triangles: in the metric of f; tetrahedra: dihedral) stays at least
@@ -381,38 +404,24 @@ def angle_guard(i, points, cells, ptr, inc_t, h, p0, p1, p2, floor_cos):
     The move is a feasible point of a convex set (the star's kernel with the volume
     floor), so every point between x and p is feasible too; for odt1 the local error
     is convex along the segment and lower at p, so it is lower at every step tried.
-    Writes points[i] temporarily (its class shares no cell with i's star).
     """
-    d = points.shape[1]
     x0 = points[i, 0]
     x1 = points[i, 1]
-    x2 = points[i, 2] if d == 3 else 0.0
+    x2 = points[i, 2] if points.shape[1] == 3 else 0.0
+    if p0 == x0 and p1 == x1 and p2 == x2:
+        return x0, x1, x2  # no move: nothing to guard
     limit = -2.0  # max(floor_cos, the star's before), computed only when needed
     for s in GUARD_STEPS:
-        points[i, 0] = x0 + s * (p0 - x0)
-        points[i, 1] = x1 + s * (p1 - x1)
-        if d == 3:
-            points[i, 2] = x2 + s * (p2 - x2)
-        c = star_max_cos(i, points, cells, ptr, inc_t, h)
-        if c > floor_cos and limit < -1.0:
-            points[i, 0] = x0
-            points[i, 1] = x1
-            if d == 3:
-                points[i, 2] = x2
+        y0 = x0 + s * (p0 - x0)
+        y1 = x1 + s * (p1 - x1)
+        y2 = x2 + s * (p2 - x2)
+        bad = star_exceeds(i, points, cells, ptr, inc_t, h, y0, y1, y2, floor_cos)
+        if bad and limit < -1.0:
             limit = max(floor_cos, star_max_cos(i, points, cells, ptr, inc_t, h))
-        if c <= floor_cos or c <= limit:
-            q0 = x0 + s * (p0 - x0)
-            q1 = x1 + s * (p1 - x1)
-            q2 = x2 + s * (p2 - x2)
-            points[i, 0] = x0
-            points[i, 1] = x1
-            if d == 3:
-                points[i, 2] = x2
-            return q0, q1, q2
-    points[i, 0] = x0
-    points[i, 1] = x1
-    if d == 3:
-        points[i, 2] = x2
+        if bad and limit > floor_cos:
+            bad = star_exceeds(i, points, cells, ptr, inc_t, h, y0, y1, y2, limit)
+        if not bad:
+            return y0, y1, y2
     return x0, x1, x2
 
 
