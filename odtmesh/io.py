@@ -53,6 +53,12 @@ NOT_MATERIALS = ("vtkoriginalcellids", "vtkghosttype", "cell_ids", "cellids", "g
 #: than MATERIAL_MIN_IDS) numbers cells; it is not a material
 MATERIAL_ID_FRACTION = 0.5
 MATERIAL_MIN_IDS = 64
+#: Medit (MMG) sections meshio does not read: entity -> the sections listing its indices
+MEDIT_KEPT = {
+    "vertex": ("Corners", "RequiredVertices"),
+    "edge": ("Ridges", "RequiredEdges"),
+    "cell": ("RequiredTriangles", "RequiredTetrahedra"),
+}
 #: what to install for the formats that need more than odtmesh's own dependencies
 EXTRA_FOR = {"h5py": "formats", "netCDF4": "formats"}
 
@@ -80,6 +86,8 @@ class Source:
     materials: tuple[str, ...] = ()
     #: what ``read`` noticed and the user should hear (one line each)
     notes: tuple[str, ...] = field(default=())
+    #: Medit sections meshio does not read (``MEDIT_KEPT``): name -> 1-based indices
+    medit: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -162,6 +170,26 @@ def _read_any(p: Path, file_format: str | None) -> tuple[meshio.Mesh, msh.MshFil
         return msh.to_meshio(g), g
     fmt = file_format or ("gmsh" if sniffed else None)
     return _read_meshio(p, fmt), None
+
+
+def _medit_sections(p: Path) -> dict[str, np.ndarray]:
+    """The index sections of an ASCII Medit file that meshio skips (``MEDIT_KEPT``)."""
+    if format_suffix(p).lower() != ".mesh":
+        return {}
+    try:
+        tok = p.read_bytes().split()
+    except OSError:
+        return {}
+    names = {n.encode(): n for group in MEDIT_KEPT.values() for n in group}
+    out = {}
+    for k, t in enumerate(tok):
+        if t in names and k + 1 < len(tok):
+            try:
+                n = int(tok[k + 1])
+                out[names[t]] = np.array(tok[k + 2 : k + 2 + n], dtype=np.int64)
+            except ValueError:
+                continue
+    return out
 
 
 def read(
@@ -295,6 +323,15 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: msh.MshFile | None, materi
             pinned[data[~face].ravel()] = True
         else:
             pinned[data.ravel()] = True
+    medit = _medit_sections(path) if path is not None else {}
+    for name in MEDIT_KEPT["vertex"]:  # MMG's corners and required vertices stay
+        ids = medit.get(name, np.zeros(0, np.int64)) - 1
+        pinned[ids[(ids >= 0) & (ids < len(pts))]] = True
+    for name in MEDIT_KEPT["cell"]:  # required cells: kept as they are
+        ids = medit.get(name, np.zeros(0, np.int64)) - 1
+        req = cells[ids[(ids >= 0) & (ids < len(cells))]]
+        pinned[req.ravel()] = True
+        constrained += [np.delete(req, k, axis=1) for k in range(req.shape[1])]
     ho = _high_order(pts, cells, raw, d)
     if ho is not None:
         pins, facets = highorder.pins_and_facets(ho, cells)
@@ -318,6 +355,7 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: msh.MshFile | None, materi
         high_order=ho,
         materials=materials,
         notes=notes,
+        medit=medit,
     )
     return pts, cells, labels, pinned, cons, src
 
@@ -662,9 +700,18 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
         m = _su2_cells(m)
     known = {b.type for b in m.cells}
 
+    medit, dropped = _medit_out(mesh, src, p)
+    if dropped:
+        notes.append(f"the Medit sections {', '.join(dropped)} no longer fit the changed "
+                     "cells and were left out")  # fmt: skip
+
     def write_meshio(tmp: Path) -> None:
         try:
             meshio.write(tmp, m, file_format=fmt)
+            if medit:
+                text = tmp.read_text()
+                end = text.rstrip().rfind("End")
+                tmp.write_text(text[:end] + medit + text[end:])
         except KeyError as exc:  # meshio's writers look cell types up in their tables
             if exc.args and exc.args[0] in known:
                 raise OutputError(
@@ -674,6 +721,25 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
 
     write_atomic(p, write_meshio)
     return notes
+
+
+def _medit_out(mesh: Mesh, src: Source | None, p: Path) -> tuple[str, list[str]]:
+    """The Medit sections of the input to write into an ASCII Medit output, and those
+    that no longer fit (edges or cells renumbered by transitions or flips)."""
+    if src is None or not src.medit or format_suffix(p).lower() != ".mesh":
+        return "", []
+    fits = {"vertex": True, "edge": mesh.constrained_origin is None, "cell": mesh.origin is None}
+    text, dropped = [], []
+    for kind, names in MEDIT_KEPT.items():
+        for name in names:
+            if name not in src.medit:
+                continue
+            if not fits[kind]:
+                dropped.append(name)
+                continue
+            ids = src.medit[name]
+            text.append(f"\n{name}\n{len(ids)}\n" + "".join(f"{i}\n" for i in ids))
+    return "".join(text) + ("\n" if text else ""), dropped
 
 
 def _su2_cells(m: meshio.Mesh) -> meshio.Mesh:

@@ -305,3 +305,28 @@ def test_guard_holds_through_the_line_search():
     assert metric_min(res.mesh) >= metric_min(mesh) - 1e-6
     loose = odtmesh.smooth(mesh, "odt2", spec, sweeps=4, line_search=True, guard=False)
     assert metric_min(loose.mesh) < metric_min(mesh)  # the case is real
+
+
+def test_medit_corners_and_required_vertices_kept(tmp_path):
+    """MMG's Corners and RequiredVertices (which meshio skips) stay fixed and are written
+    back into a Medit output."""
+    p = _mesh_with(tmp_path, {})
+    m = meshio.read(p)
+    src = tmp_path / "m.mesh"
+    meshio.write(src, meshio.Mesh(m.points[:, :2], m.cells))
+    inner = np.flatnonzero(np.all((m.points[:, :2] > 0.2) & (m.points[:, :2] < 0.8), axis=1))
+    req_v = inner[:3] + 1
+    text = src.read_text()
+    extra = "\nCorners\n2\n1\n2\n\nRequiredVertices\n3\n" + "".join(f"{i}\n" for i in req_v)
+    end = text.rstrip().rfind("End")
+    src.write_text(text[:end] + extra + "\n" + text[end:])
+    out = tmp_path / "o.mesh"
+    r = smooth(src, "-o", out, "-q")
+    assert r.exit_code == 0, r.stderr
+    a, b = meshio.read(src), meshio.read(out)
+    assert np.array_equal(a.points[req_v - 1], b.points[req_v - 1])
+    assert np.any(a.points != b.points)
+    from odtmesh.io import _medit_sections
+
+    assert {k: v.tolist() for k, v in _medit_sections(out).items()} == {
+        "Corners": [1, 2], "RequiredVertices": req_v.tolist()}  # fmt: skip
