@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from .angles import GUARD_TOL
 from .errors import MeshError
 from .geometry import cross2, volume_gradients
 from .kernels import star_entries
@@ -315,12 +314,9 @@ def slide(
     pick = pick[go]
     v_ids = idx[owner[pick]]
     sv = cv.sliders[v_ids]
-    before = kernels.stars_max_cos(points, cells, ptr, inc_t, h, sv)
-    old = points[sv].copy()
-    points[sv] = A[pick] + tbest[pick, None] * (B[pick] - A[pick])
-    after = kernels.stars_max_cos(points, cells, ptr, inc_t, h, sv)
-    ok = after <= np.maximum(floor_cos, before) + GUARD_TOL
-    points[sv[~ok]] = old[~ok]
+    y = A[pick] + tbest[pick, None] * (B[pick] - A[pick])
+    ok = kernels.guard_holds(points, cells, ptr, inc_t, h, sv, y, floor_cos)
+    points[sv[ok]] = y[ok]
     pick, sv = pick[ok], sv[ok]
     cv.s[sv] = a[pick] + tbest[pick] * (b[pick] - a[pick])
     return int(pick.size)

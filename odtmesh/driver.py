@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 
 from . import flips, flips3d, kernels
-from .angles import GUARD_TOL
 from .boundary import CORNER_ANGLE, Curves, curves, slide
 from .errors import OdtmeshError
 from .geometry import angle_stats, spatial_order, volume_gradients
@@ -438,14 +437,10 @@ class _State:
             new = line_search(
                 self.points, self.cells, ptr, inc_t, inc_k, verts, out[:, :d], fv, fn.values
             )
-            if self.floor_cos < 1.0:  # the guard held at the proposal, not along the way
-                before = kernels.stars_max_cos(self.points, self.cells, ptr, inc_t, h, verts)
-                old = self.points[verts].copy()
-                self.points[verts] = new
-                after = kernels.stars_max_cos(self.points, self.cells, ptr, inc_t, h, verts)
-                self.points[verts] = old
-                bad = after > np.maximum(self.floor_cos, before) + GUARD_TOL
-                new[bad] = out[bad, :d]
+            # the guard held at the proposal, not necessarily along the way to it
+            bad = ~kernels.guard_holds(self.points, self.cells, ptr, inc_t, h, verts, new,
+                                       self.floor_cos)  # fmt: skip
+            new[bad] = out[bad, :d]
             go = np.any(new != self.points[verts], axis=1)
             self.points[verts[go]] = new[go]
             fv[verts[go]] = fn.values(new[go])

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .angles import FAST, tri_exceeds_at, tri_max_cos
+from .angles import FAST, GUARD_TOL, tri_exceeds_at, tri_max_cos
 from .flips3d import face_normal, max_cos
 
 #: smoother kinds understood by the sweep kernel (the registry binds names to them)
@@ -366,6 +366,20 @@ def stars_max_cos(points, cells, ptr, inc_t, h, verts):
     for j in prange(verts.shape[0]):
         out[j] = star_max_cos(verts[j], points, cells, ptr, inc_t, h)
     return out
+
+
+def guard_holds(points, cells, ptr, inc_t, h, verts, new, floor_cos) -> np.ndarray:
+    """For vertices ``verts`` of one colour class (no two share a cell) and their new
+    positions ``new`` (V, d): whether each move keeps its star's smallest angle
+    (``cell_max_cos``) at least min(floor, before). ``points`` is left as it was."""
+    if floor_cos >= 1.0:
+        return np.ones(len(verts), dtype=bool)
+    before = stars_max_cos(points, cells, ptr, inc_t, h, verts)
+    old = points[verts].copy()
+    points[verts] = new
+    after = stars_max_cos(points, cells, ptr, inc_t, h, verts)
+    points[verts] = old
+    return after <= np.maximum(floor_cos, before) + GUARD_TOL
 
 
 #: fractions of a move tried when the whole move would make an angle too small

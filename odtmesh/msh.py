@@ -535,10 +535,7 @@ def _nodes22(msh: MshFile, points: np.ndarray) -> bytes:
         rec["t"] = msh.node_tags
         rec["x"] = points
         return f"{n}\n".encode() + rec.tobytes() + b"\n"
-    buf = _io.StringIO()
-    buf.write(f"{n}\n")
-    _ascii_rows(buf, np.c_[msh.node_tags, points], int_cols=1)
-    return buf.getvalue().encode()
+    return f"{n}\n".encode() + _ascii_rows(np.c_[msh.node_tags, points], int_cols=1)
 
 
 def _nodes41(msh: MshFile, points: np.ndarray) -> bytes:
@@ -560,10 +557,7 @@ def _nodes41(msh: MshFile, points: np.ndarray) -> bytes:
             out.write(t.astype("<u8").tobytes())
             out.write(np.ascontiguousarray(coords, dtype="<f8").tobytes())
         else:
-            buf = _io.StringIO()
-            _ascii_rows(buf, t[:, None], int_cols=1)
-            _ascii_rows(buf, coords, int_cols=0)
-            out.write(buf.getvalue().encode())
+            out.write(_ascii_rows(t[:, None], int_cols=1) + _ascii_rows(coords, int_cols=0))
         start += k
     if msh.binary:
         out.write(b"\n")
@@ -582,9 +576,7 @@ def _elements41(msh: MshFile, blocks: list[Block]) -> bytes:
         if msh.binary:
             out.write(rows.astype("<u8").tobytes())
         else:
-            buf = _io.StringIO()
-            _ascii_rows(buf, rows, int_cols=rows.shape[1])
-            out.write(buf.getvalue().encode())
+            out.write(_ascii_rows(rows, int_cols=rows.shape[1]))
     if msh.binary:
         out.write(b"\n")
     return out.getvalue()
@@ -605,9 +597,7 @@ def _elements22(msh: MshFile, blocks: list[Block]) -> bytes:
             out.write(np.c_[blk.tags, extra, nodes].astype("<i4").tobytes())
         else:
             rows = np.c_[blk.tags, np.full(k, blk.gtype), np.full(k, extra.shape[1]), extra, nodes]
-            buf = _io.StringIO()
-            _ascii_rows(buf, rows, int_cols=rows.shape[1])
-            out.write(buf.getvalue().encode())
+            out.write(_ascii_rows(rows, int_cols=rows.shape[1]))
     if msh.binary:
         out.write(b"\n")
     return out.getvalue()
@@ -621,13 +611,15 @@ def _line(out, binary: bool, ints: list[int], sizes: list[int]) -> None:
         out.write((" ".join(str(int(x)) for x in [*ints, *sizes]) + "\n").encode())
 
 
-def _ascii_rows(buf, rows: np.ndarray, int_cols: int) -> None:
-    """Rows of numbers, the first ``int_cols`` columns as integers, the rest as floats
-    with 17 significant digits (exact round trip)."""
+def _ascii_rows(rows: np.ndarray, int_cols: int) -> bytes:
+    """Rows of numbers as text lines, the first ``int_cols`` columns as integers, the
+    rest as floats with 17 significant digits (exact round trip)."""
     if not len(rows):
-        return
+        return b""
+    buf = _io.StringIO()
     fmt = " ".join(["%d"] * int_cols + ["%.17g"] * (rows.shape[1] - int_cols))
     np.savetxt(buf, rows, fmt=fmt)
+    return buf.getvalue().encode()
 
 
 # --------------------------------------------------------------------------- other sources

@@ -98,9 +98,9 @@ def test_gmsh_output_from_another_format_opens_in_gmsh(tmp_path):
 
 
 def test_compound_suffix_default_name_and_multi_file_formats(tmp_path):
-    pts, tri = np.random.default_rng(0).random((40, 2)), None
     from scipy.spatial import Delaunay
 
+    pts = np.random.default_rng(0).random((40, 2))
     tri = Delaunay(pts).simplices
     m = meshio.Mesh(np.c_[pts, 0 * pts[:, 0]], [("triangle", tri)],
                     point_data={"u": pts[:, 0]})  # fmt: skip
@@ -117,7 +117,7 @@ def test_compound_suffix_default_name_and_multi_file_formats(tmp_path):
     text = (tmp_path / "b.xdmf").read_text()
     assert "b.h5" in text and ".tmp" not in text
     shutil.move(tmp_path / "b.xdmf", tmp_path / "moved.xdmf")  # the .h5 is found by name
-    assert len(meshio.read(tmp_path / "b.h5".replace("b.h5", "moved.xdmf")).points) == 40
+    assert len(meshio.read(tmp_path / "moved.xdmf").points) == 40
     # Medit binary reads back; no temporary file is left anywhere
     meshio.write(tmp_path / "a.meshb", m)
     r = smooth(tmp_path / "a.meshb", "-o", tmp_path / "b.meshb", "-q")
