@@ -43,7 +43,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
 import odtmesh  # noqa: E402
-from odtmesh import flips, kernels  # noqa: E402
+from odtmesh import feasibility, flips  # noqa: E402
 from odtmesh.geometry import spatial_order  # noqa: E402
 
 SMOOTHERS = ["laplace", "cvt1", "cvt2", "odt1"]
@@ -176,7 +176,9 @@ def bench_size(n, repeats, tmp, log):
     m2 = odtmesh.Mesh(moved.points, moved.cells)
 
     h_iso = 2 * np.eye(2)[None]
-    floor = float(kernels.cells_max_cos(np.array(mesh.points), np.array(mesh.cells), h_iso).max())
+    floor = float(
+        feasibility.cells_max_cos(np.array(mesh.points), np.array(mesh.cells), h_iso).max()
+    )
 
     def swaps():
         c = np.array(m2.cells, dtype=np.int64)

@@ -11,6 +11,8 @@ import math
 
 from numba import njit
 
+from .simplex import face_normal
+
 #: numba's floating-point relaxations for every compiled kernel: fused multiply-add and
 #: free reassociation, but NaN and infinity kept (the kernels test for them)
 FAST = {"contract", "arcp", "nsz", "reassoc", "afn"}
@@ -81,3 +83,48 @@ def tri_exceeds_at(points, h, a, b, c, i, y0, y1, lim):
     shortest = min(uu, min(vv, ww))
     longer = uu * vv * ww / shortest if shortest > 0.0 else 0.0
     return (m00 * m11 - m01 * m01) * cross * cross <= (1.0 - lim * lim) * longer
+
+
+@njit(cache=True)
+def _outward(p, i, j, m, o):
+    """Unit normal of the face ijm pointing away from vertex o; (0, 0, 0) if degenerate."""
+    n0, n1, n2 = face_normal(p, i, j, m)
+    side = n0 * (p[o, 0] - p[i, 0]) + n1 * (p[o, 1] - p[i, 1]) + n2 * (p[o, 2] - p[i, 2])
+    ln = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    if ln == 0.0 or side == 0.0:
+        return 0.0, 0.0, 0.0
+    sg = -1.0 / ln if side > 0.0 else 1.0 / ln
+    return n0 * sg, n1 * sg, n2 * sg
+
+
+@njit(cache=True)
+def cos_range(p, a, b, c, d):
+    """Cosines of the smallest and of the largest dihedral angle of the tetrahedron
+    (1 and 1 when it is flat). The dihedral angle at the edge of two faces is pi minus
+    the angle between their outward normals."""
+    x0, x1, x2 = _outward(p, b, c, d, a)
+    y0, y1, y2 = _outward(p, a, c, d, b)
+    z0, z1, z2 = _outward(p, a, b, d, c)
+    w0, w1, w2 = _outward(p, a, b, c, d)
+    if (
+        (x0 == 0.0 and x1 == 0.0 and x2 == 0.0)
+        or (y0 == 0.0 and y1 == 0.0 and y2 == 0.0)
+        or (z0 == 0.0 and z1 == 0.0 and z2 == 0.0)
+        or (w0 == 0.0 and w1 == 0.0 and w2 == 0.0)
+    ):
+        return 1.0, 1.0
+    c1 = -(x0 * y0 + x1 * y1 + x2 * y2)
+    c2 = -(x0 * z0 + x1 * z1 + x2 * z2)
+    c3 = -(x0 * w0 + x1 * w1 + x2 * w2)
+    c4 = -(y0 * z0 + y1 * z1 + y2 * z2)
+    c5 = -(y0 * w0 + y1 * w1 + y2 * w2)
+    c6 = -(z0 * w0 + z1 * w1 + z2 * w2)
+    hi = max(max(max(c1, c2), max(c3, c4)), max(c5, c6))
+    lo = min(min(min(c1, c2), min(c3, c4)), min(c5, c6))
+    return min(hi, 1.0), max(lo, -1.0)
+
+
+@njit(cache=True)
+def max_cos(p, a, b, c, d):
+    """Cosine of the smallest dihedral angle of the tetrahedron (1 when flat)."""
+    return cos_range(p, a, b, c, d)[0]

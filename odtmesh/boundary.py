@@ -17,11 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels
+from . import feasibility
 from .errors import MeshError
 from .geometry import cross2, volume_gradients
-from .kernels import star_entries
 from .mesh import Mesh
+from .simplex import lemma1_value
+from .topology import star_entries
 
 #: default corner angle in degrees: a curve vertex turning more than this stays fixed
 CORNER_ANGLE = 30.0
@@ -227,7 +228,7 @@ def slide(
     exact for quadratic f, where the error is a cubic in the position along each straight
     piece of the polyline, minimised exactly (endpoints and roots of its derivative).
     Cells keep at least ``frac`` of the star's mean area, and the star's smallest angle
-    in the metric of f (``kernels.tri_max_cos`` with ``h``) at least min(floor, before),
+    in the metric of f (``angles.tri_max_cos`` with ``h``) at least min(floor, before),
     the floor of cosine ``floor_cos``: a slide that would break that is not made.
     Returns how many moved.
     """
@@ -273,7 +274,7 @@ def slide(
         pa, pb = points[other[e_of, 0]], points[other[e_of, 1]]
         hm = np.broadcast_to(hh, (pc.size, 2, 2)) if hh is not None else h[verts[owner[pc]]]
         s_e = sum(np.einsum("pi,pij,pj->p", u, hm, u) for u in (y - pa, y - pb, pa - pb))
-        q[:, col] = np.bincount(pc, weights=ar * s_e / 24.0, minlength=owner.size)
+        q[:, col] = np.bincount(pc, weights=lemma1_value(ar, s_e, 2), minlength=owner.size)
         if col == 0:
             area_ab[:, 0] = ar
         if col == 3:
@@ -315,7 +316,7 @@ def slide(
     v_ids = idx[owner[pick]]
     sv = cv.sliders[v_ids]
     y = A[pick] + tbest[pick, None] * (B[pick] - A[pick])
-    ok = kernels.guard_holds(points, cells, ptr, inc_t, h, sv, y, floor_cos)
+    ok = feasibility.guard_holds(points, cells, ptr, inc_t, h, sv, y, floor_cos)
     points[sv[ok]] = y[ok]
     pick, sv = pick[ok], sv[ok]
     cv.s[sv] = a[pick] + tbest[pick] * (b[pick] - a[pick])
@@ -373,7 +374,7 @@ def _local_error(points, cells, other, vol, e_own, h, verts, nv) -> np.ndarray:
     pa, pb = points[other[:, 0]], points[other[:, 1]]
     hm = np.broadcast_to(h[0], (len(e_own), 2, 2)) if h.shape[0] == 1 else h[verts[e_own]]
     s_e = sum(np.einsum("pi,pij,pj->p", u, hm, u) for u in (x - pa, x - pb, pa - pb))
-    return np.bincount(e_own, weights=vol * s_e / 24.0, minlength=nv)
+    return np.bincount(e_own, weights=lemma1_value(vol, s_e, 2), minlength=nv)
 
 
 def pins(mesh: Mesh, specs: list[str]) -> np.ndarray:

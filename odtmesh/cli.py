@@ -125,6 +125,22 @@ def cli() -> None:
     """
 
 
+class _SmootherChoice(click.Choice):
+    """The registered smoothers, read when the option is parsed (so a smoother
+    registered after import is a choice too)."""
+
+    def __init__(self) -> None:
+        super().__init__(list(REGISTRY))
+
+    @property
+    def choices(self):  # type: ignore[override]
+        return tuple(REGISTRY)
+
+    @choices.setter
+    def choices(self, value) -> None:
+        pass
+
+
 SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REGISTRY.values())
 
 
@@ -147,7 +163,7 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
 @click.option(
     "-s",
     "--smoother",
-    type=click.Choice(list(REGISTRY)),
+    type=_SmootherChoice(),
     default="odt1",
     show_default=True,
     help=SMOOTHER_HELP + ".",
@@ -193,7 +209,8 @@ SMOOTHER_HELP = "; ".join(f"{s.name} eq. {s.equation}: {s.summary}" for s in REG
 @click.option(
     "--line-search",
     is_flag=True,
-    help="With -s odt2 and an expr: metric: choose each step by the true local L1 error.",
+    help="With -s odt2 and an expr: metric: choose each step by the true local L1 error "
+    "(what odt2 does there anyway; an error where it cannot).",
 )
 @click.option(
     "--free-boundary",
@@ -526,13 +543,14 @@ def plot(mesh: Path, output: Path, logs: tuple[Path, ...]) -> None:
     draw(pts, cells, output, [(p.stem, read_log(p)) for p in logs], title=mesh.name)
 
 
-def _kernels_compiled() -> bool:
-    """Whether numba's cache holds the sweep kernel (else the first run compiles, ~40 s)."""
+def _kernels_compiled(smoother: str) -> bool:
+    """Whether numba's cache holds the smoother's sweep kernel (else the first run
+    compiles, about a minute). Reads numba's private cache layout; where that moved, says
+    yes (the note is then left out, nothing else)."""
     try:
-        from .smoothers._sweep import sweep
-
+        sweep = REGISTRY[smoother].sweep
         return os.path.exists(sweep._cache._cache_file._index_path)
-    except Exception:  # numba internals moved: say nothing
+    except Exception:  # numba internals moved, or a smoother that is not cached
         return True
 
 
@@ -545,7 +563,7 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(),
     if not quiet:
         for note in getattr(mesh.source, "notes", ()):
             console.print(f"odtmesh: note: {inp}: {note}", soft_wrap=True)
-    if not quiet and not _kernels_compiled():
+    if not quiet and not _kernels_compiled(options["smoother"]):
         console.print("odtmesh: compiling the kernels (first run only, under a minute)")
     pin = boundary_pins(mesh, list(fix_tags)) if fix_tags else None
     with Reporter(console, options["sweeps"], inp.name, quiet) as rep:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from . import kernels
+from . import topology
 
 
 @njit(cache=True)
@@ -39,7 +39,7 @@ def recover_hessians(points, cells, values):
     """
     n, d = points.shape
     nq = 6 if d == 2 else 10
-    ptr, inc_t, inc_k = kernels.incidence(cells, n)
+    ptr, inc_t, inc_k = topology.incidence(cells, n)
     stamp = np.full(n, -1, dtype=np.int64)
     buf = np.empty(n, dtype=np.int64)
     out = np.zeros((n, d, d))

@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit, prange
 
 from .angles import GUARD_TOL, tri_max_cos
+from .simplex import lemma1
 
 #: relative decrease of the pair's error a flip must achieve (cocircular quads never cycle)
 RTOL = 1e-12
@@ -57,7 +58,7 @@ def _q(p, h00, h01, h11, a, b):
 def _lemma1(p, h00, h01, h11, a, b, c):
     """Q(tau, f, 1) for f = x^T H x / 2 (Lemma 1), for a counter-clockwise triangle."""
     s = _q(p, h00, h01, h11, a, b) + _q(p, h00, h01, h11, b, c) + _q(p, h00, h01, h11, c, a)
-    return _area(p, a, b, c) * s / 24.0
+    return lemma1(_area(p, a, b, c), s, 2)
 
 
 @njit(cache=True, inline="always")
@@ -81,7 +82,7 @@ def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d).
 
     A flip is never made when it would make the pair's smallest angle, measured in the
-    metric ``gh`` of f (``kernels.tri_max_cos``), smaller than min(floor, before), the
+    metric ``gh`` of f (``angles.tri_max_cos``), smaller than min(floor, before), the
     floor of cosine ``floor_cos`` (1: no guard). For one Hessian the error test is the
     empty-circle test in its metric, which never lowers the pair's smallest angle there.
 

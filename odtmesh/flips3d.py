@@ -29,13 +29,12 @@ frees one; ``flip`` returns the compacted arrays.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 
-from .angles import FAST
+from .angles import FAST, max_cos
 from .flips import push_edge
+from .simplex import lemma1, tet_volume
 
 #: relative decrease of the region's error a flip must achieve
 RTOL = 1e-12
@@ -43,28 +42,13 @@ RTOL = 1e-12
 MIN_VOLUME = 1e-9
 #: criteria of ``flip``
 ERROR, DIHEDRAL = 0, 1
+#: the flips ``evaluate`` finds (NO_FLIP: none wanted)
+NO_FLIP, FLIP23, FLIP32, FLIP44 = 0, 1, 2, 3
+#: how ``tet_error`` measures a tetrahedron (see there)
+NODAL, ONE_HESSIAN, MEAN_HESSIAN, NODAL_CENTRED = 0, 1, 2, 3
 #: relative growth of the region's smallest dihedral angle's cosine margin a sliver flip
 #: must achieve
 ANGLE_RTOL = 1e-9
-
-
-@njit(cache=True)
-def face_normal(p, i, j, m):
-    """(x_j - x_i) x (x_m - x_i): twice the area of the face ijm times its unit normal."""
-    u0 = p[j, 0] - p[i, 0]
-    u1 = p[j, 1] - p[i, 1]
-    u2 = p[j, 2] - p[i, 2]
-    v0 = p[m, 0] - p[i, 0]
-    v1 = p[m, 1] - p[i, 1]
-    v2 = p[m, 2] - p[i, 2]
-    return u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0
-
-
-@njit(cache=True)
-def _vol(p, a, b, c, d):
-    """Signed volume det[b - a, c - a, d - a] / 6."""
-    n0, n1, n2 = face_normal(p, a, b, c)
-    return (n0 * (p[d, 0] - p[a, 0]) + n1 * (p[d, 1] - p[a, 1]) + n2 * (p[d, 2] - p[a, 2])) / 6.0
 
 
 @njit(cache=True)
@@ -95,29 +79,29 @@ def _edges_h(p, h, hi, a, b, c, d):
 def tet_error(p, h, fv, mode, shift, a, b, c, d):
     """The triangulation-dependent part of one tetrahedron's error.
 
-    mode 0: Theorem 2's nodal form |T| (f(a) + f(b) + f(c) + f(d) - 4 shift) / 4 (for
+    NODAL: Theorem 2's nodal form |T| (f(a) + f(b) + f(c) + f(d) - 4 shift) / 4 (for
     convex f, the error up to the integral of f, which does not depend on the
-    triangulation of a fixed region); mode 1: Lemma 1 in the one Hessian h[0],
-    |T| / 40 sum_{i<j} e_ij^T H e_ij; mode 2: Lemma 1 in the mean of the vertices' h;
-    mode 3: the nodal form for f = (x - x_o)^T H (x - x_o) / 2 with o = ``shift``, H =
-    h[0]: it differs from mode 1 by |T| times an affine function's mean minus its
-    integral, so over a fixed region the two give the same differences, and it costs
+    triangulation of a fixed region); ONE_HESSIAN: Lemma 1 (``simplex.lemma1``) in the
+    one Hessian h[0]; MEAN_HESSIAN: Lemma 1 in the mean of the vertices' h;
+    NODAL_CENTRED: the nodal form for f = (x - x_o)^T H (x - x_o) / 2 with o = ``shift``,
+    H = h[0]: it differs from ONE_HESSIAN by |T| times an affine function's mean minus
+    its integral, so over a fixed region the two give the same differences, and it costs
     four quadratic forms instead of six, with no cancellation (values ~ h^2).
     """
-    v = abs(_vol(p, a, b, c, d))
-    if mode == 0:
+    v = abs(tet_volume(p, a, b, c, d))
+    if mode == NODAL:
         return v * (fv[a] + fv[b] + fv[c] + fv[d] - 4.0 * shift) / 4.0
-    if mode == 3:
+    if mode == NODAL_CENTRED:
         o = np.int64(shift)
         return v * (_fc(p, h, o, a) + _fc(p, h, o, b) + _fc(p, h, o, c) + _fc(p, h, o, d)) / 4.0
-    return v * _edges_h(p, h, 0 if mode == 1 else -1, a, b, c, d) / 40.0
+    return lemma1(v, _edges_h(p, h, 0 if mode == ONE_HESSIAN else -1, a, b, c, d), 3)
 
 
 @njit(cache=True)
 def _nodal(p, h, fv, mode, o, v):
     """The nodal value of the region's f at vertex v: fv[v] - fv[o] (mode 0) or f centred
     at vertex o (mode 3); constants and affine parts cancel over a fixed region."""
-    if mode == 0:
+    if mode == NODAL:
         return fv[v] - fv[o]
     return _fc(p, h, o, v)
 
@@ -134,77 +118,6 @@ def _fc(p, h, o, v):
         + h[0, 2, 2] * e2 * e2
         + 2.0 * (h[0, 0, 1] * e0 * e1 + h[0, 0, 2] * e0 * e2 + h[0, 1, 2] * e1 * e2)
     )
-
-
-@njit(cache=True)
-def _outward(p, i, j, m, o):
-    """Unit normal of the face ijm pointing away from vertex o; (0, 0, 0) if degenerate."""
-    n0, n1, n2 = face_normal(p, i, j, m)
-    side = n0 * (p[o, 0] - p[i, 0]) + n1 * (p[o, 1] - p[i, 1]) + n2 * (p[o, 2] - p[i, 2])
-    ln = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-    if ln == 0.0 or side == 0.0:
-        return 0.0, 0.0, 0.0
-    sg = -1.0 / ln if side > 0.0 else 1.0 / ln
-    return n0 * sg, n1 * sg, n2 * sg
-
-
-@njit(cache=True)
-def cos_range(p, a, b, c, d):
-    """Cosines of the smallest and of the largest dihedral angle of the tetrahedron
-    (1 and 1 when it is flat). The dihedral angle at the edge of two faces is pi minus
-    the angle between their outward normals."""
-    x0, x1, x2 = _outward(p, b, c, d, a)
-    y0, y1, y2 = _outward(p, a, c, d, b)
-    z0, z1, z2 = _outward(p, a, b, d, c)
-    w0, w1, w2 = _outward(p, a, b, c, d)
-    if (
-        (x0 == 0.0 and x1 == 0.0 and x2 == 0.0)
-        or (y0 == 0.0 and y1 == 0.0 and y2 == 0.0)
-        or (z0 == 0.0 and z1 == 0.0 and z2 == 0.0)
-        or (w0 == 0.0 and w1 == 0.0 and w2 == 0.0)
-    ):
-        return 1.0, 1.0
-    c1 = -(x0 * y0 + x1 * y1 + x2 * y2)
-    c2 = -(x0 * z0 + x1 * z1 + x2 * z2)
-    c3 = -(x0 * w0 + x1 * w1 + x2 * w2)
-    c4 = -(y0 * z0 + y1 * z1 + y2 * z2)
-    c5 = -(y0 * w0 + y1 * w1 + y2 * w2)
-    c6 = -(z0 * w0 + z1 * w1 + z2 * w2)
-    hi = max(max(max(c1, c2), max(c3, c4)), max(c5, c6))
-    lo = min(min(min(c1, c2), min(c3, c4)), min(c5, c6))
-    return min(hi, 1.0), max(lo, -1.0)
-
-
-@njit(cache=True)
-def max_cos(p, a, b, c, d):
-    """Cosine of the smallest dihedral angle of the tetrahedron (1 when flat)."""
-    return cos_range(p, a, b, c, d)[0]
-
-
-@njit(cache=True, parallel=True)
-def dihedral_stats(points, cells, small_cos):
-    """(min, max) dihedral angle in degrees and the number of tetrahedra whose smallest
-    dihedral angle is below the angle of cosine ``small_cos``."""
-    m = cells.shape[0]
-    his = np.empty(m)
-    los = np.empty(m)
-    for t in prange(m):
-        his[t], los[t] = cos_range(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
-    return (
-        math.degrees(math.acos(his.max())),
-        math.degrees(math.acos(los.min())),
-        int((his > small_cos).sum()),
-    )
-
-
-@njit(cache=True, parallel=True)
-def min_dihedral_cos(points, cells):
-    """max_cos of every tetrahedron (M,)."""
-    m = cells.shape[0]
-    out = np.empty(m)
-    for t in prange(m):
-        out[t] = max_cos(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
-    return out
 
 
 @njit(cache=True)
@@ -228,20 +141,21 @@ def _mode(fv, convex, h, vs):
             if not convex[v]:
                 ok = False
         if ok:
-            return 0
-    return 3 if h.shape[0] == 1 else 2
+            return NODAL
+    return NODAL_CENTRED if h.shape[0] == 1 else MEAN_HESSIAN
 
 
 @njit(cache=True, fastmath=FAST)
 def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     """The flip face k of cell t admits: (kind, gain, error change, u, w, a, b, c, d, e).
 
-    kind 0: none wanted; 1: 2-3 on the face abc between t = (a, b, c, d) and u (apex e);
-    2: 3-2 removing the edge ab, whose three cells are t, u and w (ring c, d, e). The
-    gain is the error decrease (crit ERROR) or the decrease of the region's largest
-    max_cos, i.e. the growth of its smallest dihedral angle (crit DIHEDRAL).
+    kind NO_FLIP: none wanted; FLIP23: 2-3 on the face abc between t = (a, b, c, d) and u
+    (apex e); FLIP32: 3-2 removing the edge ab, whose three cells are t, u and w (ring c,
+    d, e); FLIP44 (see ``_evaluate44``). The gain is the error decrease (crit ERROR) or
+    the decrease of the region's largest max_cos, i.e. the growth of its smallest
+    dihedral angle (crit DIHEDRAL).
     """
-    none = (0, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1, -1, -1)
+    none = (NO_FLIP, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1, -1, -1)
     u = nbr[t, k]
     if u < 0 or cons[t, k]:
         return none
@@ -249,18 +163,18 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     a = cells[t, (k + 1) % 4]
     b = cells[t, (k + 2) % 4]
     c = cells[t, (k + 3) % 4]
-    if _vol(points, a, b, c, d) < 0.0:
+    if tet_volume(points, a, b, c, d) < 0.0:
         a, b = b, a
     e = -1
     for q in range(4):
         if not (cells[u, q] == a or cells[u, q] == b or cells[u, q] == c):
             e = cells[u, q]
-    vt = _vol(points, a, b, c, d)
-    vu = -_vol(points, a, b, c, e)
+    vt = tet_volume(points, a, b, c, d)
+    vu = -tet_volume(points, a, b, c, e)
     thr = MIN_VOLUME * (vt + vu)
-    n1 = _vol(points, a, b, e, d)
-    n2 = _vol(points, b, c, e, d)
-    n3 = _vol(points, c, a, e, d)
+    n1 = tet_volume(points, a, b, e, d)
+    n2 = tet_volume(points, b, c, e, d)
+    n3 = tet_volume(points, c, a, e, d)
     if n1 > thr and n2 > thr and n3 > thr:
         m = _mode(fv, convex, h, (a, b, c, d, e))
         if m == 0 or m == 3:
@@ -293,7 +207,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
             oc = 1.0  # allowed whatever the angles before
         else:
             oc = max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e))
-        return _decide(crit, old, new, oc, nc, floor_cos, 1, u, -1, a, b, c, d, e, -1, -1)
+        return _decide(crit, old, new, oc, nc, floor_cos, FLIP23, u, -1, a, b, c, d, e, -1, -1)
     # one new cell not positive: the segment de passes beside an edge of abc; with that
     # edge of degree three, the 3-2 flip removes it
     bad = (1 if n1 <= thr else 0) + (1 if n2 <= thr else 0) + (1 if n3 <= thr else 0)
@@ -310,7 +224,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     if w < 0 or cons[t, kt]:
         return none
     if not _in(cells, w, e):
-        nd = _vol(points, p, q, e, d)
+        nd = tet_volume(points, p, q, e, d)
         if abs(nd) <= thr:  # p, q, d, e coplanar: the edge pq may have degree four
             return _evaluate44(
                 points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, w, p, q, r,
@@ -320,9 +234,9 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     ku = _local(cells, u, r)
     if nbr[u, ku] != w or cons[u, ku]:
         return none
-    v1 = _vol(points, r, d, e, p)
-    v2 = _vol(points, r, d, e, q)
-    vw = abs(_vol(points, p, q, d, e))
+    v1 = tet_volume(points, r, d, e, p)
+    v2 = tet_volume(points, r, d, e, q)
+    vw = abs(tet_volume(points, p, q, d, e))
     thr = MIN_VOLUME * (vt + vu + vw)
     if v1 > thr and v2 < -thr:
         n_p = (r, d, e, p)
@@ -364,7 +278,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
             max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e)),
             max_cos(points, p, q, d, e),
         )
-    return _decide(crit, old, new, oc, nc, floor_cos, 2, u, w, p, q, r, d, e, -1, -1)
+    return _decide(crit, old, new, oc, nc, floor_cos, FLIP32, u, w, p, q, r, d, e, -1, -1)
 
 
 @njit(cache=True, fastmath=FAST)
@@ -373,7 +287,7 @@ def _evaluate44(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, 
     """The 4-4 flip: the four cells t, u, w1, w2 around the edge pq (ring r, d, f, e), with
     p, q, d, e coplanar, become the four around de: (d, e, p, r), (d, e, r, q), (d, e, q, f),
     (d, e, f, p). This is the flip a 2-3 needs when de passes through the edge pq."""
-    none = (0, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1, -1, -1)
+    none = (NO_FLIP, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1, -1, -1)
     ku = _local(cells, u, r)
     w2 = nbr[u, ku]
     if w2 < 0 or cons[u, ku] or w2 == w1:
@@ -388,14 +302,14 @@ def _evaluate44(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, 
     kd = _local(cells, w1, d)
     if nbr[w1, kd] != w2 or cons[w1, kd]:
         return none
-    v1 = abs(_vol(points, p, q, d, f))
-    v2 = abs(_vol(points, p, q, e, f))
+    v1 = abs(tet_volume(points, p, q, d, f))
+    v2 = abs(tet_volume(points, p, q, e, f))
     total = vt + vu + v1 + v2
     thr = MIN_VOLUME * total
-    n1 = _vol(points, d, e, p, r)
-    n2 = _vol(points, d, e, r, q)
-    n3 = _vol(points, d, e, q, f)
-    n4 = _vol(points, d, e, f, p)
+    n1 = tet_volume(points, d, e, p, r)
+    n2 = tet_volume(points, d, e, r, q)
+    n3 = tet_volume(points, d, e, q, f)
+    n4 = tet_volume(points, d, e, f, p)
     # the four new cells must have one orientation and fill the same region
     if n1 < 0.0:
         n1, n2, n3, n4 = -n1, -n2, -n3, -n4
@@ -447,13 +361,13 @@ def _evaluate44(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, 
             max(max_cos(points, p, q, r, d), max_cos(points, p, q, r, e)),
             max(max_cos(points, p, q, d, f), max_cos(points, p, q, e, f)),
         )
-    return _decide(crit, old, new, oc, nc, floor_cos, 3, u, w1, p, q, r, d, e, w2, f)
+    return _decide(crit, old, new, oc, nc, floor_cos, FLIP44, u, w1, p, q, r, d, e, w2, f)
 
 
 @njit(cache=True)
 def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e, w2, f):
     """(kind, gain, error increase, u, w, a, b, c, d, e, w2, f) if the flip is wanted,
-    else kind 0."""
+    else kind NO_FLIP."""
     if crit == ERROR:
         ok = old - new > RTOL * abs(old) and nc <= max(floor_cos, oc)
         gain = old - new
@@ -608,7 +522,7 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
         kind, gain, derr, u, w, a, b, c, d, e, w2, f = evaluate(
             points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k
         )
-        if kind == 0:
+        if kind == NO_FLIP:
             continue
         if crit == DIHEDRAL:
             if derr > 0.0 and derr_total + derr > budget:
@@ -616,7 +530,7 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
             derr_total += max(derr, 0.0)
         else:
             derr_total += derr
-        if kind == 1:
+        if kind == FLIP23:
             old[0], old[1] = t, u
             no = _outer(cells, nbr, cons, old, 2, ov, on, oc)
             if nfree > 0:
@@ -638,11 +552,11 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
             _link(cells, nbr, cons, new, 3, ov, on, oc, no, old, 2)
             nn = 3
             made, nmade = push_edge(made, nmade, d, e)
-        elif kind == 2:
+        elif kind == FLIP32:
             # a, b: the removed edge; c, d, e: the ring
             old[0], old[1], old[2] = t, u, w
             no = _outer(cells, nbr, cons, old, 3, ov, on, oc)
-            if _vol(points, c, d, e, a) > 0.0:
+            if tet_volume(points, c, d, e, a) > 0.0:
                 cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3] = c, d, e, a
                 cells[u, 0], cells[u, 1], cells[u, 2], cells[u, 3] = c, e, d, b
             else:
@@ -714,7 +628,7 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
 @njit(cache=True)
 def _set_positive(points, cells, s, a, b, c, d):
     """Cell s := (a, b, c, d), or (b, a, c, d) if that is the positive orientation."""
-    if _vol(points, a, b, c, d) < 0.0:
+    if tet_volume(points, a, b, c, d) < 0.0:
         a, b = b, a
     cells[s, 0], cells[s, 1], cells[s, 2], cells[s, 3] = a, b, c, d
 

@@ -5,24 +5,9 @@ Array convention (see ``odtmesh/__init__.py``): points (N, d), cells (M, d+1).
 
 from __future__ import annotations
 
-import math
 from itertools import combinations
 
 import numpy as np
-
-
-def signed_volumes(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """Signed volume of every simplex: det[x1-x0, ..., xd-x0] / d!."""
-    x = points[cells]
-    e = x[:, 1:, :] - x[:, :1, :]
-    d = points.shape[1]
-    if d == 2:
-        det = e[:, 0, 0] * e[:, 1, 1] - e[:, 0, 1] * e[:, 1, 0]
-    elif d == 3:
-        det = np.einsum("ij,ij->i", e[:, 0], np.cross(e[:, 1], e[:, 2]))
-    else:
-        det = np.linalg.det(e)
-    return det / math.factorial(d)
 
 
 def facet_keys(f: np.ndarray) -> np.ndarray:
@@ -117,13 +102,13 @@ def angle_stats(
     pts = np.ascontiguousarray(points, dtype=np.float64)
     cs = float(np.cos(np.radians(small)))
     if cells.shape[1] == 4:
-        from .flips3d import dihedral_stats
+        from .stats import dihedral_stats
 
         lo, hi, n = dihedral_stats(pts, np.ascontiguousarray(cells, dtype=np.int64), cs)
         return float(lo), float(hi), int(n)
     if cells.shape[1] != 3 or points.shape[1] != 2:
         raise NotImplementedError("angles of simplices other than planar triangles")
-    from .kernels import triangle_angle_range
+    from .stats import triangle_angle_range
 
     lo, hi, n = triangle_angle_range(pts, cells, cs)
     return float(lo), float(hi), int(n)

@@ -32,8 +32,9 @@ import numpy as np
 
 from . import highorder, msh
 from .errors import MeshError, OutputError
-from .geometry import facet_keys, signed_volumes
+from .geometry import facet_keys
 from .mesh import Mesh
+from .simplex import signed_volumes
 
 #: cell types odtmesh smooths, by dimension
 SIMPLEX = {2: "triangle", 3: "tetra"}

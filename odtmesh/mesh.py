@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from . import kernels
+from . import simplex, topology
 from .errors import MeshError
 from .geometry import facet_keys
 
@@ -86,7 +86,7 @@ class Mesh:
             )
         _check_duplicates(pts, used)
         cells = cells.astype(np.int64)
-        vol = kernels.signed_volumes(pts, cells)
+        vol = simplex.signed_volumes(pts, cells)
         extent = float(np.ptp(pts[used], axis=0).max())
         tiny = np.abs(vol) <= 1e-14 * max(extent, np.finfo(float).tiny) ** d
         if np.any(tiny):
@@ -164,14 +164,14 @@ class Mesh:
 
     @cached_property
     def volumes(self) -> np.ndarray:
-        v = kernels.signed_volumes(self.points, self.cells)
+        v = simplex.signed_volumes(self.points, self.cells)
         v.flags.writeable = False
         return v
 
     @cached_property
     def neighbours(self) -> np.ndarray:
         """(M, d+1) neighbour across local facet k (opposite local vertex k), -1 if none."""
-        n, bt, bk = kernels.facet_neighbours(self.cells, len(self.points))
+        n, bt, bk = topology.facet_neighbours(self.cells, len(self.points))
         if bt >= 0:
             verts = tuple(int(v) for j, v in enumerate(self.cells[bt]) if j != bk)
             what = "edge" if self.cells.shape[1] == 3 else "face"
@@ -244,7 +244,7 @@ def _check_duplicates(pts: np.ndarray, used: np.ndarray) -> None:
 
 def _check_folds(points: np.ndarray, cells: np.ndarray, nbr: np.ndarray) -> None:
     """Two positively oriented cells sharing a facet must lie on opposite sides of it."""
-    t, u = kernels.first_fold(points, cells, nbr)
+    t, u = simplex.first_fold(points, cells, nbr)
     if t >= 0:
         what = "edge" if cells.shape[1] == 3 else "face"
         raise MeshError(

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels
+from . import simplex, stats
 from .errors import MetricError, OdtmeshError
 
 #: order of the entries of a symmetric tensor in specs and fields (MMG's .sol order)
@@ -69,7 +69,7 @@ class Quadratic:
 
     def error(self, points: np.ndarray, cells: np.ndarray, ids=None) -> float:
         """Q(T, f, 1), exact (Lemma 1 summed; equal to Theorem 2's eq. (6))."""
-        return float(kernels.quadratic_error(points, cells, self.hessian[None]))
+        return float(stats.quadratic_error(points, cells, self.hessian[None]))
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,7 @@ class Variable:
         raise NotImplementedError
 
     def vertex_hessians(self, points: np.ndarray, cells: np.ndarray, ids=None) -> np.ndarray:
-        vol = np.abs(kernels.signed_volumes(points, cells))
+        vol = np.abs(simplex.signed_volumes(points, cells))
         return _patch_average(cells, vol, self.cell_hessians(points, cells, ids), len(points))
 
 
@@ -208,7 +208,7 @@ class Field(Variable):
 
     def error(self, points, cells, ids=None) -> float:
         h = np.ascontiguousarray(self.cell_hessians(points, cells, ids))
-        return float(kernels.quadratic_error(points, cells, h))
+        return float(stats.quadratic_error(points, cells, h))
 
 
 Metric = Quadratic | Expression | Field

@@ -7,7 +7,7 @@ from itertools import combinations
 
 import numpy as np
 
-from .geometry import signed_volumes
+from .simplex import lemma1_value, signed_volumes
 
 
 def quadratic_cell_errors(points: np.ndarray, cells: np.ndarray, hessian: np.ndarray) -> np.ndarray:
@@ -26,7 +26,7 @@ def quadratic_cell_errors(points: np.ndarray, cells: np.ndarray, hessian: np.nda
             s += np.einsum("pi,ij,pj->p", e, hessian, e)
         else:
             s += np.einsum("pi,pij,pj->p", e, hessian, e)
-    return np.abs(signed_volumes(points, cells)) * s / (2 * (d + 1) * (d + 2))
+    return lemma1_value(np.abs(signed_volumes(points, cells)), s, d)
 
 
 def theorem2_error(

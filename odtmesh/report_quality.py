@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from . import kernels
+from . import simplex
 from .errors import MeshError, MetricError
 from .geometry import SMALL_ANGLE, dihedral_angles, triangle_angles
 from .metrics import Expression, Field, Quadratic
@@ -52,7 +52,7 @@ def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> di
     used = np.bincount(cells.ravel(), minlength=len(points)) > 0
     if not np.all(np.isfinite(points[used])):
         raise MeshError("points have NaN or infinite coordinates")
-    vol = kernels.signed_volumes(np.ascontiguousarray(points), cells)
+    vol = simplex.signed_volumes(np.ascontiguousarray(points), cells)
     extent = float(np.ptp(points[used], axis=0).max())
     degenerate = np.abs(vol) <= 1e-14 * extent**d
     orient = np.sign(np.sum(np.sign(vol[~degenerate]))) or 1.0

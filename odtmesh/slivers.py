@@ -28,8 +28,9 @@ import math
 import numpy as np
 from numba import njit
 
-from . import flips3d, kernels
-from .flips3d import tet_error
+from . import feasibility, flips3d, stats, topology
+from .flips3d import MEAN_HESSIAN, ONE_HESSIAN, tet_error
+from .simplex import tet_volume
 
 #: tetrahedra with a dihedral angle below this (degrees) are the stage's slivers
 SLIVER_ANGLE = 15.0
@@ -62,7 +63,7 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
     directions dirs[j] (T, 3), at the radii (fractions of its shortest edge) in turn: the
     one that most raises the smallest dihedral angle of its star among those whose error
     increase fits in what is left of ``budget``. Returns (moved, error increase)."""
-    mode = 1 if h.shape[0] == 1 else 2
+    mode = ONE_HESSIAN if h.shape[0] == 1 else MEAN_HESSIAN
     empty = np.zeros(0)
     spent = 0.0
     moved = 0
@@ -72,14 +73,14 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
         hi = ptr[i + 1]
         if hi == lo:
             continue
-        old_c = kernels.star_max_cos(i, points, cells, ptr, inc_t, h)
+        old_c = feasibility.star_max_cos(i, points, cells, ptr, inc_t, h)
         old_e = _star_error(points, cells, inc_t, lo, hi, h, empty, mode)
         total = 0.0
         lmin = np.inf
         old_v = np.empty(hi - lo)
         for e in range(lo, hi):
             t = inc_t[e]
-            old_v[e - lo] = flips3d._vol(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
+            old_v[e - lo] = tet_volume(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
             total += old_v[e - lo]
             for q in range(4):
                 v = cells[t, q]
@@ -110,12 +111,12 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
             ok = True
             for e in range(lo, hi):
                 t = inc_t[e]
-                v = flips3d._vol(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
+                v = tet_volume(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
                 if v <= min(floor, old_v[e - lo]):
                     ok = False
                     break
             if ok:
-                c = kernels.star_max_cos(i, points, cells, ptr, inc_t, h)
+                c = feasibility.star_max_cos(i, points, cells, ptr, inc_t, h)
                 if c < best:
                     de = _star_error(points, cells, inc_t, lo, hi, h, empty, mode) - old_e
                     if de <= 0.0 or spent + de <= budget:
@@ -147,8 +148,8 @@ def remove_slivers(
     rng = np.random.default_rng(SEED)
     for _ in range(SLIVER_ROUNDS):
         cells = cap[0][:m]
-        ptr, inc_t, _ = kernels.incidence(cells, len(points))
-        mc = flips3d.min_dihedral_cos(points, cells)
+        ptr, inc_t, _ = topology.incidence(cells, len(points))
+        mc = stats.min_dihedral_cos(points, cells)
         bad = np.flatnonzero(mc > small)
         if not bad.size:
             break
@@ -161,7 +162,7 @@ def remove_slivers(
         mv, dm = perturb(points, cells, ptr, inc_t, verts, h, budget - spent, frac, dirs,
                         np.array(RADII))  # fmt: skip
         spent += dm
-        mc = flips3d.min_dihedral_cos(points, cells)
+        mc = stats.min_dihedral_cos(points, cells)
         bad = np.flatnonzero(mc > small)
         bad = bad[np.argsort(-mc[bad], kind="stable")]
         *cap, m, n, new_edges, de = flips3d.flip(

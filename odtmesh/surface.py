@@ -19,12 +19,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .feasibility import FIXED, INTERIOR, LINE, PLANE
 from .mesh import Mesh
 
 #: tolerance on the unit normals of one planar patch (and on collinear feature edges)
 PLANAR = 1e-9
-#: kinds of vertex constraint in the sweep kernel
-FIXED, INTERIOR, PLANE, LINE = -1, 0, 1, 2
 
 
 def constraints(mesh: Mesh, pinned: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -20,8 +20,9 @@ corners and vertices on a constrained (line-block) edge other than the boundary'
 not take part. Line-block edges along the boundary follow: ai + ib -> ab, ab -> ai + ib,
 the new line taking the data of the one it splits.
 
-Transitions of one pass have disjoint stars and are applied together; the working state's
-topology (neighbours, constraints, colouring, curves) is then rebuilt.
+Transitions of one pass have disjoint stars and are applied together, through the working
+mesh (``WorkingMesh.replace_cells``), which rebuilds its neighbours and constraints; the
+curves are updated here and the run recolours.
 """
 
 from __future__ import annotations
@@ -30,8 +31,10 @@ import math
 
 import numpy as np
 
-from . import kernels
+from .boundary import Curves
 from .geometry import cross2
+from .simplex import lemma1_value
+from .working import WorkingMesh
 
 #: relative tolerance for "straight": the knots between a and b are within this of the line
 STRAIGHT = 1e-10
@@ -49,7 +52,7 @@ def _lemma1(x, p, q, h):
     """Lemma 1 of the triangles (x, p_k, q_k) in one Hessian h; signed area."""
     area = 0.5 * cross2(p - x, q - x)
     s = sum(np.einsum("...i,ij,...j->...", u, h, u) for u in (p - x, q - x, p - q))
-    return area, area * s / 24.0
+    return area, lemma1_value(area, s, 2)
 
 
 def _min_angle(x, p, q, h):
@@ -79,22 +82,24 @@ def _odt_point(x, p, q, h):
 
 
 class Pass:
-    """One pass of transitions on the driver's working state (see the module docstring)."""
+    """One pass of transitions on a working mesh (see the module docstring): ``cv`` its
+    curves, ``floor_cos`` the run's angle-guard floor."""
 
-    def __init__(self, state) -> None:
-        self.st = state
-        self.cv = state.cv
-        n = len(state.points)
-        self.ptr, self.inc_t, self.inc_k = kernels.incidence(state.cells, n)
+    def __init__(self, wm: WorkingMesh, cv: Curves, floor_cos: float) -> None:
+        self.st = wm
+        self.cv = cv
+        n = len(wm.points)
+        star = wm.star()
+        self.ptr, self.inc_t, self.inc_k = star.ptr, star.inc_t, star.inc_k
         self.slider_of = np.full(n, -1, dtype=np.int64)
         self.slider_of[self.cv.sliders] = np.arange(len(self.cv.sliders))
         self.corner = np.zeros(n, dtype=bool)
         self.corner[self.cv.corners] = True
         self.touched = np.zeros(n, dtype=bool)
-        self.labels = state.labels_w
+        self.labels = wm.labels
         # the angle a transition keeps: MIN_ANGLE, and the driver's guard floor (the
         # input's smallest angle) where that is larger
-        floor = math.degrees(math.acos(min(max(state.floor_cos, -1.0), 1.0)))
+        floor = math.degrees(math.acos(min(max(floor_cos, -1.0), 1.0)))
         self.min_angle = max(MIN_ANGLE, floor)
         self.add: list[tuple[int, int, int, int]] = []  # new cells (a, b, c, origin)
         self.remove: list[int] = []
@@ -236,19 +241,15 @@ class Pass:
     # -- applying a pass -----------------------------------------------------------
     def apply(self) -> None:
         st, cv = self.st, self.cv
-        keep = np.ones(len(st.cells), dtype=bool)
-        keep[self.remove] = False
-        new = np.array([c[:3] for c in self.add], dtype=np.int64).reshape(-1, 3)
-        st.cells = np.ascontiguousarray(np.vstack([st.cells[keep], new]))
-        st.origin = np.concatenate([st.origin[keep], [c[3] for c in self.add]]).astype(np.int64)
         for i, a, b in self.leave:
-            st.lines_replace([(a, i), (i, b)], [(a, b)])
+            st.replace_facets([(a, i), (i, b)], [(a, b)])
             _drop_slider(cv, i, a, b)
         for i, a, b, tt in self.join:
-            st.lines_replace([(a, b)], [(a, i), (i, b)])
+            st.replace_facets([(a, b)], [(a, i), (i, b)])
             sa, sb = self._arc_after(a, b)
             _add_slider(cv, i, a, b, sa + tt * (sb - sa))
-        st.rebuild_topology()
+        new = np.array([c[:3] for c in self.add], dtype=np.int64).reshape(-1, 3)
+        st.replace_cells(self.remove, new, np.array([c[3] for c in self.add], dtype=np.int64))
 
     def _arc_after(self, a: int, b: int) -> tuple[float, float]:
         self.slider_of = np.full(len(self.st.points), -1, dtype=np.int64)
@@ -298,18 +299,22 @@ def _add_slider(cv, i: int, a: int, b: int, s: float) -> None:
     cv.s[i] = s
 
 
-def run(state, h: np.ndarray, frac: float) -> tuple[int, int]:
-    """One pass over the candidates: (vertices that left the boundary, that joined it)."""
-    p = Pass(state)
+def run(run, cv: Curves, h: np.ndarray) -> tuple[int, int]:
+    """One pass over the candidates of a smoothing run (``driver._Run``) on the curves
+    ``cv``: (vertices that left the boundary, that joined it); ``h`` the Hessians the
+    moves use."""
+    wm, frac = run.wm, run.frac
+    p = Pass(wm, cv, run.floor_cos)
     hv = lambda i: h[0] if h.shape[0] == 1 else h[i]  # noqa: E731
     for j in range(len(p.cv.sliders)):
         p.try_leave(j, hv(int(p.cv.sliders[j])), frac)
     # interior vertices with a boundary triangle
-    bt = np.flatnonzero((state.nbr < 0).any(axis=1))
-    cand = np.unique(state.cells[bt])
-    cand = cand[state.free[cand] & (p.slider_of[cand] < 0) & ~p.corner[cand]]
+    bt = np.flatnonzero((wm.nbr < 0).any(axis=1))
+    cand = np.unique(wm.cells[bt])
+    cand = cand[run.free[cand] & (p.slider_of[cand] < 0) & ~p.corner[cand]]
     for i in cand:
         p.try_join(int(i), hv(int(i)), frac)
     if p.leave or p.join:
         p.apply()
+        run.topology_changed()
     return len(p.leave), len(p.join)

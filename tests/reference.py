@@ -11,6 +11,13 @@ from __future__ import annotations
 import numpy as np
 
 
+def signed_volumes(points, cells):
+    """Signed volume of every simplex, det[x1 - x0, ..., xd - x0] / d!, by numpy."""
+    x = np.asarray(points)[np.asarray(cells)]
+    d = x.shape[2]
+    return np.linalg.det(x[:, 1:] - x[:, :1]) / (2.0 if d == 2 else 6.0)
+
+
 def area(a, b, c):
     return 0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
 

@@ -240,8 +240,9 @@ def test_scalar_field_of_the_layer(tmp_path):
 def test_line_search_on_quadratic_takes_the_full_odt_step():
     pts, cells = paper_square(5, per_side=8, interior=40)
     m = odtmesh.Mesh(pts, cells)
-    # an expression whose Hessian is not constant-detected: add a tiny cubic
-    a = odtmesh.smooth(m, "odt2", "expr:x**2+y**2+1e-12*x**3", sweeps=2, swap=False)
+    # an expression whose Hessian is not constant-detected: add a tiny cubic; odt1 takes
+    # the ODT step, odt2 searches along it and takes all of it
+    a = odtmesh.smooth(m, "odt1", "expr:x**2+y**2+1e-12*x**3", sweeps=2, swap=False)
     b = odtmesh.smooth(
         m, "odt2", "expr:x**2+y**2+1e-12*x**3", sweeps=2, swap=False, line_search=True
     )

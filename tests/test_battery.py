@@ -21,10 +21,11 @@ import numpy as np
 import pytest
 from battery import MESHIO_2D, MESHIO_3D, make
 from click.testing import CliRunner
+from reference import signed_volumes
 
 import odtmesh
 from odtmesh.cli import cli
-from odtmesh.geometry import angle_stats, signed_volumes
+from odtmesh.geometry import angle_stats
 from odtmesh.io import read_raw
 from odtmesh.metrics import iso
 

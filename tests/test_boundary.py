@@ -7,6 +7,7 @@ import shutil
 import meshio
 import numpy as np
 import pytest
+import reference
 from click.testing import CliRunner
 from conftest import SAMPLES, paper_square
 
@@ -142,7 +143,7 @@ def test_two_materials_stay_on_their_polylines(tmp_path):
 
 def test_slide_is_the_exact_minimiser_on_a_straight_side():
     # one slider on the bottom side, moved by slide() alone; brute force along the side
-    from odtmesh import kernels
+    from odtmesh import topology
     from odtmesh.boundary import slide
     from odtmesh.quality import quadratic_cell_errors
 
@@ -155,7 +156,7 @@ def test_slide_is_the_exact_minimiser_on_a_straight_side():
     h = np.array([[3.0, 1.0], [1.0, 2.0]])
     p = np.array(m.points)
     c = np.array(m.cells, dtype=np.int64)
-    ptr, inc_t, inc_k = kernels.incidence(c, len(p))
+    ptr, inc_t, inc_k = topology.incidence(c, len(p))
     n = slide(p, c, ptr, inc_t, inc_k, cv, np.array([i]), h[None], 0.01)
     got = p[v]
     assert n == 1 and got[1] == 0.0
@@ -166,7 +167,7 @@ def test_slide_is_the_exact_minimiser_on_a_straight_side():
     for x in np.linspace(lo, hi, 20001)[1:-1]:
         q = pts.copy()
         q[v] = [x, 0.0]
-        vol = odtmesh.geometry.signed_volumes(q, c[star])
+        vol = reference.signed_volumes(q, c[star])
         if np.any(vol < 0.01 * vol.mean()):
             continue
         err = quadratic_cell_errors(q, c[star], h).sum()

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import reference
 from conftest import facet_neighbours, is_delaunay
 from scipy.spatial import Delaunay
 
@@ -60,7 +61,7 @@ def test_lawson_gives_the_delaunay_triangulation(seed):
     m, c, nbr, cons, n = run(pts, cells, iso(2))
     assert n > 0
     assert np.array_equal(nbr, facet_neighbours(c, len(pts)))
-    assert np.all(odtmesh.geometry.signed_volumes(pts, c) > 0)
+    assert np.all(reference.signed_volumes(pts, c) > 0)
     assert triangles(c) == triangles(Delaunay(pts).simplices)
 
 

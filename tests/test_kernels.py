@@ -8,7 +8,7 @@ from conftest import paper_square
 from test_flips import bad_triangulation
 
 import odtmesh
-from odtmesh import flips, kernels
+from odtmesh import flips, topology
 from odtmesh.geometry import spatial_order
 
 
@@ -22,7 +22,7 @@ def proper(col, cells, free):
 
 def test_incidence_is_exact():
     pts, cells = paper_square(1, per_side=8, interior=40)
-    ptr, inc_t, inc_k = kernels.incidence(cells.astype(np.int64), len(pts))
+    ptr, inc_t, inc_k = topology.incidence(cells.astype(np.int64), len(pts))
     for v in range(len(pts)):
         got = sorted(zip(inc_t[ptr[v] : ptr[v + 1]].tolist(), inc_k[ptr[v] : ptr[v + 1]].tolist()))
         want = sorted((t, k) for t in range(len(cells)) for k in range(3) if cells[t, k] == v)
@@ -34,8 +34,8 @@ def test_colouring_proper_and_repaired_after_flips():
     m = odtmesh.Mesh(pts, cells)
     free = np.ascontiguousarray(~m.fixed)
     c = np.array(m.cells, dtype=np.int64)
-    ptr, inc_t, _ = kernels.incidence(c, len(pts))
-    col = kernels.greedy_colouring(c, free, ptr, inc_t)
+    ptr, inc_t, _ = topology.incidence(c, len(pts))
+    col = topology.greedy_colouring(c, free, ptr, inc_t)
     assert proper(col, c, free)
     nbr = np.array(m.neighbours, dtype=np.int64)
     n, made = flips.lawson(
@@ -52,10 +52,10 @@ def test_colouring_proper_and_repaired_after_flips():
     )
     assert n > 0 and made.shape == (n, 2)
     assert not proper(col, c, free)  # this case does create clashes
-    ptr, inc_t, _ = kernels.incidence(c, len(pts))
-    kernels.repair_colouring(col, c, free, ptr, inc_t, made)
+    ptr, inc_t, _ = topology.incidence(c, len(pts))
+    topology.repair_colouring(col, c, free, ptr, inc_t, made)
     assert proper(col, c, free)
-    order, class_ptr = kernels.class_order(col)
+    order, class_ptr = topology.class_order(col)
     assert sorted(order.tolist()) == np.flatnonzero(free).tolist()
     for k in range(len(class_ptr) - 1):
         assert np.all(col[order[class_ptr[k] : class_ptr[k + 1]]] == k)

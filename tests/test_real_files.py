@@ -280,7 +280,7 @@ def test_clockwise_input_stays_clockwise(tmp_path):
     meshio.write(p, m2)
     r = smooth(p, "-o", tmp_path / "o.vtu", "-q")
     assert r.exit_code == 0, r.stderr
-    from odtmesh.geometry import signed_volumes
+    from reference import signed_volumes
 
     b = meshio.read(tmp_path / "o.vtu")
     assert np.all(signed_volumes(b.points[:, :2], b.cells_dict["triangle"]) < 0)

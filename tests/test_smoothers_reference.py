@@ -10,6 +10,7 @@ from __future__ import annotations
 import meshio
 import numpy as np
 import pytest
+import reference
 from click.testing import CliRunner
 from conftest import midpoint_error
 
@@ -118,7 +119,7 @@ def feasible_target(ring, x):
     from odtmesh.driver import MIN_VOLUME_FRACTION
 
     p, c = star(ring, x)
-    v = odtmesh.geometry.signed_volumes(p, c)
+    v = reference.signed_volumes(p, c)
     return bool(np.all(v > MIN_VOLUME_FRACTION * v.mean()))
 
 
@@ -186,7 +187,7 @@ def test_infeasible_target_is_pulled_back_and_error_does_not_rise():
     x0 = np.zeros(2)
     free = brute_force_odt(ring, x0, 2 * np.eye(2))
     p, c = star(ring, free)
-    assert np.any(odtmesh.geometry.signed_volumes(p, c) <= 0), "the case must be infeasible"
+    assert np.any(reference.signed_volumes(p, c) <= 0), "the case must be infeasible"
     pts, cells = star(ring, x0)
     res = odtmesh.smooth(odtmesh.Mesh(pts, cells), "odt1", sweeps=1, swap=False, guard=False)
     assert np.all(res.mesh.volumes > 0)
@@ -198,13 +199,13 @@ def test_infeasible_target_is_pulled_back_and_error_does_not_rise():
 
     from odtmesh.driver import MIN_VOLUME_FRACTION
 
-    areas0 = odtmesh.geometry.signed_volumes(pts, cells)
+    areas0 = reference.signed_volumes(pts, cells)
     floor = MIN_VOLUME_FRACTION * areas0.mean()
 
     def areas(x):
         p = pts.copy()
         p[0] = x
-        return odtmesh.geometry.signed_volumes(p, cells) - floor
+        return reference.signed_volumes(p, cells) - floor
 
     proj = minimize(
         lambda x: (x - free) @ (x - free),

@@ -14,11 +14,11 @@ from click.testing import CliRunner
 from scipy.spatial import Delaunay
 
 import odtmesh
-from odtmesh import flips3d, kernels
+from odtmesh import angles, flips3d, simplex
 from odtmesh.cli import cli
-from odtmesh.driver import _State
 from odtmesh.geometry import dihedral_angles
 from odtmesh.metrics import iso
+from odtmesh.working import WorkingMesh
 
 
 def lemma1(x, h=None):
@@ -35,11 +35,13 @@ def bipyramid(h):
 
 
 def flipped(points, cells, metric=None):
-    """The working state after one flip pass (no moves)."""
-    m = odtmesh.Mesh(points, cells)
-    st = _State(m, metric or iso(3))
-    n = st.flip()
-    p, c, origin = st.arrays()
+    """The working mesh after one flip pass by the error of f (no moves, no guard)."""
+    wm = WorkingMesh(odtmesh.Mesh(points, cells))
+    fd = (metric or iso(3)).flip_data(wm.points, wm.cells, wm.vertex_origin)
+    h = np.ascontiguousarray(fd.hessians, dtype=np.float64)
+    n = wm.flip(h, np.ascontiguousarray(fd.values, dtype=np.float64),
+                np.ascontiguousarray(fd.convex), h, 1.0, 3 * wm.m)  # fmt: skip
+    p, c, origin = wm.arrays()
     return n, p, c, origin
 
 
@@ -63,7 +65,7 @@ def test_volume_sign_is_the_meshes():
     pts, cells = cube_mesh(0, 5, 20)
     m = odtmesh.Mesh(pts, cells)
     c = np.asarray(m.cells)
-    v = np.array([flips3d._vol(m.points, *t) for t in c])
+    v = np.array([simplex.tet_volume(m.points, *t) for t in c])
     assert np.allclose(v, m.volumes, rtol=1e-12, atol=0) and np.all(v > 0)
 
 
@@ -77,13 +79,13 @@ def test_tet_error_and_dihedral_kernels_against_formulas():
     f = rng.random(4)
     nodal = flips3d.tet_error(x, h[None], f, 0, 0.25, 0, 1, 2, 3)
     assert abs(nodal - abs(ref.vol(x)) * (f.sum() - 1.0) / 4) < 1e-15
-    hi, lo = flips3d.cos_range(x, 0, 1, 2, 3)
+    hi, lo = angles.cos_range(x, 0, 1, 2, 3)
     ang = dihedral_angles(x, np.array([[0, 1, 2, 3]]))[0]
     assert abs(np.degrees(np.arccos(hi)) - ang.min()) < 1e-9
     assert abs(np.degrees(np.arccos(lo)) - ang.max()) < 1e-9
     # a regular tetrahedron: every dihedral angle is arccos(1/3)
     reg = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1.0]])
-    assert np.allclose(flips3d.cos_range(reg, 0, 1, 2, 3), (1 / 3, 1 / 3), atol=1e-15)
+    assert np.allclose(angles.cos_range(reg, 0, 1, 2, 3), (1 / 3, 1 / 3), atol=1e-15)
 
 
 TWO = np.array([[0, 1, 2, 3], [0, 2, 1, 4]])
@@ -162,7 +164,7 @@ def test_flips_reach_the_delaunay_error():
         for _ in range(10):
             trial = p.copy()
             trial[i] += rng.normal(0, 0.03, 3)
-            if kernels.signed_volumes(trial, np.asarray(m.cells)).min() > 0:
+            if simplex.signed_volumes(trial, np.asarray(m.cells)).min() > 0:
                 p = trial
                 break
     before = ref.error(p, np.asarray(m.cells))

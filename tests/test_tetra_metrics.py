@@ -52,17 +52,63 @@ def hess(x):
 SPEC = "expr:exp(x) + y**2 + 2*z**2 + x*y/4"
 
 
-@pytest.mark.parametrize("scale", [np.ones(3), np.array([1.3, 0.8, 1.1])])
-def test_odt2_with_an_expression_in_3d(scale):
-    """odt2 puts the lone vertex at the exact minimiser of the star's Lemma 1 error in
-    the volume-weighted mean of the cells' Hessians at their centroids."""
-    shift = np.array([0.2, -0.1, 0.3])
-    ring, x0 = RING * scale + shift, X0 + shift
+def odt_point(ring, x0):
+    """The exact minimiser of the star's Lemma 1 error in the volume-weighted mean of the
+    cells' Hessians at their centroids."""
     p, c = star(ring, x0)
     vols = np.array([tet_volume(p[t]) for t in c])
     hs = np.array([hess(p[t].mean(axis=0)) for t in c])
     hbar = (hs * vols[:, None, None]).sum(0) / vols.sum()
-    assert rel(move(ring, x0, "odt2", SPEC), brute_odt(ring, x0, hbar)) < 1e-8
+    return brute_odt(ring, x0, hbar)
+
+
+SHIFT = np.array([0.2, -0.1, 0.3])
+
+
+@pytest.mark.parametrize("scale", [np.ones(3), np.array([1.3, 0.8, 1.1])])
+def test_odt1_with_an_expression_in_3d(scale):
+    """odt1 puts the lone vertex at the ODT point of the patch-averaged Hessian."""
+    ring, x0 = RING * scale + SHIFT, X0 + SHIFT
+    assert rel(move(ring, x0, "odt1", SPEC), odt_point(ring, x0)) < 1e-8
+
+
+def f_true(x):
+    return np.exp(x[:, 0]) + x[:, 1] ** 2 + 2 * x[:, 2] ** 2 + x[:, 0] * x[:, 1] / 4
+
+
+def star_l1_error(ring, x, samples=40000):
+    """The true integral of |f - f_I| over the star with the vertex at x, by Monte Carlo
+    (uniform points of each tetrahedron, a fixed seed)."""
+    rng = np.random.default_rng(5)
+    lam = rng.dirichlet(np.ones(4), samples)
+    p, c = star(ring, x)
+    total = 0.0
+    for t in c:
+        q = lam @ p[t]
+        fi = lam @ f_true(p[t])
+        total += tet_volume(p[t]) * np.abs(f_true(q) - fi).mean()
+    return total
+
+
+@pytest.mark.parametrize("scale,moves", [(np.ones(3), True), (np.array([1.3, 0.8, 1.1]), False)])
+def test_odt2_minimises_the_true_local_error_of_a_known_f_in_3d(scale, moves):
+    """Eq. (19): odt2 puts the vertex at the point of least true local L1 error among the
+    steps towards the ODT point (0, 1/8, 1/4, 1/2, 3/4, 1 of the way). In the stretched
+    star, staying is best: the ODT point of the averaged Hessian is not the minimiser of
+    the true error of f, and odt1 would go there."""
+    ring, x0 = RING * scale + SHIFT, X0 + SHIFT
+    target = odt_point(ring, x0)
+    steps = (0.0, 0.125, 0.25, 0.5, 0.75, 1.0)
+    cand = [x0 + s * (target - x0) for s in steps]
+    errors = [star_l1_error(ring, y) for y in cand]
+    got = move(ring, x0, "odt2", SPEC)
+    dist = [np.linalg.norm(got - y) for y in cand]
+    j = int(np.argmin(dist))
+    assert dist[j] < 1e-6 * np.linalg.norm(target - x0)
+    assert errors[j] <= min(errors) * 1.02
+    assert (j > 0) == moves
+    if not moves:
+        assert min(errors[1:]) > errors[0]
 
 
 def test_expression_metric_smooths_a_cube_and_reports(tmp_path):

@@ -1,7 +1,9 @@
 """The smoother registry: the one source of smoother names (the CLI builds its choices here).
 
-A smoother is a target formula (a compiled function in its own file) and a kind that the
-sweep kernel (``_sweep.py``) dispatches on; the driver never branches on a smoother's name.
+A smoother is one file: its target formula, the compiled sweep that binds it to the
+feasibility rule (``sweep.run_classes``), and its capabilities (``base.Smoother``). Adding
+one is that file and one entry in REGISTRY; the driver and the CLI only read the
+capabilities and never branch on a smoother's name.
 """
 
 from __future__ import annotations
@@ -14,6 +16,13 @@ from .odt import ODT1, ODT2
 REGISTRY: dict[str, Smoother] = {s.name: s for s in (Laplace(), CVT1(), CVT2(), ODT1(), ODT2())}
 
 
+def register(smoother: Smoother) -> None:
+    """Add ``smoother`` to the registry under its name (see ``base.Smoother``)."""
+    if smoother.name in REGISTRY:
+        raise ValueError(f"a smoother called {smoother.name!r} is registered already")
+    REGISTRY[smoother.name] = smoother
+
+
 def get(name: str) -> Smoother:
     """The registered smoother called ``name`` (KeyError names the choices)."""
     try:
@@ -22,4 +31,4 @@ def get(name: str) -> Smoother:
         raise KeyError(f"unknown smoother {name!r}; choose from {', '.join(REGISTRY)}") from None
 
 
-__all__ = ["REGISTRY", "Smoother", "get"]
+__all__ = ["REGISTRY", "Smoother", "get", "register"]

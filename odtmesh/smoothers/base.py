@@ -1,12 +1,18 @@
-"""The smoother protocol."""
+"""The smoother protocol: what a smoother's file provides."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 
 class Smoother(Protocol):
-    """One smoothing formula of the paper."""
+    """One smoothing formula: its target kernel and its capabilities.
+
+    ``sweep`` is a compiled function ``sweep(points, star, moves, rules, c0, c1, order,
+    class_ptr, apply, out) -> moved`` that calls ``odtmesh.smoothers.sweep.run_classes``
+    with the smoother's target (see that module for the arguments).
+    """
 
     #: registry name, used on the command line
     name: str
@@ -14,9 +20,14 @@ class Smoother(Protocol):
     equation: str
     #: one-line description
     summary: str
-    #: the sweep kernel's code for the target formula (odtmesh.kernels)
-    kind: int
-    #: whether the ring (unique neighbours) adjacency must be built for the sweep
-    needs_ring: bool
+    #: the compiled sweep over colour classes
+    sweep: Callable[..., int]
+    #: the dimensions in which the target reads the ring adjacency (``moves``' aptr, adj)
+    ring_dims: tuple[int, ...]
+    #: whether the target reads a density per cell (``--density``)
+    uses_density: bool
+    #: whether each step is chosen along the segment to the target by the true local
+    #: error where f itself is known (``expr:``), eq. (19)
+    minimises_known_f: bool
     #: whether each move minimises the exact local error of f (so the error never rises)
     monotone: bool

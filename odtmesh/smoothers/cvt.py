@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..kernels import CVT1 as CVT1_KIND
-from ..kernels import CVT2 as CVT2_KIND
-from ..kernels import star_cell
+from ..angles import FAST
+from ..simplex import star_cell
+from .sweep import run_classes
 
 
 @njit(cache=True)
@@ -39,7 +39,33 @@ def centroid_target(i, points, cells, ptr, inc_t, inc_k, weight, dens):
         s1 += w * c1 / c
         s2 += w * c2 / c
         sw += w
-    return s0 / sw, s1 / sw, s2 / sw
+    return s0 / sw, s1 / sw, s2 / sw, -1.0
+
+
+@njit(cache=True)
+def cvt1_target(i, points, star, moves):
+    """Eq. (12)."""
+    cells, ptr, inc_t, inc_k = star
+    return centroid_target(i, points, cells, ptr, inc_t, inc_k, 0, moves[2])
+
+
+@njit(cache=True)
+def cvt2_target(i, points, star, moves):
+    """Eq. (13), or (14) without a density."""
+    cells, ptr, inc_t, inc_k = star
+    return centroid_target(i, points, cells, ptr, inc_t, inc_k, 1, moves[2])
+
+
+@njit(cache=True, parallel=True, fastmath=FAST)
+def cvt1_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
+    return run_classes(cvt1_target, False, points, star, moves, rules, c0, c1, order,
+                       class_ptr, apply, out)  # fmt: skip
+
+
+@njit(cache=True, parallel=True, fastmath=FAST)
+def cvt2_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
+    return run_classes(cvt2_target, False, points, star, moves, rules, c0, c1, order,
+                       class_ptr, apply, out)  # fmt: skip
 
 
 class CVT1:
@@ -48,8 +74,10 @@ class CVT1:
     name = "cvt1"
     equation = "(12)"
     summary = "volume-weighted mean of the cell centroids of the patch"
-    kind = CVT1_KIND
-    needs_ring = False
+    sweep = staticmethod(cvt1_sweep)
+    ring_dims = ()
+    uses_density = False
+    minimises_known_f = False
     monotone = False
 
 
@@ -63,6 +91,8 @@ class CVT2:
     name = "cvt2"
     equation = "(13)/(14)"
     summary = "density-weighted centroid; default density |tau|^(-n/2), eq. (14)"
-    kind = CVT2_KIND
-    needs_ring = False
+    sweep = staticmethod(cvt2_sweep)
+    ring_dims = ()
+    uses_density = True
+    minimises_known_f = False
     monotone = False

@@ -4,38 +4,42 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..kernels import LAPLACE
+from ..angles import FAST
+from .sweep import run_classes
 
 
 @njit(cache=True)
-def laplace_target(i, points, aptr, adj):
-    """Eq. (10): the mean of the ring neighbours."""
-    d = points.shape[1]
+def laplace_target(i, points, star, moves):
+    """Eq. (10): the mean of the ring neighbours. Triangles: an interior vertex's star is
+    a closed fan, so every ring neighbour is one of the two other vertices of exactly two
+    star cells; tetrahedra: the ring adjacency ``moves`` carries."""
+    cells, ptr, inc_t, inc_k = star
+    if points.shape[1] == 2:
+        s0 = s1 = 0.0
+        for e in range(ptr[i], ptr[i + 1]):
+            t = inc_t[e]
+            k = inc_k[e]
+            a = cells[t, (k + 1) % 3]
+            b = cells[t, (k + 2) % 3]
+            s0 += points[a, 0] + points[b, 0]
+            s1 += points[a, 1] + points[b, 1]
+        k2 = 2 * (ptr[i + 1] - ptr[i])
+        return s0 / k2, s1 / k2, 0.0, -1.0
+    aptr, adj = moves[3], moves[4]
     s0 = s1 = s2 = 0.0
     for e in range(aptr[i], aptr[i + 1]):
         w = adj[e]
         s0 += points[w, 0]
         s1 += points[w, 1]
-        if d == 3:
-            s2 += points[w, 2]
+        s2 += points[w, 2]
     k = aptr[i + 1] - aptr[i]
-    return s0 / k, s1 / k, s2 / k
+    return s0 / k, s1 / k, s2 / k, -1.0
 
 
-@njit(cache=True)
-def laplace_target_2d(i, points, cells, ptr, inc_t, inc_k):
-    """Eq. (10) for an interior vertex of a triangle mesh: its star is a closed fan, so
-    every ring neighbour is one of the two other vertices of exactly two star cells."""
-    s0 = s1 = 0.0
-    for e in range(ptr[i], ptr[i + 1]):
-        t = inc_t[e]
-        k = inc_k[e]
-        a = cells[t, (k + 1) % 3]
-        b = cells[t, (k + 2) % 3]
-        s0 += points[a, 0] + points[b, 0]
-        s1 += points[a, 1] + points[b, 1]
-    k2 = 2 * (ptr[i + 1] - ptr[i])
-    return s0 / k2, s1 / k2, 0.0
+@njit(cache=True, parallel=True, fastmath=FAST)
+def laplace_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
+    return run_classes(laplace_target, False, points, star, moves, rules, c0, c1, order,
+                       class_ptr, apply, out)  # fmt: skip
 
 
 class Laplace:
@@ -44,7 +48,9 @@ class Laplace:
     name = "laplace"
     equation = "(10)"
     summary = "mean of the ring neighbours"
-    kind = LAPLACE
+    sweep = staticmethod(laplace_sweep)
     #: the ring (unique neighbours) is built for tetrahedra; in 2D the star gives it
-    needs_ring = True
+    ring_dims = (3,)
+    uses_density = False
+    minimises_known_f = False
     monotone = False

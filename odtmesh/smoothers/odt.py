@@ -4,15 +4,21 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..kernels import FAST, star_cell
-from ..kernels import ODT1 as ODT1_KIND
+from ..angles import FAST
+from ..feasibility import hidx
+from ..simplex import star_cell
+from .sweep import run_classes
 
 
 @njit(cache=True, fastmath=FAST)
-def odt_target(i, points, cells, ptr, inc_t, inc_k, h, hinv):
+def odt_target(i, points, star, moves):
     """Eq. (16) with the factor 1/2 (docs/paper.md, correction 4): for f(x) = x^T H x / 2,
     x* = x_i - H^{-1} / |Omega_i| * sum_tau grad|tau| sum_{k != i} f(x_k - x_i).
     Returns x* and |Omega_i| (the feasibility rule needs it too)."""
+    cells, ptr, inc_t, inc_k = star
+    hi = hidx(moves[0], i)
+    h = moves[0][hi]
+    hinv = moves[1][hi]
     d = points.shape[1]
     c = d + 1
     x0 = points[i, 0]
@@ -62,6 +68,12 @@ def odt_target(i, points, cells, ptr, inc_t, inc_k, h, hinv):
     )
 
 
+@njit(cache=True, parallel=True, fastmath=FAST)
+def odt_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
+    return run_classes(odt_target, True, points, star, moves, rules, c0, c1, order,
+                       class_ptr, apply, out)  # fmt: skip
+
+
 class ODT1:
     """x* = -H^{-1} / |Omega_i| * sum_tau grad|tau| * sum_{k in tau, k != i} f(x_k) (eq. 16).
 
@@ -74,20 +86,28 @@ class ODT1:
     name = "odt1"
     equation = "(16)/(17)"
     summary = "minimiser of the local interpolation error of f (ODT smoother I)"
-    kind = ODT1_KIND
-    needs_ring = False
+    sweep = staticmethod(odt_sweep)
+    ring_dims = ()
+    uses_density = False
+    minimises_known_f = False
     monotone = True
 
 
 class ODT2:
-    """ODT smoother II (eq. 19), by the paper's alternative: each vertex takes the ODT I
-    step for the quadratic with its patch-averaged Hessian H_Omega_i. With a known f
-    (``expr:``) and ``line_search``, the step is then chosen along the segment to the
-    ODT I point by the true local L1 error (see ``driver.line_search``)."""
+    """ODT smoother II (eq. 19): x* minimises the local error E(x) of f over the feasible
+    set. Where f itself is known (``expr:``) the step is chosen along the segment to the
+    ODT I point of the patch-averaged Hessian H_Omega_i by the true local L1 error
+    (``driver.line_search``); where only a Hessian is known (``quad:``, ``field:``,
+    ``iso``) that ODT I step is the step: for a quadratic f the two are the same."""
 
     name = "odt2"
     equation = "(19)"
-    summary = "ODT I step with the patch-averaged Hessian; optional line search on the local error"
-    kind = ODT1_KIND
-    needs_ring = False
+    summary = (
+        "minimiser of the local error of f: a line search on it where f is known (expr:), "
+        "else the ODT I step with the patch-averaged Hessian"
+    )
+    sweep = staticmethod(odt_sweep)
+    ring_dims = ()
+    uses_density = False
+    minimises_known_f = True
     monotone = True

@@ -1,0 +1,260 @@
+"""Compiled feasibility of a vertex move: the volume floor with the projection (18), the
+move within a boundary plane or line, and the angle guard.
+
+Conventions as in ``odtmesh/__init__.py``; ``d`` is the dimension (2 or 3). The star of
+vertex i is the CSR incidence of ``odtmesh.topology.incidence``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .angles import FAST, GUARD_TOL, max_cos, tri_exceeds_at, tri_max_cos
+from .simplex import star_cell
+
+#: how a boundary vertex may move in 3D (``on_surface``): not at all, freely (an interior
+#: vertex), within its plane, along its line
+FIXED, INTERIOR, PLANE, LINE = -1, 0, 1, 2
+
+
+@njit(cache=True)
+def hidx(h, i):
+    return 0 if h.shape[0] == 1 else i
+
+
+@njit(cache=True, fastmath=FAST)
+def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides, total=-1.0):
+    """The new position of vertex i: its target t, or the best feasible point towards it.
+
+    Feasible: no cell of the star falls below ``frac`` of the star's mean cell volume (so
+    none is inverted or flattened). An infeasible target is replaced by an approximation
+    of the projection (18) onto the feasible set in the metric ``hinv``^-1: first the
+    point where the segment x -> t leaves the set, then up to ``slides`` steps along the
+    blocking cell's constraint towards the projection of t onto it, each again stopped
+    at the set's border. For odt1 the local error is E(y) = const + c ||y - t||_H^2
+    (c > 0) with the connectivity fixed, so every step lowers it and the error never
+    rises. A non-finite target does not move the vertex. ``total``: the star's volume
+    if the caller knows it (else -1).
+    """
+    x0 = points[i, 0]
+    x1 = points[i, 1]
+    x2 = points[i, 2] if points.shape[1] == 3 else 0.0
+    d0 = t0 - x0
+    d1 = t1 - x1
+    d2 = t2 - x2
+    if not (math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)):
+        return x0, x1, x2
+    if total < 0.0:
+        total = 0.0
+        for e in range(ptr[i], ptr[i + 1]):
+            vol, g0, g1, g2 = star_cell(points, cells, inc_t[e], inc_k[e], x0, x1, x2)
+            total += vol
+    floor = frac * total / max(ptr[i + 1] - ptr[i], 1)
+    s = 1.0
+    act = -1
+    for e in range(ptr[i], ptr[i + 1]):
+        vol, g0, g1, g2 = star_cell(points, cells, inc_t[e], inc_k[e], x0, x1, x2)
+        rate = g0 * d0 + g1 * d1 + g2 * d2
+        if rate < 0.0:
+            lim = max((vol - floor) / -rate, 0.0)
+            if lim < s:
+                s = lim
+                act = e
+    p0 = x0 + s * d0
+    p1 = x1 + s * d1
+    p2 = x2 + s * d2
+    it = 0
+    while act >= 0 and it < slides:
+        vol, g0, g1, g2 = star_cell(points, cells, inc_t[act], inc_k[act], x0, x1, x2)
+        # the blocking cell's hyperplane {y : g . y = b}, on which |tau| = floor
+        b = g0 * x0 + g1 * x1 + g2 * x2 - vol + floor
+        h0 = hinv[0, 0] * g0 + hinv[0, 1] * g1
+        h1 = hinv[1, 0] * g0 + hinv[1, 1] * g1
+        h2 = 0.0
+        if points.shape[1] == 3:
+            h0 += hinv[0, 2] * g2
+            h1 += hinv[1, 2] * g2
+            h2 = hinv[2, 0] * g0 + hinv[2, 1] * g1 + hinv[2, 2] * g2
+        gh = g0 * h0 + g1 * h1 + g2 * h2
+        if not gh > 0.0:
+            break
+        lam = (g0 * t0 + g1 * t1 + g2 * t2 - b) / gh
+        e0 = t0 - lam * h0 - p0
+        e1 = t1 - lam * h1 - p1
+        e2 = t2 - lam * h2 - p2
+        s2 = 1.0
+        nact = -1
+        for e in range(ptr[i], ptr[i + 1]):
+            if e == act:
+                continue
+            vol, g0, g1, g2 = star_cell(points, cells, inc_t[e], inc_k[e], x0, x1, x2)
+            vpos = vol + g0 * (p0 - x0) + g1 * (p1 - x1) + g2 * (p2 - x2)
+            rate = g0 * e0 + g1 * e1 + g2 * e2
+            if rate < 0.0:
+                lim = max((vpos - floor) / -rate, 0.0)
+                if lim < s2:
+                    s2 = lim
+                    nact = e
+        p0 += s2 * e0
+        p1 += s2 * e1
+        p2 += s2 * e2
+        if nact < 0:
+            break
+        act = nact
+        it += 1
+    return p0, p1, p2
+
+
+@njit(cache=True, fastmath=FAST)
+def on_surface(i, points, t0, t1, t2, ckind, cdir, minv, m):
+    """The target t of boundary vertex i projected onto its plane (ckind PLANE, unit normal
+    cdir[i]) or line (ckind LINE, unit direction cdir[i]), orthogonally in the metric
+    ``minv``^-1 = ``m`` (the H of odt1, so the projection is the exact minimiser of the
+    star's quadratic error there). The component along the normal (off the line) is then
+    removed once more in Euclidean terms, so that a move in an axis plane keeps that
+    coordinate exactly."""
+    x0 = points[i, 0]
+    x1 = points[i, 1]
+    x2 = points[i, 2]
+    d0 = t0 - x0
+    d1 = t1 - x1
+    d2 = t2 - x2
+    u0 = cdir[i, 0]
+    u1 = cdir[i, 1]
+    u2 = cdir[i, 2]
+    if not (math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)):
+        return x0, x1, x2
+    if ckind == PLANE:
+        q0 = minv[0, 0] * u0 + minv[0, 1] * u1 + minv[0, 2] * u2
+        q1 = minv[1, 0] * u0 + minv[1, 1] * u1 + minv[1, 2] * u2
+        q2 = minv[2, 0] * u0 + minv[2, 1] * u1 + minv[2, 2] * u2
+        lam = (u0 * d0 + u1 * d1 + u2 * d2) / (u0 * q0 + u1 * q1 + u2 * q2)
+        d0 -= lam * q0
+        d1 -= lam * q1
+        d2 -= lam * q2
+        off = u0 * d0 + u1 * d1 + u2 * d2
+        d0 -= off * u0
+        d1 -= off * u1
+        d2 -= off * u2
+        if u0 == 0.0 and u1 == 0.0:
+            d2 = 0.0
+        elif u0 == 0.0 and u2 == 0.0:
+            d1 = 0.0
+        elif u1 == 0.0 and u2 == 0.0:
+            d0 = 0.0
+        return x0 + d0, x1 + d1, x2 + d2
+    q0 = m[0, 0] * u0 + m[0, 1] * u1 + m[0, 2] * u2
+    q1 = m[1, 0] * u0 + m[1, 1] * u1 + m[1, 2] * u2
+    q2 = m[2, 0] * u0 + m[2, 1] * u1 + m[2, 2] * u2
+    s = (q0 * d0 + q1 * d1 + q2 * d2) / (u0 * q0 + u1 * q1 + u2 * q2)
+    return x0 + s * u0, x1 + s * u1, x2 + s * u2
+
+
+@njit(cache=True, fastmath=FAST)
+def cell_max_cos(points, cells, t, h):
+    """Cosine of the smallest angle of cell t: a triangle's angle in the metric of f (see
+    ``tri_max_cos``), a tetrahedron's dihedral angle."""
+    if cells.shape[1] == 3:
+        return tri_max_cos(points, h, cells[t, 0], cells[t, 1], cells[t, 2])
+    return max_cos(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
+
+
+@njit(cache=True, parallel=True)
+def cells_max_cos(points, cells, h):
+    """``cell_max_cos`` of every cell (M,)."""
+    out = np.empty(cells.shape[0])
+    for t in prange(cells.shape[0]):
+        out[t] = cell_max_cos(points, cells, t, h)
+    return out
+
+
+@njit(cache=True, fastmath=FAST)
+def star_max_cos(i, points, cells, ptr, inc_t, h):
+    """Cosine of the smallest angle (``cell_max_cos``) in the star of vertex i."""
+    worst = -1.0
+    for e in range(ptr[i], ptr[i + 1]):
+        worst = max(worst, cell_max_cos(points, cells, inc_t[e], h))
+    return worst
+
+
+@njit(cache=True, parallel=True)
+def stars_max_cos(points, cells, ptr, inc_t, h, verts):
+    """``star_max_cos`` of each vertex of ``verts`` (V,)."""
+    out = np.empty(verts.shape[0])
+    for j in prange(verts.shape[0]):
+        out[j] = star_max_cos(verts[j], points, cells, ptr, inc_t, h)
+    return out
+
+
+def guard_holds(points, cells, ptr, inc_t, h, verts, new, floor_cos) -> np.ndarray:
+    """For vertices ``verts`` of one colour class (no two share a cell) and their new
+    positions ``new`` (V, d): whether each move keeps its star's smallest angle
+    (``cell_max_cos``) at least min(floor, before). ``points`` is left as it was."""
+    if floor_cos >= 1.0:
+        return np.ones(len(verts), dtype=bool)
+    before = stars_max_cos(points, cells, ptr, inc_t, h, verts)
+    old = points[verts].copy()
+    points[verts] = new
+    after = stars_max_cos(points, cells, ptr, inc_t, h, verts)
+    points[verts] = old
+    return after <= np.maximum(floor_cos, before) + GUARD_TOL
+
+
+#: fractions of a move tried when the whole move would make an angle too small
+GUARD_STEPS = (1.0, 0.5, 0.25, 0.125)
+
+
+@njit(cache=True, fastmath=FAST)
+def star_exceeds(i, points, cells, ptr, inc_t, h, y0, y1, y2, lim):
+    """Whether, with vertex i at y, some cell of its star has ``cell_max_cos`` above
+    ``lim``. Triangles: by ``angles.tri_exceeds_at`` (no roots, ``points`` only read);
+    tetrahedra: points[i] is set to y for the test and put back."""
+    if cells.shape[1] == 3:
+        for e in range(ptr[i], ptr[i + 1]):
+            t = inc_t[e]
+            if tri_exceeds_at(points, h, cells[t, 0], cells[t, 1], cells[t, 2], i, y0, y1, lim):
+                return True
+        return False
+    x0, x1, x2 = points[i, 0], points[i, 1], points[i, 2]
+    points[i, 0], points[i, 1], points[i, 2] = y0, y1, y2
+    out = False
+    for e in range(ptr[i], ptr[i + 1]):
+        t = inc_t[e]
+        if max_cos(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3]) > lim:
+            out = True
+            break
+    points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2
+    return out
+
+
+@njit(cache=True, fastmath=FAST)
+def angle_guard(i, points, cells, ptr, inc_t, h, p0, p1, p2, floor_cos):
+    """The move of vertex i to p, shortened if needed so that the smallest angle of its
+    star (triangles: in the metric of f; tetrahedra: dihedral) stays at least
+    min(floor, before), floor_cos being the floor's cosine (1: no guard).
+
+    The move is a feasible point of a convex set (the star's kernel with the volume
+    floor), so every point between x and p is feasible too; for odt1 the local error
+    is convex along the segment and lower at p, so it is lower at every step tried.
+    """
+    x0 = points[i, 0]
+    x1 = points[i, 1]
+    x2 = points[i, 2] if points.shape[1] == 3 else 0.0
+    if p0 == x0 and p1 == x1 and p2 == x2:
+        return x0, x1, x2  # no move: nothing to guard
+    limit = -2.0  # max(floor_cos, the star's before), computed only when needed
+    for s in GUARD_STEPS:
+        y0 = x0 + s * (p0 - x0)
+        y1 = x1 + s * (p1 - x1)
+        y2 = x2 + s * (p2 - x2)
+        bad = star_exceeds(i, points, cells, ptr, inc_t, h, y0, y1, y2, floor_cos)
+        if bad and limit < -1.0:
+            limit = max(floor_cos, star_max_cos(i, points, cells, ptr, inc_t, h))
+        if bad and limit > floor_cos:
+            bad = star_exceeds(i, points, cells, ptr, inc_t, h, y0, y1, y2, limit)
+        if not bad:
+            return y0, y1, y2
+    return x0, x1, x2

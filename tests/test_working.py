@@ -1,0 +1,201 @@
+"""The working mesh: edge split, edge collapse and flips keep the mesh valid.
+
+Property tests: on jittered two-material meshes of the unit square and cube (the
+interface the straight line or plane x = 1/2, carrying line or face elements), any
+sequence of splits, collapses and flips leaves positive cells, a manifold, neighbours,
+constraints and incidence equal to a rebuild from scratch (``WorkingMesh.check``), the
+domain's and each material's area or volume unchanged, every cell on its material's side
+of the interface, and the line/face elements exactly the interface's facets.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from reference import signed_volumes
+
+import odtmesh
+from odtmesh.working import WorkingMesh
+
+
+def grid_mesh(dim: int, k: int, seed: int, jitter: float = 0.25) -> odtmesh.Mesh:
+    """k^dim boxes split into simplices (2 triangles, 6 Kuhn tetrahedra), interior vertices
+    jittered (those on x = 1/2 only along the plane), labels 1 (x < 1/2) and 2, the
+    interface facets given as constrained elements (k even: the interface is a grid plane)."""
+    rng = np.random.default_rng(seed)
+    g = np.linspace(0.0, 1.0, k + 1)
+    pts = np.array(np.meshgrid(*[g] * dim, indexing="ij")).reshape(dim, -1).T
+    inner = ((pts > 0) & (pts < 1)).all(axis=1)
+    jit = rng.uniform(-jitter, jitter, (int(inner.sum()), dim)) / k
+    on_mid = np.isclose(pts[inner, 0], 0.5)
+    jit[on_mid, 0] = 0.0
+    pts[inner] += jit
+    idx = np.arange((k + 1) ** dim).reshape([k + 1] * dim)
+    cells = []
+    for path in itertools.permutations(range(dim)):
+        corner = np.zeros(dim, dtype=int)
+        verts = [corner.copy()]
+        for axis in path:
+            corner[axis] = 1
+            verts.append(corner.copy())
+        sl = [tuple(slice(c, k + c) for c in v) for v in verts]
+        cells.append(np.stack([idx[s].ravel() for s in sl], axis=1))
+    cells = np.vstack(cells)
+    centre = pts[cells].mean(axis=1)
+    labels = np.where(centre[:, 0] < 0.5, 1, 2)
+    mesh = odtmesh.Mesh(pts, cells, labels=labels)
+    return odtmesh.Mesh(pts, cells, labels=labels, constrained=interface_facets(mesh.cells,
+                        mesh.neighbours, labels))  # fmt: skip
+
+
+def interface_facets(cells, nbr, labels) -> np.ndarray:
+    c = cells.shape[1]
+    out = []
+    for k in range(c):
+        u = nbr[:, k]
+        hit = (u >= 0) & (labels[np.maximum(u, 0)] != labels)
+        out.append(np.delete(cells[hit], k, axis=1))
+    f = np.sort(np.vstack(out), axis=1)
+    return np.unique(f, axis=0)
+
+
+def measures(wm: WorkingMesh) -> dict[int, float]:
+    vol = signed_volumes(wm.points, wm.cells)
+    return {int(lab): float(vol[wm.labels == lab].sum()) for lab in (1, 2)}
+
+
+def check_all(wm: WorkingMesh, before: dict[int, float]) -> None:
+    wm.check()
+    after = measures(wm)
+    for lab in before:
+        assert after[lab] == pytest.approx(before[lab], rel=1e-12, abs=1e-14)
+    centre = wm.points[wm.cells].mean(axis=1)
+    assert np.array_equal(wm.labels, np.where(centre[:, 0] < 0.5, 1, 2))
+    got = np.unique(np.sort(wm.facets, axis=1), axis=0)
+    want = interface_facets(wm.cells, wm.nbr, wm.labels)
+    assert np.array_equal(got, want)
+    assert ((wm.facet_origin >= 0) & (wm.facet_origin < wm.facets_in)).all()
+
+
+def flip_pass(wm: WorkingMesh) -> int:
+    d = wm.dim
+    h = np.ascontiguousarray(2.0 * np.eye(d)[None])
+    return wm.flip(h, np.zeros(0), np.zeros(0, dtype=bool), h, 1.0, 10 * wm.m)
+
+
+ops = st.lists(
+    st.tuples(
+        st.sampled_from(["split", "collapse", "flip"]),
+        st.integers(0, 10**6),
+        st.integers(0, 10**6),
+        st.floats(0.2, 0.8),
+    ),  # fmt: skip
+    min_size=1,
+    max_size=25,
+)
+
+
+@pytest.mark.parametrize("dim,k", [(2, 6), (3, 4)])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**16), steps=ops)
+def test_any_sequence_of_operations_keeps_the_mesh_valid(dim, k, seed, steps):
+    wm = WorkingMesh(grid_mesh(dim, k, seed))
+    wm.facets_in = len(wm.facets)
+    before = measures(wm)
+    check_all(wm, before)
+    for op, i, j, s in steps:
+        if op == "split":
+            t = i % wm.m
+            a, b = (int(q) for q in wm.cells[t][[j % (dim + 1), (j + 1) % (dim + 1)]])
+            n0, m0 = len(wm.points), wm.m
+            ne = len(wm.edge_cells(a, b))
+            v = wm.split_edge(a, b, s)
+            assert v == n0 and wm.m == m0 + ne
+            assert np.allclose(wm.points[v], wm.points[a] + s * (wm.points[b] - wm.points[a]))
+        elif op == "collapse":
+            t = i % wm.m
+            b, a = (int(q) for q in wm.cells[t][[j % (dim + 1), (j + 1) % (dim + 1)]])
+            n_alive = int(wm.alive.sum())
+            done = wm.collapse_edge(b, a)
+            assert int(wm.alive.sum()) == n_alive - int(done)
+        else:
+            flip_pass(wm)
+        check_all(wm, before)
+    # back in the input's frame: the surviving input vertices first, then the new ones
+    pts, cells, origin, vorigin = wm.compact()
+    assert len(pts) == int(wm.alive.sum()) and cells.max() == len(pts) - 1
+    old = vorigin >= 0
+    assert (np.diff(vorigin[old]) > 0).all() and not np.any(np.diff(old.astype(int)) > 0)
+    assert (signed_volumes(pts, cells) > 0).all() and len(origin) == len(cells)
+
+
+@pytest.mark.parametrize("dim,k", [(2, 4), (3, 4)])
+def test_collapses_that_would_move_an_interface_or_a_pinned_vertex_are_refused(dim, k):
+    mesh = grid_mesh(dim, k, 1)
+    pinned = np.zeros(len(mesh.points), dtype=bool)
+    wm = WorkingMesh(odtmesh.Mesh(mesh.points, mesh.cells, labels=mesh.labels, pinned=pinned,
+                                  constrained=mesh.constrained))  # fmt: skip
+    on_mid = np.flatnonzero(np.isclose(wm.points[:, 0], 0.5)
+                            & ((wm.points > 0) & (wm.points < 1)).all(axis=1))  # fmt: skip
+    refused = 0
+    for b in on_mid:
+        for t in wm.star_of(int(b)):
+            for a in wm.cells[t]:
+                if a != b and not np.isclose(wm.points[a, 0], 0.5):
+                    snapshot = (wm.cells.copy(), wm.points.copy())
+                    assert not wm.collapse_edge(int(b), int(a))
+                    assert np.array_equal(snapshot[0], wm.cells)
+                    refused += 1
+    assert refused > 0
+    # a pinned interior vertex stays
+    inner = np.flatnonzero(((wm.points > 0) & (wm.points < 1)).all(axis=1)
+                           & ~np.isclose(wm.points[:, 0], 0.5))  # fmt: skip
+    v = int(inner[0])
+    wm.pinned[v] = True
+    a = next(int(q) for q in wm.cells[wm.star_of(v)[0]] if q != v)
+    assert not wm.collapse_edge(v, a)
+
+
+def test_collapses_that_would_invert_a_cell_are_refused():
+    # strongly jittered interior: try every interior edge; where merging b into a would
+    # leave a cell of b's star with non-positive area the collapse must be refused
+    mesh = grid_mesh(2, 6, 7, jitter=0.45)
+    wm0 = WorkingMesh(mesh)
+    free = np.flatnonzero(wm0.free)
+    inverting = 0
+    for b in free:
+        for a in np.unique(wm0.cells[wm0.star_of(int(b))]):
+            if a == b:
+                continue
+            wm = WorkingMesh(mesh)
+            keep = [t for t in wm.star_of(int(b)) if a not in wm.cells[t]]
+            trial = wm.cells[keep].copy()
+            trial[trial == b] = a
+            star = wm.cells[wm.star_of(int(b))]
+            floor = 0.01 * signed_volumes(wm.points, star).mean()
+            worst = signed_volumes(wm.points, trial).min()
+            if worst <= 0:
+                inverting += 1
+                assert not wm.collapse_edge(int(b), int(a))
+            elif worst > floor:  # no flattening either: the collapse is made
+                assert wm.collapse_edge(int(b), int(a))
+                wm.check()
+    assert inverting > 0
+
+
+def test_split_then_collapse_gives_back_the_mesh():
+    mesh = grid_mesh(2, 4, 3)
+    wm = WorkingMesh(mesh)
+    wm.facets_in = len(wm.facets)
+    before = measures(wm)
+    cells0 = {tuple(sorted(c)) for c in wm.cells.tolist()}
+    a, b = (int(q) for q in wm.cells[5][:2])
+    v = wm.split_edge(a, b, 0.5)
+    assert v >= 0
+    assert wm.collapse_edge(v, a)
+    check_all(wm, before)
+    assert {tuple(sorted(c)) for c in wm.cells.tolist()} == cells0
