@@ -2,6 +2,13 @@
 
     python benchmarks/run.py                    # all sizes, writes benchmarks/README.md
     python benchmarks/run.py --sizes 1e3,1e4 --no-write
+    python benchmarks/run.py --against REV      # REV and this tree side by side
+
+``--against REV`` runs the same measurements on commit REV (checked out once into a
+worktree under $TMPDIR/odtmesh-worktrees, shared with tools/regression.py) and on this
+working tree, one size after the other, alternating the two at each size so that the
+machine's drift affects both alike, and prints each figure of both with the ratio
+new / old.
 
 For random Delaunay meshes of the unit square (equally spaced boundary nodes, uniformly
 random interior nodes) at each size it measures, as medians over repeats:
@@ -40,11 +47,26 @@ from scipy.spatial import Delaunay
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-sys.path.insert(0, str(ROOT))
+
+
+def _code_dir() -> Path:
+    """The odtmesh to measure: ``--code DIR`` (a checkout of another commit), else ROOT."""
+    if "--code" in sys.argv:
+        return Path(sys.argv[sys.argv.index("--code") + 1]).resolve()
+    return ROOT
+
+
+CODE = _code_dir()
+sys.path.insert(0, str(CODE))
 
 import odtmesh  # noqa: E402
-from odtmesh import feasibility, flips  # noqa: E402
+from odtmesh import flips  # noqa: E402
 from odtmesh.geometry import spatial_order  # noqa: E402
+
+try:
+    from odtmesh.feasibility import cells_max_cos  # noqa: E402
+except ImportError:  # commits before the kernels were grouped by family
+    from odtmesh.kernels import cells_max_cos  # noqa: E402
 
 SMOOTHERS = ["laplace", "cvt1", "cvt2", "odt1"]
 
@@ -109,8 +131,10 @@ def median_time(fn, repeats):
 def run_cli(args):
     """Wall time and peak resident memory (bytes) of one `odtmesh ...` process."""
     cmd = [sys.executable, str(HERE / "_peak.py"), *args]
+    env = dict(os.environ, PYTHONPATH=str(CODE))
     t = time.perf_counter()
-    p = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    p = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                       env=env)  # fmt: skip
     wall = time.perf_counter() - t
     if p.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed: {p.stderr}")
@@ -176,9 +200,7 @@ def bench_size(n, repeats, tmp, log):
     m2 = odtmesh.Mesh(moved.points, moved.cells)
 
     h_iso = 2 * np.eye(2)[None]
-    floor = float(
-        feasibility.cells_max_cos(np.array(mesh.points), np.array(mesh.cells), h_iso).max()
-    )
+    floor = float(cells_max_cos(np.array(mesh.points), np.array(mesh.cells), h_iso).max())
 
     def swaps():
         c = np.array(m2.cells, dtype=np.int64)
@@ -360,6 +382,74 @@ def table(rows, small):
     return "\n".join(lines)
 
 
+#: the figures compared by --against: (row key, label)
+COMPARED = [("floor", "numpy Jacobi"), ("csr", "scipy CSR Jacobi"), ("laplace", "laplace"),
+            ("cvt1", "cvt1"), ("cvt2", "cvt2"), ("odt1", "odt1"), ("swap", "swap pass"),
+            ("read", "read"), ("write", "write"), ("cli_1", "CLI 1 sweep"),
+            ("rss_per_vertex", "peak RSS / vertex")]  # fmt: skip
+COMPARED_3D = [("floor", "numpy Jacobi"), ("odt1", "odt1 + flips"), ("swap", "flip pass"),
+               ("slivers", "sliver stage")]  # fmt: skip
+
+
+def _worktree(rev: str) -> tuple[Path, str]:
+    """A worktree of ``rev`` (made once) and the short commit id."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--verify", f"{rev}^{{commit}}"],
+                         check=True, capture_output=True, text=True).stdout.strip()  # fmt: skip
+    tree = Path(tempfile.gettempdir()) / "odtmesh-worktrees" / sha[:12]
+    if not (tree / "odtmesh").is_dir():
+        tree.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), sha],
+                       check=True, capture_output=True)  # fmt: skip
+    return tree, sha[:12]
+
+
+def _child(code: Path, args: list[str], out: Path) -> dict:
+    """Run this script on the odtmesh at ``code`` with ``args``; its rows as JSON."""
+    import json
+
+    cmd = [sys.executable, str(HERE / "run.py"), "--code", str(code), "--no-write",
+           "--json", str(out), *args]  # fmt: skip
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return json.loads(out.read_text())
+
+
+def against(rev: str, sizes: list[int], repeats: int, tetra: int, log) -> str:
+    """Both commits side by side (see the module docstring): a markdown table."""
+    old_code, old_id = _worktree(rev)
+    res: dict[str, dict] = {"old": {}, "new": {}}
+    with tempfile.TemporaryDirectory() as d:
+        jobs = [(f"{n}", ["--sizes", str(n), "--tetra", "0", "--repeats", str(repeats)])
+                for n in sizes]  # fmt: skip
+        if tetra:
+            jobs.append(("tetra", ["--sizes", "", "--tetra", str(tetra), "--repeats",
+                                   str(repeats)]))  # fmt: skip
+        for key, args in jobs:
+            for side, code in (("old", old_code), ("new", ROOT)):
+                log(f"  {key}: {side}")
+                res[side][key] = _child(code, args, Path(d) / f"{side}{key}.json")
+    lines = [f"| figure | old ({old_id}) | new | new / old |", "|---|---|---|---|"]
+    worst = 0.0
+    for key, _ in jobs:
+        o, nw = res["old"][key], res["new"][key]
+        if key == "tetra":
+            pairs = [(f"3D {o['tetra']['vertices']:,}: {label}", o["tetra"][k], nw["tetra"][k])
+                     for k, label in COMPARED_3D]  # fmt: skip
+        else:
+            ro, rn = o["rows"][0], nw["rows"][0]
+            pairs = [(f"{ro['vertices']:,}: {label}", ro[k], rn[k]) for k, label in COMPARED]
+        if key == jobs[0][0]:
+            pairs.append(("437-vertex CLI run (s)", o["small"], nw["small"]))
+        for label, a, b in pairs:
+            ratio = b / a if a else float("nan")
+            worst = max(worst, abs(ratio - 1))
+            unit = "" if "RSS" in label or "(s)" in label else " ms"
+            scale = 1 if unit == "" else 1e3
+            lines.append(f"| {label} | {a * scale:.4g}{unit} | {b * scale:.4g}{unit} | "
+                         f"{ratio:.3f} |")  # fmt: skip
+    lines.append(f"\nLargest difference: {worst * 100:.1f}%.")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -372,10 +462,16 @@ def main() -> None:
     ap.add_argument(
         "--no-write", action="store_true", help="print the table, leave README.md alone"
     )
+    ap.add_argument("--against", metavar="REV", help="also measure commit REV, side by side")
+    ap.add_argument("--code", metavar="DIR", help="measure the odtmesh checked out in DIR")
+    ap.add_argument("--json", metavar="FILE", type=Path, help="also write the figures as JSON")
     a = ap.parse_args()
-    sizes = [int(float(s)) for s in a.sizes.split(",")]
+    sizes = [int(float(s)) for s in a.sizes.split(",") if s]
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     log(machine())
+    if a.against:
+        print(against(a.against, sizes, a.repeats, int(float(a.tetra)), log))
+        return
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         out = tmp / "s.vtu"
@@ -397,10 +493,16 @@ def main() -> None:
             for _ in range(5)
         )
         rows = [bench_size(n, a.repeats, tmp, log) for n in sizes]
-    text = table(rows, small)
-    if int(float(a.tetra)):
-        text += "\n\n" + tetra_table(bench_tetra(int(float(a.tetra)), a.repeats, log), rows)
+    text = table(rows, small) if rows else ""
+    tet = bench_tetra(int(float(a.tetra)), a.repeats, log) if int(float(a.tetra)) else None
+    if tet is not None and rows:
+        text += "\n\n" + tetra_table(tet, rows)
     print(text)
+    if a.json:
+        import json
+
+        plain = {k: v for k, v in (tet or {}).items() if isinstance(v, (int, float))}
+        a.json.write_text(json.dumps({"rows": rows, "small": small, "tetra": plain}))
     if not a.no_write:
         readme = HERE / "README.md"
         body = readme.read_text() if readme.exists() else ""

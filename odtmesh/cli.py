@@ -20,11 +20,10 @@ from rich.console import Console
 
 from . import __version__, _signals
 from .boundary import CORNER_ANGLE
-from .boundary import pins as boundary_pins
 from .driver import smooth as run_smooth
 from .errors import MetricError, OdtmeshError
 from .expr import parse as parse_expr
-from .io import default_output, output_format, read, verify, write
+from .io import default_output, fix_tag_pins, output_format, read, verify, write
 from .metrics import HESSIAN_FLOOR, parse_metric
 from .report import Reporter, log_kind, summary_table, write_log
 from .slivers import SLIVER_TOLERANCE
@@ -565,7 +564,7 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(),
             console.print(f"odtmesh: note: {inp}: {note}", soft_wrap=True)
     if not quiet and not _kernels_compiled(options["smoother"]):
         console.print("odtmesh: compiling the kernels (first run only, under a minute)")
-    pin = boundary_pins(mesh, list(fix_tags)) if fix_tags else None
+    pin = fix_tag_pins(mesh, list(fix_tags)) if fix_tags else None
     with Reporter(console, options["sweeps"], inp.name, quiet) as rep:
 
         def record(rec):  # a signal swallowed by a library is raised again here

@@ -168,7 +168,7 @@ def _read_any(p: Path, file_format: str | None) -> tuple[meshio.Mesh, msh.MshFil
     if sniffed is not None and sniffed[0] in ("2.2", "4.1"):
         _check_readable(p)
         g = msh.read(p)
-        return msh.to_meshio(g), g
+        return _gmsh_to_meshio(g), g
     fmt = file_format or ("gmsh" if sniffed else None)
     return _read_meshio(p, fmt), None
 
@@ -683,7 +683,7 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
             g, blocks = src.gmsh, _gmsh_blocks(src.gmsh, m, rows)
         else:
             try:
-                g = msh.from_meshio(m)
+                g = _gmsh_from_meshio(m)
             except MeshError as exc:
                 raise OutputError(f"cannot write '{p}': {exc}") from None
             blocks = g.blocks
@@ -826,3 +826,183 @@ def write_atomic(path: Path, writer, text: str | None = None) -> None:
         raise OutputError(f"cannot write '{path}': {_one_line(exc)}") from None
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def point_data(mesh: Mesh) -> dict[str, np.ndarray]:
+    """The point data of the file ``mesh`` was read from (empty for a mesh of arrays)."""
+    src = getattr(mesh, "source", None)
+    m = getattr(src, "meshio_mesh", None)
+    return dict(m.point_data) if m is not None else {}
+
+
+def fix_tag_pins(mesh: Mesh, specs: list[str]) -> np.ndarray:
+    """Vertices pinned by ``--fix-tag`` specs: ``NAME=VALUE`` for integer cell data (for
+    example ``gmsh:physical=10``: the vertices of every cell, in any block, with that
+    value) or point data (the vertices with that value); ``NAME`` alone for a gmsh
+    physical group name or a cell set."""
+    src = getattr(mesh, "source", None)
+    m = getattr(src, "meshio_mesh", None)
+    n = len(mesh.points)
+    out = np.zeros(n, dtype=bool)
+    if not specs:
+        return out
+    if m is None:
+        raise MeshError("--fix-tag needs a mesh read from a file (its cell or point data)")
+    for spec in specs:
+        name, sep, value = spec.partition("=")
+        name = name.strip()
+        hit = np.zeros(n, dtype=bool)
+        if sep:
+            try:
+                val = int(value)
+            except ValueError:
+                raise MeshError(f"--fix-tag {spec}: {value!r} is not an integer") from None
+            if name in m.cell_data:
+                for block, data in zip(m.cells, m.cell_data[name]):
+                    sel = np.asarray(data).reshape(len(block.data), -1)[:, 0] == val
+                    hit[np.asarray(block.data)[sel].ravel()] = True
+            elif name in m.point_data:
+                hit |= np.asarray(m.point_data[name]).reshape(n, -1)[:, 0] == val
+            else:
+                have = ", ".join(sorted(set(m.cell_data) | set(m.point_data))) or "none"
+                raise MeshError(
+                    f"--fix-tag {spec}: no cell or point data {name!r} (there is: {have})"
+                )
+        elif (
+            name in (m.field_data or {})
+            and not name.startswith("gmsh:")
+            and "gmsh:physical" in m.cell_data
+        ):
+            tag, dim = (list(np.asarray(m.field_data[name]).ravel()) + [None])[:2]
+            for block, data in zip(m.cells, m.cell_data["gmsh:physical"]):
+                bdim = {"vertex": 0, "line": 1, "triangle": 2, "tetra": 3}.get(block.type)
+                if dim is None or bdim == dim:
+                    sel = np.asarray(data) == tag
+                    hit[np.asarray(block.data)[sel].ravel()] = True
+        elif name in (m.cell_sets or {}):
+            for block, rows in zip(m.cells, m.cell_sets[name]):
+                hit[np.asarray(block.data)[np.asarray(rows, dtype=np.int64)].ravel()] = True
+        else:
+            names = sorted(  # meshio's own gmsh: entries are not the user's groups
+                k
+                for k in set(m.field_data or {}) | set(m.cell_sets or {})
+                if not k.startswith("gmsh:")
+            )
+            raise MeshError(
+                f"--fix-tag {spec}: no physical group or cell set {name!r} "
+                f"(there is: {', '.join(names) or 'none'}); or use NAME=VALUE"
+            )
+        if not hit.any():
+            raise MeshError(f"--fix-tag {spec}: names no vertex")
+        out |= hit
+    return out
+
+
+# --------------------------------------------------------------------------- gmsh <-> meshio
+
+
+def _meshio_knows(name: str, nodes: int, dim: int) -> None:
+    """Make sure meshio accepts cell blocks of type ``name``: gmsh's incomplete types
+    (triangle9, triangle12) are missing from meshio's tables of cell types, and meshio
+    keeps those tables in private modules; where they are not found, such a file is
+    refused in one line."""
+    try:
+        from meshio import _common, _mesh
+
+        if name not in _mesh.topological_dimension:
+            _mesh.topological_dimension[name] = dim
+            _common.num_nodes_per_cell[name] = nodes
+    except (ImportError, AttributeError, TypeError):
+        pass
+    try:
+        meshio.CellBlock(name, np.zeros((0, nodes), dtype=np.int64))
+    except Exception:  # noqa: BLE001 - any failure means: this meshio cannot hold it
+        raise MeshError(f"gmsh {name} cells cannot be handled with this meshio version") from None
+
+
+def _gmsh_to_meshio(g: msh.MshFile) -> meshio.Mesh:
+    """The meshio mesh of a gmsh file: one cell block per element block (see msh.py)."""
+    cells, phys, geo, part = [], [], [], []
+    for b in g.blocks:
+        name, nodes, dim = msh.TYPES[b.gtype]
+        _meshio_knows(name, nodes, dim)
+        data = b.nodes[:, msh.TO_MESHIO[name]] if name in msh.TO_MESHIO else b.nodes
+        cells.append(meshio.CellBlock(name, data))
+        n = len(b.tags)
+        if b.extra is not None:  # 2.2: the tags of each element
+            t = b.extra
+            phys.append(t[:, 0] if t.shape[1] > 0 else np.zeros(n, np.int64))
+            geo.append(t[:, 1] if t.shape[1] > 1 else np.zeros(n, np.int64))
+            part.append(t[:, 3] if t.shape[1] > 3 else np.zeros(n, np.int64))
+        else:
+            p = g.physicals.get((b.dim, b.entity), [])
+            phys.append(np.full(n, p[0] if p else 0, dtype=np.int64))
+            geo.append(np.full(n, b.entity, dtype=np.int64))
+    cell_data = {"gmsh:physical": phys, "gmsh:geometrical": geo}
+    if any(len(p) and p.any() for p in part):
+        cell_data["gmsh:partition"] = part
+    return meshio.Mesh(g.points, cells, cell_data=cell_data, field_data=msh.physical_names(g))
+
+
+def _gmsh_from_meshio(m: meshio.Mesh) -> msh.MshFile:
+    """An MshFile (4.1 ASCII) for a meshio mesh read from another format.
+
+    Entities: one per (dimension, gmsh:geometrical or cell block, gmsh:physical), with its
+    physical tag; ``$PhysicalNames`` from field data of the form name -> [tag, dim]."""
+    pts = np.asarray(m.points, dtype=np.float64)
+    if pts.shape[1] == 2:
+        pts = np.c_[pts, np.zeros(len(pts))]
+    out = msh.MshFile("4.1", False, pts, np.arange(1, len(pts) + 1), [], [])
+    ents: dict[tuple[int, int, int], int] = {}
+    next_tag = {d: 1 for d in range(4)}
+    tag = 1
+    for i, cb in enumerate(m.cells):
+        name = cb.type
+        if name not in msh.GMSH_TYPE:
+            raise MeshError(f"gmsh's format cannot hold {name} cells")
+        gtype = msh.GMSH_TYPE[name]
+        dim = msh.TYPES[gtype][2]
+        data = np.asarray(cb.data)
+        n = len(data)
+        phys = _cell_ints(m, "gmsh:physical", i, n)
+        geo = _cell_ints(m, "gmsh:geometrical", i, n)
+        keys = np.c_[geo if geo is not None else np.full(n, -1 - i), phys if phys is not None
+                     else np.zeros(n, np.int64)]  # fmt: skip
+        uniq, inv = np.unique(keys, axis=0, return_inverse=True) if n else (np.zeros((0, 2)), [])
+        inv = np.asarray(inv).ravel()
+        for j, (g, p) in enumerate(uniq):
+            key = (dim, int(g), int(p))
+            if key not in ents:
+                ents[key] = next_tag[dim]
+                next_tag[dim] += 1
+            rows = np.flatnonzero(inv == j)
+            nodes = data[rows]
+            nodes = nodes[:, msh.TO_GMSH[name]] if name in msh.TO_GMSH else nodes
+            out.blocks.append(
+                msh.Block(
+                    dim, ents[key], gtype, np.arange(tag, tag + len(rows)), nodes.astype(np.int64)
+                )
+            )
+            tag += len(rows)
+    maxdim = max((b.dim for b in out.blocks), default=0)
+    top = next((b.entity for b in out.blocks if b.dim == maxdim), 1)
+    out.node_blocks = [(maxdim, top, 0, len(pts), None)]
+    names = {k: v for k, v in m.field_data.items() if np.asarray(v).size == 2}
+    if names:
+        lines = [f"{len(names)}"] + [
+            f'{int(np.asarray(v)[1])} {int(np.asarray(v)[0])} "{k}"' for k, v in names.items()
+        ]
+        out.sections.append(("PhysicalNames", ("\n".join(lines) + "\n").encode()))
+    out.sections.append(("Entities", msh.entities_body(out, ents)))
+    out.sections += [("Nodes", None), ("Elements", None)]
+    return out
+
+
+def _cell_ints(m, name: str, i: int, n: int) -> np.ndarray | None:
+    arrays = m.cell_data.get(name)
+    if arrays is None:
+        return None
+    a = np.asarray(arrays[i])
+    if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer):
+        return None
+    return a.astype(np.int64)

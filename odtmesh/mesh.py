@@ -4,13 +4,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import simplex, topology
 from .errors import MeshError
 from .geometry import facet_keys
+
+if TYPE_CHECKING:  # io.py imports this module; the type only
+    from .io import Source
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -47,7 +50,7 @@ class Mesh:
     labels: np.ndarray | None = None
     pinned: np.ndarray | None = None
     constrained: np.ndarray | None = None
-    source: Any = field(default=None, repr=False)
+    source: Source | None = field(default=None, repr=False)
     origin: np.ndarray | None = field(default=None, repr=False)
     constrained_origin: np.ndarray | None = field(default=None, repr=False)
     #: why flips and boundary transitions must keep the connectivity (higher-order

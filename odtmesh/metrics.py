@@ -275,14 +275,9 @@ def _check_finite(values: np.ndarray, hessians: np.ndarray, spec: str) -> None:
         raise MetricError(f"{spec}: f or its Hessian is not finite at vertex {i}")
 
 
-def point_data(mesh) -> dict:
-    src = getattr(mesh, "source", None)
-    m = getattr(src, "meshio_mesh", None)
-    return dict(m.point_data) if m is not None else {}
-
-
 def _field(mesh, name: str, spec: str, dim: int, floor: float, lp: float | None):
     from .fields import Background, recover_hessians
+    from .io import point_data
 
     if not name:
         raise MetricError(f"{spec}: name the point data, e.g. field:hessian")
@@ -408,6 +403,7 @@ def parse_density(spec: str, mesh) -> Density:
         at_vertices = dens.fn.values(pts[np.unique(cells)])
     elif kind == "field" and sep:
         from .fields import Background
+        from .io import point_data
 
         data = point_data(mesh)
         name = body.strip()

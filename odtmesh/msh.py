@@ -8,13 +8,13 @@ names, entities, partitioned entities, periodic links, ghost elements, data sect
 sections of newer gmsh versions) and writes it back with the new node coordinates and
 element connectivity, in the input's version and encoding.
 
-:func:`to_meshio` gives the meshio mesh the rest of odtmesh works on: one cell block per
-element block of the file (4.1) or per run of elements of one type (2.2), node order as
-stored, cell data ``gmsh:physical`` (the entity's first physical tag, 0 if none) and
-``gmsh:geometrical`` (the entity tag), ``gmsh:partition`` for partitioned 2.2 files, and
-field data from ``$PhysicalNames`` as meshio makes it. :func:`from_meshio` makes an
-MshFile (4.1, with a ``$Entities`` section carrying the physical tags) for a mesh read
-from another format.
+``odtmesh.io`` turns an MshFile into the meshio mesh the rest of odtmesh works on: one
+cell block per element block of the file (4.1) or per run of elements of one type (2.2),
+node order as stored, cell data ``gmsh:physical`` (the entity's first physical tag, 0 if
+none) and ``gmsh:geometrical`` (the entity tag), ``gmsh:partition`` for partitioned 2.2
+files, and field data from ``$PhysicalNames`` (``physical_names``); and makes an MshFile
+(4.1, with a ``$Entities`` section carrying the physical tags, ``entities_body``) for a
+mesh read from another format. meshio itself is used in ``odtmesh.io`` only.
 
 Layout facts are from gmsh's reference manual ("MSH file format"): in 4.1 every count and
 tag of ``$Nodes`` and ``$Elements`` is a size_t, entity dimensions, tags and element
@@ -426,56 +426,6 @@ def _read_elements22(msh: MshFile, body: bytes, index) -> None:
         )  # fmt: skip
 
 
-# --------------------------------------------------------------------------- meshio view
-
-
-def _meshio_knows(name: str, nodes: int, dim: int) -> None:
-    """Make sure meshio accepts cell blocks of type ``name``: gmsh's incomplete types
-    (triangle9, triangle12) are missing from meshio's tables of cell types, and meshio
-    keeps those tables in private modules; where they are not found, such a file is
-    refused in one line."""
-    import meshio
-
-    try:
-        from meshio import _common, _mesh
-
-        if name not in _mesh.topological_dimension:
-            _mesh.topological_dimension[name] = dim
-            _common.num_nodes_per_cell[name] = nodes
-    except (ImportError, AttributeError, TypeError):
-        pass
-    try:
-        meshio.CellBlock(name, np.zeros((0, nodes), dtype=np.int64))
-    except Exception:  # noqa: BLE001 - any failure means: this meshio cannot hold it
-        raise MeshError(f"gmsh {name} cells cannot be handled with this meshio version") from None
-
-
-def to_meshio(msh: MshFile):
-    """The meshio mesh of an MshFile: one cell block per element block (see module doc)."""
-    import meshio
-
-    cells, phys, geo, part = [], [], [], []
-    for b in msh.blocks:
-        name, nodes, dim = TYPES[b.gtype]
-        _meshio_knows(name, nodes, dim)
-        data = b.nodes[:, TO_MESHIO[name]] if name in TO_MESHIO else b.nodes
-        cells.append(meshio.CellBlock(name, data))
-        n = len(b.tags)
-        if b.extra is not None:  # 2.2: the tags of each element
-            t = b.extra
-            phys.append(t[:, 0] if t.shape[1] > 0 else np.zeros(n, np.int64))
-            geo.append(t[:, 1] if t.shape[1] > 1 else np.zeros(n, np.int64))
-            part.append(t[:, 3] if t.shape[1] > 3 else np.zeros(n, np.int64))
-        else:
-            p = msh.physicals.get((b.dim, b.entity), [])
-            phys.append(np.full(n, p[0] if p else 0, dtype=np.int64))
-            geo.append(np.full(n, b.entity, dtype=np.int64))
-    cell_data = {"gmsh:physical": phys, "gmsh:geometrical": geo}
-    if any(len(p) and p.any() for p in part):
-        cell_data["gmsh:partition"] = part
-    return meshio.Mesh(msh.points, cells, cell_data=cell_data, field_data=physical_names(msh))
-
-
 def physical_names(msh: MshFile) -> dict[str, np.ndarray]:
     """meshio's field data of $PhysicalNames: name -> [tag, dim]."""
     out = {}
@@ -622,74 +572,7 @@ def _ascii_rows(rows: np.ndarray, int_cols: int) -> bytes:
     return buf.getvalue().encode()
 
 
-# --------------------------------------------------------------------------- other sources
-
-
-def from_meshio(m) -> MshFile:
-    """An MshFile (4.1 ASCII) for a meshio mesh read from another format.
-
-    Entities: one per (dimension, gmsh:geometrical or cell block, gmsh:physical), with its
-    physical tag; ``$PhysicalNames`` from field data of the form name -> [tag, dim]."""
-    pts = np.asarray(m.points, dtype=np.float64)
-    if pts.shape[1] == 2:
-        pts = np.c_[pts, np.zeros(len(pts))]
-    msh = MshFile("4.1", False, pts, np.arange(1, len(pts) + 1), [], [])
-    ents: dict[tuple[int, int, int], int] = {}
-    next_tag = {d: 1 for d in range(4)}
-    tag = 1
-    for i, cb in enumerate(m.cells):
-        name = cb.type
-        if name not in GMSH_TYPE:
-            raise MeshError(f"gmsh's format cannot hold {name} cells")
-        gtype = GMSH_TYPE[name]
-        dim = TYPES[gtype][2]
-        data = np.asarray(cb.data)
-        n = len(data)
-        phys = _cell_ints(m, "gmsh:physical", i, n)
-        geo = _cell_ints(m, "gmsh:geometrical", i, n)
-        keys = np.c_[geo if geo is not None else np.full(n, -1 - i), phys if phys is not None
-                     else np.zeros(n, np.int64)]  # fmt: skip
-        uniq, inv = np.unique(keys, axis=0, return_inverse=True) if n else (np.zeros((0, 2)), [])
-        inv = np.asarray(inv).ravel()
-        for j, (g, p) in enumerate(uniq):
-            key = (dim, int(g), int(p))
-            if key not in ents:
-                ents[key] = next_tag[dim]
-                next_tag[dim] += 1
-            rows = np.flatnonzero(inv == j)
-            nodes = data[rows]
-            nodes = nodes[:, TO_GMSH[name]] if name in TO_GMSH else nodes
-            msh.blocks.append(
-                Block(
-                    dim, ents[key], gtype, np.arange(tag, tag + len(rows)), nodes.astype(np.int64)
-                )
-            )
-            tag += len(rows)
-    maxdim = max((b.dim for b in msh.blocks), default=0)
-    top = next((b.entity for b in msh.blocks if b.dim == maxdim), 1)
-    msh.node_blocks = [(maxdim, top, 0, len(pts), None)]
-    names = {k: v for k, v in m.field_data.items() if np.asarray(v).size == 2}
-    if names:
-        lines = [f"{len(names)}"] + [
-            f'{int(np.asarray(v)[1])} {int(np.asarray(v)[0])} "{k}"' for k, v in names.items()
-        ]
-        msh.sections.append(("PhysicalNames", ("\n".join(lines) + "\n").encode()))
-    msh.sections.append(("Entities", _entities_body(msh, ents)))
-    msh.sections += [("Nodes", None), ("Elements", None)]
-    return msh
-
-
-def _cell_ints(m, name: str, i: int, n: int) -> np.ndarray | None:
-    arrays = m.cell_data.get(name)
-    if arrays is None:
-        return None
-    a = np.asarray(arrays[i])
-    if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer):
-        return None
-    return a.astype(np.int64)
-
-
-def _entities_body(msh: MshFile, ents: dict[tuple[int, int, int], int]) -> bytes:
+def entities_body(msh: MshFile, ents: dict[tuple[int, int, int], int]) -> bytes:
     """An ASCII 4.1 $Entities body: each entity's bounding box and physical tag."""
     per_dim: dict[int, list[str]] = {d: [] for d in range(4)}
     for (dim, _, phys), tag in sorted(ents.items(), key=lambda kv: (kv[0][0], kv[1])):

@@ -5,8 +5,9 @@ on two versions of the code and compare the output meshes and logs.
 
 OLD and NEW are commits (anything ``git rev-parse`` takes); NEW defaults to the working
 tree this script lives in, uncommitted edits included. Each commit is checked out once
-into a worktree under ``--work`` (default: ``$TMPDIR/odtmesh-regression``) and kept
-there, so numba compiles it only on the first run. Each version runs the same inputs,
+into a worktree under ``$TMPDIR/odtmesh-worktrees`` and kept there, so numba compiles it
+only on the first run; inputs and outputs go under ``--work`` (default:
+``$TMPDIR/odtmesh-regression``). Each version runs the same inputs,
 made here from fixed seeds with numpy and meshio alone (so both see the same bytes).
 
 An output is ``same`` when its bytes are identical, ``1e-12`` when only the point
@@ -114,14 +115,16 @@ def make_inputs(where: Path) -> None:
     meshio.write(where / "cube.vtu", meshio.Mesh(grid, [("tetra", tets)]))
 
 
-def checkout(rev: str, work: Path) -> tuple[Path, str]:
-    """A worktree of ``rev`` under ``work`` (made once), and its full commit id."""
+def checkout(rev: str) -> tuple[Path, str]:
+    """A worktree of ``rev`` (made once, shared with benchmarks/run.py), and its full
+    commit id."""
     sha = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "--verify", f"{rev}^{{commit}}"],
         check=True, capture_output=True, text=True,
     ).stdout.strip()  # fmt: skip
-    tree = work / sha[:12]
+    tree = Path(tempfile.gettempdir()) / "odtmesh-worktrees" / sha[:12]
     if not (tree / "odtmesh").is_dir():
+        tree.parent.mkdir(parents=True, exist_ok=True)
         subprocess.run(
             ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), sha],
             check=True, capture_output=True,
@@ -196,11 +199,11 @@ def main() -> int:
     a.work.mkdir(parents=True, exist_ok=True)
     inputs = a.work / "inputs"
     make_inputs(inputs)
-    old, old_sha = checkout(a.old, a.work)
+    old, old_sha = checkout(a.old)
     if a.new is None:
         new, new_name = ROOT, "working tree"
     else:
-        new, sha = checkout(a.new, a.work)
+        new, sha = checkout(a.new)
         new_name = sha[:12]
     print(f"old: {old_sha[:12]}   new: {new_name}   ({len(CASES)} cases, 5 sweeps each)")
     fail_old = run_all(old, inputs, a.work / "out-old")
