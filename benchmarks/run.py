@@ -32,6 +32,7 @@ random interior nodes) at each size it measures, as medians over repeats:
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import platform
 import statistics
@@ -69,6 +70,26 @@ except ImportError:  # commits before the kernels were grouped by family
     from odtmesh.kernels import cells_max_cos  # noqa: E402
 
 SMOOTHERS = ["laplace", "cvt1", "cvt2", "odt1"]
+
+
+def lawson(points, cells, nbr, cons, h, fv, convex, gh, floor_cos, max_flips):
+    """``flips.lawson`` of the commit measured (its arguments were grouped in tuples)."""
+    if "mesh" in inspect.signature(flips.lawson.py_func).parameters:
+        return flips.lawson(points, (cells, nbr, cons), (h, fv, convex), gh, floor_cos,
+                            max_flips)  # fmt: skip
+    return flips.lawson(points, cells, nbr, cons, h, fv, convex, gh, floor_cos, max_flips)
+
+
+def flip3d(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, budget, start,
+           max_flips):  # fmt: skip
+    """``flips3d.flip`` of the commit measured (its arguments were grouped in tuples)."""
+    from odtmesh import flips3d
+
+    if "mesh" in inspect.signature(flips3d.flip.py_func).parameters:
+        return flips3d.flip(points, (cells, nbr, cons, origin), m, (h, fv, convex), crit,
+                            floor_cos, budget, start, max_flips)  # fmt: skip
+    return flips3d.flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos,
+                        budget, start, max_flips)  # fmt: skip
 
 
 def square_mesh(n: int, seed: int = 0):
@@ -207,7 +228,7 @@ def bench_size(n, repeats, tmp, log):
         nb = np.array(m2.neighbours, dtype=np.int64)
         cf = np.array(m2.constrained_facets)
         t = time.perf_counter()
-        flips.lawson(
+        lawson(
             np.array(m2.points),
             c,
             nb,
@@ -303,7 +324,7 @@ def bench_tetra(n, repeats, log):
         cons = np.ones((len(cap[0]), 4), dtype=bool)
         cons[:c] = m2.constrained_facets
         t = time.perf_counter()
-        flips3d.flip(
+        flip3d(
             np.array(m2.points),
             cap[0],
             cap[1],

@@ -185,7 +185,7 @@ def smooth(
             if done is None:
                 continue
             rec = run.record(
-                records[-1].sweep, done[0], done[1], time.perf_counter() - t0, stage="slivers"
+                records[-1].sweep, done[0], done[1], time.perf_counter() - t0, stage=ext.stage
             )
             records.append(rec)
             if callback is not None:

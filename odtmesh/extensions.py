@@ -27,6 +27,8 @@ class Extension:
     #: whether ``after_class`` must run after every colour class (else the kernel runs
     #: all classes in one call)
     per_class = False
+    #: the log's stage name of the record ``finish`` adds
+    stage = "final"
 
     def sliders(self) -> np.ndarray:
         """Vertices this extension moves itself (the sweep kernel skips them)."""
@@ -53,7 +55,8 @@ class Extension:
         return 0, 0
 
     def finish(self, run, tolerance: float) -> tuple[int, int] | None:
-        """After the last sweep: (vertices moved, flips) of a final stage, or None."""
+        """After the last sweep: (vertices moved, flips) of a final stage, logged in a
+        record of its own (stage ``stage``), or None for no stage."""
         return None
 
     def boundary_sliders(self) -> int:
@@ -116,6 +119,8 @@ class PlaneSliding(Extension):
 
 class SliverStage(Extension):
     """Tetrahedra: the sliver stage after the last sweep (``odtmesh.slivers``)."""
+
+    stage = "slivers"
 
     def finish(self, run, tolerance: float) -> tuple[int, int]:
         wm = run.wm

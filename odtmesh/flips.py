@@ -141,12 +141,15 @@ def _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos):
 
 
 @njit(cache=True)
-def lawson(points, cells, nbr, cons, h, fv, convex, gh, floor_cos, max_flips):
+def lawson(points, mesh, f, gh, floor_cos, max_flips):
     """Flip until no flip lowers the interpolation error of f (see ``_gain``), each flip
-    kept by the angle guard (``gh``, ``floor_cos``; see ``_gain``).
+    kept by the angle guard (``gh``, ``floor_cos``; see ``_gain``). ``mesh`` = (cells,
+    nbr, cons), worked on in place; ``f`` = (h, fv, convex) (``metrics.FlipData``).
 
     Returns the number of flips and the new edges (F, 2) they made.
     """
+    cells, nbr, cons = mesh
+    h, fv, convex = f
     m = cells.shape[0]
     flag = _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos)
     cap = 64

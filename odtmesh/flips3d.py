@@ -465,9 +465,12 @@ def _outer(cells, nbr, cons, old, nold, ov, on, oc):
 
 
 @njit(cache=True)
-def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, budget, start,
-         max_flips):  # fmt: skip
+def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips):
     """Flip until no face admits a wanted flip (see ``evaluate``), at most ``max_flips``.
+
+    ``mesh`` = (cells, nbr, cons, origin), the cell arrays with spare rows after the m
+    cells; ``f`` = (h, fv, convex), the Hessians, nodal values and convexity of f
+    (``metrics.FlipData``).
 
     crit ERROR: flips that lower the error and keep the region's smallest dihedral angle
     at least min(floor, before), with floor_cos the floor's cosine. crit DIHEDRAL: flips
@@ -477,10 +480,12 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
 
     The arrays are worked on in place: rows 0 .. m-1 are the cells, the rows after them
     spare capacity (grown, and then returned anew, when a 2-3 flip needs more). Returns
-    (cells, nbr, cons, origin, new m, flips, new edges (F, 2), error change): rows 0 ..
+    ((cells, nbr, cons, origin), new m, flips, new edges (F, 2), error change): rows 0 ..
     new m - 1 are the cells afterwards, the slots freed by 3-2 flips filled with the
     last cells.
     """
+    cells, nbr, cons, origin = mesh
+    h, fv, convex = f
     cap = cells.shape[0]
     alive = np.zeros(cap, dtype=np.bool_)
     alive[:m] = True
@@ -622,7 +627,7 @@ def flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, bu
         alive[last] = False
         last -= 1
     m_new = used - nfree
-    return cells, nbr, cons, origin, m_new, nflips, made[:nmade], derr_total
+    return (cells, nbr, cons, origin), m_new, nflips, made[:nmade], derr_total
 
 
 @njit(cache=True)

@@ -165,8 +165,8 @@ def remove_slivers(
         mc = stats.min_dihedral_cos(points, cells)
         bad = np.flatnonzero(mc > small)
         bad = bad[np.argsort(-mc[bad], kind="stable")]
-        *cap, m, n, new_edges, de = flips3d.flip(
-            points, *cap, m, h, fv, convex, flips3d.DIHEDRAL, 1.0, budget - spent, bad,
+        cap, m, n, new_edges, de = flips3d.flip(
+            points, cap, m, (h, fv, convex), flips3d.DIHEDRAL, 1.0, budget - spent, bad,
             max_flips,
         )  # fmt: skip
         spent += de

@@ -312,13 +312,13 @@ class WorkingMesh:
         triangles, ``odtmesh.flips``; 2-3, 3-2 and 4-4 flips for tetrahedra,
         ``odtmesh.flips3d``), each kept by the angle guard (``guard_h``, ``floor_cos``).
         Returns the number of flips."""
+        f = (hessians, values, convex)
         if self.cells.shape[1] == 3:
-            n, made = flips.lawson(self.points, self.cells, self.nbr, self.cons, hessians,
-                                   values, convex, guard_h, floor_cos, max_flips)  # fmt: skip
+            n, made = flips.lawson(self.points, (self.cells, self.nbr, self.cons), f, guard_h,
+                                   floor_cos, max_flips)  # fmt: skip
         else:
-            *arrays, m, n, made, _ = flips3d.flip(
-                self.points, self._cells, self._nbr, self._cons, self._origin, self.m,
-                hessians, values, convex, flips3d.ERROR, floor_cos, 0.0,
+            arrays, m, n, made, _ = flips3d.flip(
+                self.points, self.capacity(), self.m, f, flips3d.ERROR, floor_cos, 0.0,
                 np.zeros(0, dtype=np.int64), max_flips,
             )  # fmt: skip
             self._adopt(arrays, int(m))
@@ -326,17 +326,18 @@ class WorkingMesh:
             self._changed(made)
         return int(n)
 
-    def _adopt(self, arrays: list[np.ndarray], m: int) -> None:
+    def _adopt(self, arrays: tuple[np.ndarray, ...], m: int) -> None:
         """Take the (possibly reallocated) cell arrays a compiled operation returned."""
         self._cells, self._nbr, self._cons, self._origin = arrays
         self.m = m
 
-    def capacity(self) -> list[np.ndarray]:
-        """The cell arrays with their spare rows, for compiled operations that add cells
-        (``odtmesh.slivers``); hand their results back with ``adopt``."""
-        return [self._cells, self._nbr, self._cons, self._origin]
+    def capacity(self) -> tuple[np.ndarray, ...]:
+        """(cells, nbr, cons, origin) with their spare rows, for compiled operations that
+        add cells (``flips3d.flip``, ``odtmesh.slivers``); their results come back by
+        ``adopt``."""
+        return (self._cells, self._nbr, self._cons, self._origin)
 
-    def adopt(self, arrays: list[np.ndarray], m: int, made: np.ndarray) -> None:
+    def adopt(self, arrays: tuple[np.ndarray, ...], m: int, made: np.ndarray) -> None:
         """The cell arrays after a compiled operation, and the new edges it made."""
         self._adopt(arrays, m)
         if len(made):

@@ -38,12 +38,8 @@ def run(points, cells, metric, labels=None, constrained=None):
     cons = np.array(m.constrained_facets)
     n, _ = flips.lawson(
         np.array(m.points),
-        c,
-        nbr,
-        cons,
-        metric.hessian[None],
-        np.zeros(0),
-        np.zeros(0, dtype=bool),
+        (c, nbr, cons),
+        (metric.hessian[None], np.zeros(0), np.zeros(0, dtype=bool)),
         metric.hessian[None],
         1.0,  # no angle guard: Lawson's algorithm alone
         10**9,

@@ -40,12 +40,8 @@ def test_colouring_proper_and_repaired_after_flips():
     nbr = np.array(m.neighbours, dtype=np.int64)
     n, made = flips.lawson(
         np.array(m.points),
-        c,
-        nbr,
-        np.array(m.constrained_facets),
-        2 * np.eye(2)[None],
-        np.zeros(0),
-        np.zeros(0, dtype=bool),
+        (c, nbr, np.array(m.constrained_facets)),
+        (2 * np.eye(2)[None], np.zeros(0), np.zeros(0, dtype=bool)),
         2 * np.eye(2)[None],
         1.0,
         10**9,
