@@ -72,6 +72,13 @@ CASES: list[tuple[str, str, list[str]]] = [
     ("tet-free", "cube.vtu", ["--free-boundary"]),
 ]
 
+#: cases whose meaning changed on purpose: compared with another case of the old commit
+#: (its name, and why; the CHANGELOG says so too)
+CHANGED = {
+    "odt2-expr": ("odt2-line-search", "odt2 with expr: minimises the known f (eq. 19), as "
+                  "--line-search did"),
+}  # fmt: skip
+
 
 def make_inputs(where: Path) -> None:
     """The inputs of the matrix, from fixed seeds (numpy, scipy and meshio only)."""
@@ -168,12 +175,13 @@ def compare(a: Path, b: Path) -> str:
 
 
 def _compare_logs(la: list[str], lb: list[str]) -> str:
-    """Logs: the same rows, numbers equal to TOLERANCE relative."""
+    """Logs: the same rows, numbers equal to TOLERANCE relative (the command line that
+    the first row records is not compared: a CHANGED case has another one)."""
     if len(la) != len(lb):
         return "DIFFERENT"
     for ra, rb in zip(la, lb):
         for x, y in zip(ra.split(","), rb.split(",")):
-            if x == y:
+            if x == y or (x.startswith("odtmesh smooth ") and y.startswith("odtmesh smooth ")):
                 continue
             try:
                 if not math.isclose(float(x), float(y), rel_tol=TOLERANCE, abs_tol=1e-300):
@@ -216,13 +224,18 @@ def main() -> int:
             bad += not same
             print(f"{name:20s} {verdict}: {fail_old.get(name) or fail_new.get(name)}")
             continue
+        old_name, why = CHANGED.get(name, (name, ""))
+        suffix = Path(src).suffix
         verdicts = [
-            compare(a.work / "out-old" / f, a.work / "out-new" / f)
-            for f in (f"{name}{Path(src).suffix}", f"{name}.csv")
+            compare(
+                a.work / "out-old" / f"{old_name}{suffix}", a.work / "out-new" / f"{name}{suffix}"
+            ),
+            compare(a.work / "out-old" / f"{old_name}.csv", a.work / "out-new" / f"{name}.csv"),
         ]
         worst = max(verdicts, key=("same", "1e-12", "DIFFERENT").index)
         bad += worst == "DIFFERENT"
-        print(f"{name:20s} mesh {verdicts[0]:9s} log {verdicts[1]}")
+        note = f"   (against the old {old_name}: {why})" if why else ""
+        print(f"{name:20s} mesh {verdicts[0]:9s} log {verdicts[1]}{note}")
     print("all the same" if not bad else f"{bad} case(s) differ")
     return 1 if bad else 0
 
