@@ -434,24 +434,41 @@ def _child(code: Path, args: list[str], out: Path) -> dict:
     return json.loads(out.read_text())
 
 
-def against(rev: str, sizes: list[int], repeats: int, tetra: int, log) -> str:
-    """Both commits side by side (see the module docstring): a markdown table."""
+def _fastest(runs: list):
+    """Per figure, the smallest value over rounds (time noise only ever adds)."""
+    first = runs[0]
+    if isinstance(first, dict):
+        return {k: _fastest([r[k] for r in runs]) for k in first}
+    if isinstance(first, list):
+        return [_fastest([r[i] for r in runs]) for i in range(len(first))]
+    if isinstance(first, (int, float)) and not isinstance(first, bool):
+        return min(runs)
+    return first
+
+
+def against(rev: str, sizes: list[int], repeats: int, tetra: int, rounds: int, log) -> str:
+    """Both commits side by side (see the module docstring): a markdown table of the
+    fastest of ``rounds`` alternating rounds (old first in odd rounds, new first in even
+    ones) of each figure."""
     old_code, old_id = _worktree(rev)
-    res: dict[str, dict] = {"old": {}, "new": {}}
+    res: dict[str, dict[str, list]] = {"old": {}, "new": {}}
+    jobs = [(f"{n}", ["--sizes", str(n), "--tetra", "0", "--repeats", str(repeats)])
+            for n in sizes]  # fmt: skip
+    if tetra:
+        jobs.append(("tetra", ["--sizes", "", "--tetra", str(tetra), "--repeats",
+                               str(repeats)]))  # fmt: skip
     with tempfile.TemporaryDirectory() as d:
-        jobs = [(f"{n}", ["--sizes", str(n), "--tetra", "0", "--repeats", str(repeats)])
-                for n in sizes]  # fmt: skip
-        if tetra:
-            jobs.append(("tetra", ["--sizes", "", "--tetra", str(tetra), "--repeats",
-                                   str(repeats)]))  # fmt: skip
-        for key, args in jobs:
-            for side, code in (("old", old_code), ("new", ROOT)):
-                log(f"  {key}: {side}")
-                res[side][key] = _child(code, args, Path(d) / f"{side}{key}.json")
+        for r in range(rounds):
+            for key, args in jobs:
+                sides = [("old", old_code), ("new", ROOT)]
+                for side, code in sides if r % 2 == 0 else sides[::-1]:
+                    log(f"  round {r + 1}, {key}: {side}")
+                    got = _child(code, args, Path(d) / f"{side}{key}.json")
+                    res[side].setdefault(key, []).append(got)
     lines = [f"| figure | old ({old_id}) | new | new / old |", "|---|---|---|---|"]
     worst = 0.0
     for key, _ in jobs:
-        o, nw = res["old"][key], res["new"][key]
+        o, nw = _fastest(res["old"][key]), _fastest(res["new"][key])
         if key == "tetra":
             pairs = [(f"3D {o['tetra']['vertices']:,}: {label}", o["tetra"][k], nw["tetra"][k])
                      for k, label in COMPARED_3D]  # fmt: skip
@@ -467,7 +484,7 @@ def against(rev: str, sizes: list[int], repeats: int, tetra: int, log) -> str:
             scale = 1 if unit == "" else 1e3
             lines.append(f"| {label} | {a * scale:.4g}{unit} | {b * scale:.4g}{unit} | "
                          f"{ratio:.3f} |")  # fmt: skip
-    lines.append(f"\nLargest difference: {worst * 100:.1f}%.")
+    lines.append(f"\nFastest of {rounds} round(s) each. Largest difference: {worst * 100:.1f}%.")
     return "\n".join(lines)
 
 
@@ -484,6 +501,7 @@ def main() -> None:
         "--no-write", action="store_true", help="print the table, leave README.md alone"
     )
     ap.add_argument("--against", metavar="REV", help="also measure commit REV, side by side")
+    ap.add_argument("--rounds", type=int, default=1, help="with --against: alternating rounds")
     ap.add_argument("--code", metavar="DIR", help="measure the odtmesh checked out in DIR")
     ap.add_argument("--json", metavar="FILE", type=Path, help="also write the figures as JSON")
     a = ap.parse_args()
@@ -491,7 +509,7 @@ def main() -> None:
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     log(machine())
     if a.against:
-        print(against(a.against, sizes, a.repeats, int(float(a.tetra)), log))
+        print(against(a.against, sizes, a.repeats, int(float(a.tetra)), a.rounds, log))
         return
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
