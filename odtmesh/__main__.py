@@ -5,11 +5,21 @@ at any moment ends with one line and status 130, never a traceback."""
 
 from __future__ import annotations
 
+import sys
+
 from . import _signals
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console-script entry point."""
+    """Console-script entry point. ``odtmesh --version`` answers here, before the
+    command's modules (numpy, numba, meshio) are imported: it is what scripts call to
+    check the tool, and it should not take a second."""
+    args = sys.argv[1:] if argv is None else argv
+    if args == ["--version"]:
+        import odtmesh
+
+        print(f"odtmesh, version {odtmesh.__version__}")  # click's version_option text
+        return
     _signals.install()
     try:
         from .cli import main as run

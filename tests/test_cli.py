@@ -77,6 +77,17 @@ def test_help_lists_smoothers_and_exit_codes():
     assert invoke("--version").stdout.startswith("odtmesh, version")
 
 
+def test_version_answers_before_the_heavy_imports():
+    code = (
+        "import sys; from odtmesh.__main__ import main; main(['--version']); "
+        "print(sorted(m for m in ('numpy', 'numba', 'meshio', 'odtmesh.cli') if m in sys.modules))"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    line, loaded = p.stdout.splitlines()
+    assert line == invoke("--version").stdout.strip()
+    assert loaded == "[]"
+
+
 def test_console_script_runs(square, tmp_path):
     out = tmp_path / "o.vtu"
     p = subprocess.run(
