@@ -221,8 +221,8 @@ class _Run:
         self.max_flips = MAX_FLIPS_PER_CELL
         self.slid = 0
         self.free = wm.free
-        ck = [e.kernel_constraints() for e in exts if len(e.kernel_constraints()[0])]
-        self.ckind, self.cdir = ck[0] if ck else extensions.Extension().kernel_constraints()
+        ck = [c for c in (e.kernel_constraints() for e in exts) if len(c[0])]
+        self.ckind, self.cdir = ck[0] if ck else extensions.NO_CONSTRAINTS
         self.per_class = any(e.per_class for e in exts)
         wm.colour(self.moving_mask())
         self.colours = int(wm.col.max() + 1) if self.free.any() else 0
@@ -353,7 +353,8 @@ class _Run:
                 for ext in self.exts:
                     slid = ext.after_class(self, c, h)
                     if slid and fv is not None:
-                        fv[:] = fn.values(pts)
+                        sv = ext.sliders()
+                        fv[sv] = fn.values(pts[sv])
                     self.slid += slid
         for ext in self.exts:
             self.slid += ext.after_sweep(self)

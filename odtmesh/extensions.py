@@ -19,6 +19,8 @@ from .working import WorkingMesh
 
 #: no vertex: the empty index array the hooks return by default
 NONE = np.zeros(0, dtype=np.int64)
+#: no vertex moves within a plane or along a line (``Extension.kernel_constraints``)
+NO_CONSTRAINTS = (NONE, np.zeros((0, 3)))
 
 
 class Extension:
@@ -37,7 +39,7 @@ class Extension:
     def kernel_constraints(self) -> tuple[np.ndarray, np.ndarray]:
         """(kind (N,), direction (N, 3)) of the vertices the kernel moves within a plane
         or along a line (``feasibility.on_surface``); empty arrays for none."""
-        return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+        return NO_CONSTRAINTS
 
     def after_class(self, run, c: int, h: np.ndarray) -> int:
         """After colour class c moved: the vertices of class c this extension moved."""

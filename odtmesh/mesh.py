@@ -192,18 +192,26 @@ class Mesh:
     @cached_property
     def fixed(self) -> np.ndarray:
         """(N,) bool: vertices that do not move (boundary, interfaces, pinned, unused)."""
-        fixed = np.ones(len(self.points), dtype=bool)
-        fixed[self.cells.ravel()] = False
-        c = self.cells.shape[1]
-        cf = self.constrained_facets
-        for k in range(c):
-            for j in range(c):
-                if j != k:
-                    fixed[self.cells[cf[:, k], j]] = True
-        if self.pinned is not None:
-            fixed |= self.pinned
+        fixed = fixed_vertices(len(self.points), self.cells, self.constrained_facets, self.pinned)
         fixed.flags.writeable = False
         return fixed
+
+
+def fixed_vertices(
+    n: int, cells: np.ndarray, cons: np.ndarray, pinned: np.ndarray | None
+) -> np.ndarray:
+    """(n,) bool: the vertices of a constrained facet (``cons`` (M, d+1), facet k opposite
+    local vertex k), the ``pinned`` ones, and those in no cell."""
+    fixed = np.ones(n, dtype=bool)
+    fixed[cells.ravel()] = False
+    c = cells.shape[1]
+    for k in range(c):
+        for j in range(c):
+            if j != k:
+                fixed[cells[cons[:, k], j]] = True
+    if pinned is not None:
+        fixed |= pinned
+    return fixed
 
 
 def constrained_facets(

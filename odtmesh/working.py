@@ -31,7 +31,7 @@ import numpy as np
 
 from . import flips, flips3d
 from .geometry import facet_keys, spatial_order
-from .mesh import Mesh, constrained_facets
+from .mesh import Mesh, constrained_facets, fixed_vertices
 from .simplex import signed_volumes
 from .topology import (
     class_order,
@@ -143,16 +143,7 @@ class WorkingMesh:
 
     def fixed(self) -> np.ndarray:
         """(N,) vertices on a constrained facet, pinned, or in no cell."""
-        n = len(self.points)
-        fixed = np.ones(n, dtype=bool)
-        cells, cf = self.cells, self.cons
-        fixed[cells.ravel()] = False
-        c = cells.shape[1]
-        for k in range(c):
-            for j in range(c):
-                if j != k:
-                    fixed[cells[cf[:, k], j]] = True
-        return fixed | self.pinned
+        return fixed_vertices(len(self.points), self.cells, self.cons, self.pinned)
 
     def star(self) -> Star:
         """The incidence, rebuilt after the topology changed."""
@@ -231,33 +222,25 @@ class WorkingMesh:
 
     # -- constrained line/face elements ------------------------------------------------
     def replace_facets(self, old: list[tuple[int, ...]], new: list[tuple[int, ...]]) -> None:
-        """Replace the constrained facets ``old`` (those that are) by ``new``: the first
-        keeps its row (its element's data), the others are dropped or appended with the
-        first one's origin."""
+        """Replace the constrained facets ``old`` (those that are elements) by ``new``: the
+        first of ``old`` that is an element keeps its row (its element's data) for
+        new[0], the others are dropped, and new[1:] are appended with its origin."""
         if not len(self.facets):
             return
         keys = facet_keys(self.facets)
-        hit = np.isin(keys, facet_keys(np.array(old, dtype=np.int64)))
-        rows = [int(r) for r in np.flatnonzero(hit)]
+        rows = [r for key in facet_keys(np.array(old, dtype=np.int64))
+                for r in np.flatnonzero(keys == key)[:1]]  # fmt: skip
         if not rows:
             return
-        # the first of ``old`` that is an element keeps its row
-        first_old = next(o for o in old if np.isin(facet_keys(np.array([o])), keys[rows]).any())
-        first = next(r for r in rows if keys[r] == facet_keys(np.array([first_old]))[0])
-        org = self.facet_origin[first]
-        if not new:
-            keep = np.ones(len(self.facets), dtype=bool)
-            keep[rows] = False
-            self.facets, self.facet_origin = self.facets[keep], self.facet_origin[keep]
-        else:
-            self.facets[first] = new[0]
-            keep = np.ones(len(self.facets), dtype=bool)
-            keep[[r for r in rows if r != first]] = False
-            extra = np.array(new[1:], dtype=np.int64).reshape(-1, self.facets.shape[1])
-            self.facets = np.vstack([self.facets[keep], extra])
-            self.facet_origin = np.concatenate(
-                [self.facet_origin[keep], np.full(len(extra), org, dtype=np.int64)]
-            )
+        first = int(rows[0])
+        self.facets[first] = new[0]
+        keep = np.ones(len(self.facets), dtype=bool)
+        keep[rows[1:]] = False
+        extra = np.array(new[1:], dtype=np.int64).reshape(-1, self.facets.shape[1])
+        self.facets = np.vstack([self.facets[keep], extra])
+        self.facet_origin = np.concatenate(
+            [self.facet_origin[keep], np.full(len(extra), self.facet_origin[first])]
+        )
         self.facets_edited = True
 
     # -- rebuilding -------------------------------------------------------------------
@@ -503,6 +486,7 @@ class WorkingMesh:
     def _collapse_keeps_constraints(self, a: int, b: int, star_b: np.ndarray) -> bool:
         """Whether merging b into a moves no constrained facet (see ``collapse_edge``)."""
         c = self.cells.shape[1]
+        labels = self.labels
         facets, sides = [], set()
         on_ab = False
         for t in star_b:
@@ -512,8 +496,7 @@ class WorkingMesh:
                 f = [int(q) for j, q in enumerate(self._cells[t]) if j != k]
                 facets.append(f)
                 u = self._nbr[t, k]
-                la = self.labels[t] if self.labels_in is not None else 0
-                lb = -1 if u < 0 else (self.labels[u] if self.labels_in is not None else 0)
+                la, lb = int(labels[t]), (-1 if u < 0 else int(labels[u]))
                 sides.add((min(la, lb), max(la, lb)))
                 on_ab |= a in f
         if not facets:
