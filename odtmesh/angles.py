@@ -61,6 +61,26 @@ def tri_max_cos(points, h, a, b, c):
 
 
 @njit(cache=True, fastmath=FAST)
+def tri_min_sin(points, h, a, b, c):
+    """Sine of the smallest angle of triangle (a, b, c) in the metric of f (as
+    ``tri_max_cos``), from 4 |tau|^2 = det(m) cross^2 and sin = 2 |tau| / (product of the
+    two longer edges): unlike the cosine it tells tiny angles apart."""
+    m00, m01, m11 = tri_metric(h, a, b, c)
+    u0, u1 = points[b, 0] - points[a, 0], points[b, 1] - points[a, 1]
+    v0, v1 = points[c, 0] - points[a, 0], points[c, 1] - points[a, 1]
+    w0, w1 = points[c, 0] - points[b, 0], points[c, 1] - points[b, 1]
+    uu = m00 * u0 * u0 + 2.0 * m01 * u0 * u1 + m11 * u1 * u1
+    vv = m00 * v0 * v0 + 2.0 * m01 * v0 * v1 + m11 * v1 * v1
+    ww = m00 * w0 * w0 + 2.0 * m01 * w0 * w1 + m11 * w1 * w1
+    cross = u0 * v1 - u1 * v0
+    prod = uu * vv * ww
+    if not prod > 0.0:
+        return 0.0
+    s2 = (m00 * m11 - m01 * m01) * cross * cross * min(uu, min(vv, ww)) / prod
+    return math.sqrt(min(max(s2, 0.0), 1.0))
+
+
+@njit(cache=True, fastmath=FAST)
 def tri_exceeds_at(points, h, a, b, c, i, y0, y1, lim):
     """Whether ``tri_max_cos`` of triangle (a, b, c), with its vertex i (one of a, b, c)
     placed at y, is above lim, i.e. whether its smallest angle (metric of f) is below

@@ -66,6 +66,7 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
     p0 = x0 + s * d0
     p1 = x1 + s * d1
     p2 = x2 + s * d2
+    q0, q1, q2 = p0, p1, p2
     it = 0
     while act >= 0 and it < slides:
         vol, g0, g1, g2 = star_cell(points, cells, inc_t[act], inc_k[act], x0, x1, x2)
@@ -105,6 +106,15 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
             break
         act = nact
         it += 1
+    if act >= 0 or it > 0:
+        # a far target (a nearly flat star) makes the slide directions differences of
+        # large numbers: keep the slides only where every cell really stayed above the
+        # floor, else the point where the segment x -> t left the set
+        for e in range(ptr[i], ptr[i + 1]):
+            vol, g0, g1, g2 = star_cell(points, cells, inc_t[e], inc_k[e], x0, x1, x2)
+            vpos = vol + g0 * (p0 - x0) + g1 * (p1 - x1) + g2 * (p2 - x2)
+            if vpos < 0.5 * min(floor, vol):
+                return q0, q1, q2
     return p0, p1, p2
 
 

@@ -15,10 +15,12 @@ triangles of a flip have the same material label because interfaces never flip.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
-from .angles import GUARD_TOL, tri_max_cos
+from .angles import GUARD_TOL, tri_min_sin
 from .simplex import lemma1
 
 #: relative decrease of the pair's error a flip must achieve (cocircular quads never cycle)
@@ -82,7 +84,7 @@ def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d).
 
     A flip is never made when it would make the pair's smallest angle, measured in the
-    metric ``gh`` of f (``angles.tri_max_cos``), smaller than min(floor, before), the
+    metric ``gh`` of f (``angles.tri_min_sin``), smaller than min(floor, before), the
     floor of cosine ``floor_cos`` (1: no guard). For one Hessian the error test is the
     empty-circle test in its metric, which never lowers the pair's smallest angle there.
 
@@ -120,9 +122,11 @@ def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     if not old - new > RTOL * abs(old):
         return 0.0, u, j, d
     if floor_cos < 1.0:
-        oc = max(tri_max_cos(points, gh, c, a, b), tri_max_cos(points, gh, d, b, a))
-        nc = max(tri_max_cos(points, gh, c, a, d), tri_max_cos(points, gh, d, b, c))
-        if nc > max(floor_cos, oc) + GUARD_TOL:
+        # in sines, which (unlike cosines) tell apart the tiny angles of slivers
+        floor_sin = math.sqrt(max(1.0 - floor_cos * floor_cos, 0.0))
+        os = min(tri_min_sin(points, gh, c, a, b), tri_min_sin(points, gh, d, b, a))
+        ns = min(tri_min_sin(points, gh, c, a, d), tri_min_sin(points, gh, d, b, c))
+        if ns < min(floor_sin, os) * (1.0 - GUARD_TOL) - GUARD_TOL * GUARD_TOL:
             return 0.0, u, j, d
     return old - new, u, j, d
 
