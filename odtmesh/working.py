@@ -16,7 +16,8 @@ what every operation must keep consistent:
 - the colouring ``col`` of the moving vertices, repaired after topology changes.
 
 Topological operations: ``flip`` (a pass of Lawson flips in 2D, 2-3/3-2/4-4 flips in 3D),
-``split_edge``, ``collapse_edge``, ``replace_cells`` (the boundary transitions). Cells
+``split_edges``, ``collapse_edges`` (both in batches), ``replace_cells`` (the boundary
+transitions). Cells
 live in rows with spare capacity after them (``cells`` is a view of the first ``m``
 rows); each operation keeps ``nbr``, ``cons``, ``origin`` and ``facets`` consistent and
 marks what must be recoloured. ``check`` validates everything against a rebuild from
@@ -25,11 +26,12 @@ scratch (tests call it after random sequences of operations).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import flips, flips3d
+from . import flips, flips3d, refine
 from .geometry import facet_keys, spatial_order
 from .mesh import Mesh, constrained_facets, fixed_vertices
 from .simplex import signed_volumes
@@ -197,9 +199,10 @@ class WorkingMesh:
             origin = None
         return points, cells, origin
 
-    def compact(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def compact(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Points, cells, cell origin and vertex origin (-1: a new vertex) with the
-        surviving input vertices first, in the input's order, then the new ones."""
+        surviving input vertices first, in the input's order, then the new ones; and the
+        output number of each working vertex (-1: removed), for the facets."""
         keep = np.flatnonzero(self.alive)
         vo = self.vertex_origin[keep]
         order = keep[np.lexsort((keep, np.where(vo < 0, np.iinfo(np.int64).max, vo)))]
@@ -211,6 +214,7 @@ class WorkingMesh:
             new_id[self.cells[corder]],
             self.origin[corder],
             self.vertex_origin[order],
+            new_id,
         )
 
     def constrained_out(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -327,226 +331,159 @@ class WorkingMesh:
             self._changed(made)
 
     # -- edge split and collapse -----------------------------------------------------
-    def edge_cells(self, a: int, b: int) -> np.ndarray:
-        """The cells that hold both a and b."""
-        st = self.star()
-        ta = st.inc_t[st.ptr[a] : st.ptr[a + 1]]
-        return ta[(self.cells[ta] == b).any(axis=1)]
+    @staticmethod
+    def _edge_hits(rows: np.ndarray, n: int, keys: np.ndarray, order: np.ndarray) -> np.ndarray:
+        """For each row (cell or facet) and each of its vertex pairs, the index of the
+        given edge it is (sorted ``keys`` = min * n + max, ``order`` back to the caller's
+        rows), or -1."""
+        pairs = list(itertools.combinations(range(rows.shape[1]), 2))
+        i, j = (np.array(x) for x in zip(*pairs))
+        k = np.minimum(rows[:, i], rows[:, j]) * n + np.maximum(rows[:, i], rows[:, j])
+        pos = np.minimum(np.searchsorted(keys, k), len(keys) - 1)
+        return np.where(keys[pos] == k, order[pos], -1)
 
-    def split_edge(self, a: int, b: int, s: float = 0.5) -> int:
-        """Split the edge ab at a + s (b - a): every cell holding ab becomes two, both with
-        its input cell (so its label and cell data); a constrained facet on ab becomes
-        two, and so does its line/face element. Returns the new vertex, or -1 if ab is no
-        edge or s is not within [MIN_VOLUME_FRACTION, 1 - MIN_VOLUME_FRACTION] (a new
-        cell would be flat)."""
-        ts = self.edge_cells(a, b)
-        if not len(ts) or not MIN_VOLUME_FRACTION <= s <= 1.0 - MIN_VOLUME_FRACTION:
-            return -1
-        v = self._add_vertex(self.points[a] + s * (self.points[b] - self.points[a]))
-        m0 = self.m
-        if m0 + len(ts) > self._cells.shape[0]:
-            self._grow(m0 + len(ts))
-        outer = np.setdiff1d(self.nbr[ts].ravel(), ts)
-        for j, t in enumerate(ts):
-            u = m0 + j
-            self._cells[u] = self._cells[t]
-            self._cells[u][self._cells[u] == a] = v  # b's half
-            self._cells[t][self._cells[t] == b] = v  # a's half
-            self._origin[u] = self._origin[t]
-        self.m = m0 + len(ts)
-        new = np.concatenate([ts, np.arange(m0, self.m)])
-        ef = self._element_rows(a, b)
-        if len(ef):
-            old = [tuple(int(q) for q in f) for f in self.facets[ef]]
-            for f in old:
-                a_half = tuple(v if q == b else q for q in f)
-                b_half = tuple(v if q == a else q for q in f)
-                self.replace_facets([f], [a_half, b_half])
-        self._relink(new, outer[outer >= 0], removed=np.zeros(0, dtype=np.int64))
-        self._changed(np.array([[v, int(q)] for q in np.unique(self.cells[new]) if q != v]))
-        return v
+    def edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """The edges (E, 2) of the mesh, a < b, and for each cell its edges' indices
+        (M, 3) for triangles, (M, 6) for tetrahedra."""
+        n = len(self.points)
+        pairs = list(itertools.combinations(range(self.cells.shape[1]), 2))
+        i, j = (np.array(x) for x in zip(*pairs))
+        lo = np.minimum(self.cells[:, i], self.cells[:, j])
+        hi = np.maximum(self.cells[:, i], self.cells[:, j])
+        keys, inv = np.unique(lo * n + hi, return_inverse=True)
+        return np.stack([keys // n, keys % n], axis=1), inv.reshape(lo.shape)
 
-    def collapse_edge(self, b: int, a: int) -> bool:
-        """Remove vertex b by merging it into its neighbour a: the cells holding ab go, the
-        other cells of b's star take a for b. Refused (False, nothing changed) when b is
-        pinned or not a neighbour of a; when a cell would be inverted or flatter than
-        MIN_VOLUME_FRACTION of the star's mean; when the result would not be a manifold
-        (the link condition); and when b lies on constrained facets (boundary, interface,
-        line/face elements) unless ab is on them too and they are one straight line (2D)
-        or plane (3D) between the same two materials: so no boundary or interface moves,
-        and each material's area or volume stays what it was."""
-        if a == b or not (self.alive[a] and self.alive[b]) or self.pinned[b]:
-            return False
-        gone = self.edge_cells(a, b)
-        if not len(gone):
-            return False
-        st = self.star()
-        star_b = st.inc_t[st.ptr[b] : st.ptr[b + 1]]
-        keep = np.setdiff1d(star_b, gone)
-        if not self._collapse_keeps_constraints(a, b, star_b):
-            return False
-        if not self._link_condition(a, b):
-            return False
-        trial = self.cells[keep].copy()
-        trial[trial == b] = a
-        vol_old = signed_volumes(self.points, self.cells[star_b])
-        floor = MIN_VOLUME_FRACTION * vol_old.sum() / len(star_b)
-        if len(keep) and signed_volumes(self.points, trial).min() <= floor:
-            return False
-        outer = np.setdiff1d(self.nbr[star_b].ravel(), star_b)
-        self._cells[keep] = trial
-        # line/face elements: those on ab go, the others of b take a
+    def split_edges(self, edges: np.ndarray, s: float | np.ndarray = 0.5) -> np.ndarray:
+        """Split each edge ab of ``edges`` (K, 2) at a + s (b - a), all at once: every cell
+        holding ab becomes two, both with its input cell (so its label and cell data); a
+        line/face element on ab becomes two with its element's row. No cell may hold two
+        of the edges, and s must be within [MIN_VOLUME_FRACTION, 1 - MIN_VOLUME_FRACTION]
+        (a new cell would be flat): else ValueError, nothing changed. Returns the new
+        vertices (K,), in the order of ``edges``."""
+        edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        k = len(edges)
+        s = np.broadcast_to(np.asarray(s, dtype=np.float64), (k,))
+        if not k:
+            return np.zeros(0, dtype=np.int64)
+        if np.any((s < MIN_VOLUME_FRACTION) | (s > 1.0 - MIN_VOLUME_FRACTION)):
+            raise ValueError("a split point is too close to an end of its edge")
+        n = len(self.points)
+        key = np.minimum(edges[:, 0], edges[:, 1]) * n + np.maximum(edges[:, 0], edges[:, 1])
+        order = np.argsort(key, kind="stable")
+        skey = key[order]
+        if np.any(skey[1:] == skey[:-1]) or np.any(edges[:, 0] == edges[:, 1]):
+            raise ValueError("an edge is given twice, or is no edge")
+        hits = self._edge_hits(self.cells, n, skey, order)
+        count = (hits >= 0).sum(axis=1)
+        if count.max() > 1:
+            raise ValueError("a cell holds two of the edges to split")
+        t = np.flatnonzero(count == 1)
+        e = hits[t].max(axis=1)
+        if len(np.unique(e)) < k:
+            raise ValueError("an edge to split is no edge of the mesh")
+        new = n + np.arange(k)
+        a, b = edges[:, 0], edges[:, 1]
+        self._append_vertices(self.points[a] + s[:, None] * (self.points[b] - self.points[a]))
+        rows = self.cells[t]
+        half_a = np.where(rows == b[e, None], new[e, None], rows)
+        half_b = np.where(rows == a[e, None], new[e, None], rows)
+        cells = self.cells.copy()
+        cells[t] = half_a
+        self._set_cells(np.vstack([cells, half_b]), np.concatenate([self.origin, self.origin[t]]))
         if len(self.facets):
-            on_ab = self._element_rows(a, b)
-            if len(on_ab):
-                drop = np.ones(len(self.facets), dtype=bool)
-                drop[on_ab] = False
-                self.facets, self.facet_origin = self.facets[drop], self.facet_origin[drop]
+            fh = self._edge_hits(self.facets, n, skey, order).max(axis=1)
+            ft = np.flatnonzero(fh >= 0)
+            if len(ft):
+                fe = fh[ft]
+                rows = self.facets[ft]
+                self.facets[ft] = np.where(rows == b[fe, None], new[fe, None], rows)
+                extra = np.where(rows == a[fe, None], new[fe, None], rows)
+                self.facets = np.vstack([self.facets, extra])
+                self.facet_origin = np.concatenate([self.facet_origin, self.facet_origin[ft]])
                 self.facets_edited = True
-            if (self.facets == b).any():
-                self.facets = np.where(self.facets == b, a, self.facets)
+        self.rebuild()
+        return new
+
+    def collapse_edges(
+        self, candidates: np.ndarray, metric: np.ndarray, lmax: float, floor_sin: float = 0.0
+    ) -> int:
+        """Remove vertex b of each candidate (K, 2) = (b, a), in order, by merging it into
+        a, where that is allowed (``odtmesh.refine``: no cell inverted or flatter than
+        MIN_VOLUME_FRACTION of b's star's mean, no new edge longer than ``lmax`` in
+        ``metric`` (N, d, d) or (1, d, d), for triangles no smallest angle in it below
+        min(arcsin ``floor_sin``, the star's before), b not pinned, on constrained facets only
+        along one straight line or plane between the same two materials, so no boundary
+        or interface moves); the collapses of one call touch disjoint stars. Line/face
+        elements on ab go, the others of b take a. Returns the number of vertices
+        removed."""
+        cand = np.ascontiguousarray(candidates, dtype=np.int64).reshape(-1, 2)
+        if not len(cand):
+            return 0
+        st = self.star()
+        cells = np.ascontiguousarray(self.cells).copy()
+        mets = np.ascontiguousarray(metric, dtype=np.float64)
+        dead, into = refine.collapse_pass(
+            self.points, cells, self.nbr, self.cons, self.labels, st.ptr, st.inc_t,
+            self.pinned, mets, cand, float(lmax), MIN_VOLUME_FRACTION, FLAT, float(floor_sin),
+        )  # fmt: skip
+        gone = np.flatnonzero(into >= 0)
+        if not len(gone):
+            return 0
+        if len(self.facets):
+            f = self.facets
+            on_edge = np.zeros(len(f), dtype=bool)
+            for j in range(f.shape[1]):
+                to = into[f[:, j]]
+                on_edge |= (to >= 0) & (f == to[:, None]).any(axis=1)
+            moved = (into[f] >= 0).any(axis=1)
+            if moved.any():
+                f = np.where(into[f] >= 0, into[f], f)
+                self.facets, self.facet_origin = f[~on_edge], self.facet_origin[~on_edge]
                 self.facets_edited = True
-        self._relink(keep, outer[outer >= 0], removed=gone)
-        self._remove_cells(gone)
-        self.alive[b] = False
-        self.moving[b] = False
-        self.col[b] = -1
-        near = np.unique(self.cells[self.star_of(a)])
-        self._changed(np.array([[a, int(q)] for q in near if q != a]))
-        return True
+        keep = ~dead
+        self._set_cells(cells[keep], self.origin[keep])
+        self.alive[gone] = False
+        self.moving[gone] = False
+        self.col[gone] = -1
+        self.rebuild()
+        return int(len(gone))
+
+    def removable(self) -> np.ndarray:
+        """(N,) whether each vertex could be removed by a collapse: in use, not pinned,
+        and on no constrained facet or inside one straight or flat piece of them."""
+        st = self.star()
+        return refine.removable(self.points, self.cells, self.nbr, self.cons, self.labels,
+                                st.ptr, st.inc_t, self.pinned, FLAT)  # fmt: skip
+
+    def drop_removed(self) -> None:
+        """Renumber the vertices without those collapses removed (the working numbering
+        otherwise kept; ``vertex_origin`` follows)."""
+        keep = np.flatnonzero(self.alive)
+        if len(keep) == len(self.points):
+            return
+        new = np.full(len(self.points), -1, dtype=np.int64)
+        new[keep] = np.arange(len(keep))
+        for name in ("points", "vertex_origin", "alive", "pinned", "moving", "col"):
+            setattr(self, name, getattr(self, name)[keep])
+        self._cells[: self.m] = new[self.cells]
+        if len(self.facets):
+            self.facets = new[self.facets]
+        self.pending = np.zeros((0, 2), dtype=np.int64)
+        self._star = None
 
     def star_of(self, v: int) -> np.ndarray:
         """The cells of vertex v."""
         st = self.star()
         return st.inc_t[st.ptr[v] : st.ptr[v + 1]]
 
-    # -- helpers of split and collapse ------------------------------------------------
-    def _add_vertex(self, x: np.ndarray) -> int:
-        v = len(self.points)
-        self.points = np.vstack([self.points, x[None]])
-        self.vertex_origin = np.append(self.vertex_origin, -1)
-        self.alive = np.append(self.alive, True)
-        self.pinned = np.append(self.pinned, False)
-        self.moving = np.append(self.moving, False)
-        self.col = np.append(self.col, -1)
-        return v
-
-    def _element_rows(self, a: int, b: int) -> np.ndarray:
-        """Rows of the line/face elements that hold both a and b."""
-        if not len(self.facets):
-            return np.zeros(0, dtype=np.int64)
-        return np.flatnonzero((self.facets == a).any(axis=1) & (self.facets == b).any(axis=1))
-
-    def _relink(self, changed: np.ndarray, outer: np.ndarray, removed: np.ndarray) -> None:
-        """Neighbours and constraints of the facets of the ``changed`` cells, and of the
-        ``outer`` cells' facets that faced a changed or ``removed`` cell: matched among
-        these cells by their vertex sets (every cell that can share such a facet is
-        among them)."""
-        c = self.cells.shape[1]
-        touched = set(changed.tolist()) | set(removed.tolist())
-        todo = [(int(t), k) for t in changed for k in range(c)]
-        todo += [(int(w), k) for w in outer for k in range(c) if int(self._nbr[w, k]) in touched]
-        where: dict[tuple[int, ...], list[tuple[int, int]]] = {}
-        for t in np.concatenate([changed, outer]).astype(np.int64):
-            for k in range(c):
-                key = tuple(sorted(int(q) for j, q in enumerate(self._cells[t]) if j != k))
-                where.setdefault(key, []).append((int(t), k))
-        elements = set(map(tuple, np.sort(self.facets, axis=1).tolist()))
-        labels = self.labels_in
-        for t, k in todo:
-            key = tuple(sorted(int(q) for j, q in enumerate(self._cells[t]) if j != k))
-            other = [e for e in where[key] if e != (t, k)]
-            if len(other) > 1:
-                raise AssertionError(f"non-manifold facet {key}")
-            u = other[0][0] if other else -1
-            self._nbr[t, k] = u
-            cons = u < 0 or key in elements
-            if labels is not None and u >= 0:
-                cons |= bool(labels[self._origin[t]] != labels[self._origin[u]])
-            self._cons[t, k] = cons
-            if other:
-                self._nbr[u, other[0][1]] = t
-                self._cons[u, other[0][1]] = cons
-
-    def _remove_cells(self, gone: np.ndarray) -> None:
-        """Drop the rows ``gone``, filling them with the last rows (whose neighbours are
-        told their new row)."""
-        for t in sorted((int(g) for g in gone), reverse=True):
-            last = self.m - 1
-            if t != last:
-                for name in ("_cells", "_nbr", "_cons", "_origin"):
-                    a = getattr(self, name)
-                    a[t] = a[last]
-                for w in self._nbr[t]:
-                    if w >= 0:
-                        self._nbr[w][self._nbr[w] == last] = t
-            self.m -= 1
-        self._star = None
-
-    def _collapse_keeps_constraints(self, a: int, b: int, star_b: np.ndarray) -> bool:
-        """Whether merging b into a moves no constrained facet (see ``collapse_edge``)."""
-        c = self.cells.shape[1]
-        labels = self.labels
-        facets, sides = [], set()
-        on_ab = False
-        for t in star_b:
-            for k in range(c):
-                if not self._cons[t, k] or self._cells[t, k] == b:
-                    continue
-                f = [int(q) for j, q in enumerate(self._cells[t]) if j != k]
-                facets.append(f)
-                u = self._nbr[t, k]
-                la, lb = int(labels[t]), (-1 if u < 0 else int(labels[u]))
-                sides.add((min(la, lb), max(la, lb)))
-                on_ab |= a in f
-        if not facets:
-            return True  # b is interior: its star's union is what the fan from a covers
-        if not on_ab or len(sides) > 1:
-            return False
-        pts = self.points[np.unique(np.array(facets))]
-        centred = pts - pts.mean(axis=0)
-        size = float(np.ptp(pts, axis=0).max())
-        sv = np.linalg.svd(centred, compute_uv=False)
-        return bool(sv[-1] <= FLAT * size * np.sqrt(len(pts)))
-
-    def _link_condition(self, a: int, b: int) -> bool:
-        """lk(a) ∩ lk(b) = lk(ab), boundary facets closed by a virtual vertex: the collapse
-        keeps a manifold with the same boundary topology (Dey et al.)."""
-        c = self.cells.shape[1]
-        omega = -1
-
-        def link(v: int) -> tuple[set, set]:
-            verts, edges = set(), set()
-            for t in self.star_of(v):
-                face = [int(q) for q in self._cells[t] if q != v]
-                verts.update(face)
-                for i in range(len(face)):
-                    for j in range(i + 1, len(face)):
-                        edges.add(tuple(sorted((face[i], face[j]))))
-                for k in range(c):
-                    if self._nbr[t, k] < 0 and self._cells[t, k] != v:  # a boundary facet at v
-                        rest = [int(q) for j, q in enumerate(self._cells[t]) if j != k and q != v]
-                        verts.add(omega)
-                        if c == 4:
-                            edges.update((omega, q) for q in rest)
-            return verts, edges
-
-        va, ea = link(a)
-        vb, eb = link(b)
-        vab, eab = set(), set()
-        for t in self.edge_cells(a, b):
-            rest = [int(q) for q in self._cells[t] if q != a and q != b]
-            vab.update(rest)
-            if len(rest) == 2:
-                eab.add(tuple(sorted(rest)))
-            for k in range(c):
-                if self._nbr[t, k] < 0 and self._cells[t, k] not in (a, b):
-                    vab.add(omega)
-                    if c == 4:
-                        eab.update((omega, q) for q in rest if q != self._cells[t, k])
-        if va & vb != vab:
-            return False
-        return c == 3 or (ea & eb) == eab
+    def _append_vertices(self, x: np.ndarray) -> None:
+        k = len(x)
+        self.points = np.vstack([self.points, x])
+        self.vertex_origin = np.concatenate([self.vertex_origin, np.full(k, -1)])
+        self.alive = np.concatenate([self.alive, np.ones(k, dtype=bool)])
+        for name, fill in (("pinned", False), ("moving", False), ("col", -1)):
+            a = getattr(self, name)
+            setattr(self, name, np.concatenate([a, np.full(k, fill, dtype=a.dtype)]))
 
     # -- validation -------------------------------------------------------------------
     def check(self) -> None:

@@ -89,7 +89,7 @@ def flip_pass(wm: WorkingMesh) -> int:
 
 ops = st.lists(
     st.tuples(
-        st.sampled_from(["split", "collapse", "flip"]),
+        st.sampled_from(["split", "split-batch", "collapse", "collapse-batch", "flip"]),
         st.integers(0, 10**6),
         st.integers(0, 10**6),
         st.floats(0.2, 0.8),
@@ -97,6 +97,23 @@ ops = st.lists(
     min_size=1,
     max_size=25,
 )
+
+NO_METRIC = np.eye(3)[None]
+
+
+def collapse(wm: WorkingMesh, cand) -> int:
+    d = wm.dim
+    return wm.collapse_edges(np.array(cand).reshape(-1, 2), NO_METRIC[:, :d, :d], np.inf)
+
+
+def independent_edges(wm: WorkingMesh, rng) -> np.ndarray:
+    """Edges no two of which share a cell: each cell votes for one of its edges at
+    random, and an edge is taken when all its cells voted for it."""
+    edges, ce = wm.edges()
+    vote = ce[np.arange(wm.m), rng.integers(0, ce.shape[1], wm.m)]
+    cells_of = np.bincount(ce.ravel(), minlength=len(edges))
+    votes = np.bincount(vote, minlength=len(edges))
+    return edges[np.flatnonzero(votes == cells_of)]
 
 
 @pytest.mark.parametrize("dim,k", [(2, 6), (3, 4)])
@@ -107,30 +124,78 @@ def test_any_sequence_of_operations_keeps_the_mesh_valid(dim, k, seed, steps):
     wm.facets_in = len(wm.facets)
     before = measures(wm)
     check_all(wm, before)
+    rng = np.random.default_rng(seed)
     for op, i, j, s in steps:
+        t = i % wm.m
+        a, b = (int(q) for q in wm.cells[t][[j % (dim + 1), (j + 1) % (dim + 1)]])
         if op == "split":
-            t = i % wm.m
-            a, b = (int(q) for q in wm.cells[t][[j % (dim + 1), (j + 1) % (dim + 1)]])
             n0, m0 = len(wm.points), wm.m
-            ne = len(wm.edge_cells(a, b))
-            v = wm.split_edge(a, b, s)
+            ne = int(((wm.cells == a).any(axis=1) & (wm.cells == b).any(axis=1)).sum())
+            (v,) = wm.split_edges(np.array([[a, b]]), s)
             assert v == n0 and wm.m == m0 + ne
             assert np.allclose(wm.points[v], wm.points[a] + s * (wm.points[b] - wm.points[a]))
+        elif op == "split-batch":
+            edges = independent_edges(wm, rng)
+            n0, m0 = len(wm.points), wm.m
+            new = wm.split_edges(edges, s)
+            assert np.array_equal(new, n0 + np.arange(len(edges)))
+            assert wm.m > m0 or not len(edges)
         elif op == "collapse":
-            t = i % wm.m
-            b, a = (int(q) for q in wm.cells[t][[j % (dim + 1), (j + 1) % (dim + 1)]])
             n_alive = int(wm.alive.sum())
-            done = wm.collapse_edge(b, a)
-            assert int(wm.alive.sum()) == n_alive - int(done)
+            done = collapse(wm, [b, a])
+            assert done in (0, 1) and int(wm.alive.sum()) == n_alive - done
+        elif op == "collapse-batch":
+            edges, _ = wm.edges()
+            pick = edges[rng.permutation(len(edges))[: max(1, len(edges) // 3)]]
+            flip = rng.random(len(pick)) < 0.5
+            pick[flip] = pick[flip][:, ::-1]
+            n_alive = int(wm.alive.sum())
+            done = collapse(wm, pick)
+            assert int(wm.alive.sum()) == n_alive - done
         else:
             flip_pass(wm)
         check_all(wm, before)
+        if rng.random() < 0.3:
+            wm.drop_removed()
+            check_all(wm, before)
     # back in the input's frame: the surviving input vertices first, then the new ones
-    pts, cells, origin, vorigin = wm.compact()
+    pts, cells, origin, vorigin, new_id = wm.compact()
+    alive = np.flatnonzero(wm.alive)
+    assert np.array_equal(pts[new_id[alive]], wm.points[alive])
     assert len(pts) == int(wm.alive.sum()) and cells.max() == len(pts) - 1
     old = vorigin >= 0
     assert (np.diff(vorigin[old]) > 0).all() and not np.any(np.diff(old.astype(int)) > 0)
     assert (signed_volumes(pts, cells) > 0).all() and len(origin) == len(cells)
+
+
+def test_a_batch_split_refuses_two_edges_of_one_cell():
+    wm = WorkingMesh(grid_mesh(2, 4, 0))
+    c = wm.cells[0]
+    cells0 = wm.cells.copy()
+    with pytest.raises(ValueError, match="two of the edges"):
+        wm.split_edges(np.array([[c[0], c[1]], [c[1], c[2]]]))
+    with pytest.raises(ValueError, match="no edge"):
+        far = np.argmax(np.linalg.norm(wm.points - wm.points[c[0]], axis=1))
+        wm.split_edges(np.array([[c[0], far]]))
+    assert np.array_equal(cells0, wm.cells)
+
+
+def test_collapses_keep_to_the_metric_length_limit():
+    # a pass collapses many edges, and every edge it makes is at most lmax long
+    mesh = grid_mesh(2, 8, 2)
+    wm = WorkingMesh(mesh)
+    edges, _ = wm.edges()
+    old = {tuple(sorted(e)) for e in wm.vertex_origin[edges].tolist()}
+    lmax = 2.2 / 8
+    done = wm.collapse_edges(edges, np.eye(2)[None], lmax)
+    assert done > 5
+    wm.check()
+    wm.drop_removed()
+    edges, _ = wm.edges()
+    made = [e for e in edges if tuple(sorted(wm.vertex_origin[e].tolist())) not in old]
+    assert made
+    lengths = np.linalg.norm(np.diff(wm.points[np.array(made)], axis=1)[:, 0], axis=1)
+    assert lengths.max() <= lmax * (1 + 1e-12)
 
 
 @pytest.mark.parametrize("dim,k", [(2, 4), (3, 4)])
@@ -147,7 +212,7 @@ def test_collapses_that_would_move_an_interface_or_a_pinned_vertex_are_refused(d
             for a in wm.cells[t]:
                 if a != b and not np.isclose(wm.points[a, 0], 0.5):
                     snapshot = (wm.cells.copy(), wm.points.copy())
-                    assert not wm.collapse_edge(int(b), int(a))
+                    assert collapse(wm, [b, a]) == 0
                     assert np.array_equal(snapshot[0], wm.cells)
                     refused += 1
     assert refused > 0
@@ -157,7 +222,7 @@ def test_collapses_that_would_move_an_interface_or_a_pinned_vertex_are_refused(d
     v = int(inner[0])
     wm.pinned[v] = True
     a = next(int(q) for q in wm.cells[wm.star_of(v)[0]] if q != v)
-    assert not wm.collapse_edge(v, a)
+    assert collapse(wm, [v, a]) == 0
 
 
 def test_collapses_that_would_invert_a_cell_are_refused():
@@ -180,9 +245,9 @@ def test_collapses_that_would_invert_a_cell_are_refused():
             worst = signed_volumes(wm.points, trial).min()
             if worst <= 0:
                 inverting += 1
-                assert not wm.collapse_edge(int(b), int(a))
+                assert collapse(wm, [b, a]) == 0
             elif worst > floor:  # no flattening either: the collapse is made
-                assert wm.collapse_edge(int(b), int(a))
+                assert collapse(wm, [b, a]) == 1
                 wm.check()
     assert inverting > 0
 
@@ -194,8 +259,7 @@ def test_split_then_collapse_gives_back_the_mesh():
     before = measures(wm)
     cells0 = {tuple(sorted(c)) for c in wm.cells.tolist()}
     a, b = (int(q) for q in wm.cells[5][:2])
-    v = wm.split_edge(a, b, 0.5)
-    assert v >= 0
-    assert wm.collapse_edge(v, a)
+    (v,) = wm.split_edges(np.array([[a, b]]))
+    assert collapse(wm, [v, a]) == 1
     check_all(wm, before)
     assert {tuple(sorted(c)) for c in wm.cells.tolist()} == cells0
