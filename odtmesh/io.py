@@ -35,6 +35,7 @@ from .errors import MeshError, OutputError
 from .geometry import facet_keys
 from .mesh import Mesh
 from .simplex import signed_volumes
+from .topology import facet_neighbours
 
 #: cell types odtmesh smooths, by dimension
 SIMPLEX = {2: "triangle", 3: "tetra"}
@@ -108,11 +109,11 @@ def format_suffix(path: str | os.PathLike[str]) -> str:
     return p.suffix
 
 
-def default_output(path: Path) -> Path:
-    """``<stem>.smoothed<suffix>`` beside ``path``, the suffix as ``format_suffix``."""
+def default_output(path: Path, tag: str = "smoothed") -> Path:
+    """``<stem>.<tag><suffix>`` beside ``path``, the suffix as ``format_suffix``."""
     sfx = format_suffix(path)
     stem = path.name[: len(path.name) - len(sfx)] if sfx else path.name
-    return path.with_name(f"{stem}.smoothed{sfx}")
+    return path.with_name(f"{stem}.{tag}{sfx}")
 
 
 def _formats(path: Path) -> list[str]:
@@ -525,8 +526,14 @@ def _to_meshio(mesh: Mesh, fmt: str | None) -> tuple[meshio.Mesh, dict[int, np.n
         m = src.meshio_mesh
         if src.high_order is not None:
             pts = highorder.place(src.high_order, pts, np.asarray(mesh.cells))
-        out_pts = pts if src.extra_columns is None else np.hstack([pts, src.extra_columns])
+        new_points = _NewPoints(mesh, src) if mesh.point_origin is not None else None
+        extra = src.extra_columns
+        if extra is not None and new_points is not None:
+            extra = new_points.data(extra)
+        out_pts = pts if extra is None else np.hstack([pts, extra])
         cells, rows = _blocks(mesh, src)
+        if new_points is not None:
+            cells = [b if i in rows else new_points.block(b) for i, b in enumerate(cells)]
         cell_data = {  # as arrays (meshio's netgen reader gives lists)
             name: [
                 np.asarray(a) if i not in rows else np.asarray(a)[rows[i]]
@@ -543,16 +550,84 @@ def _to_meshio(mesh: Mesh, fmt: str | None) -> tuple[meshio.Mesh, dict[int, np.n
             if not name.startswith("gmsh:")
         }
         point_data = {k: np.asarray(v) for k, v in m.point_data.items() if k != "gmsh:dim_tags"}
+        point_sets = m.point_sets
+        if new_points is not None:
+            point_data = {k: new_points.data(v) for k, v in point_data.items()}
+            point_sets = {k: new_points.point_set(v) for k, v in point_sets.items()}
         kw = {
             "point_data": point_data,
             "cell_data": cell_data,
             "field_data": {k: _field_value(v) for k, v in m.field_data.items()},
-            "point_sets": m.point_sets,
+            "point_sets": point_sets,
             "cell_sets": cell_sets,
         }
     if fmt in NEEDS_3D_POINTS and out_pts.shape[1] == 2:
         out_pts = np.hstack([out_pts, np.zeros((len(out_pts), 1))])
     return meshio.Mesh(out_pts, cells, **kw), rows
+
+
+class _NewPoints:
+    """Point-indexed data of the source for a mesh whose vertices adaptation changed
+    (``Mesh.point_origin``): a kept point keeps its values, a new one gets the linear
+    interpolation of the source's at its position (integer data: the value of the
+    nearest vertex of the source cell it lies in); other cell blocks and point sets are
+    renumbered."""
+
+    def __init__(self, mesh: Mesh, src: Source) -> None:
+        from .fields import locate
+
+        po = np.asarray(mesh.point_origin)
+        self.origin = po
+        self.new = np.flatnonzero(po < 0)
+        n_in = len(src.meshio_mesh.points)
+        self.renumber = np.full(n_in, -1, dtype=np.int64)
+        kept = np.flatnonzero(po >= 0)
+        self.renumber[po[kept]] = kept
+        self.cells_in, self.lam = None, None
+        if len(self.new):
+            pts_in = np.asarray(src.meshio_mesh.points)[:, : mesh.dim]
+            cells_in = np.concatenate([np.asarray(src.meshio_mesh.cells[i].data)
+                                       for i in src.blocks])[:, : mesh.dim + 1]  # fmt: skip
+            cells_in = cells_in.astype(np.int64)
+            # start each walk in the source cell of a cell holding the new point
+            origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
+            first = np.zeros(len(po), dtype=np.int64)
+            cells = np.asarray(mesh.cells)
+            first[cells.ravel()] = np.repeat(origin, cells.shape[1])
+            hint = first[self.new].copy()
+            nbr, _, _ = facet_neighbours(cells_in, len(pts_in))
+            query = np.ascontiguousarray(np.asarray(mesh.points)[self.new], dtype=np.float64)
+            self.lam = locate(np.ascontiguousarray(pts_in, dtype=np.float64), cells_in, nbr,
+                              query, hint)  # fmt: skip
+            self.cells_in = cells_in[hint]
+
+    def data(self, values: np.ndarray) -> np.ndarray:
+        values = np.asarray(values)
+        out = np.empty((len(self.origin), *values.shape[1:]), dtype=values.dtype)
+        kept = self.origin >= 0
+        out[kept] = values[self.origin[kept]]
+        if len(self.new):
+            if np.issubdtype(values.dtype, np.floating) or np.issubdtype(
+                values.dtype, np.complexfloating
+            ):
+                out[self.new] = np.einsum("qk,qk...->q...", self.lam, values[self.cells_in])
+            else:
+                near = self.cells_in[np.arange(len(self.new)), np.argmax(self.lam, axis=1)]
+                out[self.new] = values[near]
+        return out
+
+    def block(self, b: meshio.CellBlock) -> meshio.CellBlock:
+        data = self.renumber[np.asarray(b.data)]
+        if (data < 0).any():  # pinned vertices are never removed: a bug if this happens
+            raise OutputError(f"a {b.type} cell lost one of its vertices")
+        return meshio.CellBlock(b.type, data.astype(np.asarray(b.data).dtype))
+
+    def point_set(self, idx) -> np.ndarray:
+        idx = np.asarray(idx)
+        if idx.dtype == bool:
+            return self.data(idx) & (self.origin >= 0)
+        got = self.renumber[idx]
+        return got[got >= 0]
 
 
 def _field_value(v):
@@ -631,7 +706,7 @@ def verify(mesh: Mesh, path: str | os.PathLike[str]) -> list[str]:
         return [f"it cannot be read back ({exc})"]
     m = src.meshio_mesh
     notes = []
-    if len(back.points) != len(m.points):
+    if len(back.points) != len(m.points) and mesh.point_origin is None:
         notes.append(f"it holds {len(back.points)} points, the input {len(m.points)}")
     simplex = {m.cells[i].type for i in src.blocks}
     count_in: dict[str, int] = {}
@@ -679,7 +754,7 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
     m, rows = _to_meshio(mesh, fmt)
     notes: list[str] = []
     if fmt == "gmsh":
-        if src is not None and src.gmsh is not None:
+        if src is not None and src.gmsh is not None and mesh.point_origin is None:
             g, blocks = src.gmsh, _gmsh_blocks(src.gmsh, m, rows)
         else:
             try:
@@ -729,7 +804,11 @@ def _medit_out(mesh: Mesh, src: Source | None, p: Path) -> tuple[str, list[str]]
     that no longer fit (edges or cells renumbered by transitions or flips)."""
     if src is None or not src.medit or format_suffix(p).lower() != ".mesh":
         return "", []
-    fits = {"vertex": True, "edge": mesh.constrained_origin is None, "cell": mesh.origin is None}
+    fits = {
+        "vertex": mesh.point_origin is None,
+        "edge": mesh.constrained_origin is None and mesh.point_origin is None,
+        "cell": mesh.origin is None,
+    }
     text, dropped = [], []
     for kind, names in MEDIT_KEPT.items():
         for name in names:

@@ -43,6 +43,8 @@ class Mesh:
     ``constrained_origin`` (K,), when boundary transitions edited the constrained edges:
     the row of the source's constrained edges whose line element each one is.
     ``keep_topology``: a reason why smoothing must not flip (None: it may).
+    ``point_origin`` (N,), when adaptation changed the vertices: the source point each
+    point is (-1 for a new one, whose point data ``odtmesh.write`` interpolates).
     """
 
     points: np.ndarray
@@ -56,6 +58,7 @@ class Mesh:
     #: why flips and boundary transitions must keep the connectivity (higher-order
     #: cells, whose other nodes sit on the edges), or None
     keep_topology: str | None = field(default=None, repr=False)
+    point_origin: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
@@ -123,14 +126,26 @@ class Mesh:
         cells: np.ndarray,
         origin: np.ndarray | None = None,
         constrained: tuple[np.ndarray, np.ndarray] | None = None,
+        point_origin: np.ndarray | None = None,
     ) -> Mesh:
         """A mesh like ``template`` with new arrays known to be valid (no checks).
 
         ``origin``: the template's cell each new cell comes from (None: one for one).
-        ``constrained``: new constrained edges and the template's row each comes from."""
+        ``constrained``: new constrained edges and the template's row each comes from.
+        ``point_origin``: the template's point each point is, -1 for new points (None:
+        the template's points, one for one)."""
         m = object.__new__(cls)
-        for name in ("pinned", "constrained", "source", "constrained_origin", "keep_topology"):
+        for name in ("pinned", "constrained", "source", "constrained_origin", "keep_topology",
+                     "point_origin"):  # fmt: skip
             object.__setattr__(m, name, getattr(template, name))
+        if point_origin is not None:
+            po = np.asarray(point_origin, dtype=np.int64)
+            if template.point_origin is not None:
+                po = np.where(po >= 0, np.asarray(template.point_origin)[np.maximum(po, 0)], -1)
+            if template.pinned is not None:
+                pin = np.asarray(template.pinned)[np.maximum(point_origin, 0)] & (point_origin >= 0)
+                object.__setattr__(m, "pinned", _frozen(pin))
+            object.__setattr__(m, "point_origin", _frozen(po))
         if constrained is not None:
             edges, rows = constrained
             if template.constrained_origin is not None:
