@@ -9,6 +9,7 @@ neighbour".
     mesh = odtmesh.read("in.msh")
     result = odtmesh.smooth(mesh, smoother="odt1", metric="iso", sweeps=10)
     odtmesh.write(result.mesh, "out.msh")
+    adapted = odtmesh.adapt(mesh, metric="iso", vertices=10000)  # refine and coarsen
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the names below are loaded on first use (a light `import odtmesh`)
     from . import geometry, metrics, smoothers
+    from .adaptation import AdaptResult, CycleRecord, adapt
     from .driver import Result, SweepRecord, smooth
     from .errors import MeshError, MetricError, OdtmeshError, OutputError
     from .io import read, write
@@ -27,6 +29,9 @@ _WHERE = {
     "geometry": None,
     "metrics": None,
     "smoothers": None,
+    "AdaptResult": "adaptation",
+    "CycleRecord": "adaptation",
+    "adapt": "adaptation",
     "Result": "driver",
     "SweepRecord": "driver",
     "smooth": "driver",
@@ -67,6 +72,8 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
+    "AdaptResult",
+    "CycleRecord",
     "Mesh",
     "MeshError",
     "MetricError",
@@ -75,6 +82,7 @@ __all__ = [
     "Result",
     "SweepRecord",
     "__version__",
+    "adapt",
     "geometry",
     "metrics",
     "read",

@@ -435,6 +435,198 @@ def smooth(
         raise click.exceptions.Exit(1)
 
 
+@cli.command(epilog=EXIT_CODES)
+@click.argument("inp", metavar="INPUT", type=click.Path(path_type=Path))
+@click.option(
+    "--metric",
+    default="iso",
+    show_default=True,
+    callback=_metric_spec,
+    help="The function f whose interpolation error the adapted mesh minimises, as for "
+    "'odtmesh smooth' (iso, quad:, expr:, field:NAME of INPUT as the background mesh).",
+)
+@click.option(
+    "-N",
+    "--vertices",
+    type=int,
+    help="Target vertex count (the result lands within 1-2%). Give this or --error.",
+)
+@click.option(
+    "--error",
+    "error_target",
+    type=float,
+    metavar="TOL",
+    help="Target error Q(T, f, p) as the log measures it. Give this or --vertices.",
+)
+@click.option(
+    "-p",
+    "p",
+    type=click.FloatRange(min=1),
+    default=1.0,
+    show_default=True,
+    help="The L^p norm whose optimal metric det(|H|)^(-1/(2p+n)) |H| (eq. 3) is the target.",
+)
+@click.option(
+    "--cycles",
+    type=click.IntRange(min=1),
+    default=20,
+    show_default=True,
+    help="At most this many cycles of split, collapse, flips and ODT sweeps.",
+)
+@click.option(
+    "-s",
+    "--smoother",
+    type=click.Choice(["odt2", "odt1"]),
+    default="odt2",
+    show_default=True,
+    help="The ODT smoother of each cycle's sweeps.",
+)
+@click.option(
+    "-n",
+    "--sweeps",
+    type=click.IntRange(min=0),
+    default=2,
+    show_default=True,
+    help="ODT sweeps (each with flips) per cycle.",
+)
+@click.option(
+    "--hessian-floor",
+    type=click.FloatRange(0, 1, max_open=True),
+    default=HESSIAN_FLOOR,
+    show_default=True,
+    help="|H| with eigenvalues at least this fraction of its largest.",
+)
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Output mesh [default: <stem>.adapted<suffix> beside INPUT]; the format follows "
+    "the suffix, .msh is gmsh.",
+)
+@click.option("--material", metavar="NAME", help="The integer cell data of the materials, "
+              "as for 'odtmesh smooth'.")  # fmt: skip
+@click.option(
+    "--log",
+    "log_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write one row per cycle (cycle 0 = input): CSV for .csv, JSON Lines for .jsonl.",
+)
+@click.option("--no-timings", is_flag=True, help="Write 0 in the log's seconds column.")
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
+@handle_errors
+def adapt(
+    inp: Path,
+    metric: str,
+    vertices: int | None,
+    error_target: float | None,
+    p: float,
+    cycles: int,
+    smoother: str,
+    sweeps: int,
+    hessian_floor: float,
+    output: Path | None,
+    material: str | None,
+    log_path: Path | None,
+    no_timings: bool,
+    quiet: bool,
+) -> None:
+    """Adapt the triangle or tetrahedral mesh INPUT to f: refine, coarsen, flip and
+    smooth it towards the L^p-optimal metric of f, to a vertex count or an error.
+
+    Each cycle splits the edges longer than sqrt 2 in the target metric (conforming
+    bisection; new boundary and interface vertices on the input's boundary and
+    interfaces), collapses those shorter than 1/sqrt 2 (never inverting a cell, never
+    moving a corner, boundary or interface), flips by the interpolation error of f and
+    makes ODT sweeps. Material labels, cell data, cell sets and tagged line/face
+    elements are kept (a new cell carries its parent's); point data is interpolated at
+    new vertices. Reaching --cycles is not an error: the mesh is written and the summary
+    says why it stopped.
+
+    \b
+    Examples:
+      odtmesh adapt in.msh --vertices 10000                 # isotropic, 10000 vertices
+      odtmesh adapt in.vtu --metric 'expr:exp(-((sqrt(x**2+y**2)-0.5)/0.001)**2)' -N 4000
+      odtmesh adapt in.vtu --metric field:hessian --error 1e-4 --log cycles.csv
+    """
+    from .adaptation import adapt as run_adapt
+    from .report import ADAPT_COLUMNS
+
+    if (vertices is None) == (error_target is None):
+        raise click.UsageError("give exactly one of --vertices and --error")
+    if vertices is not None and vertices <= 0:
+        raise click.BadParameter(f"must be positive, got {vertices}", param_hint="'--vertices'")
+    if error_target is not None and not (0 < error_target < math.inf):
+        raise click.BadParameter(f"must be a positive number, got {error_target}",
+                                 param_hint="'--error'")  # fmt: skip
+    out = output if output is not None else default_output(inp, "adapted")
+    if out.exists() and inp.exists() and out.resolve() == inp.resolve():
+        raise click.BadParameter(f"the output '{out}' would overwrite the input", param_hint="'-o'")
+    try:
+        output_format(out)
+    except OdtmeshError as exc:
+        raise click.BadParameter(str(exc), param_hint="'-o'") from None
+    if log_path is not None and log_kind(log_path) is None:
+        raise click.BadParameter(f"'{log_path}': the log must end in .csv or .jsonl",
+                                 param_hint="'--log'")  # fmt: skip
+    for q in [out] + ([log_path] if log_path else []):
+        parent = q.parent if str(q.parent) else Path(".")
+        if not parent.is_dir():
+            raise OdtmeshError(f"cannot write '{q}': directory '{parent}' does not exist")
+    console = Console(stderr=True, highlight=False)
+    mesh = read(inp, material=material)
+    if not quiet:
+        for note in getattr(mesh.source, "notes", ()):
+            console.print(f"odtmesh: note: {inp}: {note}", soft_wrap=True)
+
+    def progress(rec) -> None:
+        _signals.check()
+        if not quiet:
+            console.print(
+                f"{inp.name}: {rec.stage} {rec.cycle}: {rec.vertices} vertices, split "
+                f"{rec.split}, collapsed {rec.collapsed}, flips {rec.flips}, error "
+                f"{rec.error:.6g}, min angle {rec.min_angle:.2f}, edges in [0.7, 1.4] "
+                f"{100 * rec.in_band:.1f}% ({rec.seconds:.2f} s)",
+                soft_wrap=True,
+            )
+
+    result = run_adapt(mesh, metric, vertices=vertices, error=error_target, p=p, cycles=cycles,
+                       smoother=smoother, sweeps=sweeps, hessian_floor=hessian_floor,
+                       callback=progress)  # fmt: skip
+    _signals.check()
+    lost = write(result.mesh, out)
+    if log_path is not None:
+        meta = {"version": __version__, "command": " ".join(["odtmesh", *sys.argv[1:]])}
+        write_log(result.records, log_path, meta, timings=not no_timings, columns=ADAPT_COLUMNS)
+    if quiet:
+        return
+    for text in lost + verify(result.mesh, out):
+        console.print(f"odtmesh: warning: {out}: {text}", soft_wrap=True)
+    from rich.table import Table
+
+    first, last = result.records[0], result.records[-1]
+    what = "dihedral angle" if result.mesh.dim == 3 else "angle"
+    t = Table(title=f"{inp} -> {out}", title_justify="left")
+    for col, just in (("", "left"), ("before", "right"), ("after", "right")):
+        t.add_column(col, justify=just)
+    t.add_row("vertices", str(first.vertices), str(last.vertices))
+    t.add_row("cells", str(first.cells), str(last.cells))
+    t.add_row("error", f"{first.error:.6g}", f"{last.error:.6g}")
+    t.add_row(f"min {what}", f"{first.min_angle:.2f}", f"{last.min_angle:.2f}")
+    t.add_row("edges in [0.7, 1.4]", f"{100 * first.in_band:.1f}%", f"{100 * last.in_band:.1f}%")
+    t.add_row("max / mean edge length", f"{first.max_length:.3g} / {first.mean_length:.3g}",
+              f"{last.max_length:.3g} / {last.mean_length:.3g}")  # fmt: skip
+    t.add_row("cycles", "", str(last.cycle))
+    t.add_row("time (s)", "", f"{sum(r.seconds for r in result.records):.2f}")
+    info = result.info
+    why = result.stop_reason + (f" ({result.stop_detail})" if result.stop_detail else "")
+    t.caption = (
+        f"target {info['target']}, p = {info['p']:g}; {info['metric']}; error: "
+        f"{info['error_kind']}; edge lengths in the target metric; stopped: {why}"
+    )
+    t.caption_justify = "left"
+    console.print(t)
+
+
 def _p_values(ctx, param, values: tuple[str, ...]) -> list[float]:
     out = []
     for v in values:

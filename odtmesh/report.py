@@ -37,6 +37,23 @@ LOG_COLUMNS = [
     "joined_boundary",
     "stage",
 ]
+#: the adaptation log's columns (``odtmesh.adapt.CycleRecord``)
+ADAPT_COLUMNS = [
+    "cycle",
+    "vertices",
+    "cells",
+    "split",
+    "collapsed",
+    "flips",
+    "moved",
+    "error",
+    "min_angle",
+    "max_length",
+    "mean_length",
+    "in_band",
+    "seconds",
+    "stage",
+]
 LOG_SUFFIXES = {".csv": "csv", ".jsonl": "jsonl", ".ndjson": "jsonl"}
 
 
@@ -52,28 +69,31 @@ def _num(x: Any) -> Any:
 
 
 def format_log(
-    records: Sequence[SweepRecord],
+    records: Sequence[Any],
     kind: str,
     meta: dict[str, str] | None = None,
     timings: bool = True,
+    columns: Sequence[str] = LOG_COLUMNS,
 ) -> str:
-    """The log text: CSV with a header row, or one JSON object per line.
+    """The log text: CSV with a header row, or one JSON object per line; ``columns``
+    of the records (``SweepRecord``: LOG_COLUMNS; ``adapt.CycleRecord``: ADAPT_COLUMNS).
 
-    The sweep-0 row also carries ``meta`` (the odtmesh version and the command) in
+    The first row also carries ``meta`` (the odtmesh version and the command) in
     extra trailing columns/keys; ``timings=False`` writes 0 for the seconds.
     """
     meta = meta or {}
+    columns = list(columns)
     rows = []
     for r in records:
         row = r.as_dict()
         if not timings:
             row["seconds"] = 0.0
         rows.append(row)
-    cols = LOG_COLUMNS + list(meta)
+    cols = columns + list(meta)
     if kind == "jsonl":
         out = []
         for i, r in enumerate(rows):
-            obj = {k: _num(r[k]) for k in LOG_COLUMNS}
+            obj = {k: _num(r[k]) for k in columns}
             if i == 0:
                 obj.update(meta)
             out.append(json.dumps(obj) + "\n")
@@ -82,20 +102,21 @@ def format_log(
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
     for i, r in enumerate(rows):
-        vals = [repr(r[k]) if isinstance(r[k], float) else r[k] for k in LOG_COLUMNS]
+        vals = [repr(r[k]) if isinstance(r[k], float) else r[k] for k in columns]
         w.writerow(vals + [meta[k] if i == 0 else "" for k in meta])
     return buf.getvalue()
 
 
 def write_log(
-    records: Sequence[SweepRecord],
+    records: Sequence[Any],
     path: Path,
     meta: dict[str, str] | None = None,
     timings: bool = True,
+    columns: Sequence[str] = LOG_COLUMNS,
 ) -> None:
     """Write the log atomically; the format follows the suffix (.csv, .jsonl)."""
     kind = log_kind(path) or "csv"
-    write_atomic(path, None, text=format_log(records, kind, meta, timings))
+    write_atomic(path, None, text=format_log(records, kind, meta, timings, columns))
 
 
 class Reporter:

@@ -1,0 +1,402 @@
+"""Adaptation: refinement, coarsening, flips and ODT smoothing towards a target metric.
+
+The target is the L^p-optimal metric of f (eq. (3) of the paper): at each vertex
+H_p = det(|H|)^(-1/(2p+n)) |H|, |H| the Hessian with absolute eigenvalues floored at
+``hessian_floor`` of the largest (``metrics.usable``), times a constant c. A mesh whose
+edges all have unit length in c H_p equidistributes the L^p error of f; c sets how many
+vertices it has. The number of vertices of a unit mesh is about kappa * integral of
+sqrt(det(c H_p)) = kappa c^(n/2) I (kappa = 2/sqrt(3) in 2D, from the area of the unit
+equilateral triangle and two triangles per vertex); each cycle measures kappa on the
+mesh it made and sets c so that the next lands on the requested count, or, for an error
+target, on the count the error's rate N^(-2/n) asks for.
+
+Each cycle:
+
+1. **split** the edges longer than LONG in c H_p (the mean of its ends' tensors), in
+   passes of conforming bisection at the midpoint: each cell takes part in at most one
+   split per pass, that of its longest long edge, and an edge is split when it is the
+   longest of all its cells (so every cell holding it is bisected and the mesh stays
+   conforming). A midpoint of a boundary or interface edge lies on that edge, which is a
+   piece of the input's boundary or interface polyline (surface): collapses never move
+   those, so their edges always are;
+2. **collapse** the edges shorter than SHORT, shortest first (``WorkingMesh.collapse_edges``:
+   no cell inverted or flattened, no new edge longer than LONG, constrained vertices only
+   along one straight line or plane between the same two materials, pinned vertices
+   never);
+3. **flips** by the interpolation error of f and ``sweeps`` ODT sweeps, each followed by
+   flips (``odtmesh.driver``), moving the vertices to where the error of f is smallest.
+
+The adaptation stops when the vertex count (or the error) is on target and a cycle
+splits and collapses little, else after ``cycles`` cycles.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import extensions, refine
+from .driver import _Run
+from .errors import OdtmeshError
+from .geometry import angle_stats
+from .mesh import Mesh
+from .metrics import HESSIAN_FLOOR, Expression, Field, Metric, Quadratic, parse_metric, usable
+from .simplex import signed_volumes
+from .smoothers import get
+from .working import WorkingMesh
+
+#: an edge longer than this in the target metric is split, one shorter than SHORT
+#: collapsed; [SHORT, LONG] = [1/sqrt 2, sqrt 2] is what a split of a long edge and the
+#: collapse of a short one cannot leave behind (MMG's bounds)
+LONG = math.sqrt(2.0)
+SHORT = 1.0 / math.sqrt(2.0)
+#: the band the summary counts edges in
+BAND = (0.7, 1.4)
+#: vertices of a unit mesh per unit of integral sqrt(det M): 2D two triangles of area
+#: sqrt(3)/4 per vertex; 3D about six regular tetrahedra of volume sqrt(2)/12 per vertex
+KAPPA = {2: 2.0 / math.sqrt(3.0), 3: 12.0 / (6.0 * math.sqrt(2.0))}
+#: passes of splits and of collapses within one cycle, at most
+SPLIT_PASSES = 30
+COLLAPSE_PASSES = 6
+#: kappa is measured on meshes with at least this fraction of their edges in BAND
+KAPPA_BAND = 0.9
+#: a vertex count within this fraction of the target is on target
+COUNT_TOLERANCE = 0.015
+#: a cycle that splits and collapses at most this fraction of the vertices changes little
+QUIET = 0.02
+#: flips and moves never make a cell's smallest angle (triangles: in the metric of f;
+#: tetrahedra: dihedral) smaller than min(this, the angle before, in degrees), nor
+#: smaller than the input's worst where that is larger (the driver's angle guard)
+ANGLE_FLOOR = 30.0
+FLOOR_SIN = math.sin(math.radians(ANGLE_FLOOR))
+#: a move may shrink a cell to this fraction of its star's mean and no further (the
+#: smoothing's own floor is 1%: over many cycles that lets clusters of cells shrink)
+MOVE_VOLUME_FRACTION = 0.1
+#: the error-target mode asks for at most this factor more (or fewer) vertices per cycle
+MAX_GROWTH = 8.0
+
+
+@dataclass(frozen=True)
+class CycleRecord:
+    """One row of the adaptation log. Cycle 0 is the input."""
+
+    cycle: int
+    vertices: int
+    cells: int
+    split: int
+    collapsed: int
+    flips: int
+    moved: int
+    #: the error of f (its kind is in the result's info: exact for quadratic f, else
+    #: quadrature)
+    error: float
+    #: smallest angle (3D: dihedral angle), degrees
+    min_angle: float
+    #: edge lengths in the cycle's target metric
+    max_length: float
+    mean_length: float
+    #: fraction of the edges with length in BAND
+    in_band: float
+    seconds: float
+    #: "input", "cycle" or "final" (the smoothing, and for tetrahedra the sliver stage,
+    #: after the last cycle)
+    stage: str = "cycle"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass
+class AdaptResult:
+    """What ``adapt`` returns: the mesh, one record per cycle (0 = input), why it stopped."""
+
+    mesh: Mesh
+    records: list[CycleRecord]
+    #: "converged" (on target, little changing), "cycles" (the limit reached: the target
+    #: is named in ``stop_detail``), "callback"
+    stop_reason: str
+    stop_detail: str = ""
+    info: dict[str, Any] = field(default_factory=dict)
+    input: Mesh | None = None
+
+
+def adapt(
+    mesh: Mesh,
+    metric: Metric | str = "iso",
+    vertices: int | None = None,
+    error: float | None = None,
+    p: float = 1.0,
+    cycles: int = 20,
+    smoother: str = "odt2",
+    sweeps: int = 2,
+    hessian_floor: float = HESSIAN_FLOOR,
+    callback: Callable[[CycleRecord], bool | None] | None = None,
+) -> AdaptResult:
+    """Adapt ``mesh`` to the L^p-optimal metric of f: ``vertices`` vertices (within
+    COUNT_TOLERANCE when it converges) or the error ``error`` (Q(T, f, p) as the log
+    measures it), by cycles of splits, collapses, flips and ``sweeps`` sweeps of
+    ``smoother`` (``odt2`` or ``odt1``); see the module docstring.
+
+    ``metric``: the function f as for ``smooth`` (a spec string: ``iso``, ``quad:``,
+    ``expr:``, ``field:NAME`` read from ``mesh`` as the background mesh). Material
+    labels, cell data and cell sets follow each cell's input cell (a new cell carries its
+    parent's); line/face elements are split with their edge and joined by collapses;
+    point data is interpolated at new vertices when written (``odtmesh.write``).
+    ``callback(record)`` after cycle 0 and each cycle; False stops.
+    """
+    if (vertices is None) == (error is None):
+        raise OdtmeshError("give exactly one target: a vertex count or an error")
+    if vertices is not None:
+        if isinstance(vertices, bool) or not isinstance(vertices, (int, np.integer)):
+            raise OdtmeshError(f"the vertex count must be a whole number, got {vertices!r}")
+        if vertices <= 0:
+            raise OdtmeshError(f"the vertex count must be positive, got {vertices}")
+    if error is not None and not (isinstance(error, (int, float)) and 0 < error < math.inf):
+        raise OdtmeshError(f"the error target must be a positive number, got {error!r}")
+    if not (isinstance(p, (int, float)) and 1 <= p < math.inf):
+        raise OdtmeshError(f"p must be a number >= 1, got {p!r}")
+    if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
+        raise OdtmeshError(f"cycles must be a whole number >= 1, got {cycles!r}")
+    if mesh.keep_topology:
+        raise OdtmeshError(f"adaptation changes the cells, which this mesh cannot: "
+                           f"{mesh.keep_topology}")  # fmt: skip
+    sm = get(smoother)
+    if sm.name not in ("odt1", "odt2"):
+        raise OdtmeshError(f"adaptation smooths by odt1 or odt2, not {sm.name}")
+    if isinstance(metric, str):
+        metric = parse_metric(metric, mesh.dim, mesh, hessian_floor, p)
+    if metric.dim != mesh.dim:
+        raise OdtmeshError(f"the metric is {metric.dim}D but the mesh is {mesh.dim}D")
+
+    t_start = time.perf_counter()
+    dim = mesh.dim
+    wm = WorkingMesh(mesh)
+    fixed = int((~wm.removable() & (np.bincount(wm.cells.ravel(), minlength=len(wm.points)) > 0))
+                .sum())  # fmt: skip
+    if vertices is not None and vertices < fixed:
+        raise OdtmeshError(
+            f"--vertices {vertices} is below the {fixed} vertices no adaptation removes "
+            "(corners, curved boundary and interface vertices, pinned vertices)"
+        )
+    target = _Target(metric, hessian_floor, p)
+    known_f = isinstance(metric, Expression)
+    line_search = sm.minimises_known_f and known_f
+    slivers = dim == 3
+
+    h = target.tensors(wm.points, wm.vertex_origin)
+    density = _unit_count(wm.points, wm.cells, h)
+    kappa = KAPPA[dim]
+    n_now = len(wm.points)
+    goal = vertices if vertices is not None else n_now
+    err0 = metric.error(wm.points, wm.cells, wm.vertex_origin)
+    if error is not None:
+        goal = _count_for_error(n_now, err0, error, dim)
+    scale = (goal / (kappa * density)) ** (2.0 / dim)
+    records = [_record(wm, metric, 0, scale * h, 0, 0, 0, 0, 0.0, "input", err0)]
+    stop, detail = "cycles", ""
+    if callback is not None and callback(records[0]) is False:
+        stop = "callback"
+    for cycle in range(1, cycles + 1 if stop != "callback" else 1):
+        t0 = time.perf_counter()
+        mets = scale * h
+        n_split = n_flip = 0
+        for _ in range(SPLIT_PASSES):
+            picked = _long_edges(wm, mets)
+            if not len(picked):
+                break
+            new = wm.split_edges(picked)
+            h = np.concatenate([h, target.tensors(wm.points[new], None)])
+            mets = scale * h
+            n_split += len(new)
+            n_flip += _flip(wm, metric, mets)
+        n_coll = 0
+        for _ in range(COLLAPSE_PASSES):
+            cand = _short_edges(wm, mets)
+            done = wm.collapse_edges(cand, mets, LONG, FLOOR_SIN) if len(cand) else 0
+            n_coll += done
+            if not done:
+                break
+        wm.drop_removed()
+        exts = extensions.build(mesh, wm, False, 0.0, None, False, False, True)
+        run = _smoothing(wm, metric, line_search, exts)
+        nflips = n_flip + run.flip()
+        moved = 0
+        for _ in range(sweeps):
+            moved += run.sweep(sm)
+            nflips += run.flip()
+        h = target.tensors(wm.points, wm.vertex_origin)
+        density = _unit_count(wm.points, wm.cells, h)
+        n_now = len(wm.points)
+        err = metric.error(wm.points, wm.cells, wm.vertex_origin)
+        rec = _record(wm, metric, cycle, scale * h, n_split, n_coll, nflips, moved,
+                      time.perf_counter() - t0, "cycle", err)  # fmt: skip
+        records.append(rec)
+        if callback is not None and callback(rec) is False:
+            stop = "callback"
+            break
+        # the unit mesh's count per unit of integral, as this cycle made it (once the
+        # mesh is near a unit mesh: during the first refinements it is not)
+        if rec.in_band >= KAPPA_BAND:
+            kappa = n_now / (scale ** (dim / 2.0) * density)
+        if error is not None:
+            goal = _count_for_error(n_now, err, error, dim)
+            on_target = err <= error
+        else:
+            on_target = abs(n_now - goal) <= COUNT_TOLERANCE * goal
+        scale = (goal / (kappa * density)) ** (2.0 / dim)
+        if on_target and n_split + n_coll <= QUIET * n_now:
+            stop = "converged"
+            break
+    if stop == "cycles":
+        if error is not None:
+            detail = f"error {records[-1].error:.4g} (target {error:.4g})"
+        else:
+            detail = f"{records[-1].vertices} vertices (target {vertices})"
+    if stop != "callback":
+        t0 = time.perf_counter()
+        exts = extensions.build(mesh, wm, False, 0.0, None, False, slivers, True)
+        run = _smoothing(wm, metric, line_search, exts)
+        moved, nflips = 0, 0
+        for _ in range(sweeps):
+            moved += run.sweep(sm)
+            nflips += run.flip()
+        for ext in exts:
+            done = ext.finish(run, 0.01)
+            if done is not None:
+                moved, nflips = moved + done[0], nflips + done[1]
+        h = target.tensors(wm.points, wm.vertex_origin)
+        err = metric.error(wm.points, wm.cells, wm.vertex_origin)
+        records.append(_record(wm, metric, records[-1].cycle, scale * h, 0, 0, nflips, moved,
+                               time.perf_counter() - t0, "final", err))  # fmt: skip
+        if callback is not None:
+            callback(records[-1])
+    out = _output(mesh, wm)
+    info = {
+        "smoother": sm.name,
+        "equation": sm.equation,
+        "metric": metric.description,
+        "error_kind": metric.error_kind,
+        "p": p,
+        "target": f"{vertices} vertices" if vertices is not None else f"error {error:g}",
+        "dimension": dim,
+        "fixed_vertices": fixed,
+        "seconds": time.perf_counter() - t_start,
+    }
+    return AdaptResult(out, records, stop, detail, info, mesh)
+
+
+def _smoothing(wm: WorkingMesh, metric: Metric, line_search: bool, exts) -> _Run:
+    """The driver's run on the working mesh as it now is, its angle guard at ANGLE_FLOOR."""
+    run = _Run(wm, metric, None, line_search, exts, guard=True)
+    run.floor_cos = min(run.floor_cos, math.cos(math.radians(ANGLE_FLOOR)))
+    run.frac = MOVE_VOLUME_FRACTION
+    return run
+
+
+class _Target:
+    """The unscaled target tensors H_p at points (eq. (3), with the Hessian floor)."""
+
+    def __init__(self, metric: Metric, floor: float, p: float) -> None:
+        self.metric, self.floor, self.p = metric, floor, p
+
+    def tensors(self, points: np.ndarray, ids: np.ndarray | None) -> np.ndarray:
+        m = self.metric
+        n, d = points.shape
+        if isinstance(m, Quadratic):
+            one = usable(m.hessian[None], self.floor, self.p)
+            return np.broadcast_to(one, (n, d, d)).copy()
+        if isinstance(m, Expression):
+            return usable(m.fn.hessians(points), self.floor, self.p)
+        if isinstance(m, Field):  # the background's tensors are already usable H_p
+            return np.asarray(m.vertex_tensors(points, None), dtype=np.float64)
+        raise OdtmeshError(f"adaptation cannot use the metric {m!r}")
+
+
+def _unit_count(points: np.ndarray, cells: np.ndarray, h: np.ndarray) -> float:
+    """The integral of sqrt(det H) over the mesh (the vertex values averaged per cell)."""
+    root = np.sqrt(np.maximum(np.linalg.det(h), 0.0))
+    vol = np.abs(signed_volumes(points, cells))
+    return float(vol @ root[cells].mean(axis=1))
+
+
+def _count_for_error(n: int, err: float, target: float, dim: int) -> float:
+    """The vertex count at which the error, falling as N^(-2/n), reaches ``target``."""
+    if not err > 0:
+        return float(n)
+    want = n * (err / target) ** (dim / 2.0)
+    return float(min(max(want, n / MAX_GROWTH), n * MAX_GROWTH))
+
+
+def _flip(wm: WorkingMesh, metric: Metric, mets: np.ndarray) -> int:
+    """A pass of flips by the error of f between split passes, guarded in the target
+    metric at ANGLE_FLOOR (the driver's flips come with the sweeps)."""
+    fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+    return wm.flip(
+        np.ascontiguousarray(fd.hessians, dtype=np.float64),
+        np.ascontiguousarray(fd.values, dtype=np.float64),
+        np.ascontiguousarray(fd.convex),
+        np.ascontiguousarray(mets, dtype=np.float64),
+        math.cos(math.radians(ANGLE_FLOOR)),
+        3 * wm.m,
+    )
+
+
+#: a cell flatter than this (volume over its longest edge to the power d) is not split
+FLAT_CELL = 1e-9
+
+
+def _long_edges(wm: WorkingMesh, mets: np.ndarray) -> np.ndarray:
+    """The edges of one pass of conforming bisection: those longer than LONG that are
+    the longest long edge of every cell holding them (and of no nearly flat cell)."""
+    edges, ce = wm.edges()
+    length = refine.edge_lengths(wm.points, mets, edges)
+    long = length > LONG
+    cells = wm.cells
+    span = np.linalg.norm(wm.points[edges[:, 0]] - wm.points[edges[:, 1]], axis=1)
+    vol = signed_volumes(wm.points, cells)
+    flat = vol <= FLAT_CELL * span[ce].max(axis=1) ** wm.dim
+    if flat.any():
+        long[ce[flat].ravel()] = False
+    if not long.any():
+        return edges[:0]
+    lc = np.where(long[ce], length[ce], -1.0)
+    best = ce[np.arange(len(ce)), np.argmax(lc, axis=1)]
+    has = lc.max(axis=1) > 0
+    votes = np.bincount(best[has], minlength=len(edges))
+    cells_of = np.bincount(ce.ravel(), minlength=len(edges))
+    return edges[long & (votes == cells_of)]
+
+
+def _short_edges(wm: WorkingMesh, mets: np.ndarray) -> np.ndarray:
+    """Collapse candidates (b, a), shortest edge first, both directions of each."""
+    edges, _ = wm.edges()
+    length = refine.edge_lengths(wm.points, mets, edges)
+    short = np.flatnonzero(length < SHORT)
+    short = short[np.argsort(length[short], kind="stable")]
+    e = edges[short]
+    return np.stack([e, e[:, ::-1]], axis=1).reshape(-1, 2)
+
+
+def _record(wm, metric, cycle, mets, split, collapsed, flips, moved, seconds, stage, err):
+    lo, _, _ = angle_stats(wm.points, wm.cells)
+    edges, _ = wm.edges()
+    length = refine.edge_lengths(wm.points, np.ascontiguousarray(mets), edges)
+    in_band = float(np.mean((length >= BAND[0]) & (length <= BAND[1])))
+    return CycleRecord(
+        cycle, int(len(wm.points)), int(wm.m), int(split), int(collapsed), int(flips),
+        int(moved), float(err), float(lo), float(length.max()), float(length.mean()),
+        in_band, float(seconds), stage,
+    )  # fmt: skip
+
+
+def _output(mesh: Mesh, wm: WorkingMesh) -> Mesh:
+    """The adapted mesh in the input's frame: surviving input vertices first (in their
+    order), then the new ones; each cell with its input cell."""
+    points, cells, origin, vorigin, new_id = wm.compact()
+    facets = (new_id[wm.facets], wm.facet_origin) if wm.facets_edited else None
+    return Mesh._trusted(mesh, points, cells, origin, facets, point_origin=vorigin)

@@ -1,0 +1,239 @@
+"""Adaptation (``odtmesh adapt``): the target metric, vertex counts, what is kept, the log,
+and bad input."""
+
+from __future__ import annotations
+
+import csv
+import math
+import shutil
+from pathlib import Path
+
+import meshio
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from reference import signed_volumes
+from test_working import grid_mesh
+
+import odtmesh
+from odtmesh.adaptation import _Target, adapt
+from odtmesh.cli import cli
+from odtmesh.geometry import triangle_angles
+from odtmesh.metrics import parse_metric
+
+ROOT = Path(__file__).resolve().parents[1]
+SQUARE = ROOT / "sample_meshes" / "square.vtu"
+TWO = ROOT / "sample_meshes" / "two_materials.msh"
+
+
+def run(*args):
+    return CliRunner().invoke(cli, ["adapt", *map(str, args)])
+
+
+def test_the_target_is_the_lp_optimal_metric_of_eq_3():
+    # f = 3x^2 + y^2 + x^2 y^2 / 2 at (1, 2): f_xx = 6 + y^2, f_xy = 2xy, f_yy = 2 + x^2,
+    # H = [[10, 4], [4, 3]], positive definite (eigenvalues about 11.8 and 1.2: the floor
+    # 1e-3 is not active), det 14; p = 2, n = 2: H_p = 14^(-1/6) H
+    met = parse_metric("expr:3*x^2 + y^2 + x^2*y^2/2", 2, None, 1e-3, 2.0)
+    got = _Target(met, 1e-3, 2.0).tensors(np.array([[1.0, 2.0]]), None)[0]
+    want = 14.0 ** (-1.0 / (2 * 2.0 + 2)) * np.array([[10.0, 4.0], [4.0, 3.0]])
+    assert np.allclose(got, want, rtol=1e-12)
+    # a constant Hessian: the same tensor everywhere
+    iso = _Target(parse_metric("iso", 3), 1e-3, 1.0).tensors(np.zeros((4, 3)), None)
+    assert np.allclose(iso, 2.0 ** (1 - 3 / 5) * np.eye(3))
+
+
+def boundary_ok(points: np.ndarray, cells: np.ndarray) -> bool:
+    """Every boundary edge of the result lies on the unit square's boundary."""
+    e = np.sort(np.vstack([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]]), axis=1)
+    u, c = np.unique(e, axis=0, return_counts=True)
+    b = np.unique(u[c == 1])
+    x = points[b]
+    on = np.isclose(x[:, 0], 0, atol=1e-14) | np.isclose(x[:, 0], 1, atol=1e-14)
+    on |= np.isclose(x[:, 1], 0, atol=1e-14) | np.isclose(x[:, 1], 1, atol=1e-14)
+    return bool(on.all())
+
+
+def test_isotropic_adaptation_lands_on_the_count_with_good_angles(tmp_path):
+    mesh = odtmesh.read(SQUARE)
+    res = adapt(mesh, "iso", vertices=2500)
+    pts, cells = np.asarray(res.mesh.points), np.asarray(res.mesh.cells)
+    assert abs(len(pts) - 2500) <= 0.02 * 2500
+    vol = signed_volumes(pts, cells)
+    assert vol.min() > 0 and vol.sum() == pytest.approx(1.0, abs=1e-12)
+    assert triangle_angles(pts, cells).min() >= 30.0
+    assert boundary_ok(pts, cells)
+    assert res.stop_reason == "converged"
+    rec = res.records
+    assert rec[0].stage == "input" and rec[0].vertices == 437
+    assert rec[-1].stage == "final" and rec[-1].vertices == len(pts)
+    assert rec[-1].in_band > 0.95 and rec[-1].error < rec[0].error / 5
+    # the four corners are kept, and every surviving input vertex is where it was (the
+    # boundary does not move)
+    assert {(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)} <= set(map(tuple, pts.tolist()))
+
+
+def test_an_error_target_is_reached():
+    mesh = odtmesh.read(SQUARE)
+    res = adapt(mesh, "quad:20,0,2", error=2e-4)
+    assert res.records[-1].error <= 2e-4
+    assert res.stop_reason == "converged"
+    # about the count the rate N^-1 gives: fewer vertices than a tenth of the error needs
+    assert res.records[-1].vertices < 3 * res.records[1].vertices
+
+
+def test_an_anisotropic_layer_gets_its_vertices_in_the_layer():
+    mesh = odtmesh.read(SQUARE)
+    spec = "expr:exp(-((x-0.5)/0.02)^2) + 0.5*(x^2+y^2)"
+    res = adapt(mesh, spec, vertices=1500)
+    pts = np.asarray(res.mesh.points)
+    assert abs(len(pts) - 1500) <= 0.02 * 1500
+    assert signed_volumes(pts, np.asarray(res.mesh.cells)).min() > 0
+    near = np.abs(pts[:, 0] - 0.5) < 0.05  # a tenth of the square's width
+    assert near.mean() > 0.3
+    # fewer vertices, lower error than smoothing alone on the same count cannot match:
+    # the adapted error is below the input's by far
+    assert res.records[-1].error < res.records[0].error / 10
+
+
+def test_tetrahedra_are_adapted_within_the_cube():
+    mesh = grid_mesh(3, 4, 5, jitter=0.2)
+    flat = odtmesh.Mesh(mesh.points, mesh.cells)  # one material
+    res = adapt(flat, "iso", vertices=400, sweeps=1)
+    pts, cells = np.asarray(res.mesh.points), np.asarray(res.mesh.cells)
+    assert abs(len(pts) - 400) <= 0.03 * 400
+    vol = signed_volumes(pts, cells)
+    assert vol.min() > 0 and vol.sum() == pytest.approx(1.0, abs=1e-12)
+    assert ((pts >= -1e-15) & (pts <= 1 + 1e-15)).all()
+
+
+def test_materials_interfaces_and_tags_are_kept(tmp_path):
+    src = tmp_path / "two.msh"
+    shutil.copy(TWO, src)
+    before = src.read_bytes()
+    out = tmp_path / "out.msh"
+    # a layer across the curved interface (the disc of radius 0.3 at (0.5, 0.5))
+    r = run(src, "-N", 4000, "--metric", "expr:exp(-((x-0.5)/0.05)^2)+0.5*(x^2+y^2)",
+            "-o", out, "-q")  # fmt: skip
+    assert r.exit_code == 0, r.stderr
+    assert src.read_bytes() == before
+    a, b = odtmesh.read(src), odtmesh.read(out)
+    assert abs(len(b.points) - 4000) <= 0.02 * 4000
+    for lab in np.unique(a.labels):
+        va = signed_volumes(a.points, a.cells)[a.labels == lab].sum()
+        vb = signed_volumes(b.points, b.cells)[b.labels == lab].sum()
+        assert vb == pytest.approx(va, rel=2.5e-3)
+    # interface vertices lie on the input's interface polyline
+    m_in = meshio.read(src)
+    m_out = meshio.read(out)
+
+    def lines(m, tag):
+        phys = m.cell_data_dict["gmsh:physical"]["line"]
+        return m.cells_dict["line"][phys == tag]
+
+    seg = np.asarray(m_in.points)[lines(m_in, 20)][:, :, :2]
+    verts = np.asarray(m_out.points)[np.unique(lines(m_out, 20))][:, :2]
+    a0, d = seg[:, 0], seg[:, 1] - seg[:, 0]
+    s = np.clip(np.einsum("vsd,sd->vs", verts[:, None] - a0[None], d) / (d * d).sum(1), 0, 1)
+    dist = np.linalg.norm(verts[:, None] - (a0[None] + s[..., None] * d[None]), axis=2).min(1)
+    assert dist.max() < 1e-12
+    # the physical curves were split with their tags: more lines, the same two tags
+    assert len(lines(m_out, 20)) > len(lines(m_in, 20))
+    assert len(lines(m_out, 10)) > len(lines(m_in, 10))
+    gmsh = pytest.importorskip("gmsh")
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(out))
+        assert len(gmsh.model.mesh.getNodes()[0]) == len(m_out.points)
+        assert {t for _, t in gmsh.model.getPhysicalGroups()} == {1, 2, 10, 20}
+    finally:
+        gmsh.finalize()
+
+
+def test_point_and_cell_data_follow(tmp_path):
+    m = meshio.read(SQUARE)
+    pts = np.asarray(m.points)
+    tri = m.cells_dict["triangle"]
+    cen = pts[tri].mean(axis=1)
+    m = meshio.Mesh(
+        pts,
+        [("triangle", tri)],
+        point_data={"u": 2 * pts[:, 0] + 3 * pts[:, 1], "id": np.arange(len(pts))},
+        cell_data={
+            "region": [np.where(cen[:, 0] < 0.5, 1, 2)],
+            "heat": [cen[:, 1].copy()],
+        },  # fmt: skip
+    )
+    src = tmp_path / "in.vtu"
+    meshio.write(src, m)
+    out = tmp_path / "out.vtu"
+    r = run(src, "-N", 1200, "-o", out, "-q", "--log", tmp_path / "log.csv")
+    assert r.exit_code == 0, r.stderr
+    back = meshio.read(out)
+    p = np.asarray(back.points)
+    assert len(p) > 1000
+    # the same adaptation through the library tells which points are new (the output
+    # keeps its order: surviving input points first, then the new ones)
+    res = adapt(odtmesh.read(src), "iso", vertices=1200)
+    assert np.array_equal(np.asarray(res.mesh.points), p[:, :2])
+    po = np.asarray(res.mesh.point_origin)
+    new, kept = po < 0, po >= 0
+    assert new.sum() > 500 and np.all(np.diff(np.flatnonzero(kept)) == 1)
+    u = back.point_data["u"]
+    assert np.allclose(u[new], 2 * p[new, 0] + 3 * p[new, 1], atol=1e-12)  # interpolated
+    assert np.array_equal(u[kept], (2 * pts[:, 0] + 3 * pts[:, 1])[po[kept]])  # kept
+    ids = back.point_data["id"]
+    assert np.array_equal(ids[kept], po[kept])
+    assert np.isin(ids[new], np.arange(len(pts))).all()  # integer data: a source vertex's
+    # region: cells keep their parent's (a label): the interface x = 0.5 is not straight
+    # in the input, but every cell lies on its material's side of the input's interface
+    assert set(np.unique(back.cell_data["region"][0])) == {1, 2}
+    rows = list(csv.DictReader((tmp_path / "log.csv").read_text().splitlines()))
+    assert rows[0]["cycle"] == "0" and rows[0]["stage"] == "input"
+    assert rows[-1]["stage"] == "final" and int(rows[-1]["vertices"]) == len(p)
+    assert {"split", "collapsed", "flips", "moved", "error", "min_angle", "max_length",
+            "mean_length", "in_band", "seconds"} <= set(rows[0])  # fmt: skip
+
+
+def test_the_cycle_limit_is_not_an_error(tmp_path):
+    out = tmp_path / "out.vtu"
+    r = run(SQUARE, "-N", 5000, "--cycles", 1, "-o", out)
+    assert r.exit_code == 0, r.stderr
+    assert out.exists()
+    assert "stopped: cycles" in " ".join(r.stderr.split())
+
+
+@pytest.mark.parametrize(
+    "args,code,text",
+    [
+        (["-N", 100, "--error", 1e-3], 2, "exactly one"),
+        ([], 2, "exactly one"),
+        (["-N", 0], 2, "positive"),
+        (["-N", -5], 2, "positive"),
+        (["--error", 0], 2, "positive"),
+        (["--error", -1], 2, "positive"),
+        (["-N", 3], 1, "below the 4 vertices"),
+        (["-N", 100, "--metric", "expr:log(x-2)"], 1, "not finite"),
+        (["-N", 100, "--metric", "field:nothing"], 1, "nothing"),
+    ],
+)
+def test_bad_input_is_refused_and_nothing_written(tmp_path, args, code, text):
+    src = tmp_path / "in.vtu"
+    shutil.copy(SQUARE, src)
+    r = run(src, *args, "-o", tmp_path / "out.vtu")
+    assert r.exit_code == code, r.output
+    assert text in r.stderr
+    if code == 1:
+        assert r.stderr.startswith("odtmesh: error:") and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out.vtu").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.vtu"]
+
+
+def test_library_arguments_are_checked():
+    mesh = odtmesh.read(SQUARE)
+    for kw in ({"vertices": 10, "error": 1.0}, {}, {"vertices": 1.5}, {"error": math.inf},
+               {"vertices": 100, "p": 0.5}, {"vertices": 100, "cycles": 0},
+               {"vertices": 100, "smoother": "laplace"}):  # fmt: skip
+        with pytest.raises(odtmesh.OdtmeshError):
+            adapt(mesh, "iso", **kw)
