@@ -45,7 +45,16 @@ from .driver import _Run
 from .errors import OdtmeshError
 from .geometry import angle_stats
 from .mesh import Mesh
-from .metrics import HESSIAN_FLOOR, Expression, Field, Metric, Quadratic, parse_metric, usable
+from .metrics import (
+    HESSIAN_FLOOR,
+    Expression,
+    Field,
+    FlipData,
+    Metric,
+    Quadratic,
+    parse_metric,
+    usable,
+)
 from .simplex import signed_volumes
 from .smoothers import get
 from .working import WorkingMesh
@@ -63,12 +72,14 @@ KAPPA = {2: 2.0 / math.sqrt(3.0), 3: 12.0 / (6.0 * math.sqrt(2.0))}
 #: passes of splits and of collapses within one cycle, at most
 SPLIT_PASSES = 30
 COLLAPSE_PASSES = 6
+#: the closing sweeps (with flips) after the last cycle, at least
+FINAL_SWEEPS = 6
 #: kappa is measured on meshes with at least this fraction of their edges in BAND
 KAPPA_BAND = 0.9
 #: a vertex count within this fraction of the target is on target
 COUNT_TOLERANCE = 0.015
 #: a cycle that splits and collapses at most this fraction of the vertices changes little
-QUIET = 0.02
+QUIET = 0.05
 #: flips and moves never make a cell's smallest angle (triangles: in the metric of f;
 #: tetrahedra: dihedral) smaller than min(this, the angle before, in degrees), nor
 #: smaller than the input's worst where that is larger (the driver's angle guard)
@@ -205,6 +216,7 @@ def adapt(
         t0 = time.perf_counter()
         mets = scale * h
         n_split = n_flip = 0
+        fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
         for _ in range(SPLIT_PASSES):
             picked = _long_edges(wm, mets)
             if not len(picked):
@@ -213,7 +225,8 @@ def adapt(
             h = np.concatenate([h, target.tensors(wm.points[new], None)])
             mets = scale * h
             n_split += len(new)
-            n_flip += _flip(wm, metric, mets)
+            fd = _extend(fd, metric, wm.points[new])
+            n_flip += _flip(wm, fd, mets)
         n_coll = 0
         for _ in range(COLLAPSE_PASSES):
             cand = _short_edges(wm, mets)
@@ -262,7 +275,7 @@ def adapt(
         exts = extensions.build(mesh, wm, False, 0.0, None, False, slivers, True)
         run = _smoothing(wm, metric, line_search, exts)
         moved, nflips = 0, 0
-        for _ in range(sweeps):
+        for _ in range(max(sweeps, FINAL_SWEEPS)):
             moved += run.sweep(sm)
             nflips += run.flip()
         for ext in exts:
@@ -332,10 +345,21 @@ def _count_for_error(n: int, err: float, target: float, dim: int) -> float:
     return float(min(max(want, n / MAX_GROWTH), n * MAX_GROWTH))
 
 
-def _flip(wm: WorkingMesh, metric: Metric, mets: np.ndarray) -> int:
+def _extend(fd: FlipData, metric: Metric, new_points: np.ndarray) -> FlipData:
+    """The flip data with the new vertices' appended (per-vertex data only)."""
+    if fd.hessians.shape[0] == 1 and not len(fd.values):
+        return fd  # one Hessian everywhere
+    more = metric.flip_data(new_points, None, None)
+    return FlipData(
+        np.concatenate([fd.hessians, more.hessians]),
+        np.concatenate([fd.values, more.values]),
+        np.concatenate([fd.convex, more.convex]),
+    )
+
+
+def _flip(wm: WorkingMesh, fd: FlipData, mets: np.ndarray) -> int:
     """A pass of flips by the error of f between split passes, guarded in the target
     metric at ANGLE_FLOOR (the driver's flips come with the sweeps)."""
-    fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
     return wm.flip(
         np.ascontiguousarray(fd.hessians, dtype=np.float64),
         np.ascontiguousarray(fd.values, dtype=np.float64),
@@ -347,7 +371,7 @@ def _flip(wm: WorkingMesh, metric: Metric, mets: np.ndarray) -> int:
 
 
 #: a cell flatter than this (volume over its longest edge to the power d) is not split
-FLAT_CELL = 1e-9
+FLAT_CELL = 1e-4
 
 
 def _long_edges(wm: WorkingMesh, mets: np.ndarray) -> np.ndarray:

@@ -85,9 +85,9 @@ def test_an_error_target_is_reached():
 def test_an_anisotropic_layer_gets_its_vertices_in_the_layer():
     mesh = odtmesh.read(SQUARE)
     spec = "expr:exp(-((x-0.5)/0.02)^2) + 0.5*(x^2+y^2)"
-    res = adapt(mesh, spec, vertices=1500)
+    res = adapt(mesh, spec, vertices=1000)
     pts = np.asarray(res.mesh.points)
-    assert abs(len(pts) - 1500) <= 0.02 * 1500
+    assert abs(len(pts) - 1000) <= 0.02 * 1000
     assert signed_volumes(pts, np.asarray(res.mesh.cells)).min() > 0
     near = np.abs(pts[:, 0] - 0.5) < 0.05  # a tenth of the square's width
     assert near.mean() > 0.3
@@ -113,12 +113,12 @@ def test_materials_interfaces_and_tags_are_kept(tmp_path):
     before = src.read_bytes()
     out = tmp_path / "out.msh"
     # a layer across the curved interface (the disc of radius 0.3 at (0.5, 0.5))
-    r = run(src, "-N", 4000, "--metric", "expr:exp(-((x-0.5)/0.05)^2)+0.5*(x^2+y^2)",
-            "-o", out, "-q")  # fmt: skip
+    r = run(src, "-N", 2500, "--metric", "expr:exp(-((x-0.5)/0.05)^2)+0.5*(x^2+y^2)",
+            "-s", "odt1", "-o", out, "-q")  # fmt: skip
     assert r.exit_code == 0, r.stderr
     assert src.read_bytes() == before
     a, b = odtmesh.read(src), odtmesh.read(out)
-    assert abs(len(b.points) - 4000) <= 0.02 * 4000
+    assert abs(len(b.points) - 2500) <= 0.02 * 2500
     for lab in np.unique(a.labels):
         va = signed_volumes(a.points, a.cells)[a.labels == lab].sum()
         vb = signed_volumes(b.points, b.cells)[b.labels == lab].sum()
