@@ -52,11 +52,12 @@ from odtmesh.simplex import signed_volumes  # noqa: E402
 LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.001)**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
 SPHERE = ("exp(-((sqrt((x-0.5)**2+(y-0.5)**2+(z-0.5)**2)-0.5)/0.02)**2)"
           "+0.5*((x-0.5)**2+(y-0.5)**2+(z-0.5)**2)")  # fmt: skip
+#: name: (dimension, metric, vertices, odtmesh's smoother: the paper's odt2 for its example)
 CASES = {
-    "layer4000": (2, "expr:" + LAYER, 4000),
-    "layer16000": (2, "expr:" + LAYER, 16000),
-    "iso": (2, "iso", 10000),
-    "sphere": (3, "expr:" + SPHERE, 20000),
+    "layer4000": (2, "expr:" + LAYER, 4000, "odt2"),
+    "layer16000": (2, "expr:" + LAYER, 16000, "odt2"),
+    "iso": (2, "iso", 10000, "odt1"),
+    "sphere": (3, "expr:" + SPHERE, 20000, "odt1"),
 }
 MMG_ROUNDS = 6
 #: quadrature levels of the error (2D, 3D)
@@ -148,13 +149,13 @@ def describe(name, spec, pts, cells, seconds) -> dict:
 
 
 def run_case(name: str) -> list[dict]:
-    d, spec, count = CASES[name]
+    d, spec, count, smoother = CASES[name]
     mesh = cube_mesh() if d == 3 else odtmesh.read(ROOT / "sample_meshes/square.vtu")
     t0 = time.perf_counter()
-    res = adapt(mesh, spec, vertices=count)
+    res = adapt(mesh, spec, vertices=count, smoother=smoother)
     t_odt = time.perf_counter() - t0
     pts, cells = np.asarray(res.mesh.points), np.asarray(res.mesh.cells)
-    rows = [describe("odtmesh adapt", spec, pts, cells, t_odt)]
+    rows = [describe(f"odtmesh adapt -s {smoother}", spec, pts, cells, t_odt)]
     mp, mc, t_mmg = mmg(mesh, spec, len(pts))
     rows.append(describe("MMG" + ("2D" if d == 2 else "3D"), spec, mp, mc, t_mmg))
     for r in rows:

@@ -143,7 +143,7 @@ def adapt(
     error: float | None = None,
     p: float = 1.0,
     cycles: int = 20,
-    smoother: str = "odt2",
+    smoother: str = "odt1",
     sweeps: int = 2,
     hessian_floor: float = HESSIAN_FLOOR,
     callback: Callable[[CycleRecord], bool | None] | None = None,
@@ -151,7 +151,8 @@ def adapt(
     """Adapt ``mesh`` to the L^p-optimal metric of f: ``vertices`` vertices (within
     COUNT_TOLERANCE when it converges) or the error ``error`` (Q(T, f, p) as the log
     measures it), by cycles of splits, collapses, flips and ``sweeps`` sweeps of
-    ``smoother`` (``odt2`` or ``odt1``); see the module docstring.
+    ``smoother`` (``odt1``, or ``odt2``: with an ``expr:`` f each step by the true
+    local error, several times slower); see the module docstring.
 
     ``metric``: the function f as for ``smooth`` (a spec string: ``iso``, ``quad:``,
     ``expr:``, ``field:NAME`` read from ``mesh`` as the background mesh). Material

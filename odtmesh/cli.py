@@ -120,7 +120,9 @@ def cli() -> None:
     """Improve simplicial meshes by optimal Delaunay triangulation (ODT) smoothing.
 
     Implements the smoothers of L. Chen and J. Xu, "Mesh smoothing schemes based on
-    optimal Delaunay triangulations" (IMR 2004). Run 'odtmesh smooth --help' to start.
+    optimal Delaunay triangulations" (IMR 2004), and adaptation by refinement,
+    coarsening, swaps and ODT smoothing. Run 'odtmesh smooth --help' or
+    'odtmesh adapt --help' to start.
     """
 
 
@@ -476,10 +478,12 @@ def smooth(
 @click.option(
     "-s",
     "--smoother",
-    type=click.Choice(["odt2", "odt1"]),
-    default="odt2",
+    type=click.Choice(["odt1", "odt2"]),
+    default="odt1",
     show_default=True,
-    help="The ODT smoother of each cycle's sweeps.",
+    help="The ODT smoother of each cycle's sweeps: odt1 (eq. 16), or odt2 (eq. 19, the "
+    "paper's for its third example: with an expr: metric each step by the true local L1 "
+    "error, several times slower).",
 )
 @click.option(
     "-n",
