@@ -10,7 +10,10 @@ Cases (from sample_meshes/square.vtu unless said otherwise):
   + 0.5 r^2, r the distance to (-0.1, -0.1), eps = 1e-3, p = 1;
 - ``iso``: f = |x|^2, 10000 vertices;
 - ``sphere``: the unit cube (8^3 boxes of six tetrahedra, interior jittered), f a spherical layer
-  exp(-((r - 0.5)/0.02)^2) + 0.5 r^2 around the cube's centre, 20000 vertices.
+  exp(-((r - 0.5)/0.02)^2) + 0.5 r^2 around the cube's centre, 20000 vertices
+  (``sphere5000``: 5000).
+
+Progress goes to stderr, one line per odtmesh cycle.
 
 MMG gets the same target as odtmesh: the L^p-optimal metric of f (eq. (3):
 det(|H|)^(-1/(2p+n)) |H| with the Hessian floor 1e-3), from the exact Hessian at its
@@ -58,6 +61,7 @@ CASES = {
     "layer16000": (2, "expr:" + LAYER, 16000, "odt2"),
     "iso": (2, "iso", 10000, "odt1"),
     "sphere": (3, "expr:" + SPHERE, 20000, "odt1"),
+    "sphere5000": (3, "expr:" + SPHERE, 5000, "odt1"),
 }
 MMG_ROUNDS = 6
 #: quadrature levels of the error (2D, 3D)
@@ -152,7 +156,9 @@ def run_case(name: str) -> list[dict]:
     d, spec, count, smoother = CASES[name]
     mesh = cube_mesh() if d == 3 else odtmesh.read(ROOT / "sample_meshes/square.vtu")
     t0 = time.perf_counter()
-    res = adapt(mesh, spec, vertices=count, smoother=smoother)
+    res = adapt(mesh, spec, vertices=count, smoother=smoother, callback=lambda r: print(
+        f"{name}: cycle {r.cycle} {r.stage} {r.vertices} vertices {r.seconds:.1f} s",
+        file=sys.stderr, flush=True))  # fmt: skip
     t_odt = time.perf_counter() - t0
     pts, cells = np.asarray(res.mesh.points), np.asarray(res.mesh.cells)
     rows = [describe(f"odtmesh adapt -s {smoother}", spec, pts, cells, t_odt)]
@@ -180,7 +186,7 @@ def table(rows: list[dict]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--cases", default="layer4000,layer16000,iso,sphere")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args()
     rows = []

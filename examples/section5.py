@@ -29,7 +29,10 @@ from odtmesh.plots import draw_mesh  # noqa: E402
 from odtmesh.quality import interpolation_errors  # noqa: E402
 
 DOCS = ROOT / "docs"
-LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.05)**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
+#: the paper's third example: an interior layer of width 1e-3 around r = 0.5
+LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.001)**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
+#: the zoom on the layer (a window around the point of the circle on the diagonal)
+ZOOM = (-0.1 + 0.5 / 2**0.5 - 0.02, -0.1 + 0.5 / 2**0.5 + 0.02)
 
 
 def save(fig, name):
@@ -109,23 +112,19 @@ def main() -> None:
     save(fig, "figure8.png")
 
     f = Function(LAYER, 2)
-    lay = odtmesh.smooth(mesh, "odt2", "expr:" + LAYER, sweeps=10)
-    iso = runs["odt1"]
-    e_l = interpolation_errors(np.asarray(lay.mesh.points), lay.mesh.cells, f.values, level=4).sum()
-    e_i = interpolation_errors(np.asarray(iso.mesh.points), iso.mesh.cells, f.values, level=4).sum()
+    lay = odtmesh.adapt(mesh, "expr:" + LAYER, vertices=4000, smoother="odt2")
+    lp, lc = np.asarray(lay.mesh.points), np.asarray(lay.mesh.cells)
+    e_l = interpolation_errors(lp, lc, f.values, level=5).sum()
+    e_in = interpolation_errors(np.asarray(mesh.points), mesh.cells, f.values, level=5).sum()
     fig, axes = plt.subplots(1, 2, figsize=(10, 5))
-    draw_mesh(
-        axes[0],
-        np.asarray(iso.mesh.points),
-        iso.mesh.cells,
-        f"odt1 (isotropic): L1 error {e_i:.2e}",
-    )
-    draw_mesh(
-        axes[1],
-        np.asarray(lay.mesh.points),
-        lay.mesh.cells,
-        f"odt2 on the layer: L1 error {e_l:.2e}",
-    )
+    draw_mesh(axes[0], lp, lc, f"odtmesh adapt, {len(lp)} vertices: L1 error {e_l:.2e}",
+              colour=False)  # fmt: skip
+    draw_mesh(axes[1], lp, lc, "zoom on the layer", colour=False)
+    for ax in axes[1:]:
+        ax.set_xlim(*ZOOM)
+        ax.set_ylim(*ZOOM)
+    axes[0].add_patch(plt.Rectangle((ZOOM[0], ZOOM[0]), ZOOM[1] - ZOOM[0], ZOOM[1] - ZOOM[0],
+                                    fill=False, color="r", linewidth=1))  # fmt: skip
     save(fig, "figure9.png")
 
     block = f"""<!-- section5 -->
@@ -158,8 +157,11 @@ and {horiz[1]}. Error after 20 sweeps {aniso[20].records[-1].error:.4e}, against
 
 ![Figure 9](docs/figure9.png)
 
-Figure 9-like: the layer of width 0.05, odt2, 10 sweeps (right) against isotropic odt1
-(left); L1 error (fine quadrature) {e_l:.2e} against {e_i:.2e}.
+Figure 9 (the paper's third example): the layer of width 1e-3, adapted from the sample
+mesh by `odtmesh adapt --vertices 4000 -s odt2` (refinement, coarsening, edge swaps and odt2;
+{len(lp)} vertices, {lay.records[-1].cycle} cycles, stopped: {lay.stop_reason}); right, a
+zoom on the layer (the red square). L1 error {e_l:.2e} (Dunavant's rule on 4^5
+subtriangles of each cell), from {e_in:.2e} on the input.
 <!-- /section5 -->"""
     readme = ROOT / "README.md"
     text = readme.read_text()
