@@ -106,7 +106,7 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
             break
         act = nact
         it += 1
-    if act >= 0 or it > 0:
+    if p0 != q0 or p1 != q1 or p2 != q2:
         # a far target (a nearly flat star) makes the slide directions differences of
         # large numbers: keep the slides only where every cell really stayed above the
         # floor, else the point where the segment x -> t left the set
