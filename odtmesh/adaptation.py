@@ -198,9 +198,8 @@ def adapt(
     target = _Target(metric, hessian_floor, p)
     known_f = isinstance(metric, Expression)
     line_search = sm.minimises_known_f and known_f
-    slivers = dim == 3
 
-    h = target.tensors(wm.points, wm.vertex_origin)
+    h = target.tensors(wm.points)
     density = _unit_count(wm.points, wm.cells, h)
     kappa = KAPPA[dim]
     n_now = len(wm.points)
@@ -223,7 +222,7 @@ def adapt(
             if not len(picked):
                 break
             new = wm.split_edges(picked)
-            h = np.concatenate([h, target.tensors(wm.points[new], None)])
+            h = np.concatenate([h, target.tensors(wm.points[new])])
             mets = scale * h
             n_split += len(new)
             fd = _extend(fd, metric, wm.points[new])
@@ -236,14 +235,11 @@ def adapt(
             if not done:
                 break
         wm.drop_removed()
-        exts = extensions.build(mesh, wm, False, 0.0, None, False, False, True)
-        run = _smoothing(wm, metric, line_search, exts)
-        nflips = n_flip + run.flip()
-        moved = 0
-        for _ in range(sweeps):
-            moved += run.sweep(sm)
-            nflips += run.flip()
-        h = target.tensors(wm.points, wm.vertex_origin)
+        run = _smoothing(wm, metric, line_search, [])
+        n_flip += run.flip()
+        moved, nflips = _sweeps(run, sm, sweeps)
+        nflips += n_flip
+        h = target.tensors(wm.points)
         density = _unit_count(wm.points, wm.cells, h)
         n_now = len(wm.points)
         err = metric.error(wm.points, wm.cells, wm.vertex_origin)
@@ -273,17 +269,14 @@ def adapt(
             detail = f"{records[-1].vertices} vertices (target {vertices})"
     if stop != "callback":
         t0 = time.perf_counter()
-        exts = extensions.build(mesh, wm, False, 0.0, None, False, slivers, True)
+        exts = [extensions.SliverStage()] if dim == 3 else []
         run = _smoothing(wm, metric, line_search, exts)
-        moved, nflips = 0, 0
-        for _ in range(max(sweeps, FINAL_SWEEPS)):
-            moved += run.sweep(sm)
-            nflips += run.flip()
+        moved, nflips = _sweeps(run, sm, max(sweeps, FINAL_SWEEPS))
         for ext in exts:
             done = ext.finish(run, 0.01)
             if done is not None:
                 moved, nflips = moved + done[0], nflips + done[1]
-        h = target.tensors(wm.points, wm.vertex_origin)
+        h = target.tensors(wm.points)
         err = metric.error(wm.points, wm.cells, wm.vertex_origin)
         records.append(_record(wm, metric, records[-1].cycle, scale * h, 0, 0, nflips, moved,
                                time.perf_counter() - t0, "final", err))  # fmt: skip
@@ -312,13 +305,22 @@ def _smoothing(wm: WorkingMesh, metric: Metric, line_search: bool, exts) -> _Run
     return run
 
 
+def _sweeps(run: _Run, sm, n: int) -> tuple[int, int]:
+    """``n`` sweeps of ``sm``, each followed by flips: (vertices moved, flips)."""
+    moved = flips = 0
+    for _ in range(n):
+        moved += run.sweep(sm)
+        flips += run.flip()
+    return moved, flips
+
+
 class _Target:
     """The unscaled target tensors H_p at points (eq. (3), with the Hessian floor)."""
 
     def __init__(self, metric: Metric, floor: float, p: float) -> None:
         self.metric, self.floor, self.p = metric, floor, p
 
-    def tensors(self, points: np.ndarray, ids: np.ndarray | None) -> np.ndarray:
+    def tensors(self, points: np.ndarray) -> np.ndarray:
         m = self.metric
         n, d = points.shape
         if isinstance(m, Quadratic):

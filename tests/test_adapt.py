@@ -35,11 +35,11 @@ def test_the_target_is_the_lp_optimal_metric_of_eq_3():
     # H = [[10, 4], [4, 3]], positive definite (eigenvalues about 11.8 and 1.2: the floor
     # 1e-3 is not active), det 14; p = 2, n = 2: H_p = 14^(-1/6) H
     met = parse_metric("expr:3*x^2 + y^2 + x^2*y^2/2", 2, None, 1e-3, 2.0)
-    got = _Target(met, 1e-3, 2.0).tensors(np.array([[1.0, 2.0]]), None)[0]
+    got = _Target(met, 1e-3, 2.0).tensors(np.array([[1.0, 2.0]]))[0]
     want = 14.0 ** (-1.0 / (2 * 2.0 + 2)) * np.array([[10.0, 4.0], [4.0, 3.0]])
     assert np.allclose(got, want, rtol=1e-12)
     # a constant Hessian: the same tensor everywhere
-    iso = _Target(parse_metric("iso", 3), 1e-3, 1.0).tensors(np.zeros((4, 3)), None)
+    iso = _Target(parse_metric("iso", 3), 1e-3, 1.0).tensors(np.zeros((4, 3)))
     assert np.allclose(iso, 2.0 ** (1 - 3 / 5) * np.eye(3))
 
 
@@ -68,8 +68,7 @@ def test_isotropic_adaptation_lands_on_the_count_with_good_angles(tmp_path):
     assert rec[0].stage == "input" and rec[0].vertices == 437
     assert rec[-1].stage == "final" and rec[-1].vertices == len(pts)
     assert rec[-1].in_band > 0.95 and rec[-1].error < rec[0].error / 5
-    # the four corners are kept, and every surviving input vertex is where it was (the
-    # boundary does not move)
+    # the four corners are kept
     assert {(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)} <= set(map(tuple, pts.tolist()))
 
 
@@ -91,7 +90,6 @@ def test_an_anisotropic_layer_gets_its_vertices_in_the_layer():
     assert signed_volumes(pts, np.asarray(res.mesh.cells)).min() > 0
     near = np.abs(pts[:, 0] - 0.5) < 0.05  # a tenth of the square's width
     assert near.mean() > 0.3
-    # fewer vertices, lower error than smoothing alone on the same count cannot match:
     # the adapted error is below the input's by far
     assert res.records[-1].error < res.records[0].error / 10
 
