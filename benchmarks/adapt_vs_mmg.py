@@ -45,10 +45,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import odtmesh  # noqa: E402
-from odtmesh.adaptation import adapt  # noqa: E402
+from odtmesh.adaptation import KAPPA, _Target, _unit_count, adapt  # noqa: E402
 from odtmesh.expr import Function  # noqa: E402
 from odtmesh.geometry import angle_stats  # noqa: E402
-from odtmesh.metrics import HESSIAN_FLOOR, usable  # noqa: E402
+from odtmesh.metrics import HESSIAN_FLOOR, parse_metric  # noqa: E402
 from odtmesh.quality import interpolation_errors, lower_bound_iso, quadratic_cell_errors  # noqa: E402
 from odtmesh.simplex import signed_volumes  # noqa: E402
 
@@ -90,12 +90,10 @@ def cube_mesh(k: int = 8) -> odtmesh.Mesh:
     return odtmesh.Mesh(pts, np.vstack(cells))
 
 
-def target(spec: str, pts: np.ndarray, p: float = 1.0) -> np.ndarray:
+def target(spec: str, pts: np.ndarray) -> np.ndarray:
+    """The adapter's own unscaled target H_p (p = 1) at the points, for MMG too."""
     d = pts.shape[1]
-    if spec == "iso":
-        return np.broadcast_to(2.0 * np.eye(d), (len(pts), d, d)).copy()
-    fn = Function(spec[5:], d)
-    return usable(fn.hessians(pts), HESSIAN_FLOOR, p)
+    return _Target(parse_metric(spec, d, None, HESSIAN_FLOOR, 1.0), HESSIAN_FLOOR, 1.0).tensors(pts)
 
 
 def mmg(mesh: odtmesh.Mesh, spec: str, count: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -103,10 +101,7 @@ def mmg(mesh: odtmesh.Mesh, spec: str, count: int) -> tuple[np.ndarray, np.ndarr
 
     pts, cells = np.asarray(mesh.points), np.asarray(mesh.cells)
     d = pts.shape[1]
-    kappa = 2 / math.sqrt(3) if d == 2 else 12 / (6 * math.sqrt(2))
-    h = target(spec, pts)
-    dens = float(np.abs(signed_volumes(pts, cells)) @ np.sqrt(np.linalg.det(h))[cells].mean(1))
-    scale = (count / (kappa * dens)) ** (2 / d)
+    scale = (count / (KAPPA[d] * _unit_count(pts, cells, target(spec, pts)))) ** (2 / d)
     order = [(0, 0), (0, 1), (1, 1)] if d == 2 else [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
     seconds = 0.0
     for k in range(3 * MMG_ROUNDS):
