@@ -336,8 +336,7 @@ class WorkingMesh:
         """For each row (cell or facet) and each of its vertex pairs, the index of the
         given edge it is (sorted ``keys`` = min * n + max, ``order`` back to the caller's
         rows), or -1."""
-        pairs = list(itertools.combinations(range(rows.shape[1]), 2))
-        i, j = (np.array(x) for x in zip(*pairs))
+        i, j = _local_pairs(rows.shape[1])
         k = np.minimum(rows[:, i], rows[:, j]) * n + np.maximum(rows[:, i], rows[:, j])
         pos = np.minimum(np.searchsorted(keys, k), len(keys) - 1)
         return np.where(keys[pos] == k, order[pos], -1)
@@ -346,8 +345,7 @@ class WorkingMesh:
         """The edges (E, 2) of the mesh, a < b, and for each cell its edges' indices
         (M, 3) for triangles, (M, 6) for tetrahedra."""
         n = len(self.points)
-        pairs = list(itertools.combinations(range(self.cells.shape[1]), 2))
-        i, j = (np.array(x) for x in zip(*pairs))
+        i, j = _local_pairs(self.cells.shape[1])
         lo = np.minimum(self.cells[:, i], self.cells[:, j])
         hi = np.maximum(self.cells[:, i], self.cells[:, j])
         keys, inv = np.unique(lo * n + hi, return_inverse=True)
@@ -509,6 +507,12 @@ class WorkingMesh:
             for k in range(c):
                 keys |= set(facet_keys(np.delete(cells, k, axis=1)).tolist())
             _require(set(facet_keys(self.facets).tolist()) <= keys, "an element is no facet")
+
+
+def _local_pairs(c: int) -> tuple[np.ndarray, np.ndarray]:
+    """The local vertex pairs (i, j), i < j, of a row of c vertices: its edges."""
+    i, j = zip(*itertools.combinations(range(c), 2))
+    return np.array(i), np.array(j)
 
 
 def _require(ok: bool, what: str) -> None:
