@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from .angles import FAST, GUARD_TOL, max_cos, tri_exceeds_at, tri_max_cos
+from .compiled import kernel
 from .simplex import star_cell
 
 #: how a boundary vertex may move in 3D (``on_surface``): not at all, freely (an interior
@@ -172,7 +173,7 @@ def cell_max_cos(points, cells, t, h):
     return max_cos(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
 
 
-@njit(cache=True, parallel=True)
+@kernel(size=1)
 def cells_max_cos(points, cells, h):
     """``cell_max_cos`` of every cell (M,)."""
     out = np.empty(cells.shape[0])
@@ -190,7 +191,7 @@ def star_max_cos(i, points, cells, ptr, inc_t, h):
     return worst
 
 
-@njit(cache=True, parallel=True)
+@kernel(size=5)
 def stars_max_cos(points, cells, ptr, inc_t, h, verts):
     """``star_max_cos`` of each vertex of ``verts`` (V,)."""
     out = np.empty(verts.shape[0])

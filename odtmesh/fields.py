@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import topology
+from .compiled import kernel
 
 
 @njit(cache=True)
@@ -117,7 +118,7 @@ def _bary2(points, cells, t, x0, x1, lam):
     lam[0] = 1.0 - lam[1] - lam[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _det3(u0, u1, u2, v0, v1, v2, w0, w1, w2):
     return u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)
 
@@ -141,7 +142,7 @@ def _bary3(points, cells, t, x0, x1, x2, lam):
     lam[0] = 1.0 - lam[1] - lam[2] - lam[3]
 
 
-@njit(cache=True, parallel=True)
+@kernel(size=3)
 def locate(bg_points, bg_cells, bg_nbr, query, hint):
     """Cell of the background (triangles or tetrahedra) containing each query point, by a
     visibility walk from ``hint`` (updated in place): across the facet of the most

@@ -21,7 +21,9 @@ import numpy as np
 from numba import njit, prange
 
 from .angles import GUARD_TOL, tri_min_sin
+from .compiled import kernel
 from .simplex import lemma1
+from .topology import NONE, grown, grown_vector
 
 #: relative decrease of the pair's error a flip must achieve (cocircular quads never cycle)
 RTOL = 1e-12
@@ -34,36 +36,34 @@ def push_edge(made, n, a, b):
     """Append the edge (a, b) as row n of the growable (F, 2) array ``made``; returns it
     (reallocated when full) and n + 1."""
     if n == made.shape[0]:
-        grown = np.empty((2 * n + 16, 2), dtype=np.int64)
-        grown[:n] = made
-        made = grown
+        made = grown(made, 2 * n + 16, NONE)
     made[n, 0] = a
     made[n, 1] = b
     return made, n + 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _area(p, a, b, c):
     return 0.5 * (
         (p[b, 0] - p[a, 0]) * (p[c, 1] - p[a, 1]) - (p[b, 1] - p[a, 1]) * (p[c, 0] - p[a, 0])
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _q(p, h00, h01, h11, a, b):
     e0 = p[a, 0] - p[b, 0]
     e1 = p[a, 1] - p[b, 1]
     return h00 * e0 * e0 + 2.0 * h01 * e0 * e1 + h11 * e1 * e1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _lemma1(p, h00, h01, h11, a, b, c):
     """Q(tau, f, 1) for f = x^T H x / 2 (Lemma 1), for a counter-clockwise triangle."""
     s = _q(p, h00, h01, h11, a, b) + _q(p, h00, h01, h11, b, c) + _q(p, h00, h01, h11, c, a)
-    return lemma1(_area(p, a, b, c), s, 2)
+    return lemma1(_area(p, a, b, c), s, np.int64(2))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _lemma1_own(p, h, a, b, c):
     """Lemma 1 in the triangle's own metric, the mean of its vertices' Hessians."""
     h00 = (h[a, 0, 0] + h[b, 0, 0] + h[c, 0, 0]) / 3.0
@@ -72,14 +72,14 @@ def _lemma1_own(p, h, a, b, c):
     return _lemma1(p, h00, h01, h11, a, b, c)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _nodal(p, fv, fmin, a, b, c):
     """Theorem 2's part of the error that depends on the triangulation of a fixed
     quadrilateral: |tau| / 3 * sum f(x_k) (f shifted by a constant, which cancels)."""
     return _area(p, a, b, c) * (fv[a] + fv[b] + fv[c] - 3.0 * fmin) / 3.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d).
 
@@ -131,7 +131,7 @@ def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     return old - new, u, j, d
 
 
-@njit(cache=True, parallel=True)
+@kernel
 def _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos):
     """Interior edges (each once) whose flip lowers the error, flagged in parallel."""
     m = cells.shape[0]
@@ -144,7 +144,6 @@ def _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos):
     return flag
 
 
-@njit(cache=True)
 def lawson(points, mesh, f, gh, floor_cos, max_flips):
     """Flip until no flip lowers the interpolation error of f (see ``_gain``), each flip
     kept by the angle guard (``gh``, ``floor_cos``; see ``_gain``). ``mesh`` = (cells,
@@ -154,8 +153,16 @@ def lawson(points, mesh, f, gh, floor_cos, max_flips):
     """
     cells, nbr, cons = mesh
     h, fv, convex = f
-    m = cells.shape[0]
     flag = _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos)
+    return _lawson(points, mesh, f, gh, floor_cos, max_flips, flag)
+
+
+@njit(cache=True)
+def _lawson(points, mesh, f, gh, floor_cos, max_flips, flag):
+    """``lawson`` from the candidate flags ``flag`` (M, 3) of ``_candidates``."""
+    cells, nbr, cons = mesh
+    h, fv, convex = f
+    m = cells.shape[0]
     cap = 64
     for t in range(m):
         for k in range(3):
@@ -172,7 +179,7 @@ def lawson(points, mesh, f, gh, floor_cos, max_flips):
                 st_k[top] = k
                 top += 1
     made = np.empty((max(top, 16), 2), dtype=np.int64)
-    flips = 0
+    flips = np.int64(0)
     while top > 0 and flips < max_flips:
         top -= 1
         t = st_t[top]
@@ -208,11 +215,8 @@ def lawson(points, mesh, f, gh, floor_cos, max_flips):
                     nbr[n_tb, s] = u
         made, flips = push_edge(made, flips, c, d)
         if top + 4 > st_t.shape[0]:
-            st_t2 = np.empty(2 * st_t.shape[0], dtype=np.int64)
-            st_k2 = np.empty(2 * st_t.shape[0], dtype=np.int64)
-            st_t2[:top] = st_t[:top]
-            st_k2[:top] = st_k[:top]
-            st_t, st_k = st_t2, st_k2
+            st_t = grown_vector(st_t, 2 * st_t.shape[0], NONE)
+            st_k = grown_vector(st_k, 2 * st_k.shape[0], NONE)
         # the four outer edges of the quadrilateral may have become flippable
         st_t[top], st_k[top] = t, 0
         st_t[top + 1], st_k[top + 1] = t, 2

@@ -33,19 +33,26 @@ import numpy as np
 from numba import njit, prange
 
 from .angles import FAST, max_cos
+from .compiled import kernel
 from .flips import push_edge
 from .simplex import lemma1, tet_volume
+from .topology import NONE, grown, grown_vector
 
 #: relative decrease of the region's error a flip must achieve
 RTOL = 1e-12
 #: each new tetrahedron must keep at least this fraction of the region's volume
 MIN_VOLUME = 1e-9
+# The constants that the kernels pass on are numpy integers (``topology.NONE``): numba
+# compiles a function once more for every plain literal it is called with.
+#: cell counts 0 .. 4 as numpy integers
+COUNT = tuple(np.int64(n) for n in range(5))
 #: criteria of ``flip``
-ERROR, DIHEDRAL = 0, 1
+ERROR, DIHEDRAL = np.int64(0), np.int64(1)
 #: the flips ``evaluate`` finds (NO_FLIP: none wanted)
-NO_FLIP, FLIP23, FLIP32, FLIP44 = 0, 1, 2, 3
+NO_FLIP, FLIP23, FLIP32, FLIP44 = np.int64(0), np.int64(1), np.int64(2), np.int64(3)
 #: how ``tet_error`` measures a tetrahedron (see there)
-NODAL, ONE_HESSIAN, MEAN_HESSIAN, NODAL_CENTRED = 0, 1, 2, 3
+NODAL, ONE_HESSIAN, MEAN_HESSIAN, NODAL_CENTRED = (np.int64(0), np.int64(1), np.int64(2),
+                                                   np.int64(3))  # fmt: skip
 #: relative growth of the region's smallest dihedral angle's cosine margin a sliver flip
 #: must achieve
 ANGLE_RTOL = 1e-9
@@ -94,7 +101,8 @@ def tet_error(p, h, fv, mode, shift, a, b, c, d):
     if mode == NODAL_CENTRED:
         o = np.int64(shift)
         return v * (_fc(p, h, o, a) + _fc(p, h, o, b) + _fc(p, h, o, c) + _fc(p, h, o, d)) / 4.0
-    return lemma1(v, _edges_h(p, h, 0 if mode == ONE_HESSIAN else -1, a, b, c, d), 3)
+    hi = np.int64(0) if mode == ONE_HESSIAN else NONE
+    return lemma1(v, _edges_h(p, h, hi, a, b, c, d), np.int64(3))
 
 
 @njit(cache=True)
@@ -130,7 +138,7 @@ def _local(cells, t, v):
     for q in range(4):
         if cells[t, q] == v:
             return q
-    return -1
+    return NONE
 
 
 @njit(cache=True)
@@ -155,7 +163,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     the decrease of the region's largest max_cos, i.e. the growth of its smallest
     dihedral angle (crit DIHEDRAL).
     """
-    none = (NO_FLIP, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1, -1, -1)
+    none = (NO_FLIP, 0.0, 0.0, NONE, NONE, NONE, NONE, NONE, NONE, NONE, NONE, NONE)
     u = nbr[t, k]
     if u < 0 or cons[t, k]:
         return none
@@ -165,7 +173,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     c = cells[t, (k + 3) % 4]
     if tet_volume(points, a, b, c, d) < 0.0:
         a, b = b, a
-    e = -1
+    e = NONE
     for q in range(4):
         if not (cells[u, q] == a or cells[u, q] == b or cells[u, q] == c):
             e = cells[u, q]
@@ -207,7 +215,8 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
             oc = 1.0  # allowed whatever the angles before
         else:
             oc = max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e))
-        return _decide(crit, old, new, oc, nc, floor_cos, FLIP23, u, -1, a, b, c, d, e, -1, -1)
+        return _decide(crit, old, new, oc, nc, floor_cos, FLIP23, u, NONE, a, b, c, d, e, NONE,
+                       NONE)  # fmt: skip
     # one new cell not positive: the segment de passes beside an edge of abc; with that
     # edge of degree three, the 3-2 flip removes it
     bad = (1 if n1 <= thr else 0) + (1 if n2 <= thr else 0) + (1 if n3 <= thr else 0)
@@ -278,7 +287,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
             max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e)),
             max_cos(points, p, q, d, e),
         )
-    return _decide(crit, old, new, oc, nc, floor_cos, FLIP32, u, w, p, q, r, d, e, -1, -1)
+    return _decide(crit, old, new, oc, nc, floor_cos, FLIP32, u, w, p, q, r, d, e, NONE, NONE)
 
 
 @njit(cache=True, fastmath=FAST)
@@ -287,12 +296,12 @@ def _evaluate44(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, 
     """The 4-4 flip: the four cells t, u, w1, w2 around the edge pq (ring r, d, f, e), with
     p, q, d, e coplanar, become the four around de: (d, e, p, r), (d, e, r, q), (d, e, q, f),
     (d, e, f, p). This is the flip a 2-3 needs when de passes through the edge pq."""
-    none = (NO_FLIP, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1, -1, -1)
+    none = (NO_FLIP, 0.0, 0.0, NONE, NONE, NONE, NONE, NONE, NONE, NONE, NONE, NONE)
     ku = _local(cells, u, r)
     w2 = nbr[u, ku]
     if w2 < 0 or cons[u, ku] or w2 == w1:
         return none
-    f = -1
+    f = NONE
     for j in range(4):
         v = cells[w1, j]
         if v != p and v != q and v != d:
@@ -375,11 +384,11 @@ def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e, w2, f)
         ok = oc - nc > ANGLE_RTOL * (1.0 - oc + 1e-300)
         gain = oc - nc
     if not ok:
-        return (0, 0.0, 0.0, -1, -1, -1, -1, -1, -1, -1, -1, -1)
+        return (NO_FLIP, 0.0, 0.0, NONE, NONE, NONE, NONE, NONE, NONE, NONE, NONE, NONE)
     return (kind, gain, new - old, u, w, a, b, c, d, e, w2, f)
 
 
-@njit(cache=True, parallel=True, fastmath=FAST)
+@kernel(size=1, fastmath=FAST)
 def _candidates(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, start):
     """Faces whose flip is wanted, flagged in parallel: every interior face once, or the
     faces of the cells ``start`` (row j of the flags for cell start[j])."""
@@ -464,7 +473,6 @@ def _outer(cells, nbr, cons, old, nold, ov, on, oc):
     return no
 
 
-@njit(cache=True)
 def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips):
     """Flip until no face admits a wanted flip (see ``evaluate``), at most ``max_flips``.
 
@@ -486,13 +494,21 @@ def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips):
     """
     cells, nbr, cons, origin = mesh
     h, fv, convex = f
+    flag = _candidates(points, cells[:m], nbr[:m], cons[:m], h, fv, convex, crit, floor_cos, start)
+    return _flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips, flag)
+
+
+@njit(cache=True)
+def _flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips, flag):
+    """``flip`` from the candidate flags ``flag`` of ``_candidates``."""
+    cells, nbr, cons, origin = mesh
+    h, fv, convex = f
     cap = cells.shape[0]
     alive = np.zeros(cap, dtype=np.bool_)
     alive[:m] = True
     used = m
     free = np.empty(cap, dtype=np.int64)
     nfree = 0
-    flag = _candidates(points, cells[:m], nbr[:m], cons[:m], h, fv, convex, crit, floor_cos, start)
     top = 0
     nf = flag.shape[0]
     for j in range(nf):
@@ -516,7 +532,7 @@ def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips):
     old = np.empty(4, dtype=np.int64)
     new = np.empty(4, dtype=np.int64)
     nflips = 0
-    nmade = 0
+    nmade = np.int64(0)
     derr_total = 0.0
     while top > 0 and nflips < max_flips:
         top -= 1
@@ -537,7 +553,7 @@ def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips):
             derr_total += derr
         if kind == FLIP23:
             old[0], old[1] = t, u
-            no = _outer(cells, nbr, cons, old, 2, ov, on, oc)
+            no = _outer(cells, nbr, cons, old, COUNT[2], ov, on, oc)
             if nfree > 0:
                 nfree -= 1
                 s = free[nfree]
@@ -554,13 +570,13 @@ def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips):
             origin[s] = origin[t]
             alive[s] = True
             new[0], new[1], new[2] = t, u, s
-            _link(cells, nbr, cons, new, 3, ov, on, oc, no, old, 2)
+            _link(cells, nbr, cons, new, COUNT[3], ov, on, oc, no, old, COUNT[2])
             nn = 3
             made, nmade = push_edge(made, nmade, d, e)
         elif kind == FLIP32:
             # a, b: the removed edge; c, d, e: the ring
             old[0], old[1], old[2] = t, u, w
-            no = _outer(cells, nbr, cons, old, 3, ov, on, oc)
+            no = _outer(cells, nbr, cons, old, COUNT[3], ov, on, oc)
             if tet_volume(points, c, d, e, a) > 0.0:
                 cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3] = c, d, e, a
                 cells[u, 0], cells[u, 1], cells[u, 2], cells[u, 3] = c, e, d, b
@@ -571,27 +587,24 @@ def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips):
             free[nfree] = w
             nfree += 1
             new[0], new[1] = t, u
-            _link(cells, nbr, cons, new, 2, ov, on, oc, no, old, 3)
+            _link(cells, nbr, cons, new, COUNT[2], ov, on, oc, no, old, COUNT[3])
             nn = 2
         else:
             # 4-4: the edge ab (ring c, d, f, e) becomes de
             old[0], old[1], old[2], old[3] = t, u, w, w2
-            no = _outer(cells, nbr, cons, old, 4, ov, on, oc)
+            no = _outer(cells, nbr, cons, old, COUNT[4], ov, on, oc)
             _set_positive(points, cells, t, d, e, a, c)
             _set_positive(points, cells, u, d, e, c, b)
             _set_positive(points, cells, w, d, e, b, f)
             _set_positive(points, cells, w2, d, e, f, a)
             new[0], new[1], new[2], new[3] = t, u, w, w2
-            _link(cells, nbr, cons, new, 4, ov, on, oc, no, old, 4)
+            _link(cells, nbr, cons, new, COUNT[4], ov, on, oc, no, old, COUNT[4])
             nn = 4
             made, nmade = push_edge(made, nmade, d, e)
         nflips += 1
         if top + 4 * nn > st_t.shape[0]:
-            st_t2 = np.empty(2 * st_t.shape[0] + 4 * nn, dtype=np.int64)
-            st_k2 = np.empty(2 * st_t.shape[0] + 4 * nn, dtype=np.int64)
-            st_t2[:top] = st_t[:top]
-            st_k2[:top] = st_k[:top]
-            st_t, st_k = st_t2, st_k2
+            st_t = grown_vector(st_t, 2 * st_t.shape[0] + 4 * nn, NONE)
+            st_k = grown_vector(st_k, 2 * st_k.shape[0] + 4 * nn, NONE)
         # the region's outer faces may have become flippable (its inner faces cannot:
         # flipping them would undo this flip or make an existing edge again)
         for i in range(nn):
@@ -640,18 +653,12 @@ def _set_positive(points, cells, s, a, b, c, d):
 
 @njit(cache=True)
 def _grow(cells, nbr, cons, origin, alive, free):
-    cap = cells.shape[0]
-    n2 = 2 * cap
-    c2 = np.empty((n2, 4), dtype=np.int64)
-    b2 = np.full((n2, 4), -1, dtype=np.int64)
-    s2 = np.ones((n2, 4), dtype=np.bool_)
-    o2 = np.full(n2, -1, dtype=np.int64)
-    a2 = np.zeros(n2, dtype=np.bool_)
-    f2 = np.empty(n2, dtype=np.int64)
-    c2[:cap] = cells
-    b2[:cap] = nbr
-    s2[:cap] = cons
-    o2[:cap] = origin
-    a2[:cap] = alive
-    f2[:cap] = free
-    return c2, b2, s2, o2, a2, f2
+    n2 = 2 * cells.shape[0]
+    return (
+        grown(cells, n2, NONE),
+        grown(nbr, n2, NONE),
+        grown(cons, n2, True),
+        grown_vector(origin, n2, NONE),
+        grown_vector(alive, n2, False),
+        grown_vector(free, n2, NONE),
+    )

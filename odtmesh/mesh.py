@@ -17,8 +17,24 @@ if TYPE_CHECKING:  # io.py imports this module; the type only
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, copy=True)
-    a.flags.writeable = False
+    """A read-only view of a private copy of ``a``."""
+    return _read_only(np.array(a, copy=True))
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (``_readable`` gives ``a`` back)."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
+
+
+def _readable(a: np.ndarray) -> np.ndarray:
+    """The writable array behind a ``_frozen`` view, for kernels that only read it: the
+    compiled kernels are built for writable arrays, and a read-only argument would
+    compile a second copy of each of them (seconds on a first run)."""
+    base = a.base
+    if isinstance(base, np.ndarray) and base.flags.writeable and base.shape == a.shape:
+        return base
     return a
 
 
@@ -116,7 +132,7 @@ class Mesh:
             raise MeshError(f"pinned must have shape ({len(pts)},), got {self.pinned.shape}")
         object.__setattr__(self, "points", _frozen(pts))
         object.__setattr__(self, "cells", _frozen(cells))
-        _check_folds(self.points, self.cells, self.neighbours)
+        _check_folds(_readable(self.points), _readable(self.cells), _readable(self.neighbours))
 
     @classmethod
     def _trusted(
@@ -182,22 +198,20 @@ class Mesh:
 
     @cached_property
     def volumes(self) -> np.ndarray:
-        v = simplex.signed_volumes(self.points, self.cells)
-        v.flags.writeable = False
-        return v
+        v = simplex.signed_volumes(_readable(self.points), _readable(self.cells))
+        return _read_only(v)
 
     @cached_property
     def neighbours(self) -> np.ndarray:
         """(M, d+1) neighbour across local facet k (opposite local vertex k), -1 if none."""
-        n, bt, bk = topology.facet_neighbours(self.cells, len(self.points))
+        n, bt, bk = topology.facet_neighbours(_readable(self.cells), len(self.points))
         if bt >= 0:
             verts = tuple(int(v) for j, v in enumerate(self.cells[bt]) if j != bk)
             what = "edge" if self.cells.shape[1] == 3 else "face"
             raise MeshError(
                 f"non-manifold mesh: the {what} {verts} is shared by three or more cells"
             )
-        n.flags.writeable = False
-        return n
+        return _read_only(n)
 
     @cached_property
     def constrained_facets(self) -> np.ndarray:
@@ -208,8 +222,7 @@ class Mesh:
     def fixed(self) -> np.ndarray:
         """(N,) bool: vertices that do not move (boundary, interfaces, pinned, unused)."""
         fixed = fixed_vertices(len(self.points), self.cells, self.constrained_facets, self.pinned)
-        fixed.flags.writeable = False
-        return fixed
+        return _read_only(fixed)
 
 
 def fixed_vertices(

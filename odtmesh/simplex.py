@@ -12,7 +12,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .compiled import kernel
 from .topology import _opposite_local
+
+#: local vertex 0, as a numpy integer (a plain 0 would compile the callee once more)
+ZERO = np.int64(0)
 
 
 def lemma1_value(volume, edge_sum, d):
@@ -53,7 +57,7 @@ def tet_volume(p, a, b, c, d):
     return (n0 * (p[d, 0] - p[a, 0]) + n1 * (p[d, 1] - p[a, 1]) + n2 * (p[d, 2] - p[a, 2])) / 6.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def star_cell(points, cells, t, k, x0, x1, x2):
     """Volume of cell t and its gradient with respect to its local vertex k at x.
 
@@ -66,7 +70,7 @@ def star_cell(points, cells, t, k, x0, x1, x2):
     return side, g0, g1, g2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _facet_side(points, cells, t, k, x0, x1, x2):
     """star_cell before orientation: (g . (x - facet[0]), g) with g the area-weighted
     normal over d of the facet opposite local vertex k, in the facet's stored order."""
@@ -90,7 +94,7 @@ def _facet_side(points, cells, t, k, x0, x1, x2):
     return side, g0, g1, g2
 
 
-@njit(cache=True, parallel=True)
+@kernel(size=1)
 def _signed_volumes(points, cells):
     """Signed volume of every simplex (2D: triangles, 3D: tetrahedra), det[x1-x0, ...]/d!."""
     m = cells.shape[0]
@@ -102,7 +106,7 @@ def _signed_volumes(points, cells):
     for t in prange(m):
         a = cells[t, 0]
         side, g0, g1, g2 = _facet_side(
-            points, cells, t, 0, points[a, 0], points[a, 1], points[a, 2] if d == 3 else 0.0
+            points, cells, t, ZERO, points[a, 0], points[a, 1], points[a, 2] if d == 3 else 0.0
         )
         out[t] = sign * side
     return out
@@ -159,6 +163,6 @@ def cell_quadratic_error(points, cells, t, hh):
                     s += ep * hh[p, q] * (points[va, q] - points[vb, q])
     v0 = cells[t, 0]
     vol, g0, g1, g2 = star_cell(
-        points, cells, t, 0, points[v0, 0], points[v0, 1], points[v0, 2] if d == 3 else 0.0
+        points, cells, t, ZERO, points[v0, 0], points[v0, 1], points[v0, 2] if d == 3 else 0.0
     )
     return lemma1(vol, s, d)

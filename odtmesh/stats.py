@@ -8,28 +8,29 @@ import numpy as np
 from numba import njit, prange
 
 from .angles import cos_range
+from .compiled import kernel
 from .simplex import cell_quadratic_error
 
 
-@njit(cache=True, parallel=True)
+@kernel(size=1)
 def quadratic_error(points, cells, h):
     """Sum over cells of Lemma 1: |tau| / (2(n+1)(n+2)) sum_{i<j} e_ij^T H e_ij, with one
     H (1, d, d) or one per cell (M, d, d)."""
     m = cells.shape[0]
-    last = h.shape[0] - 1
-    q = np.empty(m)
+    one = h.shape[0] == 1
+    total = 0.0
     for t in prange(m):
-        q[t] = cell_quadratic_error(points, cells, t, h[min(np.int64(t), last)])
-    return q.sum()
+        total += cell_quadratic_error(points, cells, t, h[0] if one else h[t])
+    return total
 
 
-@njit(cache=True, parallel=True)
+@kernel(size=1)
 def triangle_angle_range(points, cells, small_cos):
     """(min, max) interior angle of the triangles in degrees, and the number of triangles
     with an angle below the angle of cosine ``small_cos``."""
     m = cells.shape[0]
-    cmax = np.full(m, -1.0)
-    cmin = np.full(m, 1.0)
+    cmax = np.empty(m)
+    cmin = np.empty(m)
     for t in prange(m):
         hi = -1.0
         lo = 1.0
@@ -46,14 +47,25 @@ def triangle_angle_range(points, cells, small_cos):
             lo = min(lo, cs)
         cmax[t] = hi
         cmin[t] = lo
-    return (
-        math.degrees(math.acos(min(cmax.max(), 1.0))),
-        math.degrees(math.acos(max(cmin.min(), -1.0))),
-        int((cmax > small_cos).sum()),
-    )
+    return _angle_summary(cmax, cmin, small_cos)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
+def _angle_summary(his, los, small_cos):
+    """(min, max) angle in degrees from the cells' largest and smallest cosines, and the
+    number of cells whose largest cosine exceeds ``small_cos`` (loops: numba compiles
+    numpy's reductions for every array type, a second each on a first run)."""
+    hi = -1.0
+    lo = 1.0
+    n = 0
+    for t in range(his.shape[0]):
+        hi = max(hi, his[t])
+        lo = min(lo, los[t])
+        n += his[t] > small_cos
+    return math.degrees(math.acos(min(hi, 1.0))), math.degrees(math.acos(max(lo, -1.0))), n
+
+
+@kernel(size=1)
 def dihedral_stats(points, cells, small_cos):
     """(min, max) dihedral angle in degrees and the number of tetrahedra whose smallest
     dihedral angle is below the angle of cosine ``small_cos``."""
@@ -62,14 +74,10 @@ def dihedral_stats(points, cells, small_cos):
     los = np.empty(m)
     for t in prange(m):
         his[t], los[t] = cos_range(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
-    return (
-        math.degrees(math.acos(his.max())),
-        math.degrees(math.acos(los.min())),
-        int((his > small_cos).sum()),
-    )
+    return _angle_summary(his, los, small_cos)
 
 
-@njit(cache=True, parallel=True)
+@kernel(size=1)
 def min_dihedral_cos(points, cells):
     """max_cos of every tetrahedron (M,)."""
     m = cells.shape[0]

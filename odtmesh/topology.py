@@ -9,6 +9,33 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+#: "no vertex, cell or neighbour", as the kernels pass it on: a numpy integer, because
+#: numba compiles a function once more for each plain literal (-1, 0, ...) it is given
+NONE = np.int64(-1)
+
+
+@njit(cache=True)
+def grown(a, rows, fill):
+    """A copy of the 2D array ``a`` with ``rows`` rows: its own rows, then rows of
+    ``fill``. Loops, not a slice assignment: numba compiles a slice assignment's shape
+    error message for every array type it meets, seconds on a first run."""
+    out = np.empty((rows, a.shape[1]), dtype=a.dtype)
+    n = min(rows, a.shape[0])
+    for i in range(rows):
+        for j in range(a.shape[1]):
+            out[i, j] = a[i, j] if i < n else fill
+    return out
+
+
+@njit(cache=True)
+def grown_vector(a, size, fill):
+    """``grown`` for a 1D array."""
+    out = np.empty(size, dtype=a.dtype)
+    n = min(size, a.shape[0])
+    for i in range(size):
+        out[i] = a[i] if i < n else fill
+    return out
+
 
 @njit(cache=True)
 def incidence(cells, n):
@@ -178,7 +205,7 @@ def facet_neighbours(cells, n):
                 continue
             v0 = cells[t, (k + 1) % c]
             found = 0
-            other = -1
+            other = NONE
             for e in range(ptr[v0], ptr[v0 + 1]):
                 s = inc_t[e]
                 if s == t:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from numba import njit
 
 from ..angles import FAST
+from ..compiled import kernel
 from ..simplex import star_cell
 from .sweep import run_classes
 
@@ -56,13 +57,13 @@ def cvt2_target(i, points, star, moves):
     return centroid_target(i, points, cells, ptr, inc_t, inc_k, 1, moves[2])
 
 
-@njit(cache=True, parallel=True, fastmath=FAST)
+@kernel(fastmath=FAST)
 def cvt1_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
     return run_classes(cvt1_target, False, points, star, moves, rules, c0, c1, order,
                        class_ptr, apply, out)  # fmt: skip
 
 
-@njit(cache=True, parallel=True, fastmath=FAST)
+@kernel(fastmath=FAST)
 def cvt2_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
     return run_classes(cvt2_target, False, points, star, moves, rules, c0, c1, order,
                        class_ptr, apply, out)  # fmt: skip

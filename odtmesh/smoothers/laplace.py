@@ -5,6 +5,7 @@ from __future__ import annotations
 from numba import njit
 
 from ..angles import FAST
+from ..compiled import kernel
 from .sweep import run_classes
 
 
@@ -36,7 +37,7 @@ def laplace_target(i, points, star, moves):
     return s0 / k, s1 / k, s2 / k, -1.0
 
 
-@njit(cache=True, parallel=True, fastmath=FAST)
+@kernel(fastmath=FAST)
 def laplace_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
     return run_classes(laplace_target, False, points, star, moves, rules, c0, c1, order,
                        class_ptr, apply, out)  # fmt: skip

@@ -5,6 +5,7 @@ from __future__ import annotations
 from numba import njit
 
 from ..angles import FAST
+from ..compiled import kernel
 from ..feasibility import hidx
 from ..simplex import star_cell
 from .sweep import run_classes
@@ -68,7 +69,7 @@ def odt_target(i, points, star, moves):
     )
 
 
-@njit(cache=True, parallel=True, fastmath=FAST)
+@kernel(fastmath=FAST)
 def odt_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
     return run_classes(odt_target, True, points, star, moves, rules, c0, c1, order,
                        class_ptr, apply, out)  # fmt: skip
