@@ -24,7 +24,7 @@ from numba import njit
 
 def _parallel_from() -> int:
     value = os.environ.get("ODTMESH_PARALLEL_FROM", "")
-    return int(value) if value.isdigit() else 50_000
+    return int(value) if value.isdigit() else 2_000
 
 
 #: rows of the sizing argument from which the parallel build is used (the environment

@@ -79,7 +79,7 @@ def _nodal(p, fv, fmin, a, b, c):
     return _area(p, a, b, c) * (fv[a] + fv[b] + fv[c] - 3.0 * fmin) / 3.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d).
 

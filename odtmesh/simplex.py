@@ -57,7 +57,7 @@ def tet_volume(p, a, b, c, d):
     return (n0 * (p[d, 0] - p[a, 0]) + n1 * (p[d, 1] - p[a, 1]) + n2 * (p[d, 2] - p[a, 2])) / 6.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def star_cell(points, cells, t, k, x0, x1, x2):
     """Volume of cell t and its gradient with respect to its local vertex k at x.
 
@@ -70,7 +70,7 @@ def star_cell(points, cells, t, k, x0, x1, x2):
     return side, g0, g1, g2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _facet_side(points, cells, t, k, x0, x1, x2):
     """star_cell before orientation: (g . (x - facet[0]), g) with g the area-weighted
     normal over d of the facet opposite local vertex k, in the facet's stored order."""
