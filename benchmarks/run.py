@@ -74,7 +74,7 @@ SMOOTHERS = ["laplace", "cvt1", "cvt2", "odt1"]
 
 def lawson(points, cells, nbr, cons, h, fv, convex, gh, floor_cos, max_flips):
     """``flips.lawson`` of the commit measured (its arguments were grouped in tuples)."""
-    if "mesh" in inspect.signature(flips.lawson.py_func).parameters:
+    if "mesh" in inspect.signature(getattr(flips.lawson, "py_func", flips.lawson)).parameters:
         return flips.lawson(points, (cells, nbr, cons), (h, fv, convex), gh, floor_cos,
                             max_flips)  # fmt: skip
     return flips.lawson(points, cells, nbr, cons, h, fv, convex, gh, floor_cos, max_flips)
@@ -85,7 +85,7 @@ def flip3d(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, 
     """``flips3d.flip`` of the commit measured (its arguments were grouped in tuples)."""
     from odtmesh import flips3d
 
-    if "mesh" in inspect.signature(flips3d.flip.py_func).parameters:
+    if "mesh" in inspect.signature(getattr(flips3d.flip, "py_func", flips3d.flip)).parameters:
         return flips3d.flip(points, (cells, nbr, cons, origin), m, (h, fv, convex), crit,
                             floor_cos, budget, start, max_flips)  # fmt: skip
     return flips3d.flip(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos,
