@@ -11,7 +11,7 @@ import click
 import numpy as np
 from rich.console import Console
 
-from . import __version__, _signals
+from . import __version__, _signals, compiled
 from .boundary import CORNER_ANGLE
 from .cli import COMMANDS, EXIT_CODES, handle_errors
 from .driver import smooth as run_smooth
@@ -668,13 +668,15 @@ def plot(mesh: Path, output: Path, logs: tuple[Path, ...]) -> None:
     draw(pts, cells, output, [(p.stem, read_log(p)) for p in logs], title=mesh.name)
 
 
-def _kernels_compiled(smoother: str) -> bool:
-    """Whether numba's cache holds the smoother's sweep kernel (else the first run
-    compiles, about a minute). Reads numba's private cache layout; where that moved, says
-    yes (the note is then left out, nothing else)."""
+def _kernels_compiled(smoother: str, vertices: int) -> bool:
+    """Whether numba's cache holds the smoother's sweep kernel for a mesh of this size
+    (else the first run compiles, half a minute). Reads numba's private cache layout;
+    where that moved, says yes (the note is then left out, nothing else)."""
     try:
         sweep = REGISTRY[smoother].sweep
-        sweep = getattr(sweep, "serial", sweep)  # a compiled.Kernel: its serial build
+        if isinstance(sweep, compiled.Kernel):
+            big = vertices >= compiled.PARALLEL_FROM
+            sweep = sweep.parallel if big else sweep.serial
         return os.path.exists(sweep._cache._cache_file._index_path)
     except Exception:  # numba internals moved, or a smoother that is not cached
         return True
@@ -689,8 +691,8 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(),
     if not quiet:
         for note in getattr(mesh.source, "notes", ()):
             console.print(f"odtmesh: note: {inp}: {note}", soft_wrap=True)
-    if not quiet and not _kernels_compiled(options["smoother"]):
-        console.print("odtmesh: compiling the kernels (first run only, under a minute)")
+    if not quiet and not _kernels_compiled(options["smoother"], len(mesh.points)):
+        console.print("odtmesh: compiling the kernels (first run only, about half a minute)")
     pin = fix_tag_pins(mesh, list(fix_tags)) if fix_tags else None
     with Reporter(console, options["sweeps"], inp.name, quiet) as rep:
 

@@ -80,3 +80,32 @@ def test_a_quadratic_error_against_its_formula():
     assert stats.quadratic_error(pts, cells.astype(np.int64), h) == pytest.approx(
         float(np.sum(area * s / 24.0)), rel=1e-12
     )
+
+
+@kernel
+def _cached_kernel(points):
+    """A test kernel (never run)."""
+    total = 0.0
+    for i in prange(points.shape[0]):
+        total += points[i]
+    return total
+
+
+def test_the_first_run_note_asks_the_build_the_mesh_will_use(monkeypatch, tmp_path):
+    """The CLI's "compiling the kernels" note looks at the cache index of the build that
+    a mesh of that size runs (here pointed at files under tmp_path)."""
+    from types import SimpleNamespace
+
+    from odtmesh import commands
+
+    monkeypatch.setitem(commands.REGISTRY, "fake", SimpleNamespace(sweep=_cached_kernel))
+    monkeypatch.setattr(compiled, "PARALLEL_FROM", 100)
+    serial, parallel = tmp_path / "serial.nbi", tmp_path / "parallel.nbi"
+    monkeypatch.setattr(_cached_kernel.serial._cache._cache_file, "_index_path", str(serial))
+    monkeypatch.setattr(_cached_kernel.parallel._cache._cache_file, "_index_path", str(parallel))
+    assert not commands._kernels_compiled("fake", 10)
+    serial.write_bytes(b"")
+    assert commands._kernels_compiled("fake", 10)
+    assert not commands._kernels_compiled("fake", 1000)
+    parallel.write_bytes(b"")
+    assert commands._kernels_compiled("fake", 1000)
