@@ -398,12 +398,15 @@ def line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, f) -> np.
     facet = points[facet_ids]
     vol, grad = volume_gradients(x[owner], facet)
     best, best_e = x.copy(), np.full(len(verts), np.inf)
+    # the quadrature points' and the interpolant's parts from the fixed facet vertices
+    q_facet = np.einsum("qj,pjd->qpd", lam[:, 1:], facet)
+    fi_facet = lam[:, 1:] @ fv[facet_ids].T
     for s in LINE_SEARCH_STEPS:
         y = x + s * (proposal - x)
         fy = f(y)
         vy = vol + np.einsum("pi,pi->p", grad, y[owner] - x[owner])
-        q = lam[:, 0, None, None] * y[owner][None] + np.einsum("qj,pjd->qpd", lam[:, 1:], facet)
-        fi = lam[:, 0, None] * fy[owner][None] + lam[:, 1:] @ fv[facet_ids].T
+        q = lam[:, 0, None, None] * y[owner][None] + q_facet
+        fi = lam[:, 0, None] * fy[owner][None] + fi_facet
         fq = f(q.reshape(-1, q.shape[-1])).reshape(fi.shape)
         local = np.abs(fq - fi).T @ w * vy
         en = np.bincount(owner, weights=local, minlength=len(verts))
