@@ -128,12 +128,21 @@ def greedy_colouring(cells, free, ptr, inc_t):
 
 
 @njit(cache=True)
+def _largest(col):
+    """The largest colour, -1 if none (a loop: numba compiles ``col.max()`` at length)."""
+    top = -1
+    for v in range(col.shape[0]):
+        top = max(top, col[v])
+    return top
+
+
+@njit(cache=True)
 def repair_colouring(col, cells, free, ptr, inc_t, pairs):
     """Recolour one end of each vertex pair (new edges made by flips) that now joins two
     free vertices of one colour; returns how many were recoloured."""
     c = cells.shape[1]
     # each repair adds at most one new colour
-    seen = np.full(max(col.max(), 0) + 2 + pairs.shape[0], -1, dtype=np.int64)
+    seen = np.full(max(_largest(col), 0) + 2 + pairs.shape[0], -1, dtype=np.int64)
     fixed = 0
     for e in range(pairs.shape[0]):
         v = pairs[e, 1]
@@ -157,8 +166,7 @@ def repair_colouring(col, cells, free, ptr, inc_t, pairs):
 @njit(cache=True)
 def class_order(col):
     """Free vertices grouped by colour (counting sort): order and class_ptr."""
-    ncol = col.max() + 1 if col.shape[0] else 0
-    ncol = max(ncol, 0)
+    ncol = max(_largest(col) + 1, 0)
     count = np.zeros(ncol + 1, dtype=np.int64)
     for v in range(col.shape[0]):
         if col[v] >= 0:
