@@ -41,18 +41,16 @@ SAMPLE = ROOT / "sample_meshes" / "square.vtu"
 ODTMESH = [sys.executable, "-m", "odtmesh"]
 
 
-#: the checkout whose odtmesh is run (``--code``; else the installed one)
-CODE: list[Path] = []
-
-
-def _run(args: list[str], cache: Path) -> float:
+def _run(args: list[str], cache: Path, code: Path | None) -> float:
+    """Wall time of ``odtmesh ARGS`` with numba's cache in ``cache``, running the odtmesh
+    of checkout ``code`` (None: the installed one)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
-    if CODE:
-        env["PYTHONPATH"] = os.pathsep.join([str(CODE[0]), env.get("PYTHONPATH", "")])
+    if code is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(code), env.get("PYTHONPATH", "")])
     t0 = time.perf_counter()
     # python -m puts the working directory first on sys.path: run in the code measured
     subprocess.run([*ODTMESH, *args], check=True, env=env, stdout=subprocess.DEVNULL,
-                   cwd=CODE[0] if CODE else ROOT)  # fmt: skip
+                   cwd=code or ROOT)  # fmt: skip
     return time.perf_counter() - t0
 
 
@@ -73,7 +71,7 @@ def kuhn_cube(n: int) -> tuple[np.ndarray, np.ndarray]:
     return points, cells
 
 
-def measure(repeats: int) -> dict[str, float]:
+def measure(repeats: int, code: Path | None = None) -> dict[str, float]:
     import meshio
 
     work = Path(tempfile.mkdtemp(prefix="odtmesh-startup-"))
@@ -86,15 +84,15 @@ def measure(repeats: int) -> dict[str, float]:
         cold2, cold3_after, cold3 = [], [], []
         for r in range(repeats):
             cache = work / f"cache2d-{r}"
-            cold2.append(_run(two_d, cache))
-            cold3_after.append(_run(three_d, cache))
-            cold3.append(_run(three_d, work / f"cache3d-{r}"))
+            cold2.append(_run(two_d, cache, code))
+            cold3_after.append(_run(three_d, cache, code))
+            cold3.append(_run(three_d, work / f"cache3d-{r}", code))
             print(f"round {r + 1}: cold 2D {cold2[-1]:.1f} s, 3D after it {cold3_after[-1]:.1f} s,"
                   f" 3D alone {cold3[-1]:.1f} s", file=sys.stderr)  # fmt: skip
         warm_cache = work / "cache2d-0"
-        warm = [_run(two_d, warm_cache) for _ in range(max(5, repeats))]
-        version = [_run(["--version"], warm_cache) for _ in range(max(5, repeats))]
-        helps = [_run(["--help"], warm_cache) for _ in range(max(5, repeats))]
+        warm = [_run(two_d, warm_cache, code) for _ in range(max(5, repeats))]
+        version = [_run(["--version"], warm_cache, code) for _ in range(max(5, repeats))]
+        helps = [_run(["--help"], warm_cache, code) for _ in range(max(5, repeats))]
     finally:
         shutil.rmtree(work, ignore_errors=True)
     med = statistics.median
@@ -137,9 +135,8 @@ def main() -> None:
     ap.add_argument("--no-write", action="store_true", help="print, leave README.md alone")
     ap.add_argument("--code", type=Path, help="run the odtmesh of this checkout instead")
     args = ap.parse_args()
-    if args.code:
-        CODE.append(args.code.resolve())
-    text = table(measure(args.repeats), args.repeats)
+    code = args.code.resolve() if args.code else None
+    text = table(measure(args.repeats, code), args.repeats)
     print(text)
     if args.no_write:
         return
