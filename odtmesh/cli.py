@@ -28,6 +28,12 @@ COMMANDS = {
         "adapt",
         "Refine, coarsen, flip and smooth to a vertex count or error target.",
     ),
+    "merge": ("odtmesh.commands", "merge", "Join the pieces of a .pvtu into one mesh."),
+    "partition": (
+        "odtmesh.commands",
+        "partition",
+        "Split a mesh into parts (.pvtu) for mpiexec -n P odtmesh smooth.",
+    ),
     "plot": ("odtmesh.commands", "plot", "Draw a mesh, cells coloured by radius ratio, to a PNG."),
     "quality": ("odtmesh.commands", "quality", "Report the error-based quality of a mesh."),
     "smooth": ("odtmesh.commands", "smooth", "Smooth triangle or tetrahedral meshes (ODT)."),
@@ -47,7 +53,8 @@ class DataError(click.ClickException):
     exit_code = 1
 
     def show(self, file=None) -> None:  # noqa: ARG002 - click's signature
-        click.echo(f"odtmesh: error: {self.message}", err=True)
+        if self.message:  # empty: another MPI rank reports it
+            click.echo(f"odtmesh: error: {self.message}", err=True)
 
 
 class Interrupted(click.ClickException):

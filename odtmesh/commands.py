@@ -19,7 +19,8 @@ from .errors import MetricError, OdtmeshError
 from .expr import parse as parse_expr
 from .io import default_output, fix_tag_pins, output_format, read, verify, write
 from .metrics import HESSIAN_FLOOR, parse_metric
-from .report import Reporter, log_kind, summary_table, write_log
+from .partition import is_pvtu
+from .report import LOG_COLUMNS, Reporter, log_kind, summary_table, write_log
 from .slivers import SLIVER_TOLERANCE
 from .smoothers import REGISTRY
 
@@ -300,7 +301,8 @@ def smooth(
                 f"the output '{out}' would overwrite the input", param_hint="'-o'"
             )
         try:
-            output_format(out)
+            if not is_pvtu(out):
+                output_format(out)
         except OdtmeshError as exc:
             raise click.BadParameter(str(exc), param_hint="'-o'") from None
         log = Path(str(log_path).replace("{stem}", inp.stem)) if log_path is not None else None
@@ -332,6 +334,12 @@ def smooth(
     failed = 0
     for inp, out, log in jobs:
         try:
+            if parallel_requested(inp, out):
+                outcome = _smooth_parallel(inp, out, log, options, console, quiet, no_timings,
+                                           fix_tags, material)  # fmt: skip
+                if outcome is not None and not quiet:
+                    console.print(summary_table(outcome.records, outcome.info, f"{inp} -> {out}"))
+                continue
             result = _smooth_one(
                 inp, out, log, options, console, quiet, no_timings, fix_tags, material
             )
@@ -339,7 +347,8 @@ def smooth(
             if not many:
                 raise
             failed += 1
-            click.echo(f"odtmesh: error: {exc}", err=True)
+            if str(exc):  # empty: another MPI rank reports it
+                click.echo(f"odtmesh: error: {exc}", err=True)
             continue
         if quiet:
             continue
@@ -682,6 +691,37 @@ def _kernels_compiled(smoother: str, vertices: int) -> bool:
         return True
 
 
+def parallel_requested(inp: Path, out: Path) -> bool:
+    """Whether ``smooth`` runs through ``odtmesh.parallel`` (mpiexec, or .pvtu files)."""
+    from .parallel import requested
+
+    return requested(inp, out)
+
+
+def _smooth_parallel(inp, out, log, options, console, quiet, no_timings, fix_tags, material):
+    """Smooth on the MPI ranks (one rank without mpiexec); rank 0 reports and logs."""
+    from .parallel import run, world
+
+    comm = world()
+    say = None if quiet else (lambda text: console.print(text, soft_wrap=True, highlight=False))
+    opts = dict(options, fix_tags=tuple(fix_tags))
+    outcome = run(comm, inp, out, opts, material, say)
+    if outcome is None:
+        return None
+    if not quiet:
+        for text in outcome.notes:
+            console.print(f"odtmesh: warning: {out}: {text}", soft_wrap=True)
+        if outcome.stuck:
+            console.print(f"odtmesh: note: {outcome.stuck} interface vertices could not be "
+                          "freed on any rank and kept their place", soft_wrap=True)  # fmt: skip
+    if log is not None:
+        meta = {"version": __version__, "command": " ".join(["odtmesh", *sys.argv[1:]]),
+                "ranks": comm.size}  # fmt: skip
+        write_log(outcome.records, log, meta, timings=not no_timings,
+                  columns=LOG_COLUMNS + ["comm_seconds"])  # fmt: skip
+    return outcome
+
+
 def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(), material=None):
     for p in [out] + ([log] if log else []):
         parent = p.parent if str(p.parent) else Path(".")
@@ -715,3 +755,98 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(),
         meta = {"version": __version__, "command": " ".join(["odtmesh", *sys.argv[1:]])}
         write_log(result.records, log, meta, timings=not no_timings)
     return result
+
+
+@click.command(epilog=EXIT_CODES, short_help=COMMANDS["partition"][2])
+@click.argument("inp", metavar="INPUT", type=click.Path(path_type=Path))
+@click.option(
+    "-n",
+    "--parts",
+    type=click.IntRange(min=1),
+    required=True,
+    help="The number of parts (pieces): the ranks that will smooth it.",
+)
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="The .pvtu index to write; the pieces go to OUT/OUT_<k>.vtu beside it "
+    "[default: INPUT's name with .pvtu].",
+)
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
+@handle_errors
+def partition(inp: Path, parts: int, output: Path | None, quiet: bool) -> None:
+    """Split a mesh into parts for MPI runs: ParaView's .pvtu and one .vtu per part.
+
+    The triangles or tetrahedra are split by METIS on their facet graph, balanced by
+    cell count; boundary lines and faces go with the part that holds them. Each piece
+    carries the global point ids (point data GlobalPointIds), the lowest part holding
+    each point (PointOwner) and the global cell ids (cell data GlobalCellIds), with all
+    the input's point and cell data. Run 'mpiexec -n P odtmesh smooth OUT.pvtu' on it;
+    'odtmesh merge' joins the pieces again.
+
+    \b
+    Examples:
+      odtmesh partition big.msh -n 8 -o big.pvtu
+      mpiexec -n 8 odtmesh smooth big.pvtu -o big.smoothed.pvtu
+      odtmesh merge big.smoothed.pvtu -o big.smoothed.msh
+    """
+    from . import partition as pt
+
+    out = output if output is not None else inp.with_name(Path(inp.name).stem + ".pvtu")
+    if not pt.is_pvtu(out):
+        raise click.BadParameter(f"'{out}': the output is a .pvtu index", param_hint="'-o'")
+    if out.exists() and inp.exists() and out.resolve() == inp.resolve():
+        raise click.BadParameter(f"the output '{out}' would overwrite the input", param_hint="'-o'")
+    mesh = read(inp)
+    m = mesh.source.meshio_mesh
+    pieces = pt.split(m, parts)
+    pt.write_pvtu(pieces, out, dict(m.field_data))
+    if not quiet:
+        sizes = [sum(len(b.data) for b in p.cells if b.type.startswith(pt.top_family(p)))
+                 for p in pieces]  # fmt: skip
+        Console(stderr=True, highlight=False).print(
+            f"{inp} -> {out}: {parts} pieces of {min(sizes)} to {max(sizes)} cells", soft_wrap=True
+        )
+
+
+@click.command(epilog=EXIT_CODES, short_help=COMMANDS["merge"][2])
+@click.argument("inp", metavar="INPUT", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(path_type=Path, dir_okay=False),
+    required=True,
+    help="The mesh to write, in any format 'smooth' writes (.msh, .vtu, .mesh, ...).",
+)
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
+@handle_errors
+def merge(inp: Path, output: Path, quiet: bool) -> None:
+    """Join the pieces of a .pvtu (written by 'partition' or 'smooth') into one mesh.
+
+    Points shared by pieces (equal GlobalPointIds) become one; points and cells come
+    back in their global order; the partition's arrays (GlobalPointIds, PointOwner,
+    GlobalCellIds) are left out, all other point and cell data kept.
+
+    \b
+    Example:
+      odtmesh merge big.smoothed.pvtu -o big.smoothed.msh
+    """
+    from . import partition as pt
+
+    if not pt.is_pvtu(inp):
+        raise click.BadParameter(f"'{inp}' is not a .pvtu index", param_hint="'INPUT'")
+    if pt.is_pvtu(output):
+        raise click.BadParameter("merge writes one mesh, not a .pvtu", param_hint="'-o'")
+    try:
+        output_format(output)
+    except OdtmeshError as exc:
+        raise click.BadParameter(str(exc), param_hint="'-o'") from None
+    mesh = read(inp)
+    lost = write(mesh, output)
+    if not quiet:
+        console = Console(stderr=True, highlight=False)
+        for text in lost + verify(mesh, output):
+            console.print(f"odtmesh: warning: {output}: {text}", soft_wrap=True)
+        console.print(f"{inp} -> {output}: {len(mesh.points)} points, {len(mesh.cells)} cells",
+                      soft_wrap=True)  # fmt: skip

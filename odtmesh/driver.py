@@ -100,6 +100,7 @@ def smooth(
     transitions: bool = True,
     sliver_tolerance: float = SLIVER_TOLERANCE,
     guard: bool = True,
+    _floor_cos: float | None = None,
 ) -> Result:
     """Smooth ``mesh`` by ``sweeps`` Gauss-Seidel sweeps of ``smoother``.
 
@@ -154,7 +155,7 @@ def smooth(
     wm = WorkingMesh(mesh)
     exts = extensions.build(mesh, wm, free_boundary, corner_angle, pin, transitions, slivers,
                             swap)  # fmt: skip
-    run = _Run(wm, metric, density, sm.minimises_known_f and known_f, exts, guard)
+    run = _Run(wm, metric, density, sm.minimises_known_f and known_f, exts, guard, _floor_cos)
     records = [run.record(0, 0, 0, 0.0, stage="input")]
     stop = "sweeps"
     if callback is not None and callback(records[0]) is False:
@@ -195,6 +196,15 @@ def smooth(
     return Result(out, records, stop, info, mesh)
 
 
+def floor_cos(metric: Metric, points: np.ndarray, cells: np.ndarray, ids=None) -> float:
+    """The cosine of the smallest angle of the cells in the angle guard's measure
+    (triangles: in the metric of f, at the vertices' Hessians; tetrahedra: dihedral)."""
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    h = np.ascontiguousarray(metric.vertex_hessians(pts, cells, ids), dtype=np.float64)
+    return float(feasibility.cells_max_cos(pts, cells, h).max())
+
+
 class _Run:
     """One smoothing run: the working mesh, the function f, the extensions, the guard.
 
@@ -211,6 +221,7 @@ class _Run:
         line_search: bool,
         exts: list[extensions.Extension],
         guard: bool = True,
+        floor_cos: float | None = None,
     ) -> None:
         self.wm = wm
         self.metric = metric
@@ -230,8 +241,11 @@ class _Run:
         # tetrahedra: a dihedral angle) smaller than the input's smallest (cosine 1: off)
         self.floor_cos = 1.0
         if guard:
-            cos = feasibility.cells_max_cos(wm.points, wm.cells, self.guard_metric())
-            self.floor_cos = float(cos.max())
+            self.floor_cos = floor_cos if floor_cos is not None else self.input_floor_cos()
+
+    def input_floor_cos(self) -> float:
+        wm = self.wm
+        return floor_cos(self.metric, wm.points, wm.cells, wm.vertex_origin)
 
     @property
     def sliders(self) -> np.ndarray:

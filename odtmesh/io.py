@@ -209,9 +209,14 @@ def read(
     blocks (points, other cell types; in a tetrahedral mesh its lines, and its triangles
     that are not faces of its tetrahedra) are pinned. In a tetrahedral mesh the
     triangles that are faces are constrained faces (never flipped). A mesh with
-    tetrahedra is a 3D mesh of those. Raises MeshError with a one-line reason.
+    tetrahedra is a 3D mesh of those. A ``.pvtu`` (``odtmesh partition``) is read as the
+    whole mesh of its pieces. Raises MeshError with a one-line reason.
     """
     p = Path(path)
+    if p.suffix.lower() == ".pvtu" and file_format is None:  # the pieces, joined
+        from .partition import read_pvtu, without_bookkeeping
+
+        return from_meshio(without_bookkeeping(read_pvtu(p)[0]), p, None, material)
     m, g = _read_any(p, file_format)
     return from_meshio(m, p, g, material)
 
@@ -1027,28 +1032,40 @@ def _gmsh_from_meshio(m: meshio.Mesh) -> msh.MshFile:
     """An MshFile (4.1 ASCII) for a meshio mesh read from another format.
 
     Entities: one per (dimension, gmsh:geometrical or cell block, gmsh:physical), with its
-    physical tag; ``$PhysicalNames`` from field data of the form name -> [tag, dim]."""
+    physical tag, numbered by its gmsh:geometrical tag where that names one physical
+    group; ``$PhysicalNames`` from field data of the form name -> [tag, dim]."""
     pts = np.asarray(m.points, dtype=np.float64)
     if pts.shape[1] == 2:
         pts = np.c_[pts, np.zeros(len(pts))]
     out = msh.MshFile("4.1", False, pts, np.arange(1, len(pts) + 1), [], [])
-    ents: dict[tuple[int, int, int], int] = {}
-    next_tag = {d: 1 for d in range(4)}
-    tag = 1
+    per_block = []
     for i, cb in enumerate(m.cells):
         name = cb.type
         if name not in msh.GMSH_TYPE:
             raise MeshError(f"gmsh's format cannot hold {name} cells")
         gtype = msh.GMSH_TYPE[name]
-        dim = msh.TYPES[gtype][2]
-        data = np.asarray(cb.data)
-        n = len(data)
+        n = len(cb.data)
         phys = _cell_ints(m, "gmsh:physical", i, n)
         geo = _cell_ints(m, "gmsh:geometrical", i, n)
         keys = np.c_[geo if geo is not None else np.full(n, -1 - i), phys if phys is not None
                      else np.zeros(n, np.int64)]  # fmt: skip
         uniq, inv = np.unique(keys, axis=0, return_inverse=True) if n else (np.zeros((0, 2)), [])
-        inv = np.asarray(inv).ravel()
+        per_block.append((gtype, msh.TYPES[gtype][2], uniq, np.asarray(inv).ravel()))
+    # an entity keeps its gmsh:geometrical tag where that names one physical group
+    pairs: dict[tuple[int, int], set[int]] = {}
+    for _, dim, uniq, _ in per_block:
+        for g, p in uniq:
+            pairs.setdefault((dim, int(g)), set()).add(int(p))
+    ents: dict[tuple[int, int, int], int] = {}
+    for (dim, g), ps in pairs.items():
+        if g > 0 and len(ps) == 1:
+            ents[(dim, g, ps.pop())] = g
+    next_tag = {d: 1 + max([t for (dd, _, _), t in ents.items() if dd == d], default=0)
+                for d in range(4)}  # fmt: skip
+    tag = 1
+    for i, (gtype, dim, uniq, inv) in enumerate(per_block):
+        name = m.cells[i].type
+        data = np.asarray(m.cells[i].data)
         for j, (g, p) in enumerate(uniq):
             key = (dim, int(g), int(p))
             if key not in ents:

@@ -184,6 +184,15 @@ class Mesh:
         object.__setattr__(m, "cells", _frozen(cells))
         return m
 
+    def with_pinned(self, pinned: np.ndarray) -> Mesh:
+        """The same mesh with the vertices ``pinned`` (N,) bool also pinned."""
+        m = Mesh._trusted(self, _readable(self.points), _readable(self.cells))
+        pin = np.asarray(pinned, dtype=bool)
+        if self.pinned is not None:
+            pin = pin | np.asarray(self.pinned)
+        object.__setattr__(m, "pinned", _frozen(pin))
+        return m
+
     @property
     def dim(self) -> int:
         return int(self.points.shape[1])

@@ -79,7 +79,8 @@ def format_log(
     of the records (``SweepRecord``: LOG_COLUMNS; ``adapt.CycleRecord``: ADAPT_COLUMNS).
 
     The first row also carries ``meta`` (the odtmesh version and the command) in
-    extra trailing columns/keys; ``timings=False`` writes 0 for the seconds.
+    extra trailing columns/keys; ``timings=False`` writes 0 for the seconds (and the
+    communication seconds of a run on several ranks).
     """
     meta = meta or {}
     columns = list(columns)
@@ -87,7 +88,9 @@ def format_log(
     for r in records:
         row = r.as_dict()
         if not timings:
-            row["seconds"] = 0.0
+            for k in ("seconds", "comm_seconds"):
+                if k in row:
+                    row[k] = 0.0
         rows.append(row)
     cols = columns + list(meta)
     if kind == "jsonl":

@@ -1,0 +1,667 @@
+"""Smoothing one mesh on several MPI ranks: ``mpiexec -n P odtmesh smooth IN.pvtu``.
+
+Each rank holds one part of the mesh (its pieces of a .pvtu, or its part of a single
+file that rank 0 read and partitioned) and never the whole. The run has three stages,
+each the serial smoother (``driver.smooth``, every option) on what a rank holds:
+
+1. **Parts.** Every rank smooths its part with the vertices it shares with other parts
+   pinned (the partition interfaces are frozen, as in ParMmg). No communication.
+2. **Interfaces.** Around the frozen interfaces, the cells within ``RINGS`` rings of an
+   interface vertex move to one rank (the lowest of the ranks sharing that vertex;
+   where two such bands meet, the lower rank's), which smooths that band with the
+   vertices more than ``MOVING`` rings away, and every vertex some cell of which stayed
+   elsewhere, pinned. The bands' cells stay there: the partition moved, and the old
+   interfaces are inside a part.
+3. **Junctions.** The interface vertices stage 2 could not move (where bands of two
+   ranks met) and their rings go to rank 0, which smooths them the same way.
+
+A vertex the serial run moves is free in at least one stage. Stage 1 runs the sweeps
+the user asked for on the whole mesh; stages 2 and 3 run as many on their bands (a
+band vertex gets more sweeps than in a serial run, where it has converged further).
+
+Errors are collective: whatever a rank meets is gathered, rank 0 prints it, every rank
+exits with status 1. Output pieces are written into a temporary directory and moved
+into place only when every rank has written its own; the index is written last.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import meshio
+import numpy as np
+
+from . import io, partition
+from .driver import Result, SweepRecord, floor_cos, smooth
+from .errors import MeshError, OdtmeshError
+from .geometry import angle_stats
+from .metrics import HESSIAN_FLOOR, parse_metric
+from .partition import GLOBAL_POINT, OWNER
+
+#: the bands of stage 2 and 3: cells within this many rings of an interface vertex
+RINGS = 6
+#: the vertices of a band that move: within this many rings of an interface vertex
+MOVING = 3
+#: the environment variables an MPI launcher sets (MPICH/Hydra, Open MPI, PMIx, Slurm)
+LAUNCHER_VARIABLES = ("PMI_SIZE", "PMI_RANK", "OMPI_COMM_WORLD_SIZE", "PMIX_RANK")
+_DIST = "odtmesh:rings"
+_FREE = "odtmesh:free"
+NEVER = np.iinfo(np.int64).max
+
+
+class Elsewhere(OdtmeshError):
+    """An error another rank met; rank 0 reports it, the others exit quietly."""
+
+    def __init__(self) -> None:
+        super().__init__("")
+
+
+def under_launcher() -> bool:
+    """Whether this process was started by an MPI launcher (mpiexec, srun)."""
+    return any(v in os.environ for v in LAUNCHER_VARIABLES)
+
+
+class _Single:
+    """The communicator of a run without MPI (one rank)."""
+
+    rank = 0
+    size = 1
+
+    def allgather(self, x):
+        return [x]
+
+    def gather(self, x, root=0):
+        return [x]
+
+    def bcast(self, x, root=0):
+        return x
+
+    def scatter(self, xs, root=0):
+        return xs[0]
+
+    def alltoall(self, xs):
+        return list(xs)
+
+    def allreduce(self, x, op=None):
+        return x
+
+    def Barrier(self):
+        pass
+
+
+def world():
+    """MPI's world communicator under a launcher, else a one-rank stand-in."""
+    if not under_launcher():
+        return _Single()
+    try:
+        from mpi4py import MPI
+    except ImportError:
+        raise OdtmeshError(
+            "running under mpiexec needs mpi4py: pip install 'odtmesh[mpi]'"
+        ) from None
+    comm = MPI.COMM_WORLD
+    _share_cores(comm.Split_type(MPI.COMM_TYPE_SHARED).size)
+    return comm
+
+
+def _share_cores(local_ranks: int) -> None:
+    """Give each rank its share of the node's cores for the compiled kernels' threads
+    (numba would start one thread per core on every rank), unless NUMBA_NUM_THREADS
+    says otherwise."""
+    if "NUMBA_NUM_THREADS" in os.environ or local_ranks <= 1:
+        return
+    import numba
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    numba.set_num_threads(max(1, min(numba.config.NUMBA_NUM_THREADS, (cores or 1) // local_ranks)))
+
+
+def collective(comm, fn: Callable[[], Any]) -> Any:
+    """Run ``fn`` on every rank; if it failed on any, raise there on every rank (rank 0
+    the first rank's message, the others ``Elsewhere``)."""
+    err = None
+    out = None
+    try:
+        out = fn()
+    except OdtmeshError as exc:
+        err = str(exc) or None
+        if err is None:
+            err = "an error on another rank"
+    except Exception as exc:  # a bug on one rank must not leave the others waiting
+        if os.environ.get("ODTMESH_DEBUG"):
+            import traceback
+
+            traceback.print_exc()
+        msg = " ".join(str(exc).split())
+        err = (
+            f"internal error on rank {comm.rank} ({type(exc).__name__}: {msg}); please "
+            "report it (set ODTMESH_DEBUG=1 for the traceback)"
+        )
+    errs = comm.allgather(err)
+    first = next((e for e in errs if e), None)
+    if first is not None:
+        if comm.rank == 0:
+            raise OdtmeshError(first)
+        raise Elsewhere()
+    return out
+
+
+@dataclass
+class Part:
+    """What one rank holds: a meshio piece with global ids, and the mesh's field data."""
+
+    piece: meshio.Mesh
+    field_data: dict
+
+    @property
+    def gid(self) -> np.ndarray:
+        return np.asarray(self.piece.point_data[GLOBAL_POINT], dtype=np.int64)
+
+
+def read(comm, path: Path, material: str | None) -> Part:
+    """This rank's part: its pieces of a .pvtu (pieces k with k mod P = rank), or of a
+    single file that rank 0 reads and partitions by METIS."""
+    p, r = comm.size, comm.rank
+    if partition.is_pvtu(path):
+
+        def mine() -> Part:
+            paths, field_data = partition.read_index(path)
+            if len(paths) < p:
+                raise MeshError(
+                    f"'{path}' has {len(paths)} pieces, fewer than the {p} ranks: make "
+                    f"{p} or more with odtmesh partition -n {p}"
+                )
+            got = [partition.read_piece(paths[k], k, len(paths)) for k in range(r, len(paths), p)]
+            return Part(partition.join(got) if len(got) > 1 else got[0], field_data)
+
+        return collective(comm, mine)
+
+    def whole():
+        if r != 0:
+            return None
+        mesh = io.read(path, material=material)
+        m = mesh.source.meshio_mesh
+        return partition.split(m, p), dict(m.field_data)
+
+    got = collective(comm, whole)
+    pieces, field_data = got if r == 0 else (None, None)
+    return Part(comm.scatter(pieces, root=0), comm.bcast(field_data, root=0))
+
+
+def rendezvous(comm, gids: np.ndarray, columns: list[np.ndarray], ops: list) -> list[np.ndarray]:
+    """Reduce values of points held by several ranks: for this rank's points ``gids``
+    (global ids) and one value per point in each of ``columns``, the reduction
+    (``np.minimum``, ``np.maximum``, ``np.add``) over every rank holding the point. One
+    exchange through the rank ``gid mod P``, so no rank learns more than its share."""
+    p = comm.size
+    gids = np.asarray(gids, dtype=np.int64)
+    table = np.stack([gids] + [np.asarray(c, dtype=np.int64) for c in columns])
+    dest = gids % p
+    recv = comm.alltoall([table[:, dest == q] for q in range(p)])
+    src = np.concatenate([np.full(x.shape[1], s, dtype=np.int64) for s, x in enumerate(recv)])
+    allt = np.concatenate(recv, axis=1)
+    order = np.argsort(allt[0], kind="stable")
+    allt, src = allt[:, order], src[order]
+    uniq, start = np.unique(allt[0], return_index=True)
+    where = np.searchsorted(uniq, allt[0])
+    reduced = [
+        op.reduceat(allt[1 + c], start)[where] if len(start) else allt[1 + c]
+        for c, op in enumerate(ops)
+    ]
+    back = comm.alltoall(
+        [np.stack([allt[0][src == s]] + [r[src == s] for r in reduced]) for s in range(p)]
+    )
+    got = np.concatenate(back, axis=1)
+    o = np.argsort(got[0], kind="stable")
+    pos = np.searchsorted(got[0][o], gids)
+    return [got[1 + c][o][pos] for c in range(len(ops))]
+
+
+def shared(comm, gids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For this rank's points ``gids``: how many ranks hold each, and the lowest."""
+    ones = np.ones(len(gids), dtype=np.int64)
+    rank = np.full(len(gids), comm.rank, dtype=np.int64)
+    count, lowest = rendezvous(comm, gids, [ones, rank], [np.add, np.minimum])
+    return count, lowest
+
+
+def _boundary_points(cells: np.ndarray, n: int) -> np.ndarray:
+    """The vertices on facets of one cell only (a part's boundary)."""
+    from .topology import facet_neighbours
+
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    nbr = np.asarray(facet_neighbours(cells, n)[0])
+    out = [np.delete(cells[nbr[:, k] < 0], k, axis=1).ravel() for k in range(cells.shape[1])]
+    return np.unique(np.concatenate(out)) if out else np.zeros(0, np.int64)
+
+
+def _simplices(piece: meshio.Mesh) -> np.ndarray:
+    """The vertices of the piece's simplices (all its main blocks, in order)."""
+    d = 3 if partition.top_family(piece) == "tetra" else 2
+    blocks = partition.main_blocks(piece)
+    if not blocks:
+        return np.zeros((0, d + 1), dtype=np.int64)
+    return np.concatenate([np.asarray(piece.cells[i].data)[:, : d + 1] for i in blocks]).astype(
+        np.int64
+    )
+
+
+def _mesh(piece: meshio.Mesh, material: str | None):
+    return io.from_meshio(piece, None, None, material)
+
+
+@dataclass
+class Stage:
+    """One rank's records of a stage and what the combined rows need besides them."""
+
+    name: str
+    records: list[SweepRecord]
+    #: the error, angle range and small-angle count of the cells the stage left alone
+    rest: tuple[float, float, float, int]
+    comm_seconds: float
+    info: dict[str, Any]
+
+
+def _run(
+    piece: meshio.Mesh,
+    pinned: np.ndarray,
+    options: dict,
+    floor: float | None,
+    material: str | None,
+    callback,
+) -> tuple[meshio.Mesh, Result]:
+    mesh = _mesh(piece, material).with_pinned(pinned)
+    opts = dict(options)
+    tags = opts.pop("fix_tags", ())
+    if tags:
+        opts["pin"] = io.fix_tag_pins(mesh, list(tags))
+    metric = parse_metric(
+        opts.pop("metric"), mesh.dim, mesh, opts.pop("hessian_floor"), opts.pop("lp")
+    )
+    res = smooth(mesh, metric=metric, callback=callback, _floor_cos=floor, **opts)
+    return io.to_meshio(res.mesh), res
+
+
+def _local_floor(piece: meshio.Mesh, options: dict, material: str | None) -> float:
+    mesh = _mesh(piece, material)
+    metric = parse_metric(
+        options["metric"], mesh.dim, mesh, options["hessian_floor"], options["lp"]
+    )
+    return floor_cos(metric, mesh.points, mesh.cells)
+
+
+def _rings(cells: np.ndarray, n: int, seeds: np.ndarray, labels: np.ndarray):
+    """Rings from ``seeds`` through the cells: each vertex's distance (in rings, up to
+    RINGS; NEVER beyond) and the lowest seed label within RINGS rings."""
+    dist = np.full(n, NEVER, dtype=np.int64)
+    lab = np.full(n, NEVER, dtype=np.int64)
+    dist[seeds] = 0
+    lab[seeds] = labels
+    k = cells.shape[1]
+    flat = cells.ravel()
+    for _ in range(RINGS):
+        cd = dist[cells].min(axis=1)
+        cl = lab[cells].min(axis=1)
+        np.minimum.at(dist, flat, np.repeat(np.where(cd < NEVER, cd + 1, NEVER), k))
+        np.minimum.at(lab, flat, np.repeat(cl, k))
+    return dist, lab
+
+
+def _band_groups(part: Part, seeds_gid: np.ndarray, seed_label: np.ndarray, ranks: int):
+    """For a band stage: each simplex's group (the rank whose band it joins; ``ranks``:
+    it stays), each point's rings from the seeds, and the lowest and highest group of
+    the point's cells on this rank."""
+    cells = _simplices(part.piece)
+    d = cells.shape[1] - 1
+    gid = part.gid
+    n = len(gid)
+    order = np.argsort(gid)
+    pos = np.minimum(np.searchsorted(gid[order], seeds_gid), max(n - 1, 0))
+    here = gid[order][pos] == seeds_gid if n else np.zeros(len(seeds_gid), dtype=bool)
+    dist, lab = _rings(cells, n, order[pos[here]], np.asarray(seed_label)[here])
+    target = lab[cells].min(axis=1)
+    group = np.where(target < NEVER, target, ranks).astype(np.int64)
+    gmin = np.full(n, NEVER, dtype=np.int64)
+    gmax = np.full(n, -1, dtype=np.int64)
+    np.minimum.at(gmin, cells.ravel(), np.repeat(group, d + 1))
+    np.maximum.at(gmax, cells.ravel(), np.repeat(group, d + 1))
+    return group, dist, gmin, gmax
+
+
+def _band_pieces(part: Part, group, dist, free, ranks: int):
+    """The piece of this rank's cells for each rank's band (None for none) and the
+    cells the stage leaves alone. The pieces carry each point's rings from the seeds
+    and whether every cell of it, on every rank, joins the same band."""
+    m = part.piece
+    if not len(group):
+        return [None] * ranks, None
+    piece = meshio.Mesh(m.points, m.cells, point_data=dict(m.point_data), cell_data=m.cell_data)
+    piece.point_data[_DIST] = np.minimum(dist, RINGS + 1).astype(np.int64)
+    piece.point_data[_FREE] = free.astype(np.int8)
+    groups = partition.element_groups(piece, group)
+    out = []
+    for q in range(ranks + 1):
+        rows = [np.flatnonzero(g == q) for g in groups]
+        out.append(partition.select(piece, rows) if sum(len(x) for x in rows) else None)
+    rest = out.pop()
+    if rest is not None:
+        for key in (_DIST, _FREE):
+            rest.point_data.pop(key)
+    return out, rest
+
+
+def _band_smooth(
+    part: Part,
+    band_parts: list,
+    rest,
+    seeds_gid: np.ndarray,
+    name: str,
+    options: dict,
+    floor: float | None,
+    material: str | None,
+    comm_s: float,
+):
+    """Smooth this rank's band (the pieces sent to it) and keep it with the rest; the
+    Stage, and the seeds (global ids) that could not move in the band."""
+    band_parts = [b for b in band_parts if b is not None]
+    rest_stats = _stats(rest, options, material) if rest is not None else _NOTHING
+    records: list[SweepRecord] = []
+    stuck = np.zeros(0, dtype=np.int64)
+    info: dict[str, Any] = {}
+    pieces = [rest] if rest is not None else []
+    if band_parts:
+        band = partition.join(band_parts, minimum=(_DIST, _FREE))
+        pin = (np.asarray(band.point_data[_DIST]) > MOVING) | (
+            np.asarray(band.point_data[_FREE]) == 0
+        )
+        new, res = _run(band, pin, options, floor, material, _collect(records))
+        info = res.info
+        bgid = np.asarray(band.point_data[GLOBAL_POINT])
+        # a seed on the band's edge whose cells all came is on the mesh's boundary
+        stuck = bgid[np.isin(bgid, seeds_gid) & pin]
+        for key in (_DIST, _FREE):
+            new.point_data.pop(key, None)
+        pieces.insert(0, new)
+    if not pieces:  # every cell went to other ranks' bands
+        part.piece = partition.empty_like(part.piece)
+    else:
+        part.piece = partition.join(pieces) if len(pieces) > 1 else pieces[0]
+    return Stage(name, records, rest_stats, comm_s, info), stuck
+
+
+def band_stage(
+    comm,
+    part: Part,
+    seeds_gid,
+    seed_label,
+    name: str,
+    options: dict,
+    floor: float | None,
+    material: str | None,
+):
+    """One band stage on every rank (see the module docstring)."""
+    p = comm.size
+    group, dist, gmin, gmax = collective(comm, lambda: _band_groups(part, seeds_gid, seed_label, p))
+    t0 = time.perf_counter()
+    bnd = collective(comm, lambda: _boundary_points(_simplices(part.piece), len(part.gid)))
+    lo, hi = rendezvous(comm, part.gid[bnd], [gmin[bnd], gmax[bnd]], [np.minimum, np.maximum])
+    gmin[bnd], gmax[bnd] = lo, hi
+    out, rest = collective(comm, lambda: _band_pieces(part, group, dist, gmin == gmax, p))
+    mine = out[comm.rank]
+    out[comm.rank] = None
+    got = comm.alltoall(out)
+    got[comm.rank] = mine
+    comm_s = time.perf_counter() - t0
+    return collective(
+        comm,
+        lambda: _band_smooth(part, got, rest, seeds_gid, name, options, floor, material, comm_s),
+    )
+
+
+_NOTHING = (0.0, float("inf"), float("-inf"), 0)
+
+
+def _collect(records: list) -> Callable[[SweepRecord], None]:
+    """A callback that keeps the records (and passes a Ctrl-C on)."""
+    from . import _signals
+
+    def cb(rec: SweepRecord) -> None:
+        _signals.check()
+        records.append(rec)
+
+    return cb
+
+
+def _stats(piece: meshio.Mesh, options: dict, material: str | None):
+    """(error, min angle, max angle, small-angle cells) of a piece; zeros if empty."""
+    if not sum(len(b.data) for b in piece.cells if b.type.startswith(partition.top_family(piece))):
+        return (0.0, float("inf"), float("-inf"), 0)
+    mesh = _mesh(piece, material)
+    metric = parse_metric(
+        options["metric"], mesh.dim, mesh, options["hessian_floor"], options["lp"]
+    )
+    lo, hi, small = angle_stats(np.asarray(mesh.points), np.asarray(mesh.cells))
+    return (metric.error(np.asarray(mesh.points), np.asarray(mesh.cells)), lo, hi, small)
+
+
+@dataclass(frozen=True)
+class ParallelRecord(SweepRecord):
+    """A row of the log of a run on several ranks: the serial columns for the whole
+    mesh, and the seconds the stage spent communicating (on its first row)."""
+
+    comm_seconds: float = 0.0
+
+
+_ORDER = {"input": 0, "sweep": 1, "slivers": 2}
+
+
+def _key(rec: SweepRecord) -> tuple[int, int]:
+    """Where a record falls in a stage: input, the sweeps in order, the sliver stage."""
+    return (_ORDER[rec.stage], rec.sweep if rec.stage != "slivers" else 0)
+
+
+def combine(stages_by_rank: list[list[Stage]]) -> list[ParallelRecord]:
+    """The log of the whole mesh from every rank's stages. After each sweep of a stage
+    the mesh is every rank's cells that the stage left alone and its band (stage 1: its
+    part) as the sweep left it, so the error and the small-angle count are sums of the
+    two over the ranks, the angles their extremes; moves and flips are sums, seconds
+    the slowest rank's. A rank whose band stopped early counts with its last state."""
+    rows: list[ParallelRecord] = []
+    for i in range(len(stages_by_rank[0])):
+        stages = [sr[i] for sr in stages_by_rank]
+        name = stages[0].name
+        comm_s = max(s.comm_seconds for s in stages)
+        keys = sorted({_key(x) for s in stages for x in s.records})
+        if name != "parts":
+            keys = [k for k in keys if k[0] != 0]  # a band's input is the last row's mesh
+        for j, key in enumerate(keys):
+            err = 0.0
+            lo, hi = float("inf"), float("-inf")
+            small = 0
+            now: list[SweepRecord] = []
+            for s in stages:
+                done = [x for x in s.records if _key(x) <= key]
+                err += s.rest[0]
+                lo, hi, small = min(lo, s.rest[1]), max(hi, s.rest[2]), small + s.rest[3]
+                if done:
+                    x = done[-1]
+                    err += x.error
+                    lo, hi, small = (
+                        min(lo, x.min_angle),
+                        max(hi, x.max_angle),
+                        small + x.small_angles,
+                    )
+                    if _key(x) == key:
+                        now.append(x)
+            stage = [k for k, v in _ORDER.items() if v == key[0]][0]
+            if name != "parts":
+                stage = name if stage == "sweep" else f"{name}-{stage}"
+            sweep = max((x.sweep for x in now), default=key[1])
+            rows.append(
+                ParallelRecord(
+                    sweep,
+                    err,
+                    sum(x.moved for x in now),
+                    sum(x.flips for x in now),
+                    lo,
+                    hi,
+                    max((x.seconds for x in now), default=0.0),
+                    sum(x.boundary_moved for x in now),
+                    small,
+                    sum(x.left_boundary for x in now),
+                    sum(x.joined_boundary for x in now),
+                    stage,
+                    comm_s if j == 0 else 0.0,
+                )
+            )
+    return rows
+
+
+def _max(comm, x: float) -> float:
+    return max(comm.allgather(x))
+
+
+def _owners(comm, part: Part) -> None:
+    """Set ``PointOwner``: the lowest rank holding each point."""
+    gid = part.gid
+    owner = np.full(len(gid), comm.rank, dtype=np.int32)
+    bnd = _boundary_points(_simplices(part.piece), len(gid))
+    _, lowest = shared(comm, gid[bnd])
+    owner[bnd] = lowest
+    part.piece.point_data[OWNER] = owner
+
+
+@dataclass
+class Outcome:
+    """What rank 0 reports of a run on several ranks."""
+
+    records: list[ParallelRecord]
+    info: dict[str, Any]
+    notes: list[str]
+    stuck: int
+
+
+def run(
+    comm,
+    inp: Path,
+    out: Path,
+    options: dict,
+    material: str | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Outcome | None:
+    """Smooth ``inp`` on the ranks of ``comm`` and write ``out`` (a .pvtu: one piece per
+    rank; another format: rank 0 joins the pieces). ``options``: ``driver.smooth``'s,
+    with the metric as a spec string. Returns the Outcome on rank 0, None elsewhere."""
+    p, r = comm.size, comm.rank
+    options = dict(options)
+    options.setdefault("hessian_floor", HESSIAN_FLOOR)
+    options.setdefault("lp", None)
+    options.setdefault("metric", "iso")
+    metric = str(options["metric"])
+    if metric.startswith("field:") and metric.lower().endswith(".sol"):
+        raise OdtmeshError(
+            f"{metric}: an MMG .sol file numbers the whole mesh's vertices; on several ranks "
+            "give the metric as point data of the mesh (field:NAME)"
+        )
+    say = progress if (progress is not None and r == 0) else (lambda text: None)
+    t0 = time.perf_counter()
+    part = read(comm, inp, material)
+    say(f"{inp}: read on {p} rank{'s' if p > 1 else ''} ({time.perf_counter() - t0:.2f} s)")
+    cells = collective(comm, lambda: _simplices(part.piece))
+    bnd = collective(comm, lambda: _boundary_points(cells, len(part.gid)))
+    count, lowest = shared(comm, part.gid[bnd])
+    iface, iface_low = bnd[count > 1], lowest[count > 1]
+    pinned = np.zeros(len(part.gid), dtype=bool)
+    pinned[iface] = True
+    floor = None
+    if options.get("guard", True):
+        floor = _max(comm, collective(comm, lambda: _local_floor(part.piece, options, material)))
+    if p > 1 and options.get("free_boundary"):
+        # a boundary transition beside an interface would change the interface
+        options["transitions"] = False
+    records: list[SweepRecord] = []
+
+    def parts() -> Stage:
+        if not len(cells):  # an empty piece
+            return Stage("parts", [], _NOTHING, 0.0, {})
+        new, res = _run(part.piece, pinned, options, floor, material, _collect(records))
+        part.piece = new
+        return Stage("parts", records, _NOTHING, 0.0, dict(res.info, stop_reason=res.stop_reason))
+
+    stages = [collective(comm, parts)]
+    say(f"{inp}: parts smoothed ({time.perf_counter() - t0:.2f} s)")
+    stuck_total = 0
+    if p > 1:
+        seeds = part.gid[iface]
+        st, stuck = band_stage(comm, part, seeds, iface_low, "interfaces", options, floor, material)
+        stages.append(st)
+        say(f"{inp}: interfaces smoothed ({time.perf_counter() - t0:.2f} s)")
+        left = np.unique(np.concatenate(comm.allgather(stuck)))
+        if len(left):
+            st3, stuck3 = band_stage(
+                comm,
+                part,
+                left,
+                np.zeros(len(left), dtype=np.int64),
+                "junctions",
+                options,
+                floor,
+                material,
+            )
+            stages.append(st3)
+            stuck_total = len(np.unique(np.concatenate(comm.allgather(stuck3))))
+            say(f"{inp}: {len(left)} junction vertices smoothed ({time.perf_counter() - t0:.2f} s)")
+    _owners(comm, part)
+    notes = _write(comm, part, out, material)
+    say(f"{inp}: written ({time.perf_counter() - t0:.2f} s)")
+    all_stages = comm.gather(stages, root=0)
+    if r != 0:
+        return None
+    rows = combine(all_stages)
+    infos = [st[0].info for st in all_stages]
+    info = dict(next((i for i in infos if i), {}))
+    info["ranks"] = p
+    info["cells"] = sum(i.get("cells", 0) for i in infos)
+    info["free_vertices"] = sum(i.get("free_vertices", 0) for i in infos)
+    info["colours"] = max(i.get("colours", 0) for i in infos)
+    return Outcome(rows, info, notes, stuck_total)
+
+
+def _write(comm, part: Part, out: Path, material: str | None) -> list[str]:
+    """Write the pieces (a .pvtu: each rank its own, then rank 0 the index) or the
+    joined mesh (rank 0); the notes of what the format could not hold."""
+    p, r = comm.size, comm.rank
+    if partition.is_pvtu(out):
+        made = collective(comm, lambda: partition.PieceWriter(out, p) if r == 0 else None)
+        tmp = comm.bcast(made.tmp if r == 0 else None, root=0)
+        try:
+            collective(comm, lambda: partition.PieceWriter(out, p, tmp).write(r, part.piece))
+            collective(comm, lambda: made.commit(part.piece, part.field_data) if r == 0 else None)
+        finally:
+            if r == 0:
+                made.discard()
+        return []
+    pieces = comm.gather(part.piece, root=0)
+
+    def single() -> list[str]:
+        if r != 0:
+            return []
+        whole = partition.without_bookkeeping(partition.join(pieces))
+        whole.field_data = dict(part.field_data)
+        mesh = io.from_meshio(whole, out, None, material)
+        return io.write(mesh, out)
+
+    return collective(comm, single)
+
+
+def requested(inp: Path, out: Path | None) -> bool:
+    """Whether a smoothing run goes through this module: under an MPI launcher, or a
+    .pvtu input or output."""
+    return (
+        under_launcher() or partition.is_pvtu(inp) or (out is not None and partition.is_pvtu(out))
+    )

@@ -1,0 +1,494 @@
+"""Partitioned meshes: METIS parts, pieces with global ids, ParaView's .pvtu files.
+
+A *piece* is a meshio mesh holding some of a mesh's cells (of every block) and the
+points they use, with three arrays that tie it to the whole:
+
+- point data ``GlobalPointIds`` (int64): the point's index in the whole mesh;
+- point data ``PointOwner`` (int32): the lowest piece holding the point (ParaView's
+  convention for shared points: each is counted once, by its owner);
+- cell data ``GlobalCellIds`` (int64): the cell's index in the whole mesh, counted over
+  all its cell blocks in order.
+
+Simplices (the triangles or tetrahedra) are assigned to parts by METIS on their facet
+graph (``pymetis``), balanced by cell count. Every other element (boundary lines and
+faces, vertex elements, ...) goes with the lowest part that holds all its nodes, so a
+boundary line travels with the triangle it bounds. Points in no element go to part 0.
+
+On disk a partitioned mesh is ParaView's parallel unstructured grid: ``OUT.pvtu``, an
+index naming the pieces ``OUT/OUT_<k>.vtu`` (relative paths), written pieces first and
+the index last, each atomically. The field data of the input (gmsh's physical names),
+which the VTU format has no place for, is kept in the index as an XML comment
+``<!-- odtmesh:field_data {...} -->`` (JSON), which ParaView ignores.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from pathlib import Path
+
+import meshio
+import numpy as np
+
+from .errors import MeshError, OdtmeshError, OutputError
+
+GLOBAL_POINT = "GlobalPointIds"
+GLOBAL_CELL = "GlobalCellIds"
+OWNER = "PointOwner"
+#: the arrays a piece carries for the partition (dropped by ``merge``)
+BOOKKEEPING = (GLOBAL_POINT, GLOBAL_CELL, OWNER)
+_FIELD_DATA = re.compile(r"<!--\s*odtmesh:field_data\s+(.*?)\s*-->", re.S)
+#: VTK's names of the numpy types meshio writes
+_VTK_TYPES = {
+    np.dtype(np.int8): "Int8",
+    np.dtype(np.int16): "Int16",
+    np.dtype(np.int32): "Int32",
+    np.dtype(np.int64): "Int64",
+    np.dtype(np.uint8): "UInt8",
+    np.dtype(np.uint16): "UInt16",
+    np.dtype(np.uint32): "UInt32",
+    np.dtype(np.uint64): "UInt64",
+    np.dtype(np.float32): "Float32",
+    np.dtype(np.float64): "Float64",
+}
+
+
+def top_family(m: meshio.Mesh) -> str:
+    """ "tetra" if the mesh has tetrahedra (of any order), else "triangle"."""
+    return "tetra" if any(b.type.startswith("tetra") for b in m.cells) else "triangle"
+
+
+def main_blocks(m: meshio.Mesh) -> list[int]:
+    """The indices of the simplex blocks (the cells that are smoothed)."""
+    fam = top_family(m)
+    return [i for i, b in enumerate(m.cells) if b.type.startswith(fam)]
+
+
+def metis_parts(m: meshio.Mesh, nparts: int) -> np.ndarray:
+    """The part of each simplex (the main blocks in order), by METIS on the graph of
+    simplices sharing a facet, balanced by cell count."""
+    from .topology import facet_neighbours
+
+    blocks = main_blocks(m)
+    fam = top_family(m)
+    k = 4 if fam == "tetra" else 3
+    cells = np.concatenate([np.asarray(m.cells[i].data)[:, :k] for i in blocks]).astype(np.int64)
+    if nparts == 1 or len(cells) <= 1:
+        return np.zeros(len(cells), dtype=np.int64)
+    if nparts > len(cells):
+        raise OdtmeshError(f"cannot make {nparts} parts of {len(cells)} cells")
+    try:
+        import pymetis
+    except ImportError:
+        raise OdtmeshError("partitioning needs METIS: pip install 'odtmesh[mpi]'") from None
+
+    nbr, _, _ = facet_neighbours(np.ascontiguousarray(cells), len(m.points))
+    nbr = np.asarray(nbr)
+    valid = nbr >= 0
+    xadj = np.concatenate([[0], np.cumsum(valid.sum(axis=1))]).astype(np.int64)
+    adjncy = nbr[valid].astype(np.int64)
+    _, part = pymetis.part_graph(nparts, pymetis.CSRAdjacency(xadj, adjncy))
+    part = np.asarray(part, dtype=np.int64)
+    if len(np.unique(part)) < nparts:
+        raise OdtmeshError(f"METIS left a part empty: {nparts} parts of {len(cells)} cells")
+    return part
+
+
+def element_groups(m: meshio.Mesh, cell_group: np.ndarray) -> list[np.ndarray]:
+    """Spread a group per simplex (``cell_group``, the main blocks in order) to every
+    block: another element takes the lowest group among the simplices' groups that hold
+    all its nodes; one no group holds all of takes its first node's lowest group, a
+    point in no simplex group 0."""
+    blocks = main_blocks(m)
+    groups: list[np.ndarray | None] = [None] * len(m.cells)
+    at = 0
+    for i in blocks:
+        n = len(m.cells[i].data)
+        groups[i] = np.asarray(cell_group[at : at + n], dtype=np.int64)
+        at += n
+    k = int(cell_group.max()) + 1 if len(cell_group) else 1
+    nodes = np.concatenate([np.asarray(m.cells[i].data, dtype=np.int64).ravel() for i in blocks])
+    per = np.concatenate(
+        [np.repeat(groups[i], np.asarray(m.cells[i].data).shape[1]) for i in blocks]
+    )
+    keys = np.unique(nodes * k + per)
+    for i, b in enumerate(m.cells):
+        if groups[i] is not None:
+            continue
+        data = np.asarray(b.data, dtype=np.int64).reshape(len(b.data), -1)
+        first = data[:, 0]
+        lo = np.searchsorted(keys, first * k)
+        hi = np.searchsorted(keys, (first + 1) * k)
+        best = np.full(len(data), k, dtype=np.int64)
+        for j in range(int((hi - lo).max()) if len(data) else 0):
+            has = np.flatnonzero((lo + j < hi) & (best == k))
+            g = keys[lo[has] + j] - first[has] * k
+            ok = np.ones(len(has), dtype=bool)
+            for c in range(1, data.shape[1]):
+                key = data[has, c] * k + g
+                pos = np.minimum(np.searchsorted(keys, key), len(keys) - 1)
+                ok &= keys[pos] == key
+            best[has[ok]] = g[ok]
+        none = best == k
+        best[none] = np.where(
+            hi[none] > lo[none], keys[np.minimum(lo[none], len(keys) - 1)] - first[none] * k, 0
+        )
+        groups[i] = best
+    return groups  # type: ignore[return-value]
+
+
+def select(m: meshio.Mesh, rows: Sequence[np.ndarray], points: np.ndarray | None = None):
+    """The piece of ``m`` holding rows ``rows[i]`` of each block i and the points they
+    use (and the points ``points``), with its point data and cell data; empty blocks
+    are left out."""
+    used = [np.asarray(b.data)[r].ravel() for b, r in zip(m.cells, rows)]
+    if points is not None:
+        used.append(np.asarray(points))
+    keep = np.unique(np.concatenate(used).astype(np.int64)) if used else np.zeros(0, np.int64)
+    local = np.full(len(m.points), -1, dtype=np.int64)
+    local[keep] = np.arange(len(keep))
+    cells, taken = [], []
+    for i, (b, r) in enumerate(zip(m.cells, rows)):
+        if len(r):
+            data = local[np.asarray(b.data)[r]]
+            cells.append(meshio.CellBlock(b.type, data.astype(np.asarray(b.data).dtype)))
+            taken.append(i)
+    cell_data = {
+        name: [np.asarray(arrays[i])[rows[i]] for i in taken]
+        for name, arrays in m.cell_data.items()
+    }
+    point_data = {name: np.asarray(v)[keep] for name, v in m.point_data.items()}
+    return meshio.Mesh(
+        np.asarray(m.points)[keep], cells, point_data=point_data, cell_data=cell_data
+    )
+
+
+def split(m: meshio.Mesh, nparts: int) -> list[meshio.Mesh]:
+    """The ``nparts`` pieces of a whole mesh (METIS), with the global ids and owners."""
+    m = with_global_ids(m)
+    part = metis_parts(m, nparts)
+    groups = element_groups(m, part)
+    in_cells = np.zeros(len(m.points), dtype=bool)
+    for b in m.cells:
+        in_cells[np.asarray(b.data, dtype=np.int64).ravel()] = True
+    loose = np.flatnonzero(~in_cells)
+    pieces = [
+        select(m, [np.flatnonzero(g == p) for g in groups], loose if p == 0 else None)
+        for p in range(nparts)
+    ]
+    return set_owners(pieces)
+
+
+def with_global_ids(m: meshio.Mesh) -> meshio.Mesh:
+    """``m`` with the global point and cell ids of the whole mesh (cell sets, which VTU
+    cannot hold, become cell data as meshio's writers do; gmsh's own are left out)."""
+    point_data = {k: np.asarray(v) for k, v in m.point_data.items() if k != "gmsh:dim_tags"}
+    point_data[GLOBAL_POINT] = np.arange(len(m.points), dtype=np.int64)
+    cell_data = {k: [np.asarray(a) for a in v] for k, v in m.cell_data.items()}
+    for name, parts in m.cell_sets.items():
+        if name.startswith("gmsh:") or name in cell_data:
+            continue
+        flags = []
+        for b, idx in zip(m.cells, parts):
+            f = np.zeros(len(b.data), dtype=np.int8)
+            if idx is not None and len(idx):
+                f[np.asarray(idx)] = 1
+            flags.append(f)
+        cell_data[name] = flags
+    sizes = [len(b.data) for b in m.cells]
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    cell_data[GLOBAL_CELL] = [
+        np.arange(starts[i], starts[i + 1], dtype=np.int64) for i in range(len(sizes))
+    ]
+    return meshio.Mesh(
+        np.asarray(m.points),
+        m.cells,
+        point_data=point_data,
+        cell_data=cell_data,
+        field_data=dict(m.field_data),
+    )
+
+
+def set_owners(pieces: list[meshio.Mesh]) -> list[meshio.Mesh]:
+    """Each piece's ``PointOwner``: the lowest piece (index) holding the point."""
+    gids = [np.asarray(p.point_data[GLOBAL_POINT]) for p in pieces]
+    owner = {}
+    for k in range(len(pieces) - 1, -1, -1):
+        owner.update(dict.fromkeys(gids[k].tolist(), k))
+    for p, g in zip(pieces, gids):
+        p.point_data[OWNER] = np.array([owner[x] for x in g.tolist()], dtype=np.int32)
+    return pieces
+
+
+def join(pieces: Sequence[meshio.Mesh], minimum: Sequence[str] = ()) -> meshio.Mesh:
+    """One meshio mesh of pieces, their shared points (equal ``GlobalPointIds``) once,
+    taken from the first piece that has them (the point data named in ``minimum``: the
+    smallest value of all), points in global order, blocks by cell type, cells in global
+    order (``GlobalCellIds``); the point data and cell data all pieces have."""
+    pieces = [p for p in pieces if len(p.points)]
+    if not pieces:
+        raise MeshError("no piece holds any point")
+    gid = np.concatenate([np.asarray(p.point_data[GLOBAL_POINT], dtype=np.int64) for p in pieces])
+    order = np.argsort(gid, kind="stable")
+    uniq, first = np.unique(gid[order], return_index=True)
+    take = order[first]
+    width = max(np.asarray(p.points).shape[1] for p in pieces)
+    pts = np.concatenate([_columns(np.asarray(p.points, dtype=np.float64), width) for p in pieces])
+    names = set.intersection(*[set(p.point_data) for p in pieces])
+    point_data = {}
+    for name in sorted(names):
+        v = np.concatenate([np.asarray(p.point_data[name]) for p in pieces])
+        if name in minimum:
+            best = v[take].copy()
+            np.minimum.at(best, np.searchsorted(uniq, gid), v)
+            point_data[name] = best
+        else:
+            point_data[name] = v[take]
+    at = np.cumsum([0] + [len(p.points) for p in pieces])
+    cnames = set.intersection(*[set(p.cell_data) for p in pieces])
+    by_type: dict[str, list] = {}
+    for k, p in enumerate(pieces):
+        to_global = np.searchsorted(uniq, gid[at[k] : at[k + 1]])
+        for i, b in enumerate(p.cells):
+            data = to_global[np.asarray(b.data, dtype=np.int64)]
+            row = {name: np.asarray(p.cell_data[name][i]) for name in cnames}
+            by_type.setdefault(b.type, []).append((data, row))
+    cells, cell_data = [], {name: [] for name in sorted(cnames)}
+    for t, parts in by_type.items():
+        data = np.concatenate([d for d, _ in parts])
+        rows = {name: np.concatenate([r[name] for _, r in parts]) for name in cnames}
+        o = np.argsort(rows[GLOBAL_CELL], kind="stable") if GLOBAL_CELL in rows else slice(None)
+        cells.append(meshio.CellBlock(t, data[o]))
+        for name in cnames:
+            cell_data[name].append(rows[name][o])
+    return meshio.Mesh(
+        pts[take],
+        cells,
+        point_data=point_data,
+        cell_data=cell_data,
+        field_data=dict(pieces[0].field_data),
+    )
+
+
+def empty_like(m: meshio.Mesh) -> meshio.Mesh:
+    """A piece with no points and no cells, with ``m``'s point data names."""
+    pts = np.zeros((0, np.asarray(m.points).shape[1]))
+    point_data = {k: np.asarray(v)[:0] for k, v in m.point_data.items()}
+    return meshio.Mesh(pts, [], point_data=point_data)
+
+
+def _columns(a: np.ndarray, width: int) -> np.ndarray:
+    return a if a.shape[1] == width else np.hstack([a, np.zeros((len(a), width - a.shape[1]))])
+
+
+def without_bookkeeping(m: meshio.Mesh) -> meshio.Mesh:
+    """``m`` without the partition's arrays (global ids, owners)."""
+    return meshio.Mesh(
+        m.points,
+        m.cells,
+        point_data={k: v for k, v in m.point_data.items() if k not in BOOKKEEPING},
+        cell_data={k: v for k, v in m.cell_data.items() if k not in BOOKKEEPING},
+        field_data=m.field_data,
+    )
+
+
+# --- .pvtu files -----------------------------------------------------------------------
+
+
+def piece_paths(index: Path, count: int) -> list[Path]:
+    """Where the pieces of ``index`` (OUT.pvtu) go: OUT/OUT_<k>.vtu."""
+    stem = index.stem
+    return [index.parent / stem / f"{stem}_{k}.vtu" for k in range(count)]
+
+
+def _vtk_type(a: np.ndarray) -> str:
+    t = _VTK_TYPES.get(np.asarray(a).dtype)
+    if t is None:
+        raise OutputError(f"the VTU format has no type for {np.asarray(a).dtype} data")
+    return t
+
+
+def _components(a: np.ndarray) -> int:
+    a = np.asarray(a)
+    return int(np.prod(a.shape[1:])) if a.ndim > 1 else 1
+
+
+def index_text(piece: meshio.Mesh, sources: Sequence[str], field_data: dict | None) -> str:
+    """The XML of a .pvtu index for pieces laid out like ``piece``."""
+
+    def arrays(data: dict) -> str:
+        return "".join(
+            f'      <PDataArray type="{_vtk_type(v)}" Name="{_xml(k)}" '
+            f'NumberOfComponents="{_components(v)}"/>\n'
+            for k, v in data.items()
+        )
+
+    cell_data = {k: v[0] for k, v in piece.cell_data.items() if len(v)}
+    point_type = _vtk_type(np.asarray(piece.points))
+    comment = ""
+    if field_data:
+        plain = {k: np.asarray(v).tolist() for k, v in field_data.items()}
+        comment = f"<!-- odtmesh:field_data {json.dumps(plain)} -->\n"
+    pieces = "".join(f'    <Piece Source="{_xml(s)}"/>\n' for s in sources)
+    return (
+        '<?xml version="1.0"?>\n'
+        f"{comment}"
+        '<VTKFile type="PUnstructuredGrid" version="0.1" byte_order="LittleEndian">\n'
+        '  <PUnstructuredGrid GhostLevel="0">\n'
+        f"    <PPointData>\n{arrays(piece.point_data)}    </PPointData>\n"
+        f"    <PCellData>\n{arrays(cell_data)}    </PCellData>\n"
+        "    <PPoints>\n"
+        f'      <PDataArray type="{point_type}" NumberOfComponents="3"/>\n'
+        "    </PPoints>\n"
+        f"{pieces}"
+        "  </PUnstructuredGrid>\n"
+        "</VTKFile>\n"
+    )
+
+
+def _xml(s: str) -> str:
+    return s.replace("&", "&amp;").replace('"', "&quot;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def write_piece(piece: meshio.Mesh, path: Path) -> None:
+    """Write one piece as VTU, atomically (points padded to 3D as VTK wants)."""
+    from .io import write_atomic
+
+    pts = np.asarray(piece.points, dtype=np.float64)
+    out = meshio.Mesh(
+        _columns(pts, 3), piece.cells, point_data=piece.point_data, cell_data=piece.cell_data
+    )
+    write_atomic(path, lambda tmp: meshio.write(tmp, out, file_format="vtu"))
+
+
+class PieceWriter:
+    """Writes the pieces of one .pvtu into a temporary directory beside it, then puts
+    them in place and the index last (``commit``); ``discard`` leaves nothing."""
+
+    def __init__(self, index: Path, count: int, tmp: Path | None = None) -> None:
+        self.index = index
+        self.count = count
+        parent = index.parent if str(index.parent) else Path(".")
+        if not parent.is_dir():
+            raise OutputError(f"cannot write '{index}': directory '{parent}' does not exist")
+        if tmp is None:
+            try:
+                tmp = Path(tempfile.mkdtemp(prefix=f".{index.stem}.", suffix=".tmp", dir=parent))
+            except OSError as exc:
+                raise OutputError(f"cannot write '{index}': {exc.strerror}") from None
+        self.tmp = tmp
+
+    def write(self, k: int, piece: meshio.Mesh) -> None:
+        write_piece(piece, self.tmp / piece_paths(self.index, self.count)[k].name)
+
+    def commit(self, layout: meshio.Mesh, field_data: dict | None) -> None:
+        """Move the pieces into OUT/ (pieces of an earlier write beyond ``count`` are
+        removed) and write the index."""
+        from .io import write_atomic
+
+        final = piece_paths(self.index, self.count)
+        folder = final[0].parent
+        if folder.exists() and not folder.is_dir():
+            raise OutputError(f"cannot write '{self.index}': '{folder}' is not a directory")
+        folder.mkdir(exist_ok=True)
+        for p in final:
+            if not (self.tmp / p.name).is_file():
+                raise OutputError(f"cannot write '{self.index}': piece '{p.name}' is missing")
+        for p in final:
+            os.replace(self.tmp / p.name, p)
+        sources = [f"{folder.name}/{p.name}" for p in final]
+        write_atomic(self.index, None, index_text(layout, sources, field_data))
+        stale = re.compile(re.escape(self.index.stem) + r"_(\d+)\.vtu")
+        for f in folder.iterdir():
+            hit = stale.fullmatch(f.name)
+            if hit and int(hit.group(1)) >= self.count:
+                f.unlink()
+        self.discard()
+
+    def discard(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def write_pvtu(pieces: Sequence[meshio.Mesh], index: Path, field_data: dict | None = None) -> None:
+    """Write ``pieces`` as ``index`` (.pvtu) and its pieces; nothing is left on failure."""
+    w = PieceWriter(index, len(pieces))
+    try:
+        for k, p in enumerate(pieces):
+            w.write(k, p)
+        w.commit(pieces[0], field_data)
+    finally:
+        w.discard()
+
+
+def read_index(index: Path) -> tuple[list[Path], dict]:
+    """The piece files a .pvtu names, and the field data it keeps."""
+    try:
+        text = index.read_text()
+    except FileNotFoundError:
+        raise MeshError(f"'{index}' does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MeshError(f"cannot read '{index}': {getattr(exc, 'strerror', None) or exc}") from None
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise MeshError(f"'{index}' is not a valid .pvtu file: {exc}") from None
+    grid = root.find("PUnstructuredGrid")
+    if root.tag != "VTKFile" or root.get("type") != "PUnstructuredGrid" or grid is None:
+        raise MeshError(f"'{index}' is not a parallel unstructured grid (.pvtu) file")
+    sources = [p.get("Source") for p in grid.findall("Piece")]
+    if not sources or any(not s for s in sources):
+        raise MeshError(f"'{index}' names no pieces")
+    base = index.parent
+    field_data = {}
+    hit = _FIELD_DATA.search(text)
+    if hit:
+        try:
+            field_data = {k: np.asarray(v) for k, v in json.loads(hit.group(1)).items()}
+        except (ValueError, AttributeError):
+            raise MeshError(f"'{index}': the odtmesh:field_data comment is not JSON") from None
+    return [base / s for s in sources], field_data
+
+
+def read_piece(path: Path, k: int, count: int) -> meshio.Mesh:
+    """Read piece k of ``count``; a MeshError names it when it is missing or corrupt."""
+    what = f"piece {k + 1} of {count} ('{path}')"
+    if not path.is_file():
+        raise MeshError(f"{what} does not exist")
+    from .io import _read_meshio
+
+    with open(path, "rb") as fh:
+        head = fh.read(4096)
+    if re.search(rb'<Piece\s+NumberOfPoints="0"\s+NumberOfCells="0"', head):
+        # a rank whose cells all went to others: meshio cannot read it back
+        return meshio.Mesh(np.zeros((0, 3)), [], point_data={GLOBAL_POINT: np.zeros(0, np.int64)})
+    try:
+        m = _read_meshio(path, "vtu")
+    except MeshError as exc:
+        raise MeshError(f"{what} cannot be read: {str(exc).split(': ', 1)[-1]}") from None
+    if GLOBAL_POINT not in m.point_data:
+        raise MeshError(
+            f"{what} has no {GLOBAL_POINT} point data (write it with odtmesh partition)"
+        )
+    if len(m.points) and not np.issubdtype(
+        np.asarray(m.point_data[GLOBAL_POINT]).dtype, np.integer
+    ):
+        raise MeshError(f"{what}: {GLOBAL_POINT} are not integers")
+    return m
+
+
+def read_pvtu(index: Path) -> tuple[meshio.Mesh, dict]:
+    """The whole mesh of a .pvtu (its pieces joined) and its field data."""
+    paths, field_data = read_index(index)
+    pieces = [read_piece(p, k, len(paths)) for k, p in enumerate(paths)]
+    m = join(pieces)
+    m.field_data = field_data
+    return m, field_data
+
+
+def is_pvtu(path: str | os.PathLike[str]) -> bool:
+    return Path(path).suffix.lower() == ".pvtu"
