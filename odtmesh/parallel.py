@@ -7,11 +7,11 @@ each the serial smoother (``driver.smooth``, every option) on what a rank holds:
 1. **Parts.** Every rank smooths its part with the vertices it shares with other parts
    pinned (the partition interfaces are frozen, as in ParMmg). No communication.
 2. **Interfaces.** Around the frozen interfaces, the cells within ``RINGS`` rings of an
-   interface vertex move to one rank (the lowest of the ranks sharing that vertex;
-   where two such bands meet, the lower rank's), which smooths that band with the
-   vertices more than ``MOVING`` rings away, and every vertex some cell of which stayed
-   elsewhere, pinned. The bands' cells stay there: the partition moved, and the old
-   interfaces are inside a part.
+   interface vertex move to one rank (``band_owner``: one of the two ranks sharing the
+   vertex, the lowest where more meet; where two such bands meet, the lower rank's),
+   which smooths that band with the vertices more than ``MOVING`` rings away, and every
+   vertex some cell of which stayed elsewhere, pinned. The bands' cells stay there: the
+   partition moved, and the old interfaces are inside a part.
 3. **Junctions.** The interface vertices stage 2 could not move (where bands of two
    ranks met) and their rings go to rank 0, which smooths them the same way.
 
@@ -29,7 +29,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -157,6 +157,19 @@ class Part:
 
     piece: meshio.Mesh
     field_data: dict
+    #: global ids of this rank's points that other ranks may hold too (a superset: the
+    #: first interfaces and every point of a band sent or received)
+    maybe_shared: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def local(self, gids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The local indices of those of ``gids`` this rank holds, and which those are."""
+        gid = self.gid
+        if not len(gid):
+            return np.zeros(0, dtype=np.int64), np.zeros(len(gids), dtype=bool)
+        order = np.argsort(gid)
+        pos = np.minimum(np.searchsorted(gid[order], gids), len(gid) - 1)
+        here = gid[order][pos] == gids
+        return order[pos[here]], here
 
     @property
     def gid(self) -> np.ndarray:
@@ -222,22 +235,28 @@ def rendezvous(comm, gids: np.ndarray, columns: list[np.ndarray], ops: list) -> 
     return [got[1 + c][o][pos] for c in range(len(ops))]
 
 
-def shared(comm, gids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For this rank's points ``gids``: how many ranks hold each, and the lowest."""
+def shared(comm, gids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For this rank's points ``gids``: how many ranks hold each, the lowest of them,
+    and the sum of their numbers."""
     ones = np.ones(len(gids), dtype=np.int64)
     rank = np.full(len(gids), comm.rank, dtype=np.int64)
-    count, lowest = rendezvous(comm, gids, [ones, rank], [np.add, np.minimum])
-    return count, lowest
+    return tuple(rendezvous(comm, gids, [ones, rank, rank], [np.add, np.minimum, np.add]))
 
 
-def _boundary_points(cells: np.ndarray, n: int) -> np.ndarray:
-    """The vertices on facets of one cell only (a part's boundary)."""
-    from .topology import facet_neighbours
+def band_owner(count: np.ndarray, lowest: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """The rank whose band takes an interface vertex: of two ranks a < b, a when a + b is
+    even and b when it is odd (so that each rank takes about half of its interfaces);
+    the lowest where three or more meet."""
+    highest = total - lowest
+    return np.where((count == 2) & (total % 2 == 1), highest, lowest)
 
-    cells = np.ascontiguousarray(cells, dtype=np.int64)
-    nbr = np.asarray(facet_neighbours(cells, n)[0])
+
+def _mesh_boundary(mesh) -> np.ndarray:
+    """The vertices of a Mesh on its boundary (from the neighbours it computed)."""
+    cells = np.asarray(mesh.cells)
+    nbr = np.asarray(mesh.neighbours)
     out = [np.delete(cells[nbr[:, k] < 0], k, axis=1).ravel() for k in range(cells.shape[1])]
-    return np.unique(np.concatenate(out)) if out else np.zeros(0, np.int64)
+    return np.unique(np.concatenate(out))
 
 
 def _simplices(piece: meshio.Mesh) -> np.ndarray:
@@ -267,32 +286,26 @@ class Stage:
     info: dict[str, Any]
 
 
-def _run(
-    piece: meshio.Mesh,
-    pinned: np.ndarray,
-    options: dict,
-    floor: float | None,
-    material: str | None,
-    callback,
-) -> tuple[meshio.Mesh, Result]:
-    mesh = _mesh(piece, material).with_pinned(pinned)
-    opts = dict(options)
-    tags = opts.pop("fix_tags", ())
-    if tags:
-        opts["pin"] = io.fix_tag_pins(mesh, list(tags))
-    metric = parse_metric(
-        opts.pop("metric"), mesh.dim, mesh, opts.pop("hessian_floor"), opts.pop("lp")
-    )
-    res = smooth(mesh, metric=metric, callback=callback, _floor_cos=floor, **opts)
-    return io.to_meshio(res.mesh), res
-
-
-def _local_floor(piece: meshio.Mesh, options: dict, material: str | None) -> float:
+def _prepare(piece: meshio.Mesh, options: dict, material: str | None):
+    """The Mesh of a piece and the metric of f on it (``field:`` reads its point data)."""
     mesh = _mesh(piece, material)
     metric = parse_metric(
         options["metric"], mesh.dim, mesh, options["hessian_floor"], options["lp"]
     )
-    return floor_cos(metric, mesh.points, mesh.cells)
+    return mesh, metric
+
+
+def _run(
+    mesh, metric, pinned: np.ndarray, options: dict, floor: float | None, callback
+) -> tuple[meshio.Mesh, Result]:
+    """Smooth a piece's Mesh with ``pinned`` vertices also fixed; the result as meshio."""
+    mesh = mesh.with_pinned(pinned)
+    opts = {k: v for k, v in options.items() if k not in ("metric", "hessian_floor", "lp")}
+    tags = opts.pop("fix_tags", ())
+    if tags:
+        opts["pin"] = io.fix_tag_pins(mesh, list(tags))
+    res = smooth(mesh, metric=metric, callback=callback, _floor_cos=floor, **opts)
+    return io.to_meshio(res.mesh), res
 
 
 def _rings(cells: np.ndarray, n: int, seeds: np.ndarray, labels: np.ndarray):
@@ -318,12 +331,9 @@ def _band_groups(part: Part, seeds_gid: np.ndarray, seed_label: np.ndarray, rank
     the point's cells on this rank."""
     cells = _simplices(part.piece)
     d = cells.shape[1] - 1
-    gid = part.gid
-    n = len(gid)
-    order = np.argsort(gid)
-    pos = np.minimum(np.searchsorted(gid[order], seeds_gid), max(n - 1, 0))
-    here = gid[order][pos] == seeds_gid if n else np.zeros(len(seeds_gid), dtype=bool)
-    dist, lab = _rings(cells, n, order[pos[here]], np.asarray(seed_label)[here])
+    n = len(part.gid)
+    seeds, here = part.local(seeds_gid)
+    dist, lab = _rings(cells, n, seeds, np.asarray(seed_label)[here])
     target = lab[cells].min(axis=1)
     group = np.where(target < NEVER, target, ranks).astype(np.int64)
     gmin = np.full(n, NEVER, dtype=np.int64)
@@ -365,10 +375,16 @@ def _band_smooth(
     floor: float | None,
     material: str | None,
     comm_s: float,
+    sent: np.ndarray,
 ):
     """Smooth this rank's band (the pieces sent to it) and keep it with the rest; the
     Stage, and the seeds (global ids) that could not move in the band."""
     band_parts = [b for b in band_parts if b is not None]
+    part.maybe_shared = np.unique(
+        np.concatenate(
+            [part.maybe_shared, sent] + [np.asarray(b.point_data[GLOBAL_POINT]) for b in band_parts]
+        )
+    )
     rest_stats = _stats(rest, options, material) if rest is not None else _NOTHING
     records: list[SweepRecord] = []
     stuck = np.zeros(0, dtype=np.int64)
@@ -379,7 +395,8 @@ def _band_smooth(
         pin = (np.asarray(band.point_data[_DIST]) > MOVING) | (
             np.asarray(band.point_data[_FREE]) == 0
         )
-        new, res = _run(band, pin, options, floor, material, _collect(records))
+        mesh, metric = _prepare(band, options, material)
+        new, res = _run(mesh, metric, pin, options, floor, _collect(records))
         info = res.info
         bgid = np.asarray(band.point_data[GLOBAL_POINT])
         # a seed on the band's edge whose cells all came is on the mesh's boundary
@@ -408,18 +425,22 @@ def band_stage(
     p = comm.size
     group, dist, gmin, gmax = collective(comm, lambda: _band_groups(part, seeds_gid, seed_label, p))
     t0 = time.perf_counter()
-    bnd = collective(comm, lambda: _boundary_points(_simplices(part.piece), len(part.gid)))
+    bnd = part.local(part.maybe_shared)[0]
     lo, hi = rendezvous(comm, part.gid[bnd], [gmin[bnd], gmax[bnd]], [np.minimum, np.maximum])
     gmin[bnd], gmax[bnd] = lo, hi
     out, rest = collective(comm, lambda: _band_pieces(part, group, dist, gmin == gmax, p))
     mine = out[comm.rank]
     out[comm.rank] = None
+    sent = [np.asarray(x.point_data[GLOBAL_POINT]) for x in out if x is not None]
+    sent = np.concatenate(sent) if sent else np.zeros(0, dtype=np.int64)
     got = comm.alltoall(out)
     got[comm.rank] = mine
     comm_s = time.perf_counter() - t0
     return collective(
         comm,
-        lambda: _band_smooth(part, got, rest, seeds_gid, name, options, floor, material, comm_s),
+        lambda: _band_smooth(
+            part, got, rest, seeds_gid, name, options, floor, material, comm_s, sent
+        ),
     )
 
 
@@ -439,14 +460,31 @@ def _collect(records: list) -> Callable[[SweepRecord], None]:
 
 def _stats(piece: meshio.Mesh, options: dict, material: str | None):
     """(error, min angle, max angle, small-angle cells) of a piece; zeros if empty."""
-    if not sum(len(b.data) for b in piece.cells if b.type.startswith(partition.top_family(piece))):
-        return (0.0, float("inf"), float("-inf"), 0)
-    mesh = _mesh(piece, material)
-    metric = parse_metric(
-        options["metric"], mesh.dim, mesh, options["hessian_floor"], options["lp"]
-    )
-    lo, hi, small = angle_stats(np.asarray(mesh.points), np.asarray(mesh.cells))
-    return (metric.error(np.asarray(mesh.points), np.asarray(mesh.cells)), lo, hi, small)
+    cells = _simplices(piece)
+    if not len(cells):
+        return _NOTHING
+    d = cells.shape[1] - 1
+    if str(options["metric"]).startswith("field:"):  # the field is the piece's point data
+        mesh, metric = _prepare(piece, options, material)
+        pts, cells = np.asarray(mesh.points), np.asarray(mesh.cells)
+    else:
+        pts = np.ascontiguousarray(np.asarray(piece.points, dtype=np.float64)[:, :d])
+        cells = _positive(pts, cells)
+        metric = parse_metric(options["metric"], d, None, options["hessian_floor"], options["lp"])
+    lo, hi, small = angle_stats(pts, cells)
+    return (metric.error(pts, cells), lo, hi, small)
+
+
+def _positive(pts: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """The cells reoriented to positive volume (as Mesh stores them)."""
+    from .simplex import signed_volumes
+
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    neg = signed_volumes(pts, cells) < 0
+    if neg.any():
+        cells = cells.copy()
+        cells[neg, :2] = cells[neg, 1::-1]
+    return cells
 
 
 @dataclass(frozen=True)
@@ -530,9 +568,8 @@ def _owners(comm, part: Part) -> None:
     """Set ``PointOwner``: the lowest rank holding each point."""
     gid = part.gid
     owner = np.full(len(gid), comm.rank, dtype=np.int32)
-    bnd = _boundary_points(_simplices(part.piece), len(gid))
-    _, lowest = shared(comm, gid[bnd])
-    owner[bnd] = lowest
+    bnd = part.local(part.maybe_shared)[0]
+    owner[bnd] = shared(comm, gid[bnd])[1]
     part.piece.point_data[OWNER] = owner
 
 
@@ -573,23 +610,34 @@ def run(
     part = read(comm, inp, material)
     say(f"{inp}: read on {p} rank{'s' if p > 1 else ''} ({time.perf_counter() - t0:.2f} s)")
     cells = collective(comm, lambda: _simplices(part.piece))
-    bnd = collective(comm, lambda: _boundary_points(cells, len(part.gid)))
-    count, lowest = shared(comm, part.gid[bnd])
-    iface, iface_low = bnd[count > 1], lowest[count > 1]
+    if p > 1 and options.get("free_boundary"):
+        # a boundary transition beside an interface would change the interface
+        options["transitions"] = False
+    prepared = collective(
+        comm, lambda: _prepare(part.piece, options, material) if len(cells) else None
+    )
+    bnd = _mesh_boundary(prepared[0]) if prepared else np.zeros(0, dtype=np.int64)
+    count, lowest, total = shared(comm, part.gid[bnd])
+    many = count > 1
+    iface, iface_owner = bnd[many], band_owner(count[many], lowest[many], total[many])
+    part.maybe_shared = part.gid[iface]
     pinned = np.zeros(len(part.gid), dtype=bool)
     pinned[iface] = True
     floor = None
     if options.get("guard", True):
-        floor = _max(comm, collective(comm, lambda: _local_floor(part.piece, options, material)))
-    if p > 1 and options.get("free_boundary"):
-        # a boundary transition beside an interface would change the interface
-        options["transitions"] = False
+        mine = collective(
+            comm,
+            lambda: (
+                floor_cos(prepared[1], prepared[0].points, prepared[0].cells) if prepared else -1.0
+            ),
+        )
+        floor = _max(comm, mine)
     records: list[SweepRecord] = []
 
     def parts() -> Stage:
-        if not len(cells):  # an empty piece
+        if prepared is None:  # an empty piece
             return Stage("parts", [], _NOTHING, 0.0, {})
-        new, res = _run(part.piece, pinned, options, floor, material, _collect(records))
+        new, res = _run(*prepared, pinned, options, floor, _collect(records))
         part.piece = new
         return Stage("parts", records, _NOTHING, 0.0, dict(res.info, stop_reason=res.stop_reason))
 
@@ -598,7 +646,9 @@ def run(
     stuck_total = 0
     if p > 1:
         seeds = part.gid[iface]
-        st, stuck = band_stage(comm, part, seeds, iface_low, "interfaces", options, floor, material)
+        st, stuck = band_stage(
+            comm, part, seeds, iface_owner, "interfaces", options, floor, material
+        )
         stages.append(st)
         say(f"{inp}: interfaces smoothed ({time.perf_counter() - t0:.2f} s)")
         left = np.unique(np.concatenate(comm.allgather(stuck)))

@@ -216,12 +216,13 @@ def with_global_ids(m: meshio.Mesh) -> meshio.Mesh:
 
 def set_owners(pieces: list[meshio.Mesh]) -> list[meshio.Mesh]:
     """Each piece's ``PointOwner``: the lowest piece (index) holding the point."""
-    gids = [np.asarray(p.point_data[GLOBAL_POINT]) for p in pieces]
-    owner = {}
+    gids = [np.asarray(p.point_data[GLOBAL_POINT], dtype=np.int64) for p in pieces]
+    size = max((int(g.max()) + 1 for g in gids if len(g)), default=0)
+    owner = np.full(size, len(pieces), dtype=np.int32)
     for k in range(len(pieces) - 1, -1, -1):
-        owner.update(dict.fromkeys(gids[k].tolist(), k))
+        owner[gids[k]] = k
     for p, g in zip(pieces, gids):
-        p.point_data[OWNER] = np.array([owner[x] for x in g.tolist()], dtype=np.int32)
+        p.point_data[OWNER] = owner[g]
     return pieces
 
 
@@ -356,14 +357,16 @@ def _xml(s: str) -> str:
 
 
 def write_piece(piece: meshio.Mesh, path: Path) -> None:
-    """Write one piece as VTU, atomically (points padded to 3D as VTK wants)."""
+    """Write one piece as VTU, atomically (points padded to 3D as VTK wants,
+    uncompressed)."""
     from .io import write_atomic
 
     pts = np.asarray(piece.points, dtype=np.float64)
     out = meshio.Mesh(
         _columns(pts, 3), piece.cells, point_data=piece.point_data, cell_data=piece.cell_data
     )
-    write_atomic(path, lambda tmp: meshio.write(tmp, out, file_format="vtu"))
+    # uncompressed (base64 binary): zlib took a sixth of a run at 10^6 vertices
+    write_atomic(path, lambda tmp: meshio.vtu.write(tmp, out, compression=None))
 
 
 class PieceWriter:
