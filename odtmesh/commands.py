@@ -705,7 +705,14 @@ def _smooth_parallel(inp, out, log, options, console, quiet, no_timings, fix_tag
     comm = world()
     say = None if quiet else (lambda text: console.print(text, soft_wrap=True, highlight=False))
     opts = dict(options, fix_tags=tuple(fix_tags))
-    outcome = run(comm, inp, out, opts, material, say)
+    try:
+        outcome = run(comm, inp, out, opts, material, say)
+    except (KeyboardInterrupt, _signals.Stopped):
+        if comm.size > 1:  # the other ranks may wait in a collective: end the job
+            from .parallel import abort
+
+            abort(comm, *_signals.status())
+        raise
     if outcome is None:
         return None
     if not quiet:

@@ -185,8 +185,10 @@ class Mesh:
         return m
 
     def with_pinned(self, pinned: np.ndarray) -> Mesh:
-        """The same mesh with the vertices ``pinned`` (N,) bool also pinned."""
-        m = Mesh._trusted(self, _readable(self.points), _readable(self.cells))
+        """The same mesh (sharing its arrays) with the vertices ``pinned`` (N,) bool
+        also pinned."""
+        m = object.__new__(Mesh)
+        m.__dict__.update(self.__dict__)  # the fields and the cached neighbours
         pin = np.asarray(pinned, dtype=bool)
         if self.pinned is not None:
             pin = pin | np.asarray(self.pinned)

@@ -682,6 +682,24 @@ def run(
     return Outcome(rows, info, notes, stuck_total)
 
 
+#: temporary directories of this process's output, removed when the job is aborted
+_TEMPORARY: list[Path] = []
+
+
+def abort(comm, code: int, what: str) -> None:
+    """End the whole job (every rank) with status ``code`` after a signal on this rank,
+    leaving no temporary output: another rank may be waiting in a collective call,
+    where a signal cannot reach its Python code."""
+    import shutil
+    import sys
+
+    for tmp in _TEMPORARY:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if comm.rank == 0:
+        print(f"odtmesh: {what}", file=sys.stderr, flush=True)
+    comm.Abort(code)
+
+
 def _write(comm, part: Part, out: Path, material: str | None) -> list[str]:
     """Write the pieces (a .pvtu: each rank its own, then rank 0 the index) or the
     joined mesh (rank 0); the notes of what the format could not hold."""
@@ -689,6 +707,7 @@ def _write(comm, part: Part, out: Path, material: str | None) -> list[str]:
     if partition.is_pvtu(out):
         made = collective(comm, lambda: partition.PieceWriter(out, p) if r == 0 else None)
         tmp = comm.bcast(made.tmp if r == 0 else None, root=0)
+        _TEMPORARY.append(tmp)
         try:
             collective(comm, lambda: partition.PieceWriter(out, p, tmp).write(r, part.piece))
             collective(comm, lambda: made.commit(part.piece, part.field_data) if r == 0 else None)

@@ -375,8 +375,11 @@ def test_mpi_triangles_match_the_serial_run(tmp_path):
         assert abs(quadratic_error(pp, cells) / e_ser - 1) <= 0.005, p
         moved = np.any(pp != pts0, axis=1)
         assert not np.any(moved_ser & ~moved), p  # every vertex the serial run moves moves
-        if p == 1:  # one rank: exactly the serial run
-            assert np.array_equal(pp, ps)
+        if p == 1:  # one rank: the serial run (to the last bits numba's compilation sets)
+            assert np.allclose(pp, ps, rtol=0, atol=1e-12)
+            assert sorted(map(tuple, np.sort(cells, axis=1).tolist())) == sorted(
+                map(tuple, np.sort(simplices(ser), axis=1).tolist())
+            )
         text = log.read_text().splitlines()
         assert text[0].split(",")[:13][-1] == "comm_seconds"
         stages = {row.split(",")[11] for row in text[1:]}
@@ -532,10 +535,15 @@ def test_mpi_ctrl_c_leaves_no_output(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    assert "read on 2 ranks" in proc.stderr.readline()  # the sweeps have started
-    time.sleep(1.5)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    try:
+        assert "read on 2 ranks" in proc.stderr.readline()  # the sweeps have started
+        time.sleep(1.5)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 130, err
     assert not out.exists() and not (tmp_path / "out").exists()
     assert [p.name for p in tmp_path.glob(".*")] == []
