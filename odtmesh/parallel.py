@@ -40,6 +40,7 @@ from . import io, partition
 from .driver import Result, SweepRecord, floor_cos, smooth
 from .errors import MeshError, OdtmeshError
 from .geometry import angle_stats
+from .mesh import _readable
 from .metrics import HESSIAN_FLOOR, parse_metric
 from .partition import GLOBAL_POINT, OWNER
 
@@ -466,7 +467,7 @@ def _stats(piece: meshio.Mesh, options: dict, material: str | None):
     d = cells.shape[1] - 1
     if str(options["metric"]).startswith("field:"):  # the field is the piece's point data
         mesh, metric = _prepare(piece, options, material)
-        pts, cells = np.asarray(mesh.points), np.asarray(mesh.cells)
+        pts, cells = _readable(mesh.points), _readable(mesh.cells)
     else:
         pts = np.ascontiguousarray(np.asarray(piece.points, dtype=np.float64)[:, :d])
         cells = _positive(pts, cells)
@@ -628,7 +629,9 @@ def run(
         mine = collective(
             comm,
             lambda: (
-                floor_cos(prepared[1], prepared[0].points, prepared[0].cells) if prepared else -1.0
+                floor_cos(prepared[1], _readable(prepared[0].points), _readable(prepared[0].cells))
+                if prepared
+                else -1.0
             ),
         )
         floor = _max(comm, mine)
