@@ -645,6 +645,7 @@ def run(
         return Stage("parts", records, _NOTHING, 0.0, dict(res.info, stop_reason=res.stop_reason))
 
     stages = [collective(comm, parts)]
+    prepared = None  # the input's Mesh and piece: let them go before the bands and output
     say(f"{inp}: parts smoothed ({time.perf_counter() - t0:.2f} s)")
     stuck_total = 0
     if p > 1:
