@@ -88,12 +88,6 @@ class _Single:
     def alltoall(self, xs):
         return list(xs)
 
-    def allreduce(self, x, op=None):
-        return x
-
-    def Barrier(self):
-        pass
-
 
 def world():
     """MPI's world communicator under a launcher, else a one-rank stand-in."""
