@@ -148,3 +148,13 @@ def spatial_order(points: np.ndarray) -> np.ndarray:
     for j in range(d):
         code |= _spread_bits(q[:, j], d) << np.uint64(j)
     return np.argsort(code, kind="stable")
+
+
+def reoriented(cells: np.ndarray, vol: np.ndarray) -> np.ndarray:
+    """``cells`` with the rows of negative signed volume ``vol`` reoriented (their first
+    two vertices swapped); a copy only if one is."""
+    neg = vol < 0
+    if np.any(neg):
+        cells = np.array(cells, copy=True)
+        cells[neg, :2] = cells[neg, 1::-1]
+    return cells

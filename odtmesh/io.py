@@ -213,9 +213,9 @@ def read(
     whole mesh of its pieces. Raises MeshError with a one-line reason.
     """
     p = Path(path)
-    if p.suffix.lower() == ".pvtu" and file_format is None:  # the pieces, joined
-        from .partition import read_pvtu, without_bookkeeping
+    from .partition import is_pvtu, read_pvtu, without_bookkeeping
 
+    if is_pvtu(p) and file_format is None:  # the pieces, joined
         return from_meshio(without_bookkeeping(read_pvtu(p)[0]), p, None, material)
     m, g = _read_any(p, file_format)
     return from_meshio(m, p, g, material)

@@ -10,7 +10,7 @@ import numpy as np
 
 from . import simplex, topology
 from .errors import MeshError
-from .geometry import facet_keys
+from .geometry import facet_keys, reoriented
 
 if TYPE_CHECKING:  # io.py imports this module; the type only
     from .io import Source
@@ -117,9 +117,7 @@ class Mesh:
                 f"{i.size} degenerate cell(s) with zero {'area' if d == 2 else 'volume'}, "
                 f"e.g. cell {i[0]}: {cells[i[0]].tolist()}"
             )
-        neg = vol < 0
-        if np.any(neg):
-            cells[neg, :2] = cells[neg, 1::-1]
+        cells = reoriented(cells, vol)
         for name in ("labels", "pinned", "constrained", "origin"):
             v = getattr(self, name)
             if v is not None:

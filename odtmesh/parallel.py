@@ -39,10 +39,11 @@ import numpy as np
 from . import io, partition
 from .driver import Result, SweepRecord, floor_cos, smooth
 from .errors import MeshError, OdtmeshError
-from .geometry import angle_stats
+from .geometry import angle_stats, reoriented
 from .mesh import _readable
 from .metrics import HESSIAN_FLOOR, parse_metric
 from .partition import GLOBAL_POINT, OWNER
+from .simplex import signed_volumes
 
 #: the bands of stage 2 and 3: cells within this many rings of an interface vertex
 RINGS = 6
@@ -124,9 +125,7 @@ def collective(comm, fn: Callable[[], Any]) -> Any:
     try:
         out = fn()
     except OdtmeshError as exc:
-        err = str(exc) or None
-        if err is None:
-            err = "an error on another rank"
+        err = str(exc) or "an error on another rank"
     except Exception as exc:  # a bug on one rank must not leave the others waiting
         if os.environ.get("ODTMESH_DEBUG"):
             import traceback
@@ -254,17 +253,6 @@ def _mesh_boundary(mesh) -> np.ndarray:
     return np.unique(np.concatenate(out))
 
 
-def _simplices(piece: meshio.Mesh) -> np.ndarray:
-    """The vertices of the piece's simplices (all its main blocks, in order)."""
-    d = 3 if partition.top_family(piece) == "tetra" else 2
-    blocks = partition.main_blocks(piece)
-    if not blocks:
-        return np.zeros((0, d + 1), dtype=np.int64)
-    return np.concatenate([np.asarray(piece.cells[i].data)[:, : d + 1] for i in blocks]).astype(
-        np.int64
-    )
-
-
 def _mesh(piece: meshio.Mesh, material: str | None):
     return io.from_meshio(piece, None, None, material)
 
@@ -324,7 +312,7 @@ def _band_groups(part: Part, seeds_gid: np.ndarray, seed_label: np.ndarray, rank
     """For a band stage: each simplex's group (the rank whose band it joins; ``ranks``:
     it stays), each point's rings from the seeds, and the lowest and highest group of
     the point's cells on this rank."""
-    cells = _simplices(part.piece)
+    cells = partition.simplices(part.piece)
     d = cells.shape[1] - 1
     n = len(part.gid)
     seeds, here = part.local(seeds_gid)
@@ -455,7 +443,7 @@ def _collect(records: list) -> Callable[[SweepRecord], None]:
 
 def _stats(piece: meshio.Mesh, options: dict, material: str | None):
     """(error, min angle, max angle, small-angle cells) of a piece; zeros if empty."""
-    cells = _simplices(piece)
+    cells = partition.simplices(piece)
     if not len(cells):
         return _NOTHING
     d = cells.shape[1] - 1
@@ -464,22 +452,10 @@ def _stats(piece: meshio.Mesh, options: dict, material: str | None):
         pts, cells = _readable(mesh.points), _readable(mesh.cells)
     else:
         pts = np.ascontiguousarray(np.asarray(piece.points, dtype=np.float64)[:, :d])
-        cells = _positive(pts, cells)
+        cells = reoriented(cells, signed_volumes(pts, cells))  # as a Mesh stores them
         metric = parse_metric(options["metric"], d, None, options["hessian_floor"], options["lp"])
     lo, hi, small = angle_stats(pts, cells)
     return (metric.error(pts, cells), lo, hi, small)
-
-
-def _positive(pts: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """The cells reoriented to positive volume (as Mesh stores them)."""
-    from .simplex import signed_volumes
-
-    cells = np.ascontiguousarray(cells, dtype=np.int64)
-    neg = signed_volumes(pts, cells) < 0
-    if neg.any():
-        cells = cells.copy()
-        cells[neg, :2] = cells[neg, 1::-1]
-    return cells
 
 
 @dataclass(frozen=True)
@@ -491,6 +467,7 @@ class ParallelRecord(SweepRecord):
 
 
 _ORDER = {"input": 0, "sweep": 1, "slivers": 2}
+_STAGE = {v: k for k, v in _ORDER.items()}
 
 
 def _key(rec: SweepRecord) -> tuple[int, int]:
@@ -531,7 +508,7 @@ def combine(stages_by_rank: list[list[Stage]]) -> list[ParallelRecord]:
                     )
                     if _key(x) == key:
                         now.append(x)
-            stage = [k for k, v in _ORDER.items() if v == key[0]][0]
+            stage = _STAGE[key[0]]
             if name != "parts":
                 stage = name if stage == "sweep" else f"{name}-{stage}"
             sweep = max((x.sweep for x in now), default=key[1])
@@ -604,7 +581,7 @@ def run(
     t0 = time.perf_counter()
     part = read(comm, inp, material)
     say(f"{inp}: read on {p} rank{'s' if p > 1 else ''} ({time.perf_counter() - t0:.2f} s)")
-    cells = collective(comm, lambda: _simplices(part.piece))
+    cells = collective(comm, lambda: partition.simplices(part.piece))
     if p > 1 and options.get("free_boundary"):
         # a boundary transition beside an interface would change the interface
         options["transitions"] = False
@@ -615,7 +592,7 @@ def run(
     count, lowest, total = shared(comm, part.gid[bnd])
     many = count > 1
     iface, iface_owner = bnd[many], band_owner(count[many], lowest[many], total[many])
-    part.maybe_shared = part.gid[iface]
+    seeds = part.maybe_shared = part.gid[iface]
     pinned = np.zeros(len(part.gid), dtype=bool)
     pinned[iface] = True
     floor = None
@@ -643,7 +620,6 @@ def run(
     say(f"{inp}: parts smoothed ({time.perf_counter() - t0:.2f} s)")
     stuck_total = 0
     if p > 1:
-        seeds = part.gid[iface]
         st, stuck = band_stage(
             comm, part, seeds, iface_owner, "interfaces", options, floor, material
         )

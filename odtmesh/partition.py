@@ -69,15 +69,22 @@ def main_blocks(m: meshio.Mesh) -> list[int]:
     return [i for i, b in enumerate(m.cells) if b.type.startswith(fam)]
 
 
+def simplices(m: meshio.Mesh) -> np.ndarray:
+    """The vertices (int64) of the simplices of all main blocks, in order; higher-order
+    nodes left out."""
+    k = 4 if top_family(m) == "tetra" else 3
+    blocks = main_blocks(m)
+    if not blocks:
+        return np.zeros((0, k), dtype=np.int64)
+    return np.concatenate([np.asarray(m.cells[i].data)[:, :k] for i in blocks]).astype(np.int64)
+
+
 def metis_parts(m: meshio.Mesh, nparts: int) -> np.ndarray:
     """The part of each simplex (the main blocks in order), by METIS on the graph of
     simplices sharing a facet, balanced by cell count."""
     from .topology import facet_neighbours
 
-    blocks = main_blocks(m)
-    fam = top_family(m)
-    k = 4 if fam == "tetra" else 3
-    cells = np.concatenate([np.asarray(m.cells[i].data)[:, :k] for i in blocks]).astype(np.int64)
+    cells = simplices(m)
     if nparts == 1 or len(cells) <= 1:
         return np.zeros(len(cells), dtype=np.int64)
     if nparts > len(cells):

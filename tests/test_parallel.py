@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 import signal
 import subprocess
@@ -557,4 +556,3 @@ def test_launcher_detection(monkeypatch):
     assert isinstance(parallel.world(), parallel._Single)
     monkeypatch.setenv("PMI_SIZE", "2")
     assert parallel.under_launcher()
-    assert os.environ["PMI_SIZE"] == "2"
