@@ -99,7 +99,9 @@ def target(spec: str, pts: np.ndarray) -> np.ndarray:
 def mmg(mesh: odtmesh.Mesh, spec: str, count: int) -> tuple[np.ndarray, np.ndarray, float]:
     import mmgpy
 
-    pts, cells = np.asarray(mesh.points), np.asarray(mesh.cells)
+    # MMG reads C-ordered arrays only (a transposed view gives it other coordinates)
+    pts = np.ascontiguousarray(mesh.points, dtype=np.float64)
+    cells = np.ascontiguousarray(mesh.cells)
     d = pts.shape[1]
     scale = (count / (KAPPA[d] * _unit_count(pts, cells, target(spec, pts)))) ** (2 / d)
     order = [(0, 0), (0, 1), (1, 1)] if d == 2 else [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]

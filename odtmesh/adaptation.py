@@ -7,8 +7,9 @@ edges all have unit length in c H_p equidistributes the L^p error of f; c sets h
 vertices it has. The number of vertices of a unit mesh is about kappa * integral of
 sqrt(det(c H_p)) = kappa c^(n/2) I (kappa = 2/sqrt(3) in 2D, from the area of the unit
 equilateral triangle and two triangles per vertex); each cycle measures kappa on the
-mesh it made and sets c so that the next lands on the requested count, or, for an error
-target, on the count the error's rate N^(-2/n) asks for.
+mesh it made (triangles once it is near a unit mesh, tetrahedra every cycle, damped:
+KAPPA_BAND, KAPPA_GAIN) and sets c so that the next lands on the requested count, or,
+for an error target, on the count the error's rate N^(-2/n) asks for.
 
 Each cycle:
 
@@ -16,13 +17,14 @@ Each cycle:
    passes of conforming bisection at the midpoint: each cell takes part in at most one
    split per pass, that of its longest long edge, and an edge is split when it is the
    longest of all its cells (so every cell holding it is bisected and the mesh stays
-   conforming). A midpoint of a boundary or interface edge lies on that edge, which is a
+   conforming); the passes stop at OVERSHOOT times the vertex goal, longest edges
+   first. A midpoint of a boundary or interface edge lies on that edge, which is a
    piece of the input's boundary or interface polyline (surface): collapses never move
    those, so their edges always are;
 2. **collapse** the edges shorter than SHORT, shortest first (``WorkingMesh.collapse_edges``:
-   no cell inverted or flattened, no new edge longer than LONG, constrained vertices only
-   along one straight line or plane between the same two materials, pinned vertices
-   never);
+   no cell inverted or flattened, no new edge longer than COLLAPSE_LONG, constrained
+   vertices only along one straight line or plane between the same two materials,
+   pinned vertices never);
 3. **flips** by the interpolation error of f and ``sweeps`` ODT sweeps, each followed by
    flips (``odtmesh.driver``), moving the vertices to where the error of f is smallest.
 
@@ -64,6 +66,9 @@ from .working import WorkingMesh
 #: collapse of a short one cannot leave behind (MMG's bounds)
 LONG = math.sqrt(2.0)
 SHORT = 1.0 / math.sqrt(2.0)
+#: a collapse may make edges up to this long: tetrahedral meshes of an anisotropic layer
+#: keep many edges just above LONG, next to which no collapse bounded by LONG passed
+COLLAPSE_LONG = {2: LONG, 3: 2.0}
 #: the band the summary counts edges in
 BAND = (0.7, 1.4)
 #: vertices of a unit mesh per unit of integral sqrt(det M): 2D two triangles of area
@@ -74,8 +79,14 @@ SPLIT_PASSES = 30
 COLLAPSE_PASSES = 6
 #: the closing sweeps (with flips) after the last cycle, at least
 FINAL_SWEEPS = 6
-#: kappa is measured on meshes with at least this fraction of their edges in BAND
+#: kappa is measured on meshes with at least this fraction of their edges in BAND ...
 KAPPA_BAND = 0.9
+#: ... except where a gain is given: the tetrahedral operators leave only about 60% of
+#: the edges of an anisotropic mesh in BAND, and a kappa measured on the first cycles'
+#: meshes alone left the count at several times the goal. There kappa follows every
+#: cycle's measure, as the geometric mean weighted by the gain (the mesh lags its metric
+#: by a few cycles: a gain of 1 overshoots)
+KAPPA_GAIN = {2: 0.0, 3: 0.5}
 #: a vertex count within this fraction of the target is on target
 COUNT_TOLERANCE = 0.015
 #: a cycle that splits and collapses at most this fraction of the vertices changes little
@@ -90,6 +101,10 @@ FLOOR_SIN = math.sin(math.radians(ANGLE_FLOOR))
 MOVE_VOLUME_FRACTION = 0.1
 #: the error-target mode asks for at most this factor more (or fewer) vertices per cycle
 MAX_GROWTH = 8.0
+#: the splits of a cycle stop at this many times the vertex goal (the longest edges go
+#: first): refining a coarse tetrahedral mesh that is not yet aligned with a thin layer
+#: splits nearly isotropically, and left alone ran to six times the goal in one cycle
+OVERSHOOT = 2.0
 
 
 @dataclass(frozen=True)
@@ -218,7 +233,7 @@ def adapt(
         n_split = n_flip = 0
         fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
         for _ in range(SPLIT_PASSES):
-            picked = _long_edges(wm, mets)
+            picked = _long_edges(wm, mets, int(OVERSHOOT * goal) - len(wm.points))
             if not len(picked):
                 break
             new = wm.split_edges(picked)
@@ -230,7 +245,7 @@ def adapt(
         n_coll = 0
         for _ in range(COLLAPSE_PASSES):
             cand = _short_edges(wm, mets)
-            done = wm.collapse_edges(cand, mets, LONG, FLOOR_SIN) if len(cand) else 0
+            done = wm.collapse_edges(cand, mets, COLLAPSE_LONG[dim], FLOOR_SIN) if len(cand) else 0
             n_coll += done
             if not done:
                 break
@@ -251,8 +266,12 @@ def adapt(
             break
         # the unit mesh's count per unit of integral, as this cycle made it (once the
         # mesh is near a unit mesh: during the first refinements it is not)
-        if rec.in_band >= KAPPA_BAND:
-            kappa = n_now / (scale ** (dim / 2.0) * density)
+        measured = n_now / (scale ** (dim / 2.0) * density)
+        gain = KAPPA_GAIN[dim]
+        if gain:
+            kappa = kappa ** (1.0 - gain) * measured**gain
+        elif rec.in_band >= KAPPA_BAND:
+            kappa = measured
         if error is not None:
             goal = _count_for_error(n_now, err, error, dim)
             on_target = err <= error
@@ -377,9 +396,12 @@ def _flip(wm: WorkingMesh, fd: FlipData, mets: np.ndarray) -> int:
 FLAT_CELL = 1e-4
 
 
-def _long_edges(wm: WorkingMesh, mets: np.ndarray) -> np.ndarray:
+def _long_edges(wm: WorkingMesh, mets: np.ndarray, most: int) -> np.ndarray:
     """The edges of one pass of conforming bisection: those longer than LONG that are
-    the longest long edge of every cell holding them (and of no nearly flat cell)."""
+    the longest long edge of every cell holding them (and of no nearly flat cell); of
+    these the ``most`` longest."""
+    if most <= 0:
+        return np.zeros((0, 2), dtype=np.int64)
     edges, ce = wm.edges()
     length = refine.edge_lengths(wm.points, mets, edges)
     long = length > LONG
@@ -396,7 +418,10 @@ def _long_edges(wm: WorkingMesh, mets: np.ndarray) -> np.ndarray:
     has = lc.max(axis=1) > 0
     votes = np.bincount(best[has], minlength=len(edges))
     cells_of = np.bincount(ce.ravel(), minlength=len(edges))
-    return edges[long & (votes == cells_of)]
+    picked = np.flatnonzero(long & (votes == cells_of))
+    if len(picked) > most:
+        picked = np.sort(picked[np.argsort(-length[picked], kind="stable")[:most]])
+    return edges[picked]
 
 
 def _short_edges(wm: WorkingMesh, mets: np.ndarray) -> np.ndarray:

@@ -105,6 +105,24 @@ def test_tetrahedra_are_adapted_within_the_cube():
     assert ((pts >= -1e-15) & (pts <= 1 + 1e-15)).all()
 
 
+def test_a_tetrahedral_layer_lands_on_the_count_without_running_away():
+    # refining a coarse cube that is not aligned with a thin layer splits nearly
+    # isotropically: without the bound on the splits one cycle made several times the goal
+    mesh = grid_mesh(3, 4, 5, jitter=0.2)
+    flat = odtmesh.Mesh(mesh.points, mesh.cells)
+    spec = "expr:exp(-((x-0.5)/0.03)^2) + 0.5*(x^2+y^2+z^2)"
+    seen = []
+    res = adapt(flat, spec, vertices=800, sweeps=1, callback=seen.append)
+    assert max(r.vertices for r in seen) <= 2 * 800
+    pts, cells = np.asarray(res.mesh.points), np.asarray(res.mesh.cells)
+    assert abs(len(pts) - 800) <= 0.03 * 800
+    vol = signed_volumes(pts, cells)
+    assert vol.min() > 0 and vol.sum() == pytest.approx(1.0, abs=1e-12)
+    # the layer, a fifth of the cube's width, holds twice its share of the vertices
+    assert (np.abs(pts[:, 0] - 0.5) < 0.1).mean() > 0.4
+    assert res.records[-1].error < res.records[0].error / 4
+
+
 def test_materials_interfaces_and_tags_are_kept(tmp_path):
     src = tmp_path / "two.msh"
     shutil.copy(TWO, src)
