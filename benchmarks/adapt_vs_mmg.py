@@ -129,9 +129,8 @@ def errors(spec: str, pts: np.ndarray, cells: np.ndarray) -> dict[str, float]:
     fn = (lambda x: (x * x).sum(axis=1)) if spec == "iso" else Function(spec[5:], d).values
     out = {}
     for lev in LEVELS[d]:
-        e1 = interpolation_errors(pts, cells, fn, 1.0, level=lev).sum()
-        e2 = math.sqrt(interpolation_errors(pts, cells, fn, 2.0, level=lev).sum())
-        out[lev] = (e1, e2)
+        e1, e2 = interpolation_errors(pts, cells, fn, (1.0, 2.0), level=lev).sum(axis=1)
+        out[lev] = (e1, math.sqrt(e2))
     lo, hi = LEVELS[d]
     return {"L1": out[hi][0], "L2": out[hi][1],
             "L1 change": abs(out[hi][0] / out[lo][0] - 1)}  # fmt: skip

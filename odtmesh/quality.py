@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from itertools import combinations
 
 import numpy as np
@@ -156,22 +157,25 @@ def interpolation_errors(
     points: np.ndarray,
     cells: np.ndarray,
     f,
-    p: float = 1.0,
+    p: float | Sequence[float] = 1.0,
     level: int | None = None,
     chunk: int = 20000,
 ) -> np.ndarray:
     """Per cell ``∫ |f - f_I|^p`` (p finite) by the composite rule of ``level`` (default
     ERROR_RULE_LEVEL, ERROR_RULE_LEVEL_3D for tetrahedra); ``f`` maps (Q, d) points to
-    (Q,) values. Q(T, f, p) = (sum of these) ** (1/p)."""
+    (Q,) values. Q(T, f, p) = (sum of these) ** (1/p). Several p (a sequence) share one
+    evaluation of f: then (len(p), M)."""
     dim = cells.shape[1] - 1
     if level is None:
         level = ERROR_RULE_LEVEL_3D if dim == 3 else ERROR_RULE_LEVEL
     lam, w = composite_rule(level, dim)
     vol = np.abs(signed_volumes(points, cells))
-    out = np.empty(len(cells))
+    ps = np.atleast_1d(np.asarray(p, dtype=float))
+    out = np.empty((len(ps), len(cells)))
     for lo, err in _pointwise_errors(points, cells, f, lam, chunk):
-        out[lo : lo + len(err)] = vol[lo : lo + len(err)] * (err**p @ w)
-    return out
+        for k, q in enumerate(ps):
+            out[k, lo : lo + len(err)] = vol[lo : lo + len(err)] * (err**q @ w)
+    return out if np.ndim(p) else out[0]
 
 
 def lattice_points(k: int) -> np.ndarray:

@@ -70,6 +70,7 @@ def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> di
     f = _f_of(metric)
     errors: dict[str, float] = {}
     methods: dict[str, str] = {}
+    quadrature: dict[float, float] = {}  # every finite p from one evaluation of f
     for p in ps:
         key = "inf" if math.isinf(p) else f"{p:g}"
         if isinstance(metric, Field):
@@ -94,7 +95,11 @@ def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> di
             errors[key] = float(sup_errors(pts, good, f).max())
             methods[key] = f"max over the order-{SUP_LATTICE} barycentric lattice of each cell"
         else:
-            errors[key] = float(interpolation_errors(pts, good, f, p).sum() ** (1 / p))
+            if not quadrature:
+                finite = sorted({q for q in ps if math.isfinite(q)})
+                sums = interpolation_errors(pts, good, f, finite).sum(axis=1)
+                quadrature.update(zip(finite, sums))
+            errors[key] = float(quadrature[p] ** (1 / p))
             methods[key] = f"quadrature: {rule_text(d)}"
     # how far from optimal: Q(T, |x|^2, 1) over C_n |Omega|^(1+2/n) / M^(2/n)
     q_iso = float(quadratic_cell_errors(pts, good, 2 * np.eye(d)).sum())

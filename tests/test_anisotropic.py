@@ -3,6 +3,8 @@ second and third examples of Section 5)."""
 
 from __future__ import annotations
 
+import math
+
 import meshio
 import numpy as np
 import pytest
@@ -162,7 +164,8 @@ def layer_case(width, n_interior=1424):
 
 def fine_errors(mesh, f):
     p, c = np.asarray(mesh.points), mesh.cells
-    return [interpolation_errors(p, c, f.values, q, level=4).sum() ** (1 / q) for q in (1, 2)]
+    e1, e2 = interpolation_errors(p, c, f.values, (1.0, 2.0), level=4).sum(axis=1)
+    return [e1, math.sqrt(e2)]
 
 
 def reference_odt2(pts, cells, fixed, f, sweeps, floor=1e-3):
@@ -209,10 +212,10 @@ def test_odt2_layer_beats_isotropic_and_matches_reference():
     got = fine_errors(r.mesh, f)
     assert got[0] <= 0.6 * iso[0] and got[1] <= 0.6 * iso[1]
     assert np.all(r.mesh.volumes > 0)
-    ls = fine_errors(
-        odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=10, line_search=True).mesh, f
-    )
-    assert ls[0] <= 0.6 * iso[0]
+    # --line-search is what odt2 with an expression does: the flag changes nothing
+    ls = odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=2, line_search=True).mesh
+    two = odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=2).mesh
+    assert np.array_equal(np.asarray(ls.points), np.asarray(two.points))
 
 
 def test_odt2_reference_small():

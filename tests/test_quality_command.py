@@ -26,25 +26,22 @@ def run_json(*args):
 
 def fine_reference(points, cells, f, p, levels=6):
     """An independent composite rule: the centroid rule on 4**levels subtriangles."""
-    total = 0.0
-    for tri in points[cells]:
-        sub = [tri]
-        for _ in range(levels):
-            nxt = []
-            for t in sub:
-                a, b, c = t
-                ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
-                nxt += [np.array(x) for x in ([a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca])]
-            sub = nxt
-        sub = np.array(sub)
-        cen = sub.mean(axis=1)
-        # f_I at the centroids: barycentric coordinates in the big triangle
-        m = np.array([tri[1] - tri[0], tri[2] - tri[0]]).T
-        lam12 = np.linalg.solve(m, (cen - tri[0]).T).T
-        lam = np.c_[1 - lam12.sum(1), lam12]
-        fi = lam @ f(tri)
-        area = abs(np.linalg.det(m)) / 2
-        total += area / len(sub) * np.sum(np.abs(f(cen) - fi) ** p)
+    # the subdivision is affine: the centroids' barycentric coordinates are the same in
+    # every triangle (those of the reference triangle's subtriangles)
+    sub = np.eye(3)[None]
+    for _ in range(levels):
+        a, b, c = sub[:, 0], sub[:, 1], sub[:, 2]
+        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+        sub = np.concatenate([np.stack(t, axis=1) for t in
+                              ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])  # fmt: skip
+    lam = sub.mean(axis=1)  # (4**levels, 3)
+    tri = points[cells]
+    u, v = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    cen = np.einsum("qk,mkd->mqd", lam, tri)
+    fi = f(points)[cells] @ lam.T  # f_I at the centroids
+    fx = f(cen.reshape(-1, 2)).reshape(fi.shape)
+    total = np.sum(area / len(lam) * np.sum(np.abs(fx - fi) ** p, axis=1))
     return total ** (1 / p)
 
 
@@ -80,10 +77,11 @@ def test_layer_errors_within_one_percent_of_fine_quadrature(tmp_path):
         ref = fine_reference(pts, cells, fn.values, p)
         assert abs(rep["error"][str(p)] / ref - 1) < 0.01, p
     rng = np.random.default_rng(1)
-    best = 0.0
-    for tri in pts[cells]:
-        lam = rng.dirichlet([1, 1, 1], 3000)
-        best = max(best, np.max(np.abs(lam @ fn.values(tri) - fn.values(lam @ tri))))
+    lam = rng.dirichlet([1, 1, 1], (len(cells), 3000))  # 3000 random points per cell
+    tri = pts[cells]
+    at = np.einsum("mqk,mkd->mqd", lam, tri).reshape(-1, 2)
+    interp = np.einsum("mqk,mk->mq", lam, fn.values(pts)[cells]).ravel()
+    best = np.max(np.abs(interp - fn.values(at)))
     assert rep["error"]["inf"] >= 0.97 * best
 
 
