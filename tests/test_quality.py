@@ -5,10 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from conftest import midpoint_error
 from scipy import integrate
 
 from odtmesh.quality import (
+    interpolation_errors,
     lower_bound_iso,
     quadratic_cell_errors,
     regular_simplex_constant,
@@ -68,3 +70,27 @@ def test_regular_tetrahedron_constant():
     v = 1 / (6 * math.sqrt(2))
     q = v / 40 * 12
     assert abs(regular_simplex_constant(3) - q / v ** (5 / 3)) < 1e-14
+
+
+def test_interpolation_errors_against_scipy_and_several_p_at_once():
+    # one triangle, f = exp(x + 2y) (not a polynomial): the integrals of |f - f_I|^p by
+    # scipy's adaptive rule; two triangles given, so that the cells stay apart
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    cells = np.array([[0, 1, 2], [1, 3, 2]])
+
+    def f(x):
+        return np.exp(x[:, 0] + 2 * x[:, 1])
+
+    fv = f(pts)
+
+    def gap(y, x, q):  # f - f_I on the first triangle, f_I = sum of barycentric * f
+        fi = (1 - x - y) * fv[0] + x * fv[1] + y * fv[2]
+        return abs(math.exp(x + 2 * y) - fi) ** q
+
+    both = interpolation_errors(pts, cells, f, (1.0, 2.0), level=5)
+    assert both.shape == (2, 2)
+    for k, q in enumerate((1.0, 2.0)):
+        ref, _ = integrate.dblquad(gap, 0, 1, 0, lambda x: 1 - x, args=(q,), epsabs=1e-13)
+        assert both[k, 0] == pytest.approx(ref, rel=1e-6)
+        one = interpolation_errors(pts, cells, f, q, level=5)
+        assert one.shape == (2,) and np.array_equal(one, both[k])
