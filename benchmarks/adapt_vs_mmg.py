@@ -8,7 +8,8 @@ Cases (from sample_meshes/square.vtu unless said otherwise):
 
 - ``layer4000``, ``layer16000``: the paper's third example, f = exp(-((r - 0.5)/eps)^2)
   + 0.5 r^2, r the distance to (-0.1, -0.1), eps = 1e-3, p = 1;
-- ``iso``: f = |x|^2, 10000 vertices;
+- ``iso``: f = |x|^2, 10000 vertices; MMG2D also as users ask it for a uniform mesh
+  (``-hsiz``, its defaults otherwise);
 - ``sphere``: the unit cube (8^3 boxes of six tetrahedra, interior jittered), f a spherical layer
   exp(-((r - 0.5)/0.02)^2) + 0.5 r^2 around the cube's centre, 20000 vertices
   (``sphere5000``: 5000).
@@ -124,6 +125,31 @@ def mmg(mesh: odtmesh.Mesh, spec: str, count: int) -> tuple[np.ndarray, np.ndarr
     return pts, cells, seconds
 
 
+def mmg_uniform(mesh: odtmesh.Mesh, count: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """MMG2D's uniform adaptation, as a user asks for it (``mmg2d -hsiz h``, MMG's own
+    defaults otherwise), h rescaled until the count is within 2% of ``count``."""
+    import mmgpy
+
+    pts0 = np.ascontiguousarray(mesh.points, dtype=np.float64)
+    cells0 = np.ascontiguousarray(mesh.cells).astype(np.int32)
+    area = float(np.abs(signed_volumes(pts0, cells0)).sum())
+    h = math.sqrt(2.0 * area / (math.sqrt(3.0) * count))  # two equilateral cells a vertex
+    seconds = 0.0
+    for _ in range(3 * MMG_ROUNDS):
+        m = mmgpy.MmgMesh2D(pts0, cells0)
+        t0 = time.perf_counter()
+        m.remesh(hsiz=h, verbose=-1)
+        seconds += time.perf_counter() - t0
+        pts = np.asarray(m.get_vertices(), dtype=float)
+        cells = np.asarray(m.get_triangles(), dtype=np.int64)
+        if abs(len(pts) - count) <= 0.02 * count:
+            break
+        h *= math.sqrt(len(pts) / count)
+    vol = signed_volumes(pts, cells)
+    cells[vol < 0, :2] = cells[vol < 0, 1::-1]
+    return pts, cells, seconds
+
+
 def errors(spec: str, pts: np.ndarray, cells: np.ndarray) -> dict[str, float]:
     d = pts.shape[1]
     fn = (lambda x: (x * x).sum(axis=1)) if spec == "iso" else Function(spec[5:], d).values
@@ -160,6 +186,9 @@ def run_case(name: str) -> list[dict]:
     rows = [describe(f"odtmesh adapt -s {smoother}", spec, pts, cells, t_odt)]
     mp, mc, t_mmg = mmg(mesh, spec, len(pts))
     rows.append(describe("MMG" + ("2D" if d == 2 else "3D"), spec, mp, mc, t_mmg))
+    if spec == "iso":
+        up, uc, t_uni = mmg_uniform(mesh, len(pts))
+        rows.append(describe("MMG2D -hsiz", spec, up, uc, t_uni))
     for r in rows:
         r["case"] = name
     return rows

@@ -13,11 +13,13 @@ for an error target, on the count the error's rate N^(-2/n) asks for.
 
 Each cycle:
 
-1. **split** the edges longer than LONG in c H_p (the mean of its ends' tensors), in
-   passes of conforming bisection at the midpoint: each cell takes part in at most one
-   split per pass, that of its longest long edge, and an edge is split when it is the
-   longest of all its cells (so every cell holding it is bisected and the mesh stays
-   conforming); the passes stop at OVERSHOOT times the vertex goal, longest edges
+1. **split** the edges longer than LONG in c H_p (the mean of its ends' tensors) and,
+   with f known, the longest edge of each cell whose error is far above the mean cell's
+   (OUTLIER: the metric, sampled at the vertices, misses a layer that crosses a cell
+   between them), in passes of conforming bisection at the midpoint: each cell takes
+   part in at most one split per pass, that of its longest long edge, and an edge is
+   split when it is the longest of all its cells (so every cell holding it is bisected
+   and the mesh stays conforming); the passes stop at OVERSHOOT times the vertex goal, longest edges
    first. A midpoint of a boundary or interface edge lies on that edge, which is a
    piece of the input's boundary or interface polyline (surface): collapses never move
    those, so their edges always are;
@@ -57,6 +59,7 @@ from .metrics import (
     parse_metric,
     usable,
 )
+from .quality import interpolation_errors
 from .simplex import signed_volumes
 from .smoothers import get
 from .working import WorkingMesh
@@ -101,6 +104,12 @@ FLOOR_SIN = math.sin(math.radians(ANGLE_FLOOR))
 MOVE_VOLUME_FRACTION = 0.1
 #: the error-target mode asks for at most this factor more (or fewer) vertices per cycle
 MAX_GROWTH = 8.0
+#: with f known, a cycle also splits the longest edge of every cell whose interpolation
+#: error is above this many times the mean cell's (``_outliers``): on the paper's layer
+#: (epsilon = 1e-3, 4000 vertices) one cell that the layer crossed between its vertices
+#: held 92% of the squared L2 error; with these splits the L2 error fell 4.8 times and
+#: the L1 error 13%
+OUTLIER = 5.0
 #: the splits of a cycle stop at this many times the vertex goal (the longest edges go
 #: first): refining a coarse tetrahedral mesh that is not yet aligned with a thin layer
 #: splits nearly isotropically, and left alone ran to six times the goal in one cycle
@@ -232,8 +241,10 @@ def adapt(
         mets = scale * h
         n_split = n_flip = 0
         fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+        outliers = _outliers(wm, metric)
         for _ in range(SPLIT_PASSES):
-            picked = _long_edges(wm, mets, int(OVERSHOOT * goal) - len(wm.points))
+            picked = _long_edges(wm, mets, int(OVERSHOOT * goal) - len(wm.points), outliers)
+            outliers = None
             if not len(picked):
                 break
             new = wm.split_edges(picked)
@@ -396,14 +407,30 @@ def _flip(wm: WorkingMesh, fd: FlipData, mets: np.ndarray) -> int:
 FLAT_CELL = 1e-4
 
 
-def _long_edges(wm: WorkingMesh, mets: np.ndarray, most: int) -> np.ndarray:
+def _outliers(wm: WorkingMesh, metric: Metric) -> np.ndarray | None:
+    """With f known (``expr:``): the cells whose interpolation error is above OUTLIER
+    times the mean cell's. The target metric is sampled at the vertices, so a cell that
+    a thin layer crosses between its vertices looks small in it."""
+    if not isinstance(metric, Expression):
+        return None
+    e = interpolation_errors(wm.points, wm.cells, metric.fn.values)
+    return e > OUTLIER * e.mean()
+
+
+def _long_edges(
+    wm: WorkingMesh, mets: np.ndarray, most: int, outliers: np.ndarray | None = None
+) -> np.ndarray:
     """The edges of one pass of conforming bisection: those longer than LONG that are
-    the longest long edge of every cell holding them (and of no nearly flat cell); of
-    these the ``most`` longest."""
+    the longest long edge of every cell holding them (and of no nearly flat cell), the
+    longest edge of each ``outliers`` cell counted as longer than all; of these the
+    ``most`` longest."""
     if most <= 0:
         return np.zeros((0, 2), dtype=np.int64)
     edges, ce = wm.edges()
     length = refine.edge_lengths(wm.points, mets, edges)
+    if outliers is not None and outliers.any():
+        rows = ce[outliers]
+        length[rows[np.arange(len(rows)), np.argmax(length[rows], axis=1)]] = np.inf
     long = length > LONG
     cells = wm.cells
     span = np.linalg.norm(wm.points[edges[:, 0]] - wm.points[edges[:, 1]], axis=1)

@@ -123,6 +123,29 @@ def test_a_tetrahedral_layer_lands_on_the_count_without_running_away():
     assert res.records[-1].error < res.records[0].error / 4
 
 
+def test_a_cell_with_a_bump_between_its_vertices_is_split():
+    # the target metric is sampled at the vertices: a bump inside one cell is invisible
+    # to it, but not to the cell's interpolation error
+    from odtmesh.adaptation import _long_edges, _outliers
+    from odtmesh.working import WorkingMesh
+
+    wm = WorkingMesh(odtmesh.read(SQUARE))
+    k = int(np.argmax(np.abs(signed_volumes(wm.points, wm.cells))))  # the largest cell
+    cx, cy = (float(v) for v in wm.points[wm.cells[k]].mean(axis=0))
+    spec = f"expr:exp(-((x-{cx!r})^2+(y-{cy!r})^2)/0.01^2)"
+    metric = parse_metric(spec, 2)
+    h = _Target(metric, 1e-3, 1.0).tensors(wm.points)
+    assert not len(_long_edges(wm, h, 10**6))  # no edge is long in this metric
+    out = _outliers(wm, metric)
+    # that cell, and only cells next to the bump (its tail reaches their vertices)
+    assert out[k]
+    near = np.linalg.norm(wm.points[wm.cells[out]].mean(axis=1) - [cx, cy], axis=1)
+    assert near.max() < 0.1
+    picked = _long_edges(wm, h, 10**6, out)
+    assert 0 < len(picked) <= out.sum()
+    assert any(set(e) <= set(wm.cells[k].tolist()) for e in picked.tolist())
+
+
 def test_materials_interfaces_and_tags_are_kept(tmp_path):
     src = tmp_path / "two.msh"
     shutil.copy(TWO, src)
