@@ -48,7 +48,7 @@ sys.path.insert(0, str(ROOT))
 import odtmesh  # noqa: E402
 from odtmesh.adaptation import KAPPA, _Target, _unit_count, adapt  # noqa: E402
 from odtmesh.expr import Function  # noqa: E402
-from odtmesh.geometry import angle_stats  # noqa: E402
+from odtmesh.geometry import angle_stats, reoriented  # noqa: E402
 from odtmesh.metrics import HESSIAN_FLOOR, parse_metric  # noqa: E402
 from odtmesh.quality import interpolation_errors, lower_bound_iso, quadratic_cell_errors  # noqa: E402
 from odtmesh.simplex import signed_volumes  # noqa: E402
@@ -120,9 +120,7 @@ def mmg(mesh: odtmesh.Mesh, spec: str, count: int) -> tuple[np.ndarray, np.ndarr
         pts = np.asarray(m.get_vertices(), dtype=float)
         cells = np.asarray(m.get_triangles() if d == 2 else m.get_tetrahedra(), dtype=np.int64)
         scale *= (count / len(pts)) ** (2 / d)
-    vol = signed_volumes(pts, cells)
-    cells[vol < 0, :2] = cells[vol < 0, 1::-1]
-    return pts, cells, seconds
+    return pts, reoriented(cells, signed_volumes(pts, cells)), seconds
 
 
 def mmg_uniform(mesh: odtmesh.Mesh, count: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -145,9 +143,7 @@ def mmg_uniform(mesh: odtmesh.Mesh, count: int) -> tuple[np.ndarray, np.ndarray,
         if abs(len(pts) - count) <= 0.02 * count:
             break
         h *= math.sqrt(len(pts) / count)
-    vol = signed_volumes(pts, cells)
-    cells[vol < 0, :2] = cells[vol < 0, 1::-1]
-    return pts, cells, seconds
+    return pts, reoriented(cells, signed_volumes(pts, cells)), seconds
 
 
 def errors(spec: str, pts: np.ndarray, cells: np.ndarray) -> dict[str, float]:

@@ -59,7 +59,6 @@ from .metrics import (
     parse_metric,
     usable,
 )
-from .quality import interpolation_errors
 from .simplex import signed_volumes
 from .smoothers import get
 from .working import WorkingMesh
@@ -228,7 +227,7 @@ def adapt(
     kappa = KAPPA[dim]
     n_now = len(wm.points)
     goal = vertices if vertices is not None else n_now
-    err0 = metric.error(wm.points, wm.cells, wm.vertex_origin)
+    err0, cell_err = _errors(wm, metric)
     if error is not None:
         goal = _count_for_error(n_now, err0, error, dim)
     scale = (goal / (kappa * density)) ** (2.0 / dim)
@@ -241,7 +240,7 @@ def adapt(
         mets = scale * h
         n_split = n_flip = 0
         fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
-        outliers = _outliers(wm, metric)
+        outliers = _outliers(cell_err)
         for _ in range(SPLIT_PASSES):
             picked = _long_edges(wm, mets, int(OVERSHOOT * goal) - len(wm.points), outliers)
             outliers = None
@@ -268,7 +267,7 @@ def adapt(
         h = target.tensors(wm.points)
         density = _unit_count(wm.points, wm.cells, h)
         n_now = len(wm.points)
-        err = metric.error(wm.points, wm.cells, wm.vertex_origin)
+        err, cell_err = _errors(wm, metric)
         rec = _record(wm, metric, cycle, scale * h, n_split, n_coll, nflips, moved,
                       time.perf_counter() - t0, "cycle", err)  # fmt: skip
         records.append(rec)
@@ -407,14 +406,22 @@ def _flip(wm: WorkingMesh, fd: FlipData, mets: np.ndarray) -> int:
 FLAT_CELL = 1e-4
 
 
-def _outliers(wm: WorkingMesh, metric: Metric) -> np.ndarray | None:
-    """With f known (``expr:``): the cells whose interpolation error is above OUTLIER
-    times the mean cell's. The target metric is sampled at the vertices, so a cell that
-    a thin layer crosses between its vertices looks small in it."""
-    if not isinstance(metric, Expression):
+def _errors(wm: WorkingMesh, metric: Metric) -> tuple[float, np.ndarray | None]:
+    """The error of f as the log gives it and, with f known (``expr:``), the cells'
+    errors that it sums (else None)."""
+    if isinstance(metric, Expression):
+        cell = metric.cell_errors(wm.points, wm.cells)
+        return float(cell.sum()), cell
+    return metric.error(wm.points, wm.cells, wm.vertex_origin), None
+
+
+def _outliers(cell_err: np.ndarray | None) -> np.ndarray | None:
+    """The cells whose interpolation error (``_errors``: f known) is above OUTLIER times
+    the mean cell's. The target metric is sampled at the vertices, so a cell that a thin
+    layer crosses between its vertices looks small in it."""
+    if cell_err is None:
         return None
-    e = interpolation_errors(wm.points, wm.cells, metric.fn.values)
-    return e > OUTLIER * e.mean()
+    return cell_err > OUTLIER * cell_err.mean()
 
 
 def _long_edges(

@@ -171,10 +171,14 @@ class Expression(Variable):
         convex = np.all(ev >= 0, axis=1)
         return FlipData(usable(h, self.floor, self.lp), self.fn.values(points), convex)
 
-    def error(self, points, cells, ids=None) -> float:
+    def cell_errors(self, points, cells) -> np.ndarray:
+        """Each cell's ||f - f_I||_L1 by the quadrature of ``error_kind``."""
         from .quality import interpolation_errors
 
-        return float(interpolation_errors(points, cells, self.fn.values).sum())
+        return interpolation_errors(points, cells, self.fn.values)
+
+    def error(self, points, cells, ids=None) -> float:
+        return float(self.cell_errors(points, cells).sum())
 
 
 class Field(Variable):

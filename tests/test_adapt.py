@@ -126,7 +126,7 @@ def test_a_tetrahedral_layer_lands_on_the_count_without_running_away():
 def test_a_cell_with_a_bump_between_its_vertices_is_split():
     # the target metric is sampled at the vertices: a bump inside one cell is invisible
     # to it, but not to the cell's interpolation error
-    from odtmesh.adaptation import _long_edges, _outliers
+    from odtmesh.adaptation import _errors, _long_edges, _outliers
     from odtmesh.working import WorkingMesh
 
     wm = WorkingMesh(odtmesh.read(SQUARE))
@@ -136,7 +136,7 @@ def test_a_cell_with_a_bump_between_its_vertices_is_split():
     metric = parse_metric(spec, 2)
     h = _Target(metric, 1e-3, 1.0).tensors(wm.points)
     assert not len(_long_edges(wm, h, 10**6))  # no edge is long in this metric
-    out = _outliers(wm, metric)
+    out = _outliers(_errors(wm, metric)[1])
     # that cell, and only cells next to the bump (its tail reaches their vertices)
     assert out[k]
     near = np.linalg.norm(wm.points[wm.cells[out]].mean(axis=1) - [cx, cy], axis=1)
