@@ -413,7 +413,7 @@ def line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, f) -> np.
     vol, grad = volume_gradients(x[owner], facet)
     best, best_e = x.copy(), np.full(len(verts), np.inf)
     # the quadrature points' and the interpolant's parts from the fixed facet vertices
-    q_facet = np.einsum("qj,pjd->qpd", lam[:, 1:], facet)
+    q_facet = np.tensordot(lam[:, 1:], facet, axes=(1, 1))  # (points, cells, d)
     fi_facet = lam[:, 1:] @ fv[facet_ids].T
     for s in LINE_SEARCH_STEPS:
         y = x + s * (proposal - x)

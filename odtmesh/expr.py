@@ -200,36 +200,38 @@ class Function:
         self.expr = parse(text, dim, what)
         syms = [sp.Symbol(n, real=True) for n in COORDS[:dim]]
         self.hessian_exprs = [[sp.diff(self.expr, a, b) for b in syms] for a in syms]
-        flat = [self.expr] + [h for row in self.hessian_exprs for h in row]
-        subs, reduced = sp.cse(flat)
-        names = COORDS[:dim]
-        self._subs = [(str(s), _compile_node(e, names)) for s, e in subs]
-        self._out = [_compile_node(e, names) for e in reduced]
+        hess = [h for row in self.hessian_exprs for h in row]
+        # two programs: a value needs none of the Hessian's subexpressions
+        self._value = _program([self.expr], COORDS[:dim])
+        self._hessian = _program(hess, COORDS[:dim])
         self.constant_hessian = all(h.is_number for row in self.hessian_exprs for h in row)
-
-    def _env(self, points: np.ndarray) -> dict:
-        env = {n: points[:, j] for j, n in enumerate(COORDS[: self.dim])}
-        with np.errstate(all="ignore"):
-            for name, fn in self._subs:
-                env[name] = fn(env)
-        return env
 
     def values(self, points: np.ndarray) -> np.ndarray:
         """f at each point (N,)."""
-        env = self._env(points)
-        with np.errstate(all="ignore"):
-            return np.broadcast_to(
-                np.asarray(self._out[0](env), dtype=float), (len(points),)
-            ).copy()
+        return self._value(points)[0]
 
     def hessians(self, points: np.ndarray) -> np.ndarray:
         """The exact Hessian of f at each point (N, d, d)."""
-        env = self._env(points)
         d = self.dim
-        out = np.empty((len(points), d, d))
+        return np.stack(self._hessian(points), axis=1).reshape(len(points), d, d)
+
+
+Program = Callable[[np.ndarray], list[np.ndarray]]
+
+
+def _program(exprs: list, names: tuple[str, ...]) -> Program:
+    """Evaluate ``exprs`` on arrays of points, their common subexpressions once."""
+    sp = _sympy()
+    subs, reduced = sp.cse(exprs)
+    steps = [(str(s), _compile_node(e, names)) for s, e in subs]
+    outs = [_compile_node(e, names) for e in reduced]
+
+    def run(points: np.ndarray) -> list[np.ndarray]:
+        n = len(points)
+        env = {c: points[:, j] for j, c in enumerate(names)}
         with np.errstate(all="ignore"):
-            for i in range(d):
-                for j in range(d):
-                    v = self._out[1 + i * d + j](env)
-                    out[:, i, j] = np.broadcast_to(np.asarray(v, dtype=float), (len(points),))
-        return out
+            for name, fn in steps:
+                env[name] = fn(env)
+            return [np.broadcast_to(np.asarray(f(env), dtype=float), (n,)).copy() for f in outs]
+
+    return run

@@ -96,7 +96,7 @@ def usable(h: np.ndarray, floor: float, lp: float | None = None) -> np.ndarray:
     a = np.maximum(a, np.maximum(floor * top, max(1e-12 * overall, 1e-300)))
     if lp is not None:
         a = a * np.prod(a, axis=-1, keepdims=True) ** (-1.0 / (2 * lp + n))
-    return np.einsum("...ij,...j,...kj->...ik", v, a, v)
+    return (v * a[..., None, :]) @ np.swapaxes(v, -1, -2)
 
 
 def _patch_average(cells: np.ndarray, vol: np.ndarray, cell_h: np.ndarray, n: int) -> np.ndarray:

@@ -147,8 +147,8 @@ def _pointwise_errors(points, cells, f, lam, chunk):
     fv = f(points)
     for lo in range(0, len(cells), chunk):
         c = cells[lo : lo + chunk]
-        x = np.einsum("qk,mkd->mqd", lam, points[c])
-        fi = np.einsum("qk,mk->mq", lam, fv[c])
+        x = lam @ points[c]  # (cells, quadrature points, d)
+        fi = fv[c] @ lam.T
         fx = f(x.reshape(-1, points.shape[1])).reshape(len(c), -1)
         yield lo, np.abs(fx - fi)
 
