@@ -435,9 +435,6 @@ def _long_edges(
         return np.zeros((0, 2), dtype=np.int64)
     edges, ce = wm.edges()
     length = refine.edge_lengths(wm.points, mets, edges)
-    if outliers is not None and outliers.any():
-        rows = ce[outliers]
-        length[rows[np.arange(len(rows)), np.argmax(length[rows], axis=1)]] = np.inf
     long = length > LONG
     cells = wm.cells
     span = np.linalg.norm(wm.points[edges[:, 0]] - wm.points[edges[:, 1]], axis=1)
@@ -445,6 +442,11 @@ def _long_edges(
     flat = vol <= FLAT_CELL * span[ce].max(axis=1) ** wm.dim
     if flat.any():
         long[ce[flat].ravel()] = False
+    if outliers is not None and outliers.any():
+        # even where a nearly flat neighbour shares it: the error is in the outlier
+        rows = ce[outliers]
+        top = rows[np.arange(len(rows)), np.argmax(length[rows], axis=1)]
+        length[top], long[top] = np.inf, True
     if not long.any():
         return edges[:0]
     lc = np.where(long[ce], length[ce], -1.0)

@@ -146,6 +146,40 @@ def test_a_cell_with_a_bump_between_its_vertices_is_split():
     assert any(set(e) <= set(wm.cells[k].tolist()) for e in picked.tolist())
 
 
+def test_an_outlier_is_split_even_beside_a_nearly_flat_cell():
+    # the outlier's longest edge is also that of a sliver of a cell below it: conforming
+    # bisection splits both (the sliver alone would not be split)
+    from odtmesh.adaptation import FLAT_CELL, _errors, _long_edges, _outliers
+    from odtmesh.working import WorkingMesh
+
+    # a grid of 4 x 4 squares on [0, 1] x [0.6, 1.6] (vertices 0-24, row by row), below
+    # it the cell (a, b, top middle) and the sliver (b, a, s)
+    g = np.linspace(0, 1, 5)
+    grid = np.array([(x, 0.6 + y) for y in g for x in g])
+    a, b, s = 25, 26, 27
+    pts = np.vstack([grid, [[0.0, 0.0], [1.0, 0.0], [0.5, -1e-5]]])
+    cells = [[a, b, 2], [b, a, s], [b, 4, 3], [b, 3, 2], [a, 2, 1], [a, 1, 0]]
+    for j in range(4):
+        for i in range(4):
+            v = 5 * j + i
+            cells += [[v, v + 1, v + 6], [v, v + 6, v + 5]]
+    cells = np.array(cells)
+    wm = WorkingMesh(odtmesh.Mesh(pts, cells))
+    area = signed_volumes(pts, cells)
+    assert (area > 0).all() and area[1] < FLAT_CELL  # the sliver is "flat"
+    metric = parse_metric("expr:exp(-((x-0.5)^2+(y-0.2)^2)/0.05^2)", 2)
+    h = _Target(metric, 1e-3, 1.0).tensors(wm.points)
+    out = _outliers(_errors(wm, metric)[1])
+    assert np.flatnonzero(out).tolist() == [0]
+    assert not len(_long_edges(wm, h, 10**6))  # the vertices see no bump
+    picked = _long_edges(wm, h, 10**6, out)
+    assert len(picked) == 1
+    assert sorted(map(tuple, wm.points[picked[0]].tolist())) == [(0.0, 0.0), (1.0, 0.0)]
+    new = wm.split_edges(picked)
+    assert np.allclose(wm.points[new], [[0.5, 0.0]])
+    assert wm.m == len(cells) + 2 and (signed_volumes(wm.points, wm.cells) > 0).all()
+
+
 def test_materials_interfaces_and_tags_are_kept(tmp_path):
     src = tmp_path / "two.msh"
     shutil.copy(TWO, src)
