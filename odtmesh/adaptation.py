@@ -23,12 +23,20 @@ Each cycle:
    first. A midpoint of a boundary or interface edge lies on that edge, which is a
    piece of the input's boundary or interface polyline (surface): collapses never move
    those, so their edges always are;
-2. **collapse** the edges shorter than SHORT, shortest first (``WorkingMesh.collapse_edges``:
-   no cell inverted or flattened, no new edge longer than COLLAPSE_LONG, constrained
-   vertices only along one straight line or plane between the same two materials,
-   pinned vertices never);
+2. **collapse** the edges shorter than SHORT (for tetrahedra also the shortest edge of
+   each cell whose mean ratio in the metric is below BAD_SHAPE), shortest first
+   (``WorkingMesh.collapse_edges``: no cell inverted or flattened, no new edge longer
+   than COLLAPSE_LONG, no cell's shape in the metric worse than min(SHAPE_FLOOR, the
+   worst of the star before), constrained vertices only along one straight line or
+   plane between the same two materials, pinned vertices never);
 3. **flips** by the interpolation error of f and ``sweeps`` ODT sweeps, each followed by
    flips (``odtmesh.driver``), moving the vertices to where the error of f is smallest.
+   Tetrahedral flips are guarded by the mean ratio in the target metric (SHAPE_FLOOR)
+   instead of the Euclidean dihedral angle: a tetrahedron that is regular in the metric
+   of an anisotropic layer is flat in Euclidean terms, and the error criterion alone
+   favours cells of small volume, slivers in the metric included. Before the sweeps,
+   flips that raise the worst mean ratio start from the cells below SHAPE_FLOOR
+   (``_flip_shapes``, at a small cost in error: SHAPE_BUDGET).
 
 The adaptation stops when the vertex count (or the error) is on target and a cycle
 splits and collapses little, else after ``cycles`` cycles.
@@ -98,6 +106,17 @@ QUIET = 0.05
 #: smaller than the input's worst where that is larger (the driver's angle guard)
 ANGLE_FLOOR = 30.0
 FLOOR_SIN = math.sin(math.radians(ANGLE_FLOOR))
+#: a collapse (and a tetrahedral flip) never makes a cell's shape in the target metric
+#: worse than min(this, the worst of what it replaces): triangles the sine of the
+#: smallest angle (ANGLE_FLOOR), tetrahedra the mean ratio (``refine.tet_mean_ratio``,
+#: 1 for the regular one)
+SHAPE_FLOOR = {2: FLOOR_SIN, 3: 0.3}
+#: tetrahedra: the flips that raise the worst mean ratio (``_flip_shapes``) may raise the
+#: error of f by this fraction of it per pass
+SHAPE_BUDGET = 0.01
+#: tetrahedra: the shortest edge of a cell whose mean ratio in the metric is below this
+#: is a collapse candidate, however long (the collapse then must improve the worst cell)
+BAD_SHAPE = 0.1
 #: a move may shrink a cell to this fraction of its star's mean and no further (the
 #: smoothing's own floor is 1%: over many cycles that lets clusters of cells shrink)
 MOVE_VOLUME_FRACTION = 0.1
@@ -255,13 +274,19 @@ def adapt(
         n_coll = 0
         for _ in range(COLLAPSE_PASSES):
             cand = _short_edges(wm, mets)
-            done = wm.collapse_edges(cand, mets, COLLAPSE_LONG[dim], FLOOR_SIN) if len(cand) else 0
+            done = (wm.collapse_edges(cand, mets, COLLAPSE_LONG[dim], SHAPE_FLOOR[dim])
+                    if len(cand) else 0)  # fmt: skip
             n_coll += done
             if not done:
                 break
+        alive = wm.alive.copy()
         wm.drop_removed()
-        run = _smoothing(wm, metric, line_search, [])
+        h = h[alive]
+        run = _smoothing(wm, metric, line_search, [], scale * h)
         n_flip += run.flip()
+        if dim == 3:
+            fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+            n_flip += _flip_shapes(wm, fd, scale * h, records[-1].error)
         moved, nflips = _sweeps(run, sm, sweeps)
         nflips += n_flip
         h = target.tensors(wm.points)
@@ -299,7 +324,7 @@ def adapt(
     if stop != "callback":
         t0 = time.perf_counter()
         exts = [extensions.SliverStage()] if dim == 3 else []
-        run = _smoothing(wm, metric, line_search, exts)
+        run = _smoothing(wm, metric, line_search, exts, scale * h)
         moved, nflips = _sweeps(run, sm, max(sweeps, FINAL_SWEEPS))
         for ext in exts:
             done = ext.finish(run, 0.01)
@@ -326,11 +351,16 @@ def adapt(
     return AdaptResult(out, records, stop, detail, info, mesh)
 
 
-def _smoothing(wm: WorkingMesh, metric: Metric, line_search: bool, exts) -> _Run:
-    """The driver's run on the working mesh as it now is, its angle guard at ANGLE_FLOOR."""
+def _smoothing(
+    wm: WorkingMesh, metric: Metric, line_search: bool, exts, mets: np.ndarray | None = None
+) -> _Run:
+    """The driver's run on the working mesh as it now is, its angle guard at ANGLE_FLOOR;
+    tetrahedral flips guarded by the mean ratio in ``mets`` (the target metric)."""
     run = _Run(wm, metric, None, line_search, exts, guard=True)
     run.floor_cos = min(run.floor_cos, math.cos(math.radians(ANGLE_FLOOR)))
     run.frac = MOVE_VOLUME_FRACTION
+    if wm.dim == 3 and mets is not None:
+        run.flip_shape = (np.ascontiguousarray(mets, dtype=np.float64), 1.0 - SHAPE_FLOOR[3])
     return run
 
 
@@ -391,13 +421,40 @@ def _extend(fd: FlipData, metric: Metric, new_points: np.ndarray) -> FlipData:
 
 def _flip(wm: WorkingMesh, fd: FlipData, mets: np.ndarray) -> int:
     """A pass of flips by the error of f between split passes, guarded in the target
-    metric at ANGLE_FLOOR (the driver's flips come with the sweeps)."""
+    metric (triangles at ANGLE_FLOOR, tetrahedra by the mean ratio at SHAPE_FLOOR; the
+    driver's flips come with the sweeps)."""
+    mets = np.ascontiguousarray(mets, dtype=np.float64)
+    if wm.dim == 3:
+        floor, shape = 1.0 - SHAPE_FLOOR[3], mets
+    else:
+        floor, shape = math.cos(math.radians(ANGLE_FLOOR)), None
     return wm.flip(
         np.ascontiguousarray(fd.hessians, dtype=np.float64),
         np.ascontiguousarray(fd.values, dtype=np.float64),
         np.ascontiguousarray(fd.convex),
-        np.ascontiguousarray(mets, dtype=np.float64),
-        math.cos(math.radians(ANGLE_FLOOR)),
+        mets,
+        floor,
+        3 * wm.m,
+        shape,
+    )
+
+
+def _flip_shapes(wm: WorkingMesh, fd: FlipData, mets: np.ndarray, error: float) -> int:
+    """Tetrahedra: flips that raise the worst mean ratio in the target metric, from the
+    cells below SHAPE_FLOOR (the worst first), at the cost of at most SHAPE_BUDGET times
+    ``error`` in the error of f."""
+    mets = np.ascontiguousarray(mets, dtype=np.float64)
+    q = refine.mean_ratios(wm.points, mets, wm.cells)
+    bad = np.flatnonzero(q < SHAPE_FLOOR[3])
+    if not len(bad):
+        return 0
+    return wm.flip_shapes(
+        np.ascontiguousarray(fd.hessians, dtype=np.float64),
+        np.ascontiguousarray(fd.values, dtype=np.float64),
+        np.ascontiguousarray(fd.convex),
+        mets,
+        bad[np.argsort(q[bad], kind="stable")],
+        SHAPE_BUDGET * error,
         3 * wm.m,
     )
 
@@ -461,10 +518,17 @@ def _long_edges(
 
 
 def _short_edges(wm: WorkingMesh, mets: np.ndarray) -> np.ndarray:
-    """Collapse candidates (b, a), shortest edge first, both directions of each."""
-    edges, _ = wm.edges()
+    """Collapse candidates (b, a), shortest edge first, both directions of each: the
+    edges shorter than SHORT and, for tetrahedra, the shortest edge of each cell whose
+    mean ratio in the metric is below BAD_SHAPE."""
+    edges, ce = wm.edges()
     length = refine.edge_lengths(wm.points, mets, edges)
-    short = np.flatnonzero(length < SHORT)
+    pick = length < SHORT
+    if wm.dim == 3 and BAD_SHAPE > 0:
+        bad = refine.mean_ratios(wm.points, mets, wm.cells) < BAD_SHAPE
+        rows = ce[bad]
+        pick[rows[np.arange(len(rows)), np.argmin(length[rows], axis=1)]] = True
+    short = np.flatnonzero(pick)
     short = short[np.argsort(length[short], kind="stable")]
     e = edges[short]
     return np.stack([e, e[:, ::-1]], axis=1).reshape(-1, 2)

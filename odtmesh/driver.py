@@ -242,6 +242,9 @@ class _Run:
         self.floor_cos = 1.0
         if guard:
             self.floor_cos = floor_cos if floor_cos is not None else self.input_floor_cos()
+        # tetrahedral flips may measure shapes by the mean ratio in these tensors instead
+        # (``flips3d.flip``'s shape), their floor then one minus a mean ratio
+        self.flip_shape: tuple[np.ndarray, float] | None = None
 
     def input_floor_cos(self) -> float:
         wm = self.wm
@@ -378,13 +381,15 @@ class _Run:
         """One pass of flips by the error of f; the flips made."""
         wm = self.wm
         fd = self.metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+        shape, floor = self.flip_shape if self.flip_shape is not None else (None, self.floor_cos)
         return wm.flip(
             np.ascontiguousarray(fd.hessians, dtype=np.float64),
             np.ascontiguousarray(fd.values, dtype=np.float64),
             np.ascontiguousarray(fd.convex),
             self.guard_metric(),
-            self.floor_cos,
+            floor,
             MAX_FLIPS_PER_CELL * wm.m,
+            shape,
         )
 
 

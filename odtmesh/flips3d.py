@@ -35,6 +35,7 @@ from numba import njit, prange
 from .angles import FAST, max_cos
 from .compiled import kernel
 from .flips import push_edge
+from .refine import tet_mean_ratio
 from .simplex import lemma1, tet_volume
 from .topology import NONE, grown, grown_vector
 
@@ -56,6 +57,21 @@ NODAL, ONE_HESSIAN, MEAN_HESSIAN, NODAL_CENTRED = (np.int64(0), np.int64(1), np.
 #: relative growth of the region's smallest dihedral angle's cosine margin a sliver flip
 #: must achieve
 ANGLE_RTOL = 1e-9
+
+
+#: ``shape`` of ``flip`` when none is given: the Euclidean dihedral angle
+_NO_SHAPE = np.zeros((0, 3, 3))
+
+
+@njit(cache=True)
+def _bad(points, g, a, b, c, d):
+    """How bad the tetrahedron's shape is, the measure of the guard and of the DIHEDRAL
+    criterion: with no tensors g (0, 3, 3), the cosine of its smallest dihedral angle;
+    else one minus its mean ratio in the metric g (``refine.tet_mean_ratio``). 1 when
+    flat, smaller is better."""
+    if g.shape[0] == 0:
+        return max_cos(points, a, b, c, d)
+    return 1.0 - tet_mean_ratio(points, g, (a, b, c, d))
 
 
 @njit(cache=True)
@@ -154,7 +170,7 @@ def _mode(fv, convex, h, vs):
 
 
 @njit(cache=True, fastmath=FAST)
-def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
+def evaluate(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k):
     """The flip face k of cell t admits: (kind, gain, error change, u, w, a, b, c, d, e).
 
     kind NO_FLIP: none wanted; FLIP23: 2-3 on the face abc between t = (a, b, c, d) and u
@@ -208,13 +224,13 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
         if crit == ERROR and not old - new > RTOL * abs(old):
             return none
         nc = max(
-            max(max_cos(points, a, b, e, d), max_cos(points, b, c, e, d)),
-            max_cos(points, c, a, e, d),
+            max(_bad(points, g, a, b, e, d), _bad(points, g, b, c, e, d)),
+            _bad(points, g, c, a, e, d),
         )
         if crit == ERROR and nc <= floor_cos:
             oc = 1.0  # allowed whatever the angles before
         else:
-            oc = max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e))
+            oc = max(_bad(points, g, a, b, c, d), _bad(points, g, a, c, b, e))
         return _decide(crit, old, new, oc, nc, floor_cos, FLIP23, u, NONE, a, b, c, d, e, NONE,
                        NONE)  # fmt: skip
     # one new cell not positive: the segment de passes beside an edge of abc; with that
@@ -236,7 +252,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
         nd = tet_volume(points, p, q, e, d)
         if abs(nd) <= thr:  # p, q, d, e coplanar: the edge pq may have degree four
             return _evaluate44(
-                points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, w, p, q, r,
+                points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, u, w, p, q, r,
                 d, e, vt, vu,
             )  # fmt: skip
         return none
@@ -277,21 +293,21 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k):
     if crit == ERROR and not old - new > RTOL * abs(old):
         return none
     nc = max(
-        max_cos(points, n_p[0], n_p[1], n_p[2], n_p[3]),
-        max_cos(points, n_q[0], n_q[1], n_q[2], n_q[3]),
+        _bad(points, g, n_p[0], n_p[1], n_p[2], n_p[3]),
+        _bad(points, g, n_q[0], n_q[1], n_q[2], n_q[3]),
     )
     if crit == ERROR and nc <= floor_cos:
         oc = 1.0  # allowed whatever the angles before
     else:
         oc = max(
-            max(max_cos(points, a, b, c, d), max_cos(points, a, c, b, e)),
-            max_cos(points, p, q, d, e),
+            max(_bad(points, g, a, b, c, d), _bad(points, g, a, c, b, e)),
+            _bad(points, g, p, q, d, e),
         )
     return _decide(crit, old, new, oc, nc, floor_cos, FLIP32, u, w, p, q, r, d, e, NONE, NONE)
 
 
 @njit(cache=True, fastmath=FAST)
-def _evaluate44(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, w1, p, q, r, d,
+def _evaluate44(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, u, w1, p, q, r, d,
                 e, vt, vu):  # fmt: skip
     """The 4-4 flip: the four cells t, u, w1, w2 around the edge pq (ring r, d, f, e), with
     p, q, d, e coplanar, become the four around de: (d, e, p, r), (d, e, r, q), (d, e, q, f),
@@ -360,15 +376,15 @@ def _evaluate44(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, u, 
     if crit == ERROR and not old - new > RTOL * abs(old):
         return none
     nc = max(
-        max(max_cos(points, d, e, p, r), max_cos(points, d, e, r, q)),
-        max(max_cos(points, d, e, q, f), max_cos(points, d, e, f, p)),
+        max(_bad(points, g, d, e, p, r), _bad(points, g, d, e, r, q)),
+        max(_bad(points, g, d, e, q, f), _bad(points, g, d, e, f, p)),
     )
     if crit == ERROR and nc <= floor_cos:
         oc = 1.0
     else:
         oc = max(
-            max(max_cos(points, p, q, r, d), max_cos(points, p, q, r, e)),
-            max(max_cos(points, p, q, d, f), max_cos(points, p, q, e, f)),
+            max(_bad(points, g, p, q, r, d), _bad(points, g, p, q, r, e)),
+            max(_bad(points, g, p, q, d, f), _bad(points, g, p, q, e, f)),
         )
     return _decide(crit, old, new, oc, nc, floor_cos, FLIP44, u, w1, p, q, r, d, e, w2, f)
 
@@ -389,7 +405,7 @@ def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e, w2, f)
 
 
 @kernel(size=1, fastmath=FAST)
-def _candidates(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, start):
+def _candidates(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, start):
     """Faces whose flip is wanted, flagged in parallel: every interior face once, or the
     faces of the cells ``start`` (row j of the flags for cell start[j])."""
     m = cells.shape[0] if start.shape[0] == 0 else start.shape[0]
@@ -401,7 +417,7 @@ def _candidates(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, start)
         for k in range(4):
             u = nbr[t, k]
             if u >= 0 and (u > t or start.shape[0] > 0) and not cons[t, k]:
-                r = evaluate(points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k)
+                r = evaluate(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k)
                 flag[j, k] = r[0] > 0
     return flag
 
@@ -473,7 +489,7 @@ def _outer(cells, nbr, cons, old, nold, ov, on, oc):
     return no
 
 
-def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips):
+def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips, shape=None):
     """Flip until no face admits a wanted flip (see ``evaluate``), at most ``max_flips``.
 
     ``mesh`` = (cells, nbr, cons, origin), the cell arrays with spare rows after the m
@@ -484,7 +500,9 @@ def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips):
     at least min(floor, before), with floor_cos the floor's cosine. crit DIHEDRAL: flips
     that raise the region's smallest dihedral angle, starting from the faces of the cells
     ``start`` (the first ones are tried first), while the sum of their error increases
-    stays within ``budget``.
+    stays within ``budget``. With ``shape`` (N, 3, 3) or (1, 3, 3) tensors, both measure
+    a tetrahedron by its mean ratio in them instead of its dihedral angle (``_bad``:
+    floor_cos is then one minus the floor's mean ratio).
 
     The arrays are worked on in place: rows 0 .. m-1 are the cells, the rows after them
     spare capacity (grown, and then returned anew, when a 2-3 flip needs more). Returns
@@ -494,12 +512,14 @@ def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips):
     """
     cells, nbr, cons, origin = mesh
     h, fv, convex = f
-    flag = _candidates(points, cells[:m], nbr[:m], cons[:m], h, fv, convex, crit, floor_cos, start)
-    return _flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips, flag)
+    g = _NO_SHAPE if shape is None else np.ascontiguousarray(shape, dtype=np.float64)
+    flag = _candidates(points, cells[:m], nbr[:m], cons[:m], h, fv, convex, g, crit, floor_cos,
+                       start)  # fmt: skip
+    return _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag)
 
 
 @njit(cache=True)
-def _flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips, flag):
+def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag):
     """``flip`` from the candidate flags ``flag`` of ``_candidates``."""
     cells, nbr, cons, origin = mesh
     h, fv, convex = f
@@ -541,7 +561,7 @@ def _flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips, flag):
         if not alive[t]:
             continue
         kind, gain, derr, u, w, a, b, c, d, e, w2, f = evaluate(
-            points, cells, nbr, cons, h, fv, convex, crit, floor_cos, t, k
+            points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k
         )
         if kind == NO_FLIP:
             continue

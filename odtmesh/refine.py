@@ -13,9 +13,9 @@ neighbour a when that keeps a valid mesh and the shape of what the mesh must kee
   only along one of them, and only where they are one straight line (2D: exactly two of
   them) or one plane (3D) between the same two materials: no boundary or interface moves
   and each material keeps its area or volume exactly;
-- triangles: no new cell's smallest angle in the target metric may be smaller than
-  min(``floor_sin``'s angle, the smallest of b's star before) (as the smoothing's angle
-  guard);
+- no new cell's shape in the target metric may be worse than min(``floor_shape``, the
+  worst of b's star before): triangles by the sine of the smallest angle (as the
+  smoothing's angle guard), tetrahedra by the mean ratio (``tet_mean_ratio``);
 - a pinned vertex never goes.
 
 Collapses in one pass touch disjoint stars: once b goes, every vertex of its former
@@ -68,6 +68,63 @@ def metric_length(points, mets, a, b):
                 m = 0.5 * (mets[a, i, j] + mets[b, i, j])
             s += ei * m * ej
     return np.sqrt(max(s, 0.0))
+
+
+@njit(cache=True)
+def _sq(points, a, b, m00, m01, m02, m11, m12, m22):
+    """Squared length of edge ab in the metric m (3D)."""
+    x = points[b, 0] - points[a, 0]
+    y = points[b, 1] - points[a, 1]
+    z = points[b, 2] - points[a, 2]
+    return (m00 * x * x + m11 * y * y + m22 * z * z
+            + 2.0 * (m01 * x * y + m02 * x * z + m12 * y * z))  # fmt: skip
+
+
+@njit(cache=True)
+def tet_mean_ratio(points, mets, v):
+    """Mean ratio of the tetrahedron with vertex ids v in the metric M, the mean of its
+    vertices' tensors (``mets`` (N, 3, 3), or (1, 3, 3) for one): 12 (3 |T|_M)^(2/3)
+    over the sum of its six squared edge lengths in M, |T|_M = |T| sqrt(det M). 1 for
+    the regular tetrahedron (in M), 0 for a flat one; invariant under scaling M."""
+    w = 1.0 if mets.shape[0] == 1 else 0.25
+    k = 1 if mets.shape[0] == 1 else 4
+    m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+    for i in range(k):
+        r = 0 if k == 1 else v[i]
+        m00 += w * mets[r, 0, 0]
+        m01 += w * mets[r, 0, 1]
+        m02 += w * mets[r, 0, 2]
+        m11 += w * mets[r, 1, 1]
+        m12 += w * mets[r, 1, 2]
+        m22 += w * mets[r, 2, 2]
+    s = 0.0
+    for i in range(4):
+        for j in range(i + 1, 4):
+            s += _sq(points, v[i], v[j], m00, m01, m02, m11, m12, m22)
+    det = (m00 * (m11 * m22 - m12 * m12) - m01 * (m01 * m22 - m12 * m02)
+           + m02 * (m01 * m12 - m11 * m02))  # fmt: skip
+    vol = abs(_volume(points, v)) * np.sqrt(max(det, 0.0))
+    if not s > 0.0:
+        return 0.0
+    return 12.0 * (3.0 * vol) ** (2.0 / 3.0) / s
+
+
+@njit(cache=True)
+def mean_ratios(points, mets, cells):
+    """``tet_mean_ratio`` of every tetrahedron (M, 4)."""
+    out = np.empty(len(cells))
+    for t in range(len(cells)):
+        out[t] = tet_mean_ratio(points, mets, cells[t])
+    return out
+
+
+@njit(cache=True)
+def _shape(points, mets, v):
+    """The shape the collapses keep (see ``collapse_pass``): triangles the sine of the
+    smallest angle in the metric, tetrahedra the mean ratio in it."""
+    if len(v) == 3:
+        return tri_min_sin(points, mets, v[0], v[1], v[2])
+    return tet_mean_ratio(points, mets, v)
 
 
 @njit(cache=True)
@@ -164,7 +221,7 @@ def removable(points, cells, nbr, cons, labels, ptr, inc_t, pinned, flat):
 
 @njit(cache=True)
 def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, cand, lmax,
-                  frac, flat, floor_sin):  # fmt: skip
+                  frac, flat, floor_shape):  # fmt: skip
     """Collapse the candidates ``cand`` (K, 2) = (b, a), in order, where allowed (see the
     module docstring). Changes ``cells`` in place. Returns (dead (M,) cells that went,
     into (N,) the vertex each removed vertex went into, -1 for the others)."""
@@ -194,12 +251,10 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
         if not on_flat_piece(b, a, points, cells, nbr, cons, labels, ptr, inc_t, flat):
             continue
         floor = frac * total / (s1 - s0)
-        worst = floor_sin
-        if c == 3 and floor_sin > 0.0:
+        worst = floor_shape
+        if floor_shape > 0.0:
             for e in range(s0, s1):
-                t = inc_t[e]
-                worst = min(worst, tri_min_sin(points, mets, cells[t, 0], cells[t, 1],
-                                               cells[t, 2]))  # fmt: skip
+                worst = min(worst, _shape(points, mets, cells[inc_t[e]]))
         ok = True
         for e in range(s0, s1):
             t = inc_t[e]
@@ -215,10 +270,9 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
             if _volume(points, trial) <= floor:
                 ok = False
                 break
-            if c == 3 and floor_sin > 0.0:
-                if tri_min_sin(points, mets, trial[0], trial[1], trial[2]) < worst:
-                    ok = False
-                    break
+            if floor_shape > 0.0 and _shape(points, mets, trial) < worst:
+                ok = False
+                break
             for j in range(c):
                 q = trial[j]
                 if q != a and metric_length(points, mets, a, q) > lmax:

@@ -294,11 +294,13 @@ class WorkingMesh:
         guard_h: np.ndarray,
         floor_cos: float,
         max_flips: int,
+        shape: np.ndarray | None = None,
     ) -> int:
         """One pass of flips by the interpolation error of f (Lawson edge flips for
         triangles, ``odtmesh.flips``; 2-3, 3-2 and 4-4 flips for tetrahedra,
-        ``odtmesh.flips3d``), each kept by the angle guard (``guard_h``, ``floor_cos``).
-        Returns the number of flips."""
+        ``odtmesh.flips3d``), each kept by the angle guard (``guard_h``, ``floor_cos``;
+        tetrahedra: the dihedral angle, or with ``shape`` tensors the mean ratio in them,
+        ``floor_cos`` then one minus its floor). Returns the number of flips."""
         f = (hessians, values, convex)
         if self.cells.shape[1] == 3:
             n, made = flips.lawson(self.points, (self.cells, self.nbr, self.cons), f, guard_h,
@@ -306,11 +308,34 @@ class WorkingMesh:
         else:
             arrays, m, n, made, _ = flips3d.flip(
                 self.points, self.capacity(), self.m, f, flips3d.ERROR, floor_cos, 0.0,
-                np.zeros(0, dtype=np.int64), max_flips,
+                np.zeros(0, dtype=np.int64), max_flips, shape,
             )  # fmt: skip
             self._adopt(arrays, int(m))
         if n:
             self._changed(made)
+        return int(n)
+
+    def flip_shapes(
+        self,
+        hessians: np.ndarray,
+        values: np.ndarray,
+        convex: np.ndarray,
+        shape: np.ndarray | None,
+        start: np.ndarray,
+        budget: float,
+        max_flips: int,
+    ) -> int:
+        """Tetrahedra: 2-3, 3-2 and 4-4 flips that raise the region's worst mean ratio in
+        the tensors ``shape`` (None: its smallest dihedral angle), from the faces of the
+        cells ``start`` (the first tried first), while their error increases (by f's
+        Hessians and values, as ``flip``) sum to at most ``budget`` (``flips3d.flip``,
+        criterion DIHEDRAL). Returns the number of flips."""
+        arrays, m, n, made, _ = flips3d.flip(
+            self.points, self.capacity(), self.m, (hessians, values, convex),
+            flips3d.DIHEDRAL, 1.0, float(budget), np.ascontiguousarray(start, dtype=np.int64),
+            max_flips, shape,
+        )  # fmt: skip
+        self.adopt(arrays, int(m), made)
         return int(n)
 
     def _adopt(self, arrays: tuple[np.ndarray, ...], m: int) -> None:
@@ -403,13 +428,14 @@ class WorkingMesh:
         return new
 
     def collapse_edges(
-        self, candidates: np.ndarray, metric: np.ndarray, lmax: float, floor_sin: float = 0.0
+        self, candidates: np.ndarray, metric: np.ndarray, lmax: float, floor_shape: float = 0.0
     ) -> int:
         """Remove vertex b of each candidate (K, 2) = (b, a), in order, by merging it into
         a, where that is allowed (``odtmesh.refine``: no cell inverted or flatter than
         MIN_VOLUME_FRACTION of b's star's mean, no new edge longer than ``lmax`` in
-        ``metric`` (N, d, d) or (1, d, d), for triangles no smallest angle in it below
-        min(arcsin ``floor_sin``, the star's before), b not pinned, on constrained facets only
+        ``metric`` (N, d, d) or (1, d, d), no cell's shape in it below min(``floor_shape``,
+        the star's worst before): triangles the sine of the smallest angle, tetrahedra
+        the mean ratio (``refine.tet_mean_ratio``), b not pinned, on constrained facets only
         along one straight line or plane between the same two materials, so no boundary
         or interface moves); the collapses of one call touch disjoint stars. Line/face
         elements on ab go, the others of b take a. Returns the number of vertices
@@ -422,7 +448,7 @@ class WorkingMesh:
         mets = np.ascontiguousarray(metric, dtype=np.float64)
         dead, into = refine.collapse_pass(
             self.points, cells, self.nbr, self.cons, self.labels, st.ptr, st.inc_t,
-            self.pinned, mets, cand, float(lmax), MIN_VOLUME_FRACTION, FLAT, float(floor_sin),
+            self.pinned, mets, cand, float(lmax), MIN_VOLUME_FRACTION, FLAT, float(floor_shape),
         )  # fmt: skip
         gone = np.flatnonzero(into >= 0)
         if not len(gone):

@@ -361,3 +361,87 @@ def test_structured_kuhn_mesh_with_coplanar_configurations():
     assert errs[-1] < errs[0]
     lo = dihedral_angles(pts, cells).min()
     assert dihedral_angles(np.asarray(out.points), np.asarray(out.cells)).min() >= lo - 1e-9
+
+
+def mean_ratio_by_jacobian(x, m):
+    """3 |det J|^(2/3) / ||J||_F^2, J the map from the regular tetrahedron of unit edges to
+    x (after the map m^(1/2)): an independent form of the mean ratio."""
+    w, v = np.linalg.eigh(m)
+    root = v @ np.diag(np.sqrt(w)) @ v.T
+    y = x @ root.T
+    reg = np.array([[0, 0, 0], [1, 0, 0], [0.5, np.sqrt(3) / 2, 0],
+                    [0.5, np.sqrt(3) / 6, np.sqrt(2 / 3)]])  # fmt: skip
+    jac = (y[1:] - y[0]).T @ np.linalg.inv((reg[1:] - reg[0]).T)
+    return 3 * abs(np.linalg.det(jac)) ** (2 / 3) / (jac**2).sum()
+
+
+def test_the_mean_ratio_in_a_metric_against_the_jacobian_form():
+    from odtmesh.refine import mean_ratios, tet_mean_ratio
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        x = rng.random((4, 3))
+        a = rng.random((3, 3))
+        m = a @ a.T + 0.1 * np.eye(3)
+        per_vertex = np.stack([m * s for s in (0.5, 1.0, 1.5, 1.0)])  # mean m
+        got = tet_mean_ratio(x, per_vertex, np.arange(4))
+        assert got == pytest.approx(mean_ratio_by_jacobian(x, m), rel=1e-10)
+        assert tet_mean_ratio(x, 7.0 * m[None], np.arange(4)) == pytest.approx(got, rel=1e-12)
+    # regular in the metric: x = m^(-1/2) applied to a regular tetrahedron
+    reg = np.array([[0, 0, 0], [1, 0, 0], [0.5, np.sqrt(3) / 2, 0],
+                    [0.5, np.sqrt(3) / 6, np.sqrt(2 / 3)]])  # fmt: skip
+    m = np.diag([1.0, 100.0, 1e4])
+    x = reg / np.sqrt(np.diag(m))
+    assert tet_mean_ratio(x, m[None], np.arange(4)) == pytest.approx(1.0, rel=1e-12)
+    assert tet_mean_ratio(reg, m[None], np.arange(4)) < 0.1  # regular, but not in m
+    flat = reg.copy()
+    flat[3, 2] = 0.0
+    assert tet_mean_ratio(flat, np.eye(3)[None], np.arange(4)) == 0.0
+    cells = np.array([[0, 1, 2, 3], [0, 1, 3, 2]])
+    assert np.allclose(mean_ratios(x, m[None], cells), 1.0)
+
+
+def test_shape_flips_raise_the_worst_mean_ratio_in_a_metric():
+    # a stretched metric: the Delaunay cube is poor in it; flips by the mean ratio in m
+    # raise its worst cell and keep a valid tiling of the same volume
+    from odtmesh.refine import mean_ratios
+
+    pts, cells = cube_mesh(3, 10, 80)
+    wm = WorkingMesh(odtmesh.Mesh(pts, cells))
+    m = np.diag([1.0, 1.0, 25.0])[None]
+    before = mean_ratios(wm.points, m, wm.cells)
+    vol = simplex.signed_volumes(wm.points, wm.cells).sum()
+    fd = iso(3).flip_data(wm.points, wm.cells, wm.vertex_origin)
+    f = [np.ascontiguousarray(a) for a in (fd.hessians, fd.values, fd.convex)]
+    worst = np.argsort(before)[:50]
+    n = wm.flip_shapes(*f, m, worst, np.inf, 10 * wm.m)
+    assert n > 0
+    wm.check()
+    after = mean_ratios(wm.points, m, wm.cells)
+    assert after.min() > before.min()
+    assert np.sort(after)[:50].mean() > np.sort(before)[:50].mean()
+    assert simplex.signed_volumes(wm.points, wm.cells).sum() == pytest.approx(vol, rel=1e-12)
+    assert (simplex.signed_volumes(wm.points, wm.cells) > 0).all()
+    # without the metric the criterion is the dihedral angle: other flips
+    wm2 = WorkingMesh(odtmesh.Mesh(pts, cells))
+    n2 = wm2.flip_shapes(*f, None, worst, np.inf, 10 * wm2.m)
+    assert n2 != n or not np.array_equal(wm2.cells, wm.cells)
+
+
+def test_error_flips_guarded_by_the_mean_ratio_keep_the_worst_cell():
+    # the error criterion's flips, guarded by the mean ratio in m with floor q: no flip
+    # makes a cell worse than min(q, the worst it replaces), so the mesh's worst mean
+    # ratio never falls below min(q, before)
+    from odtmesh.refine import mean_ratios
+
+    pts, cells = cube_mesh(5, 10, 120)
+    m = np.diag([1.0, 9.0, 1.0])[None]
+    for floor in (0.2, 0.9):
+        wm = WorkingMesh(odtmesh.Mesh(pts, cells))
+        before = mean_ratios(wm.points, m, wm.cells).min()
+        fd = iso(3).flip_data(wm.points, wm.cells, wm.vertex_origin)
+        h = np.ascontiguousarray(fd.hessians, dtype=np.float64)
+        wm.flip(h, np.ascontiguousarray(fd.values, dtype=np.float64),
+                np.ascontiguousarray(fd.convex), h, 1.0 - floor, 3 * wm.m, m)  # fmt: skip
+        wm.check()
+        assert mean_ratios(wm.points, m, wm.cells).min() >= min(floor, before) - 1e-12

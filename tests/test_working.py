@@ -263,3 +263,29 @@ def test_split_then_collapse_gives_back_the_mesh():
     assert collapse(wm, [v, a]) == 1
     check_all(wm, before)
     assert {tuple(sorted(c)) for c in wm.cells.tolist()} == cells0
+
+
+def test_tetrahedral_collapses_keep_the_worst_mean_ratio():
+    # with a shape floor q, a collapse never makes a cell's mean ratio (in the metric)
+    # lower than min(q, the worst of the star before)
+    from odtmesh.refine import mean_ratios
+
+    mesh = grid_mesh(3, 4, 1)
+    rng = np.random.default_rng(0)
+    pts = np.array(mesh.points)
+    inner = ((pts > 1e-9) & (pts < 1 - 1e-9)).all(axis=1)
+    pts[inner] += rng.uniform(-0.03, 0.03, (int(inner.sum()), 3))
+    m = np.diag([4.0, 1.0, 1.0])[None]
+    for floor in (0.0, 0.4):
+        wm = WorkingMesh(odtmesh.Mesh(pts, mesh.cells))
+        before = mean_ratios(wm.points, m, wm.cells).min()
+        edges, _ = wm.edges()
+        cand = np.stack([edges, edges[:, ::-1]], axis=1).reshape(-1, 2)
+        done = wm.collapse_edges(cand, m, np.inf, floor)
+        wm.check()
+        after = mean_ratios(wm.points, m, wm.cells).min()
+        if floor:
+            assert done > 0 and after >= min(floor, before) - 1e-12
+        else:
+            unguarded = after
+    assert unguarded < min(0.4, before)  # the guard is what keeps it
