@@ -19,7 +19,9 @@ strictly lowers a sum over the mesh, so the stack-based loop ends. A flip must a
 the region's smallest dihedral angle at least min(floor, its smallest before): with the
 floor at the input's smallest angle, no flip makes the mesh's minimum dihedral worse than
 the input's. The sliver criterion flips when the region's smallest dihedral angle grows
-and the error grows by no more than what is left of a budget.
+and the error grows by no more than what is left of a budget. Given metric tensors
+(``flip``'s ``shape``: the adapter's target metric), both measure a tetrahedron by its
+mean ratio in them instead of its dihedral angle.
 
 Flips never cross a constrained face (boundary, material interface). Cells live in slots
 with an ``origin`` (the input cell whose data they carry); a 2-3 flip takes a new slot
