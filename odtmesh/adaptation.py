@@ -281,7 +281,7 @@ def adapt(
                 break
         alive = wm.alive.copy()
         wm.drop_removed()
-        h = h[alive]
+        h = h[alive][wm.reorder()]
         run = _smoothing(wm, metric, line_search, [], scale * h)
         n_flip += run.flip()
         if dim == 3:

@@ -495,6 +495,32 @@ class WorkingMesh:
         self.pending = np.zeros((0, 2), dtype=np.int64)
         self._star = None
 
+    def reorder(self) -> np.ndarray:
+        """Renumber the vertices along the space-filling curve and the cells by their
+        lowest vertex, as at construction (refinement appends both at the end, away from
+        their neighbours in memory); ``vertex_origin``, the cells' origins, neighbours,
+        constraints, facets and colours follow. Returns the permutation: new vertex i is
+        old vertex perm[i]."""
+        n, m = len(self.points), self.m
+        perm = spatial_order(self.points)
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        for name in ("points", "vertex_origin", "alive", "pinned", "moving", "col"):
+            setattr(self, name, getattr(self, name)[perm])
+        cells = inv[self.cells]
+        cperm = np.argsort(cells.min(axis=1), kind="stable")
+        cinv = np.empty(m, dtype=np.int64)
+        cinv[cperm] = np.arange(m)
+        nb = self.nbr[cperm]
+        self._nbr[:m] = np.where(nb >= 0, cinv[np.maximum(nb, 0)], -1)
+        self._cons[:m] = self.cons[cperm]
+        self._set_cells(cells[cperm], self.origin[cperm])
+        if len(self.facets):
+            self.facets = inv[self.facets]
+        self.pending = inv[self.pending]
+        self._star = None
+        return perm
+
     def star_of(self, v: int) -> np.ndarray:
         """The cells of vertex v."""
         st = self.star()

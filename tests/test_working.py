@@ -89,7 +89,9 @@ def flip_pass(wm: WorkingMesh) -> int:
 
 ops = st.lists(
     st.tuples(
-        st.sampled_from(["split", "split-batch", "collapse", "collapse-batch", "flip"]),
+        st.sampled_from(
+            ["split", "split-batch", "collapse", "collapse-batch", "flip", "reorder"]
+        ),  # fmt: skip
         st.integers(0, 10**6),
         st.integers(0, 10**6),
         st.floats(0.2, 0.8),
@@ -152,6 +154,14 @@ def test_any_sequence_of_operations_keeps_the_mesh_valid(dim, k, seed, steps):
             n_alive = int(wm.alive.sum())
             done = collapse(wm, pick)
             assert int(wm.alive.sum()) == n_alive - done
+        elif op == "reorder":
+            pts0, cells0, vo0 = wm.points.copy(), wm.cells.copy(), wm.vertex_origin.copy()
+            shape0 = {tuple(sorted(map(tuple, pts0[c].tolist()))) for c in cells0}
+            perm = wm.reorder()
+            assert np.array_equal(wm.points, pts0[perm])
+            assert np.array_equal(wm.vertex_origin, vo0[perm])
+            assert {tuple(sorted(map(tuple, wm.points[c].tolist()))) for c in wm.cells} == shape0
+            assert (np.diff(wm.cells.min(axis=1)) >= 0).all()
         else:
             flip_pass(wm)
         check_all(wm, before)
