@@ -283,9 +283,9 @@ def adapt(
         wm.drop_removed()
         h = h[alive][wm.reorder()]
         run = _smoothing(wm, metric, line_search, [], scale * h)
-        n_flip += run.flip()
-        if dim == 3:
-            fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+        fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+        n_flip += run.flip(fd)
+        if dim == 3:  # flips move no vertex: the same flip data
             n_flip += _flip_shapes(wm, fd, scale * h, records[-1].error)
         moved, nflips = _sweeps(run, sm, sweeps)
         nflips += n_flip
@@ -429,9 +429,7 @@ def _flip(wm: WorkingMesh, fd: FlipData, mets: np.ndarray) -> int:
     else:
         floor, shape = math.cos(math.radians(ANGLE_FLOOR)), None
     return wm.flip(
-        np.ascontiguousarray(fd.hessians, dtype=np.float64),
-        np.ascontiguousarray(fd.values, dtype=np.float64),
-        np.ascontiguousarray(fd.convex),
+        *fd.arrays(),
         mets,
         floor,
         3 * wm.m,
@@ -449,9 +447,7 @@ def _flip_shapes(wm: WorkingMesh, fd: FlipData, mets: np.ndarray, error: float) 
     if not len(bad):
         return 0
     return wm.flip_shapes(
-        np.ascontiguousarray(fd.hessians, dtype=np.float64),
-        np.ascontiguousarray(fd.values, dtype=np.float64),
-        np.ascontiguousarray(fd.convex),
+        *fd.arrays(),
         mets,
         bad[np.argsort(q[bad], kind="stable")],
         SHAPE_BUDGET * error,

@@ -22,7 +22,16 @@ from .boundary import CORNER_ANGLE
 from .errors import OdtmeshError
 from .geometry import angle_stats, volume_gradients
 from .mesh import Mesh
-from .metrics import HESSIAN_FLOOR, Density, Expression, Metric, iso, parse_density, parse_metric
+from .metrics import (
+    HESSIAN_FLOOR,
+    Density,
+    Expression,
+    FlipData,
+    Metric,
+    iso,
+    parse_density,
+    parse_metric,
+)
 from .slivers import SLIVER_TOLERANCE
 from .smoothers import Smoother, get
 from .working import WorkingMesh
@@ -377,15 +386,15 @@ class _Run:
             self.slid += ext.after_sweep(self)
         return moved + (self.slid if self.per_class else 0)
 
-    def flip(self) -> int:
-        """One pass of flips by the error of f; the flips made."""
+    def flip(self, fd: FlipData | None = None) -> int:
+        """One pass of flips by the error of f (``fd``: its flip data at the vertices as
+        they are, if the caller has it); the flips made."""
         wm = self.wm
-        fd = self.metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+        if fd is None:
+            fd = self.metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
         shape, floor = self.flip_shape if self.flip_shape is not None else (None, self.floor_cos)
         return wm.flip(
-            np.ascontiguousarray(fd.hessians, dtype=np.float64),
-            np.ascontiguousarray(fd.values, dtype=np.float64),
-            np.ascontiguousarray(fd.convex),
+            *fd.arrays(),
             self.guard_metric(),
             floor,
             MAX_FLIPS_PER_CELL * wm.m,

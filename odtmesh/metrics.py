@@ -83,6 +83,14 @@ class FlipData:
     values: np.ndarray
     convex: np.ndarray
 
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(hessians, values, convex) as the compiled flips take them (C-contiguous)."""
+        return (
+            np.ascontiguousarray(self.hessians, dtype=np.float64),
+            np.ascontiguousarray(self.values, dtype=np.float64),
+            np.ascontiguousarray(self.convex),
+        )
+
 
 def usable(h: np.ndarray, floor: float, lp: float | None = None) -> np.ndarray:
     """|H| with eigenvalues at least ``floor`` times the largest (and 1e-12 of the largest
