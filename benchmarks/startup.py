@@ -7,15 +7,21 @@
 Every figure is the wall time of a whole `odtmesh` process, the median over repeats:
 
 - cold 2D: `odtmesh smooth sample_meshes/square.vtu -s odt1 -n 10` (the Quick start's
-  first command without its pip install) with a new, empty numba cache directory
-  (NUMBA_CACHE_DIR), as in a fresh clone, container or CI job;
+  first command without its pip install; its output to a temporary file) with a new,
+  empty numba cache directory (NUMBA_CACHE_DIR), as in a fresh clone, container or CI
+  job;
 - cold 3D after 2D: then the first tetrahedral run (a 7x7x7-vertex cube cut into 1,296
   tetrahedra, odt1, 10 sweeps with flips) in that same cache, what a user who has run the
   2D command waits for next;
 - cold 3D alone: that tetrahedral run with an empty cache;
 - warm 2D: the 2D command again with the cache filled;
-- `odtmesh --version` and `odtmesh --help`.
+- `odtmesh --version` and `odtmesh --help`;
+- cold 2D, numba only: the cold 2D run with the ahead-of-time module switched off
+  (ODTMESH_AOT=0), what an install without a C compiler gets;
+- AOT build: what the install spends compiling the kernels ahead of time
+  (`python -m odtmesh._aot_build DIR`, once).
 
+Python writes its bytecode caches as usual (PYTHONDONTWRITEBYTECODE is unset).
 The outputs go to a temporary directory; the numba caches are thrown away afterwards.
 """
 
@@ -41,10 +47,11 @@ SAMPLE = ROOT / "sample_meshes" / "square.vtu"
 ODTMESH = [sys.executable, "-m", "odtmesh"]
 
 
-def _run(args: list[str], cache: Path, code: Path | None) -> float:
+def _run(args: list[str], cache: Path, code: Path | None, **extra: str) -> float:
     """Wall time of ``odtmesh ARGS`` with numba's cache in ``cache``, running the odtmesh
-    of checkout ``code`` (None: the installed one)."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    of checkout ``code`` (None: the installed one), with ``extra`` environment."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), **extra)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     if code is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(code), env.get("PYTHONPATH", "")])
     t0 = time.perf_counter()
@@ -79,8 +86,8 @@ def measure(repeats: int, code: Path | None = None) -> dict[str, float]:
         pts, cells = kuhn_cube(7)
         cube = work / "cube.vtu"
         meshio.write(cube, meshio.Mesh(pts, [("tetra", cells)]))
-        two_d = ["smooth", str(SAMPLE), "-s", "odt1", "-n", "10", "-q", "-o", str(work / "sq.vtu")]
-        three_d = ["smooth", str(cube), "-s", "odt1", "-n", "10", "-q", "-o", str(work / "c.vtu")]
+        two_d = ["smooth", str(SAMPLE), "-s", "odt1", "-n", "10", "-o", str(work / "sq.vtu")]
+        three_d = ["smooth", str(cube), "-s", "odt1", "-n", "10", "-o", str(work / "c.vtu")]
         cold2, cold3_after, cold3 = [], [], []
         for r in range(repeats):
             cache = work / f"cache2d-{r}"
@@ -93,6 +100,12 @@ def measure(repeats: int, code: Path | None = None) -> dict[str, float]:
         warm = [_run(two_d, warm_cache, code) for _ in range(max(5, repeats))]
         version = [_run(["--version"], warm_cache, code) for _ in range(max(5, repeats))]
         helps = [_run(["--help"], warm_cache, code) for _ in range(max(5, repeats))]
+        jit = [_run(two_d, work / f"jit-{r}", code, ODTMESH_AOT="0") for r in range(repeats)]
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "odtmesh._aot_build", str(work)], check=True,
+                       cwd=code or ROOT, stdout=subprocess.DEVNULL,
+                       env=dict(os.environ, NUMBA_CACHE_DIR=str(work / "build-cache")))  # fmt: skip
+        build = time.perf_counter() - t0
     finally:
         shutil.rmtree(work, ignore_errors=True)
     med = statistics.median
@@ -103,6 +116,8 @@ def measure(repeats: int, code: Path | None = None) -> dict[str, float]:
         "warm 2D (s)": med(warm),
         "--version (s)": med(version),
         "--help (s)": med(helps),
+        "cold 2D, numba only (s)": med(jit),
+        "AOT build (s)": build,
     }
 
 
@@ -125,7 +140,8 @@ def table(figures: dict[str, float], repeats: int) -> str:
     rule = "|" + "---|" * len(figures)
     row = "| " + " | ".join(f"{v:.2f}" for v in figures.values()) + " |"
     return (f"Machine: {machine()}.\n\nCommand: `{cmd}` ({time.strftime('%Y-%m-%d')}; cold "
-            f"figures the median of {repeats} run(s), warm ones of {max(5, repeats)}).\n\n"
+            f"figures the median of {repeats} run(s), warm ones of {max(5, repeats)}; the AOT "
+            "build once).\n\n"
             f"{head}\n{rule}\n{row}\n")  # fmt: skip
 
 

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from .compiled import njit
 from .simplex import face_normal
 
 #: numba's floating-point relaxations for every compiled kernel: fused multiply-add and

@@ -18,7 +18,7 @@ import traceback
 
 import click
 
-from . import __version__, _signals
+from . import _signals
 from .errors import OdtmeshError
 
 #: the commands: name -> (module, function, the one-line help of ``odtmesh --help``)
@@ -117,7 +117,7 @@ class _LazyGroup(click.Group):
 @click.group(
     cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]}, epilog=EXIT_CODES
 )
-@click.version_option(__version__, prog_name="odtmesh")
+@click.version_option(package_name="odtmesh", prog_name="odtmesh")
 def cli() -> None:
     """Improve simplicial meshes by optimal Delaunay triangulation (ODT) smoothing.
 

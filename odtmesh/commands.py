@@ -11,7 +11,7 @@ import click
 import numpy as np
 from rich.console import Console
 
-from . import __version__, _signals, compiled
+from . import _signals, compiled
 from .boundary import CORNER_ANGLE
 from .cli import COMMANDS, EXIT_CODES, handle_errors
 from .driver import smooth as run_smooth
@@ -538,7 +538,7 @@ def adapt(
     _signals.check()
     lost = write(result.mesh, out)
     if log_path is not None:
-        meta = {"version": __version__, "command": " ".join(["odtmesh", *sys.argv[1:]])}
+        meta = {"version": _version(), "command": " ".join(["odtmesh", *sys.argv[1:]])}
         write_log(result.records, log_path, meta, timings=not no_timings, columns=ADAPT_COLUMNS)
     if quiet:
         return
@@ -677,17 +677,23 @@ def plot(mesh: Path, output: Path, logs: tuple[Path, ...]) -> None:
     draw(pts, cells, output, [(p.stem, read_log(p)) for p in logs], title=mesh.name)
 
 
+def _version() -> str:
+    """odtmesh's version (read from the installed metadata only when a log needs it)."""
+    import odtmesh
+
+    return odtmesh.__version__
+
+
 def _kernels_compiled(smoother: str, vertices: int) -> bool:
-    """Whether numba's cache holds the smoother's sweep kernel for a mesh of this size
-    (else the first run compiles, half a minute). Reads numba's private cache layout;
-    where that moved, says yes (the note is then left out, nothing else)."""
-    try:
-        sweep = REGISTRY[smoother].sweep
-        if isinstance(sweep, compiled.Kernel):
-            big = vertices >= compiled.PARALLEL_FROM
-            sweep = sweep.parallel if big else sweep.serial
+    """Whether the smoother's sweep kernel for a mesh of this size runs without compiling
+    (else the first run compiles, half a minute): built ahead of time, or in numba's
+    cache."""
+    sweep = REGISTRY[smoother].sweep
+    if isinstance(sweep, compiled.Kernel):
+        return sweep.ready(vertices)
+    try:  # a plug-in's numba function: numba's private cache layout
         return os.path.exists(sweep._cache._cache_file._index_path)
-    except Exception:  # numba internals moved, or a smoother that is not cached
+    except AttributeError:  # numba internals moved, or a smoother that is not cached
         return True
 
 
@@ -722,7 +728,7 @@ def _smooth_parallel(inp, out, log, options, console, quiet, no_timings, fix_tag
             console.print(f"odtmesh: note: {outcome.stuck} interface vertices could not be "
                           "freed on any rank and kept their place", soft_wrap=True)  # fmt: skip
     if log is not None:
-        meta = {"version": __version__, "command": " ".join(["odtmesh", *sys.argv[1:]]),
+        meta = {"version": _version(), "command": " ".join(["odtmesh", *sys.argv[1:]]),
                 "ranks": comm.size}  # fmt: skip
         write_log(outcome.records, log, meta, timings=not no_timings,
                   columns=LOG_COLUMNS + ["comm_seconds"])  # fmt: skip
@@ -759,7 +765,7 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(),
         for text in lost + verify(result.mesh, out):
             console.print(f"odtmesh: warning: {out}: {text}", soft_wrap=True)
     if log is not None:
-        meta = {"version": __version__, "command": " ".join(["odtmesh", *sys.argv[1:]])}
+        meta = {"version": _version(), "command": " ".join(["odtmesh", *sys.argv[1:]])}
         write_log(result.records, log, meta, timings=not no_timings)
     return result
 

@@ -1,25 +1,46 @@
-"""How the whole-mesh kernels are compiled: serial for small inputs, in parallel for large.
+"""How odtmesh's compiled functions are built: ahead of time where the install could,
+else by numba on first use; serial for small inputs, in parallel for large.
 
-numba's ``parallel=True`` costs seconds of compilation per kernel and a thread pool's
-start-up per run, and on a few thousand cells it is slower than a plain loop: a first
-run on a small mesh paid for compilation it never used. A kernel declared with
-``@kernel`` has two builds of the same Python function, each compiled (and cached) on its
-first call: a serial one, used when the input has fewer than ``PARALLEL_FROM`` rows, and
-a ``parallel=True`` one above that. ``prange`` is ``range`` in the serial build, so both
-compute the same thing; their results may differ only in the rounding of reductions.
+Every compiled function is declared with ``@njit`` (or ``@kernel``) from this module, not
+numba's, and ``prange`` comes from here too. Nothing is compiled, and numba is not even
+imported, until a function is first called:
 
-The build is chosen in Python, so a ``kernel`` is called from Python, not from another
-compiled function.
+- **Ahead of time.** ``pip install`` compiles the serial builds of the functions that
+  ``odtmesh smooth`` and ``odtmesh quality`` call (the signatures listed in
+  ``aot_signatures.txt``) into one extension module, ``odtmesh._aot``, with numba's AOT
+  compiler, for the installing machine's CPU (see ``_aot_build``). A call whose argument
+  types match one of its functions runs it: no numba import, no compilation, no cache. The
+  module is used only if it was built from the sources on disk (a stamp of their
+  contents) on a CPU of the same kind; where the install could not build it (no C
+  compiler), everything is compiled on first use as below. ODTMESH_AOT=0 turns it off.
+- **On first use.** Any other call goes to ``numba.njit`` with the declared options
+  (``cache=True``: compiled once per machine, then loaded from numba's cache).
+- **Two builds of a kernel.** numba's ``parallel=True`` costs seconds of compilation per
+  kernel and a thread pool's start-up per run, and on a few thousand cells it is slower
+  than a plain loop. A ``@kernel`` has a serial build, used when its sizing argument has
+  fewer than ``PARALLEL_FROM`` rows, and a ``parallel=True`` build above that. ``prange``
+  is ``range`` in the serial build, so both compute the same thing; their results may
+  differ only in the rounding of reductions. The build is chosen in Python, so a kernel
+  is called from Python, not from another compiled function.
+
+The ahead-of-time and the numba builds of a function are the same code for the same CPU:
+their results are identical.
 """
 
 from __future__ import annotations
 
+import ast
+import hashlib
 import os
+import sys
 import types
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
-from numba import njit
+HERE = Path(__file__).resolve().parent
+#: the exported signatures (written by tools/aot_signatures.py, read by the build)
+SIGNATURES = HERE / "aot_signatures.txt"
 
 
 def _parallel_from() -> int:
@@ -31,34 +52,255 @@ def _parallel_from() -> int:
 #: variable ODTMESH_PARALLEL_FROM overrides it; 0: always parallel)
 PARALLEL_FROM = _parallel_from()
 
+#: ``range`` until numba is imported, then ``numba.prange`` (here and in every module
+#: that imported it from here), before anything is compiled
+prange = range
 
-class Kernel:
-    """A compiled function in two builds, chosen per call by the length of argument
-    ``size`` (see the module's text). ``serial`` and ``parallel`` are the builds."""
+_numba: Any = None
+#: attributes of a numba dispatcher that numba itself reads off the functions a compiled
+#: function calls (its type, inlining options, Python source)
+_FORWARD = frozenset({"_numba_type_", "targetoptions", "py_func"})
 
-    def __init__(self, fn: Callable, size: int, options: dict[str, Any]) -> None:
-        self.serial = njit(cache=True, **options)(fn)
-        # a copy under its own name, so that the two builds have their own cache files
-        twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
-                                  fn.__closure__)  # fmt: skip
-        twin.__qualname__ = fn.__qualname__ + "__parallel"
-        twin.__doc__ = fn.__doc__
-        self.parallel = njit(cache=True, parallel=True, **options)(twin)
-        self.size = size
+
+def numba_module() -> Any:
+    """numba, imported on first need; ``prange`` is then numba's in every odtmesh module
+    that took it from here."""
+    global _numba, prange
+    if _numba is None:
+        import numba
+
+        _numba = numba
+        prange = numba.prange
+        for name, module in list(sys.modules.items()):
+            if (name == "odtmesh" or name.startswith("odtmesh.")) and module is not None:
+                if getattr(module, "prange", None) is range:
+                    module.prange = numba.prange
+    return _numba
+
+
+class Compiled:
+    """A compiled function: ``@njit`` or ``@njit(**options)``, the options numba.njit's.
+    Called from Python, it runs the ahead-of-time build when one matches the arguments,
+    else numba's (``dispatcher``, made on first need); compiled functions that call it
+    see numba's dispatcher."""
+
+    def __init__(self, fn: Callable, options: dict[str, Any]) -> None:
+        self.py_func = fn
+        self.options = options
+        self._dispatcher: Any = None
+        self._aot: dict | None = None
         self.__doc__ = fn.__doc__
         self.__name__ = fn.__name__
         self.__qualname__ = fn.__qualname__
         self.__module__ = fn.__module__
         self.__wrapped__ = fn
 
+    @property
+    def name(self) -> str:
+        """``module:qualname``, the function's name in the signature list."""
+        return f"{self.__module__}:{self.__qualname__}"
+
+    @property
+    def dispatcher(self) -> Any:
+        """numba's dispatcher of the function (numba is imported on first need)."""
+        if self._dispatcher is None:
+            self._dispatcher = numba_module().njit(**self.options)(self.py_func)
+        return self._dispatcher
+
+    def __getattr__(self, name: str) -> Any:  # only for what the instance does not have
+        if name in _FORWARD:
+            return getattr(self.dispatcher, name)
+        raise AttributeError(name)
+
+    def ahead_of_time(self, args: tuple) -> Callable | None:
+        """The ahead-of-time build for these arguments, or None."""
+        if self._aot is None:
+            self._aot = aot_table().get(self.name, {})
+        if not self._aot:
+            return None
+        try:
+            return self._aot.get(type_key(args))
+        except TypeError:  # an argument of a kind the table has no key for
+            return None
+
     def __call__(self, *args: Any) -> Any:
-        big = args[self.size].shape[0] >= PARALLEL_FROM
-        return (self.parallel if big else self.serial)(*args)
+        fn = self.ahead_of_time(args)
+        return (fn or self.dispatcher)(*args)
+
+
+class Kernel(Compiled):
+    """A compiled function in two builds, chosen per call by the length of argument
+    ``size`` (see the module's text). ``serial`` and ``parallel`` are numba's builds."""
+
+    def __init__(self, fn: Callable, size: int, options: dict[str, Any]) -> None:
+        super().__init__(fn, dict(cache=True, **options))
+        self.size = size
+        self._parallel: Any = None
+
+    @property
+    def serial(self) -> Any:
+        return self.dispatcher
+
+    @property
+    def parallel(self) -> Any:
+        if self._parallel is None:
+            fn = self.py_func
+            # a copy under its own name, so that the two builds have their own cache files
+            twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
+                                      fn.__closure__)  # fmt: skip
+            twin.__qualname__ = fn.__qualname__ + "__parallel"
+            twin.__doc__ = fn.__doc__
+            self._parallel = numba_module().njit(parallel=True, **self.options)(twin)
+        return self._parallel
+
+    def _parallel_call(self, args: tuple) -> bool:
+        return args[self.size].shape[0] >= PARALLEL_FROM
+
+    def __call__(self, *args: Any) -> Any:
+        if self._parallel_call(args):
+            return self.parallel(*args)
+        return super().__call__(*args)
+
+    def ready(self, rows: int) -> bool:
+        """Whether a call with ``rows`` rows starts without compiling: an ahead-of-time
+        build (serial sizes) or numba's cache holds the build. Reads numba's private cache
+        layout; where that moved, says yes."""
+        if rows < PARALLEL_FROM and aot_table().get(self.name):
+            return True
+        build = self.parallel if rows >= PARALLEL_FROM else self.serial
+        try:
+            return os.path.exists(build._cache._cache_file._index_path)
+        except AttributeError:  # numba internals moved
+            return True
+
+
+def njit(fn: Callable | None = None, **options: Any) -> Any:
+    """Decorator: ``@njit`` or ``@njit(cache=True, fastmath=...)``, numba.njit's options."""
+    if fn is None:
+        return lambda f: Compiled(f, options)
+    return Compiled(fn, options)
 
 
 def kernel(fn: Callable | None = None, *, size: int = 0, **options: Any) -> Any:
     """Decorator: ``@kernel`` or ``@kernel(size=1, fastmath=...)``; ``options`` go to
-    ``numba.njit`` for both builds."""
+    ``numba.njit`` for both builds (both cached)."""
     if fn is None:
         return lambda f: Kernel(f, size, options)
     return Kernel(fn, size, options)
+
+
+# -- argument types, as numba would type them -------------------------------------------
+
+_SCALARS = {bool: "b1", int: "i8", float: "f8", type(None): "none"}
+
+
+def type_key(args: tuple) -> tuple:
+    """A hashable key of the numba types of ``args`` (arrays: dtype, dimensions, layout,
+    read-only; Python and numpy scalars; tuples of those); TypeError for anything else."""
+    return tuple(_key(a) for a in args)
+
+
+def _key(a: Any) -> Any:
+    kind = _SCALARS.get(type(a))
+    if kind is not None:
+        return kind
+    if isinstance(a, tuple):
+        return ("tuple", type_key(a))
+    import numpy as np
+
+    if isinstance(a, np.ndarray):
+        flags = a.flags
+        layout = "C" if flags.c_contiguous else "F" if flags.f_contiguous else "A"
+        return (a.dtype.str, a.ndim, layout, not flags.writeable, flags.aligned)
+    if isinstance(a, np.generic):
+        return a.dtype.str.lstrip("<>=|")
+    raise TypeError(type(a).__name__)
+
+
+# -- the ahead-of-time module -------------------------------------------------------------
+
+_table: dict | None = None
+#: why the table is empty: "" (it is not), "off", "missing" or "stale"
+_status = ""
+
+
+def read_signatures() -> tuple[list[str], list[tuple[str, str, Any, str]]]:
+    """The signature list: the source files the exported functions are compiled from,
+    and per export (its name in the module, the function's ``module:qualname``, the
+    argument key, numba's signature)."""
+    files: list[str] = []
+    entries = []
+    for line in SIGNATURES.read_text().splitlines():
+        if line.startswith("source "):
+            files.append(line.split(" ", 1)[1])
+        elif line and not line.startswith("#"):
+            name, key, sig = line.split("\t")
+            export = "f_" + hashlib.sha1(f"{name}\t{key}".encode()).hexdigest()[:16]
+            entries.append((export, name, ast.literal_eval(key), sig))
+    return files, entries
+
+
+def source_stamp(files: list[str]) -> int:
+    """A digest of the source files (paths relative to the package) and of the CPU, as a
+    60-bit integer (what the ahead-of-time module's ``stamp()`` returns)."""
+    digest = hashlib.sha1(cpu_kind().encode())
+    for rel in files:
+        digest.update(rel.encode())
+        digest.update((HERE / rel).read_bytes())
+    return int(digest.hexdigest()[:15], 16)
+
+
+def cpu_kind() -> str:
+    """The machine, and on Linux the processor's model and instruction-set flags: an
+    ahead-of-time build is for one kind of CPU."""
+    import platform
+
+    kind = platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith(("model name", "flags", "Features", "CPU part")):
+                    kind += "|" + line.split(":", 1)[1].strip()
+                elif not line.strip():
+                    break  # the first processor's block is enough
+    except OSError:
+        pass
+    return kind
+
+
+def aot_table() -> dict:
+    """``module:qualname`` -> {argument key: function} of the ahead-of-time module, empty
+    where there is none, it is switched off (ODTMESH_AOT=0) or it was built from other
+    sources or for another CPU (``aot_status`` says which)."""
+    global _table, _status
+    if _table is None:
+        _table = {}
+        if os.environ.get("ODTMESH_AOT", "1") == "0":
+            _status = "off"
+            return _table
+        try:
+            from . import _aot  # type: ignore[attr-defined]
+        except ImportError:
+            _status = "missing"
+            return _table
+        try:
+            files, entries = read_signatures()
+            current = _aot.stamp() == source_stamp(files)
+        except (OSError, AttributeError, ValueError):
+            current = False
+        if not current:
+            _status = "stale"
+            return _table
+        for export, name, key, _sig in entries:
+            fn = getattr(_aot, export, None)
+            if fn is not None:
+                _table.setdefault(name, {})[key] = fn
+    return _table
+
+
+def aot_status() -> str:
+    """ "ok", or why no function is built ahead of time: "off" (ODTMESH_AOT=0), "missing"
+    (the install did not build ``odtmesh._aot``) or "stale" (built from other sources or
+    for another CPU; ``pip install -e .`` rebuilds it)."""
+    aot_table()
+    return _status or "ok"

@@ -10,10 +10,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
 
 from .angles import FAST, GUARD_TOL, max_cos, tri_exceeds_at, tri_max_cos
-from .compiled import kernel
+from .compiled import kernel, njit, prange
 from .simplex import star_cell
 
 #: how a boundary vertex may move in 3D (``on_surface``): not at all, freely (an interior

@@ -8,10 +8,9 @@ background mesh, which never moves; it is never dragged along with the vertex.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
 
 from . import topology
-from .compiled import kernel
+from .compiled import kernel, njit, prange
 
 
 @njit(cache=True)

@@ -18,10 +18,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
 
 from .angles import GUARD_TOL, tri_min_sin
-from .compiled import kernel
+from .compiled import kernel, njit, prange
 from .simplex import lemma1
 from .topology import NONE, grown, grown_vector
 

@@ -32,10 +32,9 @@ frees one; ``flip`` returns the compacted arrays.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
 
 from .angles import FAST, max_cos
-from .compiled import kernel
+from .compiled import kernel, njit, prange
 from .flips import push_edge
 from .refine import tet_mean_ratio
 from .simplex import lemma1, tet_volume
@@ -562,7 +561,7 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
         k = st_k[top]
         if not alive[t]:
             continue
-        kind, gain, derr, u, w, a, b, c, d, e, w2, f = evaluate(
+        kind, gain, derr, u, w, a, b, c, d, e, w2, f4 = evaluate(
             points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k
         )
         if kind == NO_FLIP:
@@ -617,8 +616,8 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
             no = _outer(cells, nbr, cons, old, COUNT[4], ov, on, oc)
             _set_positive(points, cells, t, d, e, a, c)
             _set_positive(points, cells, u, d, e, c, b)
-            _set_positive(points, cells, w, d, e, b, f)
-            _set_positive(points, cells, w2, d, e, f, a)
+            _set_positive(points, cells, w, d, e, b, f4)
+            _set_positive(points, cells, w2, d, e, f4, a)
             new[0], new[1], new[2], new[3] = t, u, w, w2
             _link(cells, nbr, cons, new, COUNT[4], ov, on, oc, no, old, COUNT[4])
             nn = 4

@@ -26,9 +26,9 @@ decision changed.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from .angles import tri_min_sin
+from .compiled import njit
 
 
 @njit(cache=True)

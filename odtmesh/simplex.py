@@ -10,9 +10,8 @@ exact interpolation error of a quadratic on a simplex, whose Python form
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
 
-from .compiled import kernel
+from .compiled import kernel, njit, prange
 from .topology import _opposite_local
 
 #: local vertex 0, as a numpy integer (a plain 0 would compile the callee once more)

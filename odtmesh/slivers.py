@@ -26,9 +26,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from . import feasibility, flips3d, stats, topology
+from .compiled import njit
 from .flips3d import MEAN_HESSIAN, ONE_HESSIAN, tet_error
 from .simplex import tet_volume
 

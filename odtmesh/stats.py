@@ -5,10 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
 
 from .angles import cos_range
-from .compiled import kernel
+from .compiled import kernel, njit, prange
 from .simplex import cell_quadratic_error
 
 

@@ -7,7 +7,8 @@ i at local index ``inc_k[...]`` (``incidence``). Nothing here reads a coordinate
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from .compiled import njit
 
 #: "no vertex, cell or neighbour", as the kernels pass it on: a numpy integer, because
 #: numba compiles a function once more for each plain literal (-1, 0, ...) it is given

@@ -3,9 +3,14 @@ parallel=True above, the same Python function, so the same results."""
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+
 import numpy as np
 import pytest
-from conftest import paper_square
+from conftest import SAMPLES, paper_square
 from numba import prange
 from scipy.spatial import Delaunay
 
@@ -109,3 +114,133 @@ def test_the_first_run_note_asks_the_build_the_mesh_will_use(monkeypatch, tmp_pa
     assert not commands._kernels_compiled("fake", 1000)
     parallel.write_bytes(b"")
     assert commands._kernels_compiled("fake", 1000)
+
+
+# -- compiled ahead of time, or on first use -------------------------------------------
+
+
+def _arrays():
+    """Arguments that numba types apart: dtypes, dimensions, layouts, read-only views,
+    scalars of Python and numpy, tuples."""
+    a = np.zeros((4, 3))
+    ro = a.copy()
+    ro.flags.writeable = False
+    return [a, a.T, a[:, ::2], a[:, 0], a[:, 0].copy(), a.astype(np.int64),
+            a.astype(np.int32), a.astype(np.bool_), ro, np.zeros((2, 1)), 1, 1.0, True,
+            np.int64(1), np.float64(1.0), np.bool_(True), np.int32(1), None,
+            (a, a.astype(np.int64)), (a, a), (1, 2.0), ()]  # fmt: skip
+
+
+def test_the_argument_key_separates_what_numba_types_apart():
+    """Two arguments get the same key exactly when numba gives them the same type, so
+    an ahead-of-time build is only called with the types it was compiled for."""
+    from numba import typeof
+
+    args = _arrays()
+    for x in args:
+        for y in args:
+            same_type = typeof(x) == typeof(y)
+            assert (compiled.type_key((x,)) == compiled.type_key((y,))) == same_type, (x, y)
+    with pytest.raises(TypeError):
+        compiled.type_key(([1.0],))
+
+
+def _reset_table(monkeypatch):
+    monkeypatch.setattr(compiled, "_table", None)
+    monkeypatch.setattr(compiled, "_status", "")
+    monkeypatch.setattr(stats.quadratic_error, "_aot", None)
+
+
+def test_an_ahead_of_time_build_is_used_only_if_built_from_these_sources(monkeypatch):
+    """A stand-in ``odtmesh._aot``: its functions serve the calls whose key it was listed
+    with while its stamp matches the sources; a stamp of other sources, or
+    ODTMESH_AOT=0, sends every call to numba."""
+    from types import SimpleNamespace
+
+    files, entries = compiled.read_signatures()
+    (export, _name, key, _sig), *_ = [e for e in entries if e[1] == stats.quadratic_error.name]
+    pts, cells = paper_square(3)
+    args = (pts, cells.astype(np.int64), np.array([2.0 * np.eye(2)]))
+    assert compiled.type_key(args) == key
+    fake = SimpleNamespace(stamp=lambda: compiled.source_stamp(files), **{export: lambda *a: -1.0})
+    monkeypatch.setitem(sys.modules, "odtmesh._aot", fake)
+    monkeypatch.setattr(odtmesh, "_aot", fake, raising=False)
+    _reset_table(monkeypatch)
+    assert stats.quadratic_error(*args) == -1.0
+    assert compiled.aot_status() == "ok"
+    exact = stats.quadratic_error.dispatcher(*args)
+    assert exact > 0.0
+    # another key (a read-only array) is not listed: numba's build runs
+    ro = args[0].copy()
+    ro.flags.writeable = False
+    assert stats.quadratic_error(ro, *args[1:]) == exact
+    fake.stamp = lambda: compiled.source_stamp(files) + 1  # other sources
+    _reset_table(monkeypatch)
+    assert stats.quadratic_error(*args) == exact
+    assert compiled.aot_status() == "stale"
+    fake.stamp = lambda: compiled.source_stamp(files)
+    monkeypatch.setenv("ODTMESH_AOT", "0")
+    _reset_table(monkeypatch)
+    assert stats.quadratic_error(*args) == exact
+    assert compiled.aot_status() == "off"
+
+
+def test_the_signature_list_names_compiled_functions():
+    """Every listed export is a compiled function of odtmesh with a key of as many
+    arguments as the function has, from one of the listed source files."""
+    import importlib
+    import inspect
+
+    files, entries = compiled.read_signatures()
+    assert entries and len({e[0] for e in entries}) == len(entries)
+    for _export, name, key, sig in entries:
+        module, qualname = name.split(":")
+        fn = getattr(importlib.import_module(module), qualname)
+        assert isinstance(fn, compiled.Compiled)
+        assert len(inspect.signature(fn.py_func).parameters) == len(key), name
+        assert module.removeprefix("odtmesh.").replace(".", "/") + ".py" in files
+        assert sig.count("(") >= 1
+
+
+def _python(*args: str, **env: str) -> str:
+    """The last line that ``python ARGS`` prints, with these environment variables."""
+    done = subprocess.run([sys.executable, *args], capture_output=True, text=True,
+                          env=dict(os.environ, **env), check=True)  # fmt: skip
+    return done.stdout.strip().splitlines()[-1]
+
+
+def test_importing_the_kernels_does_not_import_numba():
+    """numba (half a second to import, and a second of set-up for its first function) is
+    imported only when a function must be compiled."""
+    modules = "odtmesh.smoothers, odtmesh.flips3d, odtmesh.slivers, odtmesh.fields"
+    code = f"import sys, {modules}; print('numba' in sys.modules)"
+    assert _python("-c", code) == "False"
+
+
+def _cc_available() -> bool:
+    return any(shutil.which(c) for c in ("cc", "gcc", "clang"))
+
+
+@pytest.mark.skipif(not _cc_available(), reason="no C compiler: nothing is built ahead of time")
+def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
+    """Where the install could compile (a C compiler), the module is there (and current,
+    unless the sources were edited since), and the Quick start's command runs on it
+    alone: numba is never imported, and the result is the one numba's own builds give."""
+    status = compiled.aot_status()
+    if status == "stale":  # sources edited since the install: a developer's checkout
+        pytest.skip("odtmesh._aot is older than the sources: pip install -e . rebuilds it")
+    assert status == "ok", f"odtmesh._aot {status}: the install did not build it"
+    code = (
+        "import sys; from odtmesh.cli import main\n"
+        "try: main(['smooth', sys.argv[1], '-n', '10', '-o', sys.argv[2]])\n"
+        "except SystemExit as e: assert not e.code\n"
+        "print('numba' in sys.modules)"
+    )
+    sample = str(SAMPLES / "square.vtu")
+    out = {}
+    for aot in ("1", "0"):
+        path = tmp_path / f"out{aot}.vtu"
+        out[aot] = (_python("-c", code, sample, str(path), ODTMESH_AOT=aot), odtmesh.read(path))
+    assert out["1"][0] == "False" and out["0"][0] == "True"
+    assert np.array_equal(out["1"][1].points, out["0"][1].points)
+    assert np.array_equal(out["1"][1].cells, out["0"][1].cells)

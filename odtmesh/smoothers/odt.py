@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-from numba import njit
-
 from ..angles import FAST
-from ..compiled import kernel
+from ..compiled import kernel, njit
 from ..feasibility import hidx
 from ..simplex import star_cell
 from .sweep import run_classes

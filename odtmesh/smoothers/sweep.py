@@ -19,8 +19,7 @@ Arguments, as the driver builds them (``odtmesh.driver``):
 
 from __future__ import annotations
 
-from numba import njit, prange
-
+from ..compiled import njit, prange
 from ..feasibility import INTERIOR, angle_guard, feasible, hidx, on_surface
 
 

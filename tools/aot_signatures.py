@@ -1,0 +1,107 @@
+"""Write odtmesh/aot_signatures.txt: the compiled functions that the install builds ahead
+of time, with the argument types they are called with.
+
+    python tools/aot_signatures.py          # rewrites the file; then pip install -e .
+
+It runs a set of small ``odtmesh`` commands in this process, with the ahead-of-time
+module switched off, and records every call from Python into a compiled function (the
+serial build of a kernel: the parallel builds are for large meshes and compile on
+first use) with numba's signature of the build the call ran. Run it again after a
+kernel's arguments change; a call that the list does not cover is compiled on first use,
+as before, so an outdated list costs time, never results.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+os.environ["ODTMESH_AOT"] = "0"
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from odtmesh import compiled  # noqa: E402
+
+SAMPLE = str(ROOT / "sample_meshes" / "square.vtu")
+#: the commands whose calls are recorded: the sample with every smoother, the metric
+#: kinds, the free boundary, a gmsh two-material file; a small tetrahedral cube; quality
+RUNS_2D = [
+    ["smooth", SAMPLE, "-s", s, "-n", "2"] for s in ("laplace", "cvt1", "cvt2", "odt1", "odt2")
+] + [
+    ["smooth", SAMPLE, "-n", "2", "--metric", "quad:20,0,2"],
+    ["smooth", SAMPLE, "-s", "odt2", "-n", "2", "--metric", "expr:exp(-((x-0.5)/0.1)**2)"],
+    ["smooth", SAMPLE, "-n", "2", "--free-boundary"],
+    ["quality", SAMPLE],
+]
+
+
+def _cube_file(tmp: Path) -> str:
+    """The start-up benchmark's tetrahedral cube (7^3 vertices)."""
+    import meshio
+    from startup import kuhn_cube
+
+    pts, cells = kuhn_cube(7)
+    path = tmp / "cube.vtu"
+    meshio.write(path, meshio.Mesh(pts, [("tetra", cells)]))
+    return str(path)
+
+
+def main() -> None:
+    from numba import typeof
+
+    from odtmesh.cli import main as cli
+
+    calls: dict[str, set] = {}
+    original = compiled.Compiled.__call__
+
+    def recording(self, *args):
+        out = original(self, *args)
+        if not (isinstance(self, compiled.Kernel) and self._parallel_call(args)):
+            argtypes = tuple(typeof(a) for a in args)
+            sig = self.dispatcher.overloads[argtypes].signature
+            calls.setdefault(self.name, {})[compiled.type_key(args)] = sig
+        return out
+
+    compiled.Compiled.__call__ = recording
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        cube = _cube_file(tmp)
+        runs = RUNS_2D + [["smooth", cube, "-n", "2"], ["quality", cube]]
+        for args in runs:
+            out = ["-o", str(tmp / ("out" + Path(args[1]).suffix))] if args[0] == "smooth" else []
+            try:
+                sink = io.StringIO()
+                with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+                    cli([*args, *out])
+            except SystemExit as e:
+                if e.code:
+                    raise
+    sources = sorted(
+        str(Path(m.__file__).resolve().relative_to(compiled.HERE))
+        for name, m in sys.modules.items()
+        if name.startswith("odtmesh.") and getattr(m, "__file__", None)
+        and any(isinstance(v, compiled.Compiled) and v.__module__ == name
+                for v in vars(m).values())
+    )  # fmt: skip
+    lines = [
+        "# written by tools/aot_signatures.py: the compiled functions built ahead of time",
+        "# (module:qualname, argument key, numba signature) and the sources they come from",
+    ]
+    lines += [f"source {s}" for s in sources]
+    for name in sorted(calls):
+        for key, sig in sorted(calls[name].items(), key=lambda kv: repr(kv[0])):
+            text = f"{sig.return_type!r}({', '.join(repr(a) for a in sig.args)})"
+            lines.append(f"{name}\t{key!r}\t{text}")
+    compiled.SIGNATURES.write_text("\n".join(lines) + "\n")
+    print(f"{compiled.SIGNATURES}: {sum(map(len, calls.values()))} signatures of "
+          f"{len(calls)} functions from {len(sources)} files")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
