@@ -13,8 +13,12 @@ from .compiled import njit
 from .simplex import face_normal
 
 #: numba's floating-point relaxations for every compiled kernel: fused multiply-add and
-#: free reassociation, but NaN and infinity kept (the kernels test for them)
-FAST = {"contract", "arcp", "nsz", "reassoc", "afn"}
+#: free reassociation, but NaN and infinity kept (the kernels test for them) and signed
+#: zeros too: with both "nsz" and "reassoc", a kernel compiled in the running process
+#: rounded differently from the same kernel loaded from numba's cache (numba links the
+#: functions it calls differently in the two cases), so a first run's mesh could differ
+#: from later runs' (in 3D by a flip)
+FAST = {"contract", "arcp", "reassoc", "afn"}
 #: rounding allowed in the angle guard's cosines (cocircular quadrilaterals)
 GUARD_TOL = 1e-12
 
