@@ -12,13 +12,14 @@ import math
 from .compiled import njit
 from .simplex import face_normal
 
-#: numba's floating-point relaxations for every compiled kernel: fused multiply-add and
-#: free reassociation, but NaN and infinity kept (the kernels test for them) and signed
-#: zeros too: with both "nsz" and "reassoc", a kernel compiled in the running process
-#: rounded differently from the same kernel loaded from numba's cache (numba links the
-#: functions it calls differently in the two cases), so a first run's mesh could differ
-#: from later runs' (in 3D by a flip)
-FAST = {"contract", "arcp", "reassoc", "afn"}
+#: numba's floating-point relaxations for every compiled kernel: fused multiply-add,
+#: reciprocals and approximate functions, but no reassociation and no "no signed zeros",
+#: and NaN and infinity kept (the kernels test for them). With reassociation, a kernel's
+#: rounding depended on what numba had compiled before it in the same process (how it
+#: links the functions a kernel calls): a kernel loaded from numba's cache, one compiled
+#: in the running process and one built ahead of time gave meshes that differed in the
+#: last bits, in 3D sometimes by a flip.
+FAST = {"contract", "arcp", "afn"}
 #: rounding allowed in the angle guard's cosines (cocircular quadrilaterals)
 GUARD_TOL = 1e-12
 
