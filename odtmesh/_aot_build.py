@@ -11,7 +11,10 @@ module); where either is missing the install goes on without it.
 from __future__ import annotations
 
 import importlib
+import os
+import shutil
 import sys
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -29,18 +32,24 @@ def build(directory: str | Path, verbose: bool = False) -> Path:
         from numba.pycc import CC
 
     compiled.numba_module()  # prange is numba's, as in numba's own builds
+    _host_features()
     names = dict(vars(nt), bool=nt.boolean, none=nt.none)
     files, entries = compiled.read_signatures()
     cc = CC("_aot")
     cc.output_dir = str(directory)
     cc.target_cpu = llvm.get_host_cpu_name()
     cc.verbose = verbose
-    for export, name, _key, sig in entries:
+    for export, name, key, sig in entries:
         module, qualname = name.split(":")
         fn = importlib.import_module(module)
         for part in qualname.split("."):
             fn = getattr(fn, part)
-        cc.export(export, eval(sig, names))(fn.py_func)  # noqa: S307 - our own type names
+        # exported as a call of numba's own build: pycc compiles an exported function
+        # without its options (fastmath), its callees with theirs
+        params = ", ".join(f"a{i}" for i in range(len(key)))
+        scope = {"build": fn}
+        exec(f"def call({params}):\n    return build({params})\n", scope)  # noqa: S102
+        cc.export(export, eval(sig, names))(scope["call"])  # noqa: S307 - our own type names
     stamp = compiled.source_stamp(files)
     scope: dict = {}
     exec(f"def stamp():\n    return {stamp}\n", scope)  # noqa: S102 - a literal
@@ -49,10 +58,25 @@ def build(directory: str | Path, verbose: bool = False) -> Path:
     return Path(directory) / cc.output_file
 
 
+def _host_features() -> None:
+    """Generate code for this CPU's instruction-set features, as numba's own builds do:
+    pycc takes the CPU model's default features, with which some 3D kernels rounded
+    differently from their numba builds. numba.pycc has no option for it, so its code
+    generator is told here."""
+    from numba.core import codegen
+
+    features = codegen.JITCPUCodegen._get_host_cpu_features
+    codegen.AOTCPUCodegen._customize_tm_features = lambda self: features(self)
+
+
 def main() -> None:
+    # numba compiles the callees: into a throwaway cache, not the sources' __pycache__
+    cache = tempfile.mkdtemp(prefix="odtmesh-aot-")
+    os.environ.setdefault("NUMBA_CACHE_DIR", cache)
     t0 = time.perf_counter()
     path = build(sys.argv[1] if len(sys.argv) > 1 else ".", verbose="-v" in sys.argv)
     print(f"{path}: built in {time.perf_counter() - t0:.0f} s")
+    shutil.rmtree(cache, ignore_errors=True)
 
 
 if __name__ == "__main__":
