@@ -225,22 +225,33 @@ def _cc_available() -> bool:
 def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     """Where the install could compile (a C compiler), the module is there (and current,
     unless the sources were edited since), and the Quick start's command runs on it
-    alone: numba is never imported, and the result is the one numba's own builds give."""
+    alone: numba is never imported, and the result is the one numba's own builds give;
+    the same for a small tetrahedral mesh (flips and the sliver stage)."""
     status = compiled.aot_status()
     if status == "stale":  # sources edited since the install: a developer's checkout
         pytest.skip("odtmesh._aot is older than the sources: pip install -e . rebuilds it")
     assert status == "ok", f"odtmesh._aot {status}: the install did not build it"
+    rng = np.random.default_rng(3)
+    g = np.array([0.0, 1.0])
+    corners = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
+    pts = np.vstack([corners, rng.uniform(0.05, 0.95, (300, 3))])
+    cube = tmp_path / "cube.vtu"
+    odtmesh.write(odtmesh.Mesh(pts, Delaunay(pts).simplices), cube)
     code = (
         "import sys; from odtmesh.cli import main\n"
-        "try: main(['smooth', sys.argv[1], '-n', '10', '-o', sys.argv[2]])\n"
-        "except SystemExit as e: assert not e.code\n"
+        "for inp, out in zip(sys.argv[1::2], sys.argv[2::2]):\n"
+        "    try: main(['smooth', inp, '-n', '10', '-o', out])\n"
+        "    except SystemExit as e: assert not e.code\n"
         "print('numba' in sys.modules)"
     )
-    sample = str(SAMPLES / "square.vtu")
-    out = {}
+    inputs = [SAMPLES / "square.vtu", cube]
+    runs = {}
     for aot in ("1", "0"):
-        path = tmp_path / f"out{aot}.vtu"
-        out[aot] = (_python("-c", code, sample, str(path), ODTMESH_AOT=aot), odtmesh.read(path))
-    assert out["1"][0] == "False" and out["0"][0] == "True"
-    assert np.array_equal(out["1"][1].points, out["0"][1].points)
-    assert np.array_equal(out["1"][1].cells, out["0"][1].cells)
+        outs = [tmp_path / f"{p.stem}-{aot}.vtu" for p in inputs]
+        args = [str(x) for pair in zip(inputs, outs) for x in pair]
+        runs[aot] = (_python("-c", code, *args, ODTMESH_AOT=aot), outs)
+    assert runs["1"][0] == "False" and runs["0"][0] == "True"
+    for a, b in zip(runs["1"][1], runs["0"][1], strict=True):
+        ma, mb = odtmesh.read(a), odtmesh.read(b)
+        assert np.array_equal(ma.points, mb.points), a.name
+        assert np.array_equal(ma.cells, mb.cells), a.name

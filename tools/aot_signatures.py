@@ -29,8 +29,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from odtmesh import compiled  # noqa: E402
 
 SAMPLE = str(ROOT / "sample_meshes" / "square.vtu")
-#: the commands whose calls are recorded: the sample with every smoother, the metric
-#: kinds, the free boundary, a gmsh two-material file; a small tetrahedral cube; quality
+#: the commands whose calls are recorded: the sample with every smoother, metric kinds,
+#: the free boundary, quality; two small tetrahedral cubes (below)
 RUNS_2D = [
     ["smooth", SAMPLE, "-s", s, "-n", "2"] for s in ("laplace", "cvt1", "cvt2", "odt1", "odt2")
 ] + [
@@ -41,15 +41,24 @@ RUNS_2D = [
 ]
 
 
-def _cube_file(tmp: Path) -> str:
-    """The start-up benchmark's tetrahedral cube (7^3 vertices)."""
+def _cube_files(tmp: Path) -> list[str]:
+    """The start-up benchmark's tetrahedral cube (7^3 vertices, Kuhn cells) and a
+    Delaunay cube of random points (slivers: the sliver stage runs)."""
     import meshio
+    import numpy as np
+    from scipy.spatial import Delaunay
     from startup import kuhn_cube
 
     pts, cells = kuhn_cube(7)
-    path = tmp / "cube.vtu"
-    meshio.write(path, meshio.Mesh(pts, [("tetra", cells)]))
-    return str(path)
+    kuhn = tmp / "kuhn.vtu"
+    meshio.write(kuhn, meshio.Mesh(pts, [("tetra", cells)]))
+    rng = np.random.default_rng(1)
+    g = np.array([0.0, 1.0])
+    corners = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
+    pts = np.vstack([corners, rng.uniform(0.05, 0.95, (300, 3))])
+    rand = tmp / "random.vtu"
+    meshio.write(rand, meshio.Mesh(pts, [("tetra", Delaunay(pts).simplices)]))
+    return [str(kuhn), str(rand)]
 
 
 def main() -> None:
@@ -71,8 +80,8 @@ def main() -> None:
     compiled.Compiled.__call__ = recording
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        cube = _cube_file(tmp)
-        runs = RUNS_2D + [["smooth", cube, "-n", "2"], ["quality", cube]]
+        cubes = _cube_files(tmp)
+        runs = RUNS_2D + [cmd for c in cubes for cmd in (["smooth", c, "-n", "2"], ["quality", c])]
         for args in runs:
             out = ["-o", str(tmp / ("out" + Path(args[1]).suffix))] if args[0] == "smooth" else []
             try:
