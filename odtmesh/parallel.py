@@ -27,6 +27,7 @@ into place only when every rank has written its own; the index is written last.
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,7 +37,7 @@ from typing import Any
 import meshio
 import numpy as np
 
-from . import io, partition
+from . import compiled, io, partition
 from .driver import Result, SweepRecord, floor_cos, smooth
 from .errors import MeshError, OdtmeshError
 from .geometry import angle_stats, reoriented
@@ -108,13 +109,19 @@ def world():
 def _share_cores(local_ranks: int) -> None:
     """Give each rank its share of the node's cores for the compiled kernels' threads
     (numba would start one thread per core on every rank), unless NUMBA_NUM_THREADS
-    says otherwise."""
+    says otherwise. A rank with one core runs the serial builds of every kernel (the
+    ahead-of-time ones where the install built them): a parallel build on one thread
+    only costs its compilation, numba's import and its memory."""
     if "NUMBA_NUM_THREADS" in os.environ or local_ranks <= 1:
+        return
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    share = (cores or 1) // local_ranks
+    if share <= 1:
+        compiled.PARALLEL_FROM = sys.maxsize
         return
     import numba
 
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    numba.set_num_threads(max(1, min(numba.config.NUMBA_NUM_THREADS, (cores or 1) // local_ranks)))
+    numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS, share))
 
 
 def collective(comm, fn: Callable[[], Any]) -> Any:

@@ -556,3 +556,18 @@ def test_launcher_detection(monkeypatch):
     assert isinstance(parallel.world(), parallel._Single)
     monkeypatch.setenv("PMI_SIZE", "2")
     assert parallel.under_launcher()
+
+
+def test_a_rank_with_one_core_runs_the_serial_builds(monkeypatch):
+    """Ranks sharing a node: with one core each, every kernel runs its serial build (no
+    one-thread parallel build, no numba import for it); alone on the node, nothing
+    changes."""
+    from odtmesh import compiled
+
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    monkeypatch.setattr(compiled, "PARALLEL_FROM", 2_000)
+    monkeypatch.setattr(parallel.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    parallel._share_cores(1)
+    assert compiled.PARALLEL_FROM == 2_000
+    parallel._share_cores(2)
+    assert compiled.PARALLEL_FROM > 10**15
