@@ -27,8 +27,8 @@ class BuildKernels(build_ext):
         target = Path(self.get_ext_fullpath(ext.name))
         target.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory() as cache:
-            env = dict(os.environ, NUMBA_CACHE_DIR=cache,
-                       PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))  # fmt: skip
+            path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=path)
             done = subprocess.run(
                 [sys.executable, "-m", "odtmesh._aot_build", str(target.parent)],
                 cwd=ROOT, env=env, capture_output=True, text=True,
