@@ -34,8 +34,9 @@ class BuildKernels(build_ext):
                 cwd=ROOT, env=env, capture_output=True, text=True,
             )  # fmt: skip
         if done.returncode != 0 or not target.exists():
-            tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
-            print(f"odtmesh: the kernels were not built ahead of time ({tail[0]}); "
+            lines = (done.stderr or done.stdout).strip().splitlines()
+            why = ([line for line in lines if "Error" in line] or lines or ["no output"])[-1]
+            print(f"odtmesh: the kernels were not built ahead of time ({why.strip()}); "
                   "numba compiles them on first use", file=sys.stderr)  # fmt: skip
         else:
             print(done.stdout.strip())
