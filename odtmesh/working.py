@@ -61,19 +61,30 @@ class Star:
     inc_k: np.ndarray
 
 
+def _numbering(points: np.ndarray, cells: np.ndarray, nbr: np.ndarray) -> tuple:
+    """The working mesh's numbering: vertices along the space-filling curve, cells by
+    their lowest vertex. Returns (perm, inv, cperm, cells, nbr): new vertex i is old
+    vertex perm[i] (inv the inverse), new cell j old cell cperm[j], and the cells and
+    neighbours renumbered and reordered."""
+    n = len(points)
+    perm = spatial_order(points)
+    inv = np.empty(n, dtype=np.int64)
+    inv[perm] = np.arange(n)
+    cells = inv[cells]
+    cperm = np.argsort(cells.min(axis=1), kind="stable")
+    cinv = np.empty(len(cells), dtype=np.int64)
+    cinv[cperm] = np.arange(len(cells))
+    nb = nbr[cperm]
+    return perm, inv, cperm, cells[cperm], np.where(nb >= 0, cinv[np.maximum(nb, 0)], -1)
+
+
 class WorkingMesh:
     """A mutable simplicial mesh in a working numbering (see the module docstring)."""
 
     def __init__(self, mesh: Mesh) -> None:
         pts = np.asarray(mesh.points, dtype=np.float64)
         n = len(pts)
-        perm = spatial_order(pts)
-        inv = np.empty(n, dtype=np.int64)
-        inv[perm] = np.arange(n)
-        cells = inv[mesh.cells]
-        cperm = np.argsort(cells.min(axis=1), kind="stable")
-        cinv = np.empty(len(cells), dtype=np.int64)
-        cinv[cperm] = np.arange(len(cells))
+        perm, inv, cperm, cells, nbr = _numbering(pts, mesh.cells, np.asarray(mesh.neighbours))
         m = len(cells)
         self.points_in = n
         self.cells_in = m
@@ -84,15 +95,14 @@ class WorkingMesh:
         self.pinned = (
             np.zeros(n, dtype=bool) if mesh.pinned is None else np.asarray(mesh.pinned)[perm]
         )
-        nb = np.asarray(mesh.neighbours)[cperm]
         rows = m + m // 4 + 64
         c = cells.shape[1]
         self._cells = np.empty((rows, c), dtype=np.int64)
         self._nbr = np.full((rows, c), -1, dtype=np.int64)
         self._cons = np.ones((rows, c), dtype=np.bool_)
         self._origin = np.full(rows, -1, dtype=np.int64)
-        self._cells[:m] = cells[cperm]
-        self._nbr[:m] = np.where(nb >= 0, cinv[np.maximum(nb, 0)], -1)
+        self._cells[:m] = cells
+        self._nbr[:m] = nbr
         self._cons[:m] = np.asarray(mesh.constrained_facets)[cperm]
         self._origin[:m] = cperm
         self.m = m
@@ -501,20 +511,13 @@ class WorkingMesh:
         their neighbours in memory); ``vertex_origin``, the cells' origins, neighbours,
         constraints, facets and colours follow. Returns the permutation: new vertex i is
         old vertex perm[i]."""
-        n, m = len(self.points), self.m
-        perm = spatial_order(self.points)
-        inv = np.empty(n, dtype=np.int64)
-        inv[perm] = np.arange(n)
+        m = self.m
+        perm, inv, cperm, cells, nbr = _numbering(self.points, self.cells, self.nbr)
         for name in ("points", "vertex_origin", "alive", "pinned", "moving", "col"):
             setattr(self, name, getattr(self, name)[perm])
-        cells = inv[self.cells]
-        cperm = np.argsort(cells.min(axis=1), kind="stable")
-        cinv = np.empty(m, dtype=np.int64)
-        cinv[cperm] = np.arange(m)
-        nb = self.nbr[cperm]
-        self._nbr[:m] = np.where(nb >= 0, cinv[np.maximum(nb, 0)], -1)
+        self._nbr[:m] = nbr
         self._cons[:m] = self.cons[cperm]
-        self._set_cells(cells[cperm], self.origin[cperm])
+        self._set_cells(cells, self.origin[cperm])
         if len(self.facets):
             self.facets = inv[self.facets]
         self.pending = inv[self.pending]
