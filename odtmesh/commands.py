@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -691,10 +690,7 @@ def _kernels_compiled(smoother: str, vertices: int) -> bool:
     sweep = REGISTRY[smoother].sweep
     if isinstance(sweep, compiled.Kernel):
         return sweep.ready(vertices)
-    try:  # a plug-in's numba function: numba's private cache layout
-        return os.path.exists(sweep._cache._cache_file._index_path)
-    except AttributeError:  # numba internals moved, or a smoother that is not cached
-        return True
+    return compiled.in_numba_cache(sweep)  # a plug-in's numba function
 
 
 def parallel_requested(inp: Path, out: Path) -> bool:

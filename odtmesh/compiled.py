@@ -38,6 +38,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 HERE = Path(__file__).resolve().parent
 #: the exported signatures (written by tools/aot_signatures.py, read by the build)
 SIGNATURES = HERE / "aot_signatures.txt"
@@ -163,15 +165,19 @@ class Kernel(Compiled):
 
     def ready(self, rows: int) -> bool:
         """Whether a call with ``rows`` rows starts without compiling: an ahead-of-time
-        build (serial sizes) or numba's cache holds the build. Reads numba's private cache
-        layout; where that moved, says yes."""
+        build (serial sizes) or numba's cache holds the build."""
         if rows < PARALLEL_FROM and aot_table().get(self.name):
             return True
-        build = self.parallel if rows >= PARALLEL_FROM else self.serial
-        try:
-            return os.path.exists(build._cache._cache_file._index_path)
-        except AttributeError:  # numba internals moved
-            return True
+        return in_numba_cache(self.parallel if rows >= PARALLEL_FROM else self.serial)
+
+
+def in_numba_cache(dispatcher: Any) -> bool:
+    """Whether numba's cache holds an index for this dispatcher (its private cache layout;
+    where that moved, or for a function that is not cached: yes)."""
+    try:
+        return os.path.exists(dispatcher._cache._cache_file._index_path)
+    except AttributeError:
+        return True
 
 
 def njit(fn: Callable | None = None, **options: Any) -> Any:
@@ -206,8 +212,6 @@ def _key(a: Any) -> Any:
         return kind
     if isinstance(a, tuple):
         return ("tuple", type_key(a))
-    import numpy as np
-
     if isinstance(a, np.ndarray):
         flags = a.flags
         layout = "C" if flags.c_contiguous else "F" if flags.f_contiguous else "A"
