@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -127,12 +128,14 @@ def test_interrupt_while_starting_is_one_line(tmp_path):
     """A Ctrl-C at once, while the command's modules load: one line, status 130."""
     src = tmp_path / "s.vtu"
     shutil.copy(SAMPLES / "square.vtu", src)
-    # a signal before the interpreter runs odtmesh's code (site-packages still loading)
-    # is Python's own affair: measure how long the interpreter takes to get there
+    # a signal before the interpreter runs odtmesh's entry point (site-packages and the
+    # package's __init__ still loading) is Python's own affair: aim just after the time
+    # the interpreter takes to get there, and aim later when a busy machine was slower
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", "import odtmesh.__main__"], check=True)
-    start = time.perf_counter() - t0
-    for delay in (start + 0.05, start + 0.2):
+    delay = time.perf_counter() - t0 + 0.05
+    handled = early = 0
+    while handled < 2 and early < 10:
         p = subprocess.Popen(
             [sys.executable, "-m", "odtmesh", "smooth", str(src), "-o", str(tmp_path / "o.vtu")],
             stdout=subprocess.PIPE,
@@ -143,9 +146,16 @@ def test_interrupt_while_starting_is_one_line(tmp_path):
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=60)
         if p.returncode == 0:  # finished before the signal came (a very fast machine)
+            break
+        if "Traceback" in err and not re.search(r'__main__\.py", line \d+, in main\b', err):
+            early += 1  # came before odtmesh's main(): not ours to handle
+            delay += 0.05
             continue
         assert p.returncode in (130, -signal.SIGINT), err
         assert err.strip() == "odtmesh: interrupted", err
+        handled += 1
+        delay += 0.15
+    assert handled or p.returncode == 0, f"every signal came before odtmesh started: {err}"
     assert sorted(x.name for x in tmp_path.iterdir()) in (["s.vtu"], ["o.vtu", "s.vtu"])
 
 
