@@ -360,10 +360,10 @@ class WorkingMesh:
         return (self._cells, self._nbr, self._cons, self._origin)
 
     def adopt(self, arrays: tuple[np.ndarray, ...], m: int, made: np.ndarray) -> None:
-        """The cell arrays after a compiled operation, and the new edges it made."""
+        """The cell arrays after a compiled operation, and the new edges it made (none
+        after 3-2 flips alone, which still change the cells: the incidence goes)."""
         self._adopt(arrays, m)
-        if len(made):
-            self._changed(made)
+        self._changed(made)
 
     # -- edge split and collapse -----------------------------------------------------
     @staticmethod

@@ -70,6 +70,15 @@ def measures(wm: WorkingMesh) -> dict[int, float]:
 
 def check_all(wm: WorkingMesh, before: dict[int, float]) -> None:
     wm.check()
+    # the edges, as sorting the cells' vertex pairs gives them
+    pairs = list(itertools.combinations(range(wm.dim + 1), 2))
+    lo = np.array([[min(c[i], c[j]) for i, j in pairs] for c in wm.cells.tolist()])
+    hi = np.array([[max(c[i], c[j]) for i, j in pairs] for c in wm.cells.tolist()])
+    n = len(wm.points)
+    keys, inv = np.unique(lo * n + hi, return_inverse=True)
+    edges, ce = wm.edges()
+    assert np.array_equal(edges, np.stack([keys // n, keys % n], axis=1))
+    assert np.array_equal(ce, inv.reshape(lo.shape))
     after = measures(wm)
     for lab in before:
         assert after[lab] == pytest.approx(before[lab], rel=1e-12, abs=1e-14)
@@ -90,7 +99,15 @@ def flip_pass(wm: WorkingMesh) -> int:
 ops = st.lists(
     st.tuples(
         st.sampled_from(
-            ["split", "split-batch", "collapse", "collapse-batch", "flip", "reorder"]
+            [
+                "split",
+                "split-batch",
+                "collapse",
+                "collapse-batch",
+                "flip",
+                "flip-shapes",
+                "reorder",
+            ]  # fmt: skip
         ),  # fmt: skip
         st.integers(0, 10**6),
         st.integers(0, 10**6),
@@ -128,6 +145,7 @@ def test_any_sequence_of_operations_keeps_the_mesh_valid(dim, k, seed, steps):
     check_all(wm, before)
     rng = np.random.default_rng(seed)
     for op, i, j, s in steps:
+        wm.star()  # kept: check() then finds an incidence an operation left stale
         t = i % wm.m
         a, b = (int(q) for q in wm.cells[t][[j % (dim + 1), (j + 1) % (dim + 1)]])
         if op == "split":
@@ -162,6 +180,11 @@ def test_any_sequence_of_operations_keeps_the_mesh_valid(dim, k, seed, steps):
             assert np.array_equal(wm.vertex_origin, vo0[perm])
             assert {tuple(sorted(map(tuple, wm.points[c].tolist()))) for c in wm.cells} == shape0
             assert (np.diff(wm.cells.min(axis=1)) >= 0).all()
+        elif op == "flip-shapes" and dim == 3:
+            # flips that raise the worst dihedral angle (some passes make 3-2 flips alone)
+            h = np.ascontiguousarray(2.0 * np.eye(3)[None])
+            none = np.zeros(0), np.zeros(0, dtype=bool)
+            wm.flip_shapes(h, *none, None, np.arange(wm.m), 1.0, 10 * wm.m)
         else:
             flip_pass(wm)
         check_all(wm, before)
