@@ -256,12 +256,18 @@ def constrained_facets(
     nbr: np.ndarray,
     labels: np.ndarray | None,
     constrained: np.ndarray | None,
+    rows: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Facets that are on the boundary, on a material interface, or constrained edges."""
+    """Facets that are on the boundary, on a material interface, or constrained edges;
+    with ``rows`` (cell indices) those of these cells only, one row each."""
+    own = labels
+    if rows is not None:
+        cells, nbr = cells[rows], nbr[rows]
+        own = labels[rows] if labels is not None else None
     cf = nbr < 0
     if labels is not None:
         other = labels[np.where(nbr < 0, 0, nbr)]
-        cf |= (nbr >= 0) & (other != labels[:, None])
+        cf |= (nbr >= 0) & (other != own[:, None])
     if constrained is not None and len(constrained) and cells.shape[1] == 3:
         n = int(max(cells.max(), constrained.max())) + 1
         ce = np.sort(np.asarray(constrained, dtype=np.int64), axis=1)

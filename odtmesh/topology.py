@@ -242,3 +242,162 @@ def facet_neighbours(cells, n):
                 # the same facet seen from the other cell
                 nbr[other, _opposite_local(cells, t, k, other)] = t
     return nbr, -1, -1
+
+
+@njit(cache=True)
+def _holds_facet(cells, t, k, s):
+    """Whether cell s holds every vertex of the facet k of cell t."""
+    c = cells.shape[1]
+    for j in range(c):
+        if j == k:
+            continue
+        w = cells[t, j]
+        hit = False
+        for q in range(c):
+            if cells[s, q] == w:
+                hit = True
+        if not hit:
+            return False
+    return True
+
+
+@njit(cache=True)
+def patch_neighbours(cells, nbr, region, n):
+    """``facet_neighbours`` for the cells ``region`` alone, in place in ``nbr``: after an
+    operation changed some cells, ``region`` must hold them and their neighbours before
+    the change (then every facet of a changed cell is matched within the region, or is
+    a facet its old cell had, with the neighbour across it). A facet of a region cell
+    that no other region cell holds keeps its neighbour when that one lies outside the
+    region and holds the facet, else it is on the boundary (-1). Cost proportional to
+    the region, plus a pass over the n vertices and the cells.
+
+    Returns (bad_t, bad_k): a facet three or more region cells hold, or (-1, -1)."""
+    m, c = cells.shape
+    r = region.shape[0]
+    inside = np.zeros(m, dtype=np.bool_)
+    for i in range(r):
+        inside[region[i]] = True
+    # the region's incidence: a list per vertex through head and nxt (entry i * c + k)
+    head = np.full(n, -1, dtype=np.int64)
+    nxt = np.empty(r * c, dtype=np.int64)
+    for i in range(r):
+        for k in range(c):
+            v = cells[region[i], k]
+            nxt[i * c + k] = head[v]
+            head[v] = i * c + k
+    new = np.full((r, c), -2, dtype=np.int64)  # -2: not yet decided
+    for i in range(r):
+        t = region[i]
+        for k in range(c):
+            if new[i, k] != -2:
+                continue
+            found = 0
+            other = NONE
+            at = NONE
+            e = head[cells[t, (k + 1) % c]]
+            while e >= 0:
+                j = e // c
+                s = region[j]
+                if s != t and _holds_facet(cells, t, k, s):
+                    found += 1
+                    other = s
+                    at = j
+                e = nxt[e]
+            if found > 1:
+                return t, k
+            if found == 1:
+                new[i, k] = other
+                new[at, _opposite_local(cells, t, k, other)] = t
+            else:
+                u = nbr[t, k]
+                keep = u >= 0 and u < m and not inside[u] and _holds_facet(cells, t, k, u)
+                new[i, k] = u if keep else NONE
+    for i in range(r):
+        for k in range(c):
+            nbr[region[i], k] = new[i, k]
+    return NONE, NONE
+
+
+@njit(cache=True)
+def edge_list(cells, ptr, inc_t, n):
+    """The edges (E, 2) of the cells, a < b, sorted (by a, then b), and each cell's edges'
+    indices (M, P) in the order of its local vertex pairs (0, 1), (0, 2), ..., from the
+    incidence (``incidence``): the same as sorting the cells' vertex pairs, without the
+    sort; and False if the incidence is not that of these cells."""
+    m, c = cells.shape
+    mark = np.full(n, -1, dtype=np.int64)
+    eptr = np.zeros(n + 1, dtype=np.int64)
+    for v in range(n):
+        for e in range(ptr[v], ptr[v + 1]):
+            t = inc_t[e]
+            for q in range(c):
+                w = cells[t, q]
+                if w > v and mark[w] != v:
+                    mark[w] = v
+                    eptr[v + 1] += 1
+    for v in range(n):
+        eptr[v + 1] += eptr[v]
+    edges = np.empty((eptr[n], 2), dtype=np.int64)
+    mark[:] = -1
+    for v in range(n):
+        top = eptr[v]
+        for e in range(ptr[v], ptr[v + 1]):
+            t = inc_t[e]
+            for q in range(c):
+                w = cells[t, q]
+                if w > v and mark[w] != v:
+                    mark[w] = v
+                    # insertion keeps the group sorted (a handful of entries)
+                    edges[top, 0] = v
+                    x = top
+                    while x > eptr[v] and edges[x - 1, 1] > w:
+                        edges[x, 1] = edges[x - 1, 1]
+                        x -= 1
+                    edges[x, 0] = v
+                    edges[x, 1] = w
+                    top += 1
+    pairs = c * (c - 1) // 2
+    ce = np.empty((m, pairs), dtype=np.int64)
+    for t in range(m):
+        p = 0
+        for i in range(c):
+            for j in range(i + 1, c):
+                a = min(cells[t, i], cells[t, j])
+                b = max(cells[t, i], cells[t, j])
+                x = eptr[a]
+                while x < eptr[a + 1] and edges[x, 1] != b:
+                    x += 1
+                if x == eptr[a + 1]:  # the incidence is not these cells'
+                    return edges, ce, False
+                ce[t, p] = x
+                p += 1
+    return edges, ce, True
+
+
+@njit(cache=True)
+def edge_cells(cells, ptr, inc_t, edges):
+    """The cells holding each edge (a, b) of ``edges`` (K, 2), found in a's star
+    (``incidence``): (cell, edge index) pairs in cell order, and whether some cell holds
+    two of the edges (then the pairs are empty)."""
+    m, c = cells.shape
+    hit = np.full(m, -1, dtype=np.int64)
+    count = 0
+    for e in range(edges.shape[0]):
+        a, b = edges[e, 0], edges[e, 1]
+        for x in range(ptr[a], ptr[a + 1]):
+            t = inc_t[x]
+            for q in range(c):
+                if cells[t, q] == b:
+                    if hit[t] >= 0:
+                        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), True
+                    hit[t] = e
+                    count += 1
+    out_t = np.empty(count, dtype=np.int64)
+    out_e = np.empty(count, dtype=np.int64)
+    j = 0
+    for t in range(m):
+        if hit[t] >= 0:
+            out_t[j] = t
+            out_e[j] = hit[t]
+            j += 1
+    return out_t, out_e, False

@@ -37,9 +37,12 @@ from .mesh import Mesh, constrained_facets, fixed_vertices
 from .simplex import signed_volumes
 from .topology import (
     class_order,
+    edge_cells,
+    edge_list,
     facet_neighbours,
     greedy_colouring,
     incidence,
+    patch_neighbours,
     repair_colouring,
 )
 
@@ -268,6 +271,18 @@ class WorkingMesh:
         self._cons[:m] = constrained_facets(self.cells, nbr, self.labels, self.facets)
         self._changed()
 
+    def _patch(self, region: np.ndarray) -> None:
+        """``rebuild`` for the cells ``region`` alone: the cells an operation changed and
+        their neighbours before it (``topology.patch_neighbours``); the others kept."""
+        region = np.unique(region[region >= 0])
+        bt, _ = patch_neighbours(self.cells, self.nbr, region, len(self.points))
+        if bt >= 0:
+            raise AssertionError(f"non-manifold: cell {bt}")
+        self._cons[region] = constrained_facets(
+            self.cells, self.nbr, self.labels, self.facets, rows=region
+        )
+        self._changed()
+
     def replace_cells(self, remove: list[int], add: np.ndarray, add_origin: np.ndarray) -> None:
         """Remove the cells ``remove`` and append ``add`` (positively oriented) with the
         input cells ``add_origin``; then rebuild the neighbours and constraints and
@@ -379,12 +394,11 @@ class WorkingMesh:
     def edges(self) -> tuple[np.ndarray, np.ndarray]:
         """The edges (E, 2) of the mesh, a < b, and for each cell its edges' indices
         (M, 3) for triangles, (M, 6) for tetrahedra."""
-        n = len(self.points)
-        i, j = _local_pairs(self.cells.shape[1])
-        lo = np.minimum(self.cells[:, i], self.cells[:, j])
-        hi = np.maximum(self.cells[:, i], self.cells[:, j])
-        keys, inv = np.unique(lo * n + hi, return_inverse=True)
-        return np.stack([keys // n, keys % n], axis=1), inv.reshape(lo.shape)
+        st = self.star()
+        edges, ce, ok = edge_list(self.cells, st.ptr, st.inc_t, len(self.points))
+        if not ok:
+            raise AssertionError("the incidence is stale")
+        return edges, ce
 
     def split_edges(self, edges: np.ndarray, s: float | np.ndarray = 0.5) -> np.ndarray:
         """Split each edge ab of ``edges`` (K, 2) at a + s (b - a), all at once: every cell
@@ -401,17 +415,17 @@ class WorkingMesh:
         if np.any((s < MIN_VOLUME_FRACTION) | (s > 1.0 - MIN_VOLUME_FRACTION)):
             raise ValueError("a split point is too close to an end of its edge")
         n = len(self.points)
+        if edges.min() < 0 or edges.max() >= n:
+            raise ValueError("an edge to split is no edge of the mesh")
         key = np.minimum(edges[:, 0], edges[:, 1]) * n + np.maximum(edges[:, 0], edges[:, 1])
         order = np.argsort(key, kind="stable")
         skey = key[order]
         if np.any(skey[1:] == skey[:-1]) or np.any(edges[:, 0] == edges[:, 1]):
             raise ValueError("an edge is given twice, or is no edge")
-        hits = self._edge_hits(self.cells, n, skey, order)
-        count = (hits >= 0).sum(axis=1)
-        if count.max() > 1:
+        st = self.star()
+        t, e, two = edge_cells(self.cells, st.ptr, st.inc_t, edges)
+        if two:
             raise ValueError("a cell holds two of the edges to split")
-        t = np.flatnonzero(count == 1)
-        e = hits[t].max(axis=1)
         if len(np.unique(e)) < k:
             raise ValueError("an edge to split is no edge of the mesh")
         new = n + np.arange(k)
@@ -420,9 +434,15 @@ class WorkingMesh:
         rows = self.cells[t]
         half_a = np.where(rows == b[e, None], new[e, None], rows)
         half_b = np.where(rows == a[e, None], new[e, None], rows)
-        cells = self.cells.copy()
-        cells[t] = half_a
-        self._set_cells(np.vstack([cells, half_b]), np.concatenate([self.origin, self.origin[t]]))
+        m, grown = self.m, self.m + len(t)
+        region = np.concatenate([t, np.arange(m, grown), self.nbr[t].ravel()])
+        origin = self.origin[t]
+        if grown > self._cells.shape[0]:
+            self._grow(grown)
+        self._cells[t] = half_a
+        self._cells[m:grown] = half_b
+        self._origin[m:grown] = origin
+        self.m = grown
         if len(self.facets):
             fh = self._edge_hits(self.facets, n, skey, order).max(axis=1)
             ft = np.flatnonzero(fh >= 0)
@@ -434,7 +454,7 @@ class WorkingMesh:
                 self.facets = np.vstack([self.facets, extra])
                 self.facet_origin = np.concatenate([self.facet_origin, self.facet_origin[ft]])
                 self.facets_edited = True
-        self.rebuild()
+        self._patch(region)
         return new
 
     def collapse_edges(
@@ -475,11 +495,22 @@ class WorkingMesh:
                 self.facets, self.facet_origin = f[~on_edge], self.facet_origin[~on_edge]
                 self.facets_edited = True
         keep = ~dead
+        # the cells that held a removed vertex, and their neighbours, in the new order
+        changed = (into[self.cells] >= 0).any(axis=1)
+        renumber = np.cumsum(keep) - 1
+        renumber[dead] = -1
+        region = np.concatenate([np.flatnonzero(changed), self.nbr[changed].ravel()])
+        region = renumber[region[region >= 0]]
+        nbr = self.nbr[keep]
+        nbr = np.where(nbr >= 0, renumber[nbr], -1)
+        cons = self.cons[keep]
         self._set_cells(cells[keep], self.origin[keep])
+        self._nbr[: self.m] = nbr
+        self._cons[: self.m] = cons
         self.alive[gone] = False
         self.moving[gone] = False
         self.col[gone] = -1
-        self.rebuild()
+        self._patch(region)
         return int(len(gone))
 
     def removable(self) -> np.ndarray:

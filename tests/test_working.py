@@ -210,6 +210,9 @@ def test_a_batch_split_refuses_two_edges_of_one_cell():
     with pytest.raises(ValueError, match="no edge"):
         far = np.argmax(np.linalg.norm(wm.points - wm.points[c[0]], axis=1))
         wm.split_edges(np.array([[c[0], far]]))
+    for bad in ([c[0], len(wm.points)], [-1, c[0]]):  # a vertex the mesh does not have
+        with pytest.raises(ValueError, match="no edge"):
+            wm.split_edges(np.array([bad]))
     assert np.array_equal(cells0, wm.cells)
 
 
