@@ -3,6 +3,7 @@
     pip install -e ".[bench]"
     python benchmarks/adapt_vs_mmg.py                  # all cases, rewrites the README block
     python benchmarks/adapt_vs_mmg.py --cases iso --no-write
+    python benchmarks/adapt_vs_mmg.py --speed 1000000 [--cases iso]  # times, memory
 
 Cases (from sample_meshes/square.vtu unless said otherwise):
 
@@ -205,11 +206,63 @@ def table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def speed(count: int, names: list[str]) -> str:
+    """The sample adapted to ``count`` vertices, iso and the layer, by the command as users
+    run it (``odtmesh adapt``, its defaults: odt1) under benchmarks/_peak.py, against MMG2D
+    given the same target (iso: ``-hsiz``; the layer: the metric tensor, rounds as above).
+    Times only, no errors (the quadrature would take longer than the adaptations)."""
+    import csv
+    import subprocess
+    import tempfile
+
+    sample = ROOT / "sample_meshes/square.vtu"
+    mesh = odtmesh.read(sample)
+    rows = ["| case | tool | vertices | seconds (adaptation) | seconds (command) "
+            "| peak (kB per vertex) |", "|---|---|---|---|---|---|"]  # fmt: skip
+    specs = {"iso": "iso", "layer": "expr:" + LAYER}
+    for name, spec in ((k, specs[k]) for k in names):
+        with tempfile.TemporaryDirectory() as tmp:
+            out, log = Path(tmp) / "a.vtu", Path(tmp) / "a.csv"
+            cmd = [sys.executable, str(ROOT / "benchmarks/_peak.py"), "adapt", str(sample),
+                   "--metric", spec, "--vertices", str(count), "-o", str(out), "-q",
+                   "--log", str(log)]  # fmt: skip
+            t0 = time.perf_counter()
+            done = subprocess.run(cmd, capture_output=True, text=True, check=True)
+            wall = time.perf_counter() - t0
+            peak = int(re.findall(r"PEAK_KB (\d+)", done.stderr)[-1])
+            with open(log) as fh:
+                recs = list(csv.DictReader(fh))
+            n = int(recs[-1]["vertices"])
+            adapt_s = sum(float(r["seconds"]) for r in recs)
+        rows.append(f"| {name} | odtmesh adapt | {n} | {adapt_s:.1f} | {wall:.1f} | "
+                    f"{peak / n:.2f} |")  # fmt: skip
+        print(rows[-1], file=sys.stderr, flush=True)
+        if spec == "iso":
+            mp, _, t_mmg = mmg_uniform(mesh, n)
+            tool = "MMG2D -hsiz"
+        else:
+            mp, _, t_mmg = mmg(mesh, spec, n)
+            tool = "MMG2D"
+        rows.append(f"| {name} | {tool} | {len(mp)} | {t_mmg:.1f} | | |")
+        print(rows[-1], file=sys.stderr, flush=True)
+    return "\n".join(rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", default="layer4000,layer16000,iso,sphere")
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument(
+        "--speed",
+        type=int,
+        metavar="N",
+        help="instead: the times of adapting the sample to N vertices (iso, layer)",
+    )
     args = ap.parse_args()
+    if args.speed:
+        names = [c for c in args.cases.split(",") if c in ("iso", "layer")]
+        print(speed(args.speed, names or ["iso", "layer"]))
+        return
     rows = []
     for name in args.cases.split(","):
         rows += run_case(name)

@@ -486,7 +486,7 @@ def _long_edges(
     ``most`` longest."""
     if most <= 0:
         return np.zeros((0, 2), dtype=np.int64)
-    edges, ce = wm.edges()
+    edges, ce = wm.edges_any_order()
     length = refine.edge_lengths(wm.points, mets, edges)
     long = length > LONG
     cells = wm.cells
@@ -507,24 +507,31 @@ def _long_edges(
     has = lc.max(axis=1) > 0
     votes = np.bincount(best[has], minlength=len(edges))
     cells_of = np.bincount(ce.ravel(), minlength=len(edges))
-    picked = np.flatnonzero(long & (votes == cells_of))
+    picked = _in_key_order(edges, np.flatnonzero(long & (votes == cells_of)))
     if len(picked) > most:
-        picked = np.sort(picked[np.argsort(-length[picked], kind="stable")[:most]])
+        picked = _in_key_order(edges, picked[np.argsort(-length[picked], kind="stable")[:most]])
     return edges[picked]
+
+
+def _in_key_order(edges: np.ndarray, which: np.ndarray) -> np.ndarray:
+    """``which`` (indices into ``edges``) sorted by their edges (a, then b): what the
+    passes pick and in which order does not depend on how the edges are numbered."""
+    e = edges[which]
+    return which[np.lexsort((e[:, 1], e[:, 0]))]
 
 
 def _short_edges(wm: WorkingMesh, mets: np.ndarray) -> np.ndarray:
     """Collapse candidates (b, a), shortest edge first, both directions of each: the
     edges shorter than SHORT and, for tetrahedra, the shortest edge of each cell whose
     mean ratio in the metric is below BAD_SHAPE."""
-    edges, ce = wm.edges()
+    edges, ce = wm.edges_any_order()
     length = refine.edge_lengths(wm.points, mets, edges)
     pick = length < SHORT
     if wm.dim == 3 and BAD_SHAPE > 0:
         bad = refine.mean_ratios(wm.points, mets, wm.cells) < BAD_SHAPE
         rows = ce[bad]
         pick[rows[np.arange(len(rows)), np.argmin(length[rows], axis=1)]] = True
-    short = np.flatnonzero(pick)
+    short = _in_key_order(edges, np.flatnonzero(pick))
     short = short[np.argsort(length[short], kind="stable")]
     e = edges[short]
     return np.stack([e, e[:, ::-1]], axis=1).reshape(-1, 2)
@@ -532,7 +539,7 @@ def _short_edges(wm: WorkingMesh, mets: np.ndarray) -> np.ndarray:
 
 def _record(wm, metric, cycle, mets, split, collapsed, flips, moved, seconds, stage, err):
     lo, _, _ = angle_stats(wm.points, wm.cells)
-    edges, _ = wm.edges()
+    edges, _ = wm.edges_any_order()
     length = refine.edge_lengths(wm.points, np.ascontiguousarray(mets), edges)
     in_band = float(np.mean((length >= BAND[0]) & (length <= BAND[1])))
     return CycleRecord(

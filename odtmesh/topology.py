@@ -401,3 +401,39 @@ def edge_cells(cells, ptr, inc_t, edges):
             out_e[j] = hit[t]
             j += 1
     return out_t, out_e, False
+
+
+@njit(cache=True)
+def facet_edges(cells, nbr):
+    """Triangles: ``edge_list`` from the neighbours instead of the incidence, in another
+    order: an edge is numbered with the lower-numbered of its cells, in cell order. Each
+    cell's edges (M, 3) in the order of its local vertex pairs (0, 1), (0, 2), (1, 2)."""
+    m = cells.shape[0]
+    count = 0
+    for t in range(m):
+        for k in range(3):
+            if nbr[t, k] < 0 or nbr[t, k] > t:
+                count += 1
+    edges = np.empty((count, 2), dtype=np.int64)
+    fid = np.empty((m, 3), dtype=np.int64)
+    count = 0
+    for t in range(m):
+        for k in range(3):
+            u = nbr[t, k]
+            if u < 0 or u > t:
+                a, b = cells[t, (k + 1) % 3], cells[t, (k + 2) % 3]
+                edges[count, 0] = min(a, b)
+                edges[count, 1] = max(a, b)
+                fid[t, k] = count
+                count += 1
+            else:  # the lower-numbered neighbour numbered it: its facet facing t
+                for j in range(3):
+                    if nbr[u, j] == t:
+                        fid[t, k] = fid[u, j]
+    ce = np.empty((m, 3), dtype=np.int64)
+    for t in range(m):
+        # the pair (i, j) is the facet opposite the third vertex, 3 - i - j
+        ce[t, 0] = fid[t, 2]
+        ce[t, 1] = fid[t, 1]
+        ce[t, 2] = fid[t, 0]
+    return edges, ce

@@ -39,6 +39,7 @@ from .topology import (
     class_order,
     edge_cells,
     edge_list,
+    facet_edges,
     facet_neighbours,
     greedy_colouring,
     incidence,
@@ -399,6 +400,13 @@ class WorkingMesh:
         if not ok:
             raise AssertionError("the incidence is stale")
         return edges, ce
+
+    def edges_any_order(self) -> tuple[np.ndarray, np.ndarray]:
+        """``edges`` in an order of no meaning: for triangles from the neighbours, which
+        costs a fraction of the incidence and the sorted list."""
+        if self.dim == 2:
+            return facet_edges(self.cells, self.nbr)
+        return self.edges()
 
     def split_edges(self, edges: np.ndarray, s: float | np.ndarray = 0.5) -> np.ndarray:
         """Split each edge ab of ``edges`` (K, 2) at a + s (b - a), all at once: every cell

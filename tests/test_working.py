@@ -79,6 +79,11 @@ def check_all(wm: WorkingMesh, before: dict[int, float]) -> None:
     edges, ce = wm.edges()
     assert np.array_equal(edges, np.stack([keys // n, keys % n], axis=1))
     assert np.array_equal(ce, inv.reshape(lo.shape))
+    # in any order: the same edges, each cell's pairs the same edges
+    some, some_ce = wm.edges_any_order()
+    assert len(some) == len(edges)
+    assert np.array_equal(some[np.lexsort((some[:, 1], some[:, 0]))], edges)
+    assert np.array_equal(some[some_ce], edges[ce])
     after = measures(wm)
     for lab in before:
         assert after[lab] == pytest.approx(before[lab], rel=1e-12, abs=1e-14)
