@@ -488,26 +488,12 @@ def _long_edges(
         return np.zeros((0, 2), dtype=np.int64)
     edges, ce = wm.edges_any_order()
     length = refine.edge_lengths(wm.points, mets, edges)
-    long = length > LONG
-    cells = wm.cells
-    span = np.linalg.norm(wm.points[edges[:, 0]] - wm.points[edges[:, 1]], axis=1)
-    vol = signed_volumes(wm.points, cells)
-    flat = vol <= FLAT_CELL * span[ce].max(axis=1) ** wm.dim
-    if flat.any():
-        long[ce[flat].ravel()] = False
-    if outliers is not None and outliers.any():
-        # even where a nearly flat neighbour shares it: the error is in the outlier
-        rows = ce[outliers]
-        top = rows[np.arange(len(rows)), np.argmax(length[rows], axis=1)]
-        length[top], long[top] = np.inf, True
-    if not long.any():
-        return edges[:0]
-    lc = np.where(long[ce], length[ce], -1.0)
-    best = ce[np.arange(len(ce)), np.argmax(lc, axis=1)]
-    has = lc.max(axis=1) > 0
-    votes = np.bincount(best[has], minlength=len(edges))
-    cells_of = np.bincount(ce.ravel(), minlength=len(edges))
-    picked = _in_key_order(edges, np.flatnonzero(long & (votes == cells_of)))
+    none = np.zeros(0, dtype=bool)
+    ok = refine.bisection_votes(
+        wm.points, wm.cells, ce, length, length > LONG, signed_volumes(wm.points, wm.cells),
+        FLAT_CELL, none if outliers is None else outliers,
+    )  # fmt: skip
+    picked = _in_key_order(edges, np.flatnonzero(ok))
     if len(picked) > most:
         picked = _in_key_order(edges, picked[np.argsort(-length[picked], kind="stable")[:most]])
     return edges[picked]

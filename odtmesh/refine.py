@@ -1,4 +1,5 @@
-"""Compiled kernels of edge collapse (``WorkingMesh.collapse_edges``).
+"""Compiled kernels of edge collapse (``WorkingMesh.collapse_edges``) and of the choice
+of the edges a bisection pass splits (``bisection_votes``).
 
 A pass takes candidate edges, shortest first, and removes vertex b of each into its
 neighbour a when that keeps a valid mesh and the shape of what the mesh must keep:
@@ -24,6 +25,8 @@ decision changed.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -296,3 +299,55 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
                         cells[t, j] = a
         into[b] = a
     return dead, into
+
+
+@njit(cache=True)
+def bisection_votes(points, cells, ce, length, long, vol, flat_cell, outliers):
+    """The edges one pass of conforming bisection may split (``adaptation._long_edges``):
+    (E,) bool, the ``long`` edges (E,) that are the longest long edge of every cell
+    holding them (``ce`` (M, P): each cell's edges; the first of equal lengths in a
+    cell). Before the votes, in place: no edge of a nearly flat cell (``vol`` (M,) at most
+    ``flat_cell`` times its longest edge to the power d) is long, and the longest edge
+    of each ``outliers`` cell (M,) bool, or none given (empty)) is long and counts as
+    infinitely long (``length`` set to inf), even beside a flat cell."""
+    m, c = cells.shape
+    d = c - 1
+    p = ce.shape[1]
+    for t in range(m):
+        s = 0.0
+        for i in range(c):
+            for j in range(i + 1, c):
+                q = 0.0
+                for x in range(d):
+                    q += (points[cells[t, i], x] - points[cells[t, j], x]) ** 2
+                s = max(s, q)
+        if vol[t] <= flat_cell * math.sqrt(s) ** d:
+            for x in range(p):
+                long[ce[t, x]] = False
+    if outliers.shape[0]:
+        top = np.full(m, -1, dtype=np.int64)
+        for t in range(m):
+            if outliers[t]:
+                top[t] = ce[t, 0]
+                for x in range(1, p):
+                    if length[ce[t, x]] > length[top[t]]:
+                        top[t] = ce[t, x]
+        for t in range(m):
+            if top[t] >= 0:
+                length[top[t]] = np.inf
+                long[top[t]] = True
+    votes = np.zeros(length.shape[0], dtype=np.int64)
+    holders = np.zeros(length.shape[0], dtype=np.int64)
+    for t in range(m):
+        best = -1.0
+        pick = -1
+        for x in range(p):
+            e = ce[t, x]
+            holders[e] += 1
+            v = length[e] if long[e] else -1.0
+            if v > best:
+                best = v
+                pick = e
+        if best > 0.0:
+            votes[pick] += 1
+    return long & (votes == holders)

@@ -437,3 +437,28 @@ def facet_edges(cells, nbr):
         ce[t, 1] = fid[t, 1]
         ce[t, 2] = fid[t, 0]
     return edges, ce
+
+
+@njit(cache=True)
+def drop_cells(cells, nbr, cons, origin, m, dead):
+    """Remove the cells ``dead`` (m,) bool from the first m rows of the cell arrays, in
+    place, the others moving up in their order, their neighbours renumbered (-1 where
+    the neighbour went). Returns the new count and the renumbering (m,), -1 for a dead
+    cell."""
+    c = cells.shape[1]
+    renumber = np.empty(m, dtype=np.int64)
+    j = 0
+    for t in range(m):
+        renumber[t] = -1 if dead[t] else j
+        j += 0 if dead[t] else 1
+    for t in range(m):
+        r = renumber[t]
+        if r < 0:
+            continue
+        for k in range(c):
+            cells[r, k] = cells[t, k]
+            cons[r, k] = cons[t, k]
+            u = nbr[t, k]
+            nbr[r, k] = renumber[u] if u >= 0 else NONE
+        origin[r] = origin[t]
+    return j, renumber

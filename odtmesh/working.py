@@ -37,6 +37,7 @@ from .mesh import Mesh, constrained_facets, fixed_vertices
 from .simplex import signed_volumes
 from .topology import (
     class_order,
+    drop_cells,
     edge_cells,
     edge_list,
     facet_edges,
@@ -45,6 +46,7 @@ from .topology import (
     incidence,
     patch_neighbours,
     repair_colouring,
+    star_entries,
 )
 
 #: a split or collapse must leave every changed cell at least this fraction of the mean
@@ -482,15 +484,17 @@ class WorkingMesh:
         if not len(cand):
             return 0
         st = self.star()
-        cells = np.ascontiguousarray(self.cells).copy()
         mets = np.ascontiguousarray(metric, dtype=np.float64)
         dead, into = refine.collapse_pass(
-            self.points, cells, self.nbr, self.cons, self.labels, st.ptr, st.inc_t,
+            self.points, self.cells, self.nbr, self.cons, self.labels, st.ptr, st.inc_t,
             self.pinned, mets, cand, float(lmax), MIN_VOLUME_FRACTION, FLAT, float(floor_shape),
         )  # fmt: skip
         gone = np.flatnonzero(into >= 0)
         if not len(gone):
             return 0
+        # the cells that held a removed vertex (its star before) and their neighbours
+        held = st.inc_t[star_entries(st.ptr, gone)[1]]
+        region = np.concatenate([held, self.nbr[held].ravel()])
         if len(self.facets):
             f = self.facets
             on_edge = np.zeros(len(f), dtype=bool)
@@ -502,23 +506,12 @@ class WorkingMesh:
                 f = np.where(into[f] >= 0, into[f], f)
                 self.facets, self.facet_origin = f[~on_edge], self.facet_origin[~on_edge]
                 self.facets_edited = True
-        keep = ~dead
-        # the cells that held a removed vertex, and their neighbours, in the new order
-        changed = (into[self.cells] >= 0).any(axis=1)
-        renumber = np.cumsum(keep) - 1
-        renumber[dead] = -1
-        region = np.concatenate([np.flatnonzero(changed), self.nbr[changed].ravel()])
-        region = renumber[region[region >= 0]]
-        nbr = self.nbr[keep]
-        nbr = np.where(nbr >= 0, renumber[nbr], -1)
-        cons = self.cons[keep]
-        self._set_cells(cells[keep], self.origin[keep])
-        self._nbr[: self.m] = nbr
-        self._cons[: self.m] = cons
+        m, renumber = drop_cells(self._cells, self._nbr, self._cons, self._origin, self.m, dead)
+        self.m = int(m)
         self.alive[gone] = False
         self.moving[gone] = False
         self.col[gone] = -1
-        self._patch(region)
+        self._patch(renumber[region[region >= 0]])
         return int(len(gone))
 
     def removable(self) -> np.ndarray:
