@@ -9,6 +9,8 @@ repeats; each rank's peak resident memory). Printed as Markdown:
 
 - weak scaling: 2 ranks on 2N against 1 rank on N;
 - strong scaling: 2 ranks on 2N against 1 rank on 2N;
+  both with the single rank on all the cores (its kernels' threads) and, the usual
+  measure of scaling, confined to one core as each of the 2 ranks is (``taskset``);
 - each rank's peak memory against the serial command's on N, divided by P;
 - the error of the result against the serial command's.
 
@@ -43,9 +45,13 @@ def _mpiexec() -> str:
     return str(exe) if exe.exists() else "mpiexec"
 
 
-def run(args: list[str], ranks: int | None) -> tuple[float, list[int]]:
-    """Wall seconds and each process's peak memory (kB) of one odtmesh command."""
+def run(args: list[str], ranks: int | None, one_core: bool = False) -> tuple[float, list[int]]:
+    """Wall seconds and each process's peak memory (kB) of one odtmesh command;
+    ``one_core``: each rank confined to one core (``taskset``, as ``srun
+    --cpus-per-task=1`` would)."""
     cmd = [sys.executable, str(PEAK), *args]
+    if one_core:
+        cmd = ["taskset", "-c", "0", *cmd]
     if ranks is not None:
         cmd = [_mpiexec(), "-n", str(ranks), *cmd]
     env = dict(os.environ, ODTMESH_NO_COLOR="1")
@@ -108,11 +114,13 @@ def main() -> None:
                 )
         smooth = ["smooth", "-s", "odt1", "-n", str(args.sweeps), "-q"]
 
-        def timed(inp: Path, ranks: int | None, tag: str) -> tuple[float, list[int], float]:
+        def timed(
+            inp: Path, ranks: int | None, tag: str, one_core: bool = False
+        ) -> tuple[float, list[int], float]:
             out = d / (f"{tag}.pvtu" if ranks is not None else f"{tag}.vtu")
             log = d / f"{tag}.csv"
             runs = [
-                run([*smooth, str(inp), "-o", str(out), "--log", str(log)], ranks)
+                run([*smooth, str(inp), "-o", str(out), "--log", str(log)], ranks, one_core)
                 for _ in range(args.repeats)
             ]
             return statistics.median(r[0] for r in runs), runs[-1][1], last_error(log)
@@ -122,6 +130,10 @@ def main() -> None:
         two = timed(d / "square1_2.pvtu", 2, "two")
         four = timed(d / "square1_4.pvtu", 4, "four")
         one_big = timed(d / "square2_1.pvtu", 1, "one_big")
+        # the usual measure of scaling: every rank on one core (2 ranks on 2 cores get
+        # one each; the single rank is confined to one)
+        one_core = timed(d / "square1_1.pvtu", 1, "one_core", one_core=True)
+        one_core_big = timed(d / "square2_1.pvtu", 1, "one_core_big", one_core=True)
         two_big = timed(d / "square2_2.pvtu", 2, "two_big")
         serial_big = timed(files[2], None, "serial_big")
     base = serial[1][0]
@@ -141,6 +153,8 @@ def main() -> None:
         ("mpiexec, 4 pieces", four, n, 4, serial),
         ("serial `odtmesh smooth`", serial_big, 2 * n, 1, serial_big),
         ("mpiexec, 1 piece", one_big, 2 * n, 1, serial_big),
+        ("mpiexec, 1 piece, one core", one_core, n, 1, serial),
+        ("mpiexec, 1 piece, one core", one_core_big, 2 * n, 1, serial_big),
         ("mpiexec, 2 pieces", two_big, 2 * n, 2, serial_big),
     ]:
         peak = max(r[1]) / 1024
@@ -150,13 +164,15 @@ def main() -> None:
             f"| {name} | {verts:,} | {ranks} | {r[0]:.2f} | {peak:.0f} | {ratio:.2f} "
             f"| {rel:+.3f}% |"
         )
-    print(
-        f"\nweak scaling (2 ranks on 2N / 1 rank on N): {two_big[0] / one[0]:.2f} (target <= 1.3)"
-    )
-    print(
-        f"strong scaling (2 ranks on 2N / 1 rank on 2N): {two_big[0] / one_big[0]:.2f} "
-        f"(target <= 0.65)"
-    )
+    for what, base1, base2 in (
+        ("1 rank on all cores (threads)", one, one_big),
+        ("one core per rank", one_core, one_core_big),
+    ):
+        print(
+            f"\n{what}: weak scaling (2 ranks on 2N / 1 rank on N) {two_big[0] / base1[0]:.2f} "
+            f"(target <= 1.3); strong scaling (2 ranks on 2N / 1 rank on 2N) "
+            f"{two_big[0] / base2[0]:.2f} (target <= 0.65)"
+        )
 
 
 if __name__ == "__main__":

@@ -111,13 +111,16 @@ def _share_cores(local_ranks: int) -> None:
     (numba would start one thread per core on every rank), unless NUMBA_NUM_THREADS
     says otherwise. A rank with one core runs the serial builds of every kernel (the
     ahead-of-time ones where the install built them): a parallel build on one thread
-    only costs its compilation, numba's import and its memory."""
-    if "NUMBA_NUM_THREADS" in os.environ or local_ranks <= 1:
+    only costs its compilation, numba's import and its memory. So does a rank alone on
+    its node but confined to one core (``taskset``, ``srun --cpus-per-task=1``)."""
+    if "NUMBA_NUM_THREADS" in os.environ:
         return
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    share = (cores or 1) // local_ranks
+    share = (cores or 1) // max(local_ranks, 1)
     if share <= 1:
         compiled.PARALLEL_FROM = sys.maxsize
+        return
+    if local_ranks <= 1:
         return
     import numba
 

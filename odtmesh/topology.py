@@ -198,6 +198,23 @@ def _opposite_local(cells, t, k, u):
     return -1
 
 
+@njit(cache=True, inline="always")
+def _holds_facet(cells, t, k, s):
+    """Whether cell s holds every vertex of the facet k of cell t."""
+    c = cells.shape[1]
+    for j in range(c):
+        if j == k:
+            continue
+        w = cells[t, j]
+        hit = False
+        for q in range(c):
+            if cells[s, q] == w:
+                hit = True
+        if not hit:
+            return False
+    return True
+
+
 @njit(cache=True)
 def facet_neighbours(cells, n):
     """Neighbour across each local facet (M, d+1), -1 on the boundary.
@@ -217,22 +234,7 @@ def facet_neighbours(cells, n):
             other = NONE
             for e in range(ptr[v0], ptr[v0 + 1]):
                 s = inc_t[e]
-                if s == t:
-                    continue
-                # does s hold every vertex of the facet?
-                ok = True
-                for j in range(c):
-                    if j == k:
-                        continue
-                    w = cells[t, j]
-                    hit = False
-                    for q in range(c):
-                        if cells[s, q] == w:
-                            hit = True
-                    if not hit:
-                        ok = False
-                        break
-                if ok:
+                if s != t and _holds_facet(cells, t, k, s):
                     found += 1
                     other = s
             if found > 1:
@@ -242,23 +244,6 @@ def facet_neighbours(cells, n):
                 # the same facet seen from the other cell
                 nbr[other, _opposite_local(cells, t, k, other)] = t
     return nbr, -1, -1
-
-
-@njit(cache=True)
-def _holds_facet(cells, t, k, s):
-    """Whether cell s holds every vertex of the facet k of cell t."""
-    c = cells.shape[1]
-    for j in range(c):
-        if j == k:
-            continue
-        w = cells[t, j]
-        hit = False
-        for q in range(c):
-            if cells[s, q] == w:
-                hit = True
-        if not hit:
-            return False
-    return True
 
 
 @njit(cache=True)

@@ -560,8 +560,8 @@ def test_launcher_detection(monkeypatch):
 
 def test_a_rank_with_one_core_runs_the_serial_builds(monkeypatch):
     """Ranks sharing a node: with one core each, every kernel runs its serial build (no
-    one-thread parallel build, no numba import for it); alone on the node, nothing
-    changes."""
+    one-thread parallel build, no numba import for it); alone on the node with its cores,
+    nothing changes."""
     from odtmesh import compiled
 
     monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
@@ -571,3 +571,13 @@ def test_a_rank_with_one_core_runs_the_serial_builds(monkeypatch):
     assert compiled.PARALLEL_FROM == 2_000
     parallel._share_cores(2)
     assert compiled.PARALLEL_FROM > 10**15
+    # alone on the node but confined to one core (taskset): the serial builds too
+    monkeypatch.setattr(compiled, "PARALLEL_FROM", 2_000)
+    monkeypatch.setattr(parallel.os, "sched_getaffinity", lambda pid: {1}, raising=False)
+    parallel._share_cores(1)
+    assert compiled.PARALLEL_FROM > 10**15
+    # NUMBA_NUM_THREADS is the user's choice
+    monkeypatch.setattr(compiled, "PARALLEL_FROM", 2_000)
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    parallel._share_cores(4)
+    assert compiled.PARALLEL_FROM == 2_000
