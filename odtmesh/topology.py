@@ -198,7 +198,7 @@ def _opposite_local(cells, t, k, u):
     return -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _holds_facet(cells, t, k, s):
     """Whether cell s holds every vertex of the facet k of cell t."""
     c = cells.shape[1]
@@ -234,7 +234,23 @@ def facet_neighbours(cells, n):
             other = NONE
             for e in range(ptr[v0], ptr[v0 + 1]):
                 s = inc_t[e]
-                if s != t and _holds_facet(cells, t, k, s):
+                if s == t:
+                    continue
+                # does s hold every vertex of the facet? (_holds_facet written out: a
+                # call here costs a quarter of this function's time)
+                ok = True
+                for j in range(c):
+                    if j == k:
+                        continue
+                    w = cells[t, j]
+                    hit = False
+                    for q in range(c):
+                        if cells[s, q] == w:
+                            hit = True
+                    if not hit:
+                        ok = False
+                        break
+                if ok:
                     found += 1
                     other = s
             if found > 1:
