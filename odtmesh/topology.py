@@ -198,9 +198,10 @@ def _opposite_local(cells, t, k, u):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _holds_facet(cells, t, k, s):
-    """Whether cell s holds every vertex of the facet k of cell t."""
+    """Whether cell s holds every vertex of the facet k of cell t (inlined by numba: a
+    call in the neighbour searches' inner loop costs a quarter of their time)."""
     c = cells.shape[1]
     for j in range(c):
         if j == k:
@@ -234,23 +235,7 @@ def facet_neighbours(cells, n):
             other = NONE
             for e in range(ptr[v0], ptr[v0 + 1]):
                 s = inc_t[e]
-                if s == t:
-                    continue
-                # does s hold every vertex of the facet? (_holds_facet written out: a
-                # call here costs a quarter of this function's time)
-                ok = True
-                for j in range(c):
-                    if j == k:
-                        continue
-                    w = cells[t, j]
-                    hit = False
-                    for q in range(c):
-                        if cells[s, q] == w:
-                            hit = True
-                    if not hit:
-                        ok = False
-                        break
-                if ok:
+                if s != t and _holds_facet(cells, t, k, s):
                     found += 1
                     other = s
             if found > 1:
@@ -354,7 +339,6 @@ def edge_list(cells, ptr, inc_t, n):
                     while x > eptr[v] and edges[x - 1, 1] > w:
                         edges[x, 1] = edges[x - 1, 1]
                         x -= 1
-                    edges[x, 0] = v
                     edges[x, 1] = w
                     top += 1
     pairs = c * (c - 1) // 2
@@ -450,8 +434,11 @@ def drop_cells(cells, nbr, cons, origin, m, dead):
     renumber = np.empty(m, dtype=np.int64)
     j = 0
     for t in range(m):
-        renumber[t] = -1 if dead[t] else j
-        j += 0 if dead[t] else 1
+        if dead[t]:
+            renumber[t] = NONE
+        else:
+            renumber[t] = j
+            j += 1
     for t in range(m):
         r = renumber[t]
         if r < 0:
