@@ -311,36 +311,29 @@ def edge_list(cells, ptr, inc_t, n):
     incidence (``incidence``): the same as sorting the cells' vertex pairs, without the
     sort; and False if the incidence is not that of these cells."""
     m, c = cells.shape
-    mark = np.full(n, -1, dtype=np.int64)
+    # each vertex's higher neighbours (``adjacency``), sorted within the vertex
+    aptr, adj = adjacency(cells, n, ptr, inc_t)
     eptr = np.zeros(n + 1, dtype=np.int64)
     for v in range(n):
-        for e in range(ptr[v], ptr[v + 1]):
-            t = inc_t[e]
-            for q in range(c):
-                w = cells[t, q]
-                if w > v and mark[w] != v:
-                    mark[w] = v
-                    eptr[v + 1] += 1
-    for v in range(n):
-        eptr[v + 1] += eptr[v]
+        count = 0
+        for x in range(aptr[v], aptr[v + 1]):
+            if adj[x] > v:
+                count += 1
+        eptr[v + 1] = eptr[v] + count
     edges = np.empty((eptr[n], 2), dtype=np.int64)
-    mark[:] = -1
     for v in range(n):
         top = eptr[v]
-        for e in range(ptr[v], ptr[v + 1]):
-            t = inc_t[e]
-            for q in range(c):
-                w = cells[t, q]
-                if w > v and mark[w] != v:
-                    mark[w] = v
-                    # insertion keeps the group sorted (a handful of entries)
-                    edges[top, 0] = v
-                    x = top
-                    while x > eptr[v] and edges[x - 1, 1] > w:
-                        edges[x, 1] = edges[x - 1, 1]
-                        x -= 1
-                    edges[x, 1] = w
-                    top += 1
+        for y in range(aptr[v], aptr[v + 1]):
+            w = adj[y]
+            if w > v:
+                # insertion keeps the group sorted (a handful of entries)
+                edges[top, 0] = v
+                x = top
+                while x > eptr[v] and edges[x - 1, 1] > w:
+                    edges[x, 1] = edges[x - 1, 1]
+                    x -= 1
+                edges[x, 1] = w
+                top += 1
     pairs = c * (c - 1) // 2
     ce = np.empty((m, pairs), dtype=np.int64)
     for t in range(m):
