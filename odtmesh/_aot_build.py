@@ -1,8 +1,12 @@
-"""Build ``odtmesh._aot``: the functions of ``aot_signatures.txt`` compiled ahead of time
-by numba's AOT compiler (numba.pycc) for this machine's CPU, with a ``stamp()`` of the
-sources and the CPU (see ``odtmesh.compiled``). The install runs it (setup.py):
+"""Build the ahead-of-time modules (``odtmesh._aot1``, ``odtmesh._aot2``): the functions
+of ``aot_signatures.txt`` compiled by numba's AOT compiler (numba.pycc) for this
+machine's CPU, each module with a ``stamp()`` of the sources and the CPU (see
+``odtmesh.compiled``). The install runs it (setup.py):
 
-    python -m odtmesh._aot_build DIR     # writes DIR/_aot.<platform suffix>
+    python -m odtmesh._aot_build DIR     # writes DIR/_aot1.<suffix>, DIR/_aot2.<suffix>
+    python -m odtmesh._aot_build DIR _aot2    # one of them
+
+The modules are compiled side by side, one process each (numba compiles on one core).
 
 It needs numba and a C compiler (pycc compiles numba's small runtime and links the
 module); where either is missing the install goes on without it.
@@ -13,6 +17,7 @@ from __future__ import annotations
 import importlib
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -20,8 +25,8 @@ import warnings
 from pathlib import Path
 
 
-def build(directory: str | Path, verbose: bool = False) -> Path:
-    """Compile the module into ``directory``; returns its path."""
+def build(directory: str | Path, module: str = "_aot1", verbose: bool = False) -> Path:
+    """Compile the ahead-of-time module ``module`` into ``directory``; returns its path."""
     import llvmlite.binding as llvm
     import numba.core.types as nt
 
@@ -35,13 +40,15 @@ def build(directory: str | Path, verbose: bool = False) -> Path:
     _host_features()
     names = dict(vars(nt), bool=nt.boolean, none=nt.none)
     files, entries = compiled.read_signatures()
-    cc = CC("_aot")
+    cc = CC(module)
     cc.output_dir = str(directory)
     cc.target_cpu = llvm.get_host_cpu_name()
     cc.verbose = verbose
     for export, name, key, sig in entries:
-        module, qualname = name.split(":")
-        fn = importlib.import_module(module)
+        if compiled.aot_module(name) != module:
+            continue
+        source, qualname = name.split(":")
+        fn = importlib.import_module(source)
         for part in qualname.split("."):
             fn = getattr(fn, part)
         # exported as a call of numba's own build: pycc compiles an exported function
@@ -70,13 +77,30 @@ def _host_features() -> None:
 
 
 def main() -> None:
+    args = [a for a in sys.argv[1:] if a != "-v"]
+    directory = args[0] if args else "."
+    from odtmesh.compiled import AOT_MODULES
+
+    modules = args[1:] or list(AOT_MODULES)
+    t0 = time.perf_counter()
+    if len(modules) > 1:  # one process per module, side by side, each with its own cache
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        flags = ["-v"] * ("-v" in sys.argv)
+        command = [sys.executable, "-m", "odtmesh._aot_build", directory]
+        jobs = [subprocess.Popen([*command, m, *flags], env=env) for m in modules]
+        failed = [m for m, job in zip(modules, jobs) if job.wait() != 0]
+        if failed:
+            sys.exit(f"odtmesh: error: {', '.join(failed)} not built")
+        print(f"{directory}: {', '.join(modules)} built in {time.perf_counter() - t0:.0f} s")
+        return
     # numba compiles the callees: into a throwaway cache, not the sources' __pycache__
     cache = tempfile.mkdtemp(prefix="odtmesh-aot-")
     os.environ.setdefault("NUMBA_CACHE_DIR", cache)
-    t0 = time.perf_counter()
-    path = build(sys.argv[1] if len(sys.argv) > 1 else ".", verbose="-v" in sys.argv)
+    try:
+        path = build(directory, modules[0], verbose="-v" in sys.argv)
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
     print(f"{path}: built in {time.perf_counter() - t0:.0f} s")
-    shutil.rmtree(cache, ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -7,9 +7,9 @@ imported, until a function is first called:
 
 - **Ahead of time.** ``pip install`` compiles the serial builds of the functions that
   ``odtmesh smooth`` and ``odtmesh quality`` call (the signatures listed in
-  ``aot_signatures.txt``) into one extension module, ``odtmesh._aot``, with numba's AOT
+  ``aot_signatures.txt``) into extension modules (``AOT_MODULES``) with numba's AOT
   compiler, for the installing machine's CPU (see ``_aot_build``). A call whose argument
-  types match one of its functions runs it: no numba import, no compilation, no cache. The
+  types match one of its functions runs it: no numba import, no compilation, no cache. A
   module is used only if it was built from the sources on disk (a stamp of their
   contents) on a CPU of the same kind; where the install could not build it (no C
   compiler), everything is compiled on first use as below. ODTMESH_AOT=0 turns it off.
@@ -224,8 +224,25 @@ def _key(a: Any) -> Any:
 # -- the ahead-of-time module -------------------------------------------------------------
 
 _table: dict | None = None
-#: why the table is empty: "" (it is not), "off", "missing" or "stale"
+#: why the table is incomplete: "" (it is not), "off", "missing" or "stale"
 _status = ""
+
+#: the ahead-of-time build's two extension modules, compiled side by side at install (one
+#: process each, about equal times): the tetrahedral kernels and the CVT sweeps, which
+#: share few callees with the rest, and everything else
+AOT_MODULES = ("_aot1", "_aot2")
+_SECOND = (
+    "odtmesh.flips3d:",
+    "odtmesh.slivers:",
+    "odtmesh.stats:dihedral_stats",
+    "odtmesh.stats:min_dihedral_cos",
+    "odtmesh.smoothers.cvt:",
+)
+
+
+def aot_module(name: str) -> str:
+    """The ahead-of-time module that holds the function ``module:qualname``."""
+    return "_aot2" if name.startswith(_SECOND) else "_aot1"
 
 
 def read_signatures() -> tuple[list[str], list[tuple[str, str, Any, str]]]:
@@ -273,38 +290,45 @@ def cpu_kind() -> str:
 
 
 def aot_table() -> dict:
-    """``module:qualname`` -> {argument key: function} of the ahead-of-time module, empty
-    where there is none, it is switched off (ODTMESH_AOT=0) or it was built from other
-    sources or for another CPU (``aot_status`` says which)."""
+    """``module:qualname`` -> {argument key: function} of the ahead-of-time modules:
+    those that the install built from the sources on disk for this kind of CPU; empty
+    where it is switched off (ODTMESH_AOT=0). ``aot_status`` says why a module is not
+    used."""
     global _table, _status
     if _table is None:
         _table = {}
         if os.environ.get("ODTMESH_AOT", "1") == "0":
             _status = "off"
             return _table
-        try:
-            from . import _aot  # type: ignore[attr-defined]
-        except ImportError:
-            _status = "missing"
-            return _table
-        try:
-            files, entries = read_signatures()
-            current = _aot.stamp() == source_stamp(files)
-        except (OSError, AttributeError, ValueError):
-            current = False
-        if not current:
-            _status = "stale"
-            return _table
+        import importlib
+
+        files, entries = read_signatures()
+        stamp = source_stamp(files)
+        usable = {}
+        for name in AOT_MODULES:
+            try:
+                module = importlib.import_module(f"{__package__}.{name}")
+            except ImportError:
+                _status = _status or "missing"
+                continue
+            try:
+                current = module.stamp() == stamp
+            except (AttributeError, ValueError):
+                current = False
+            if current:
+                usable[name] = module
+            else:
+                _status = "stale"
         for export, name, key, _sig in entries:
-            fn = getattr(_aot, export, None)
+            fn = getattr(usable.get(aot_module(name)), export, None)
             if fn is not None:
                 _table.setdefault(name, {})[key] = fn
     return _table
 
 
 def aot_status() -> str:
-    """ "ok", or why no function is built ahead of time: "off" (ODTMESH_AOT=0), "missing"
-    (the install did not build ``odtmesh._aot``) or "stale" (built from other sources or
-    for another CPU; ``pip install -e .`` rebuilds it)."""
+    """ "ok", or why some or all functions are not run ahead of time: "off"
+    (ODTMESH_AOT=0), "missing" (the install did not build the modules) or "stale" (one
+    was built from other sources or for another CPU; ``pip install -e .`` rebuilds it)."""
     aot_table()
     return _status or "ok"

@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -162,9 +163,12 @@ def test_an_ahead_of_time_build_is_used_only_if_built_from_these_sources(monkeyp
     pts, cells = paper_square(3)
     args = (pts, cells.astype(np.int64), np.array([2.0 * np.eye(2)]))
     assert compiled.type_key(args) == key
+    assert compiled.aot_module(stats.quadratic_error.name) == "_aot1"
     fake = SimpleNamespace(stamp=lambda: compiled.source_stamp(files), **{export: lambda *a: -1.0})
-    monkeypatch.setitem(sys.modules, "odtmesh._aot", fake)
-    monkeypatch.setattr(odtmesh, "_aot", fake, raising=False)
+    other = SimpleNamespace(stamp=lambda: compiled.source_stamp(files))
+    for name, module in (("_aot1", fake), ("_aot2", other)):
+        monkeypatch.setitem(sys.modules, f"odtmesh.{name}", module)
+        monkeypatch.setattr(odtmesh, name, module, raising=False)
     _reset_table(monkeypatch)
     assert stats.quadratic_error(*args) == -1.0
     assert compiled.aot_status() == "ok"
@@ -178,11 +182,35 @@ def test_an_ahead_of_time_build_is_used_only_if_built_from_these_sources(monkeyp
     _reset_table(monkeypatch)
     assert stats.quadratic_error(*args) == exact
     assert compiled.aot_status() == "stale"
+    # the other module out of date: this one still serves its calls
     fake.stamp = lambda: compiled.source_stamp(files)
+    other.stamp = lambda: compiled.source_stamp(files) + 1
+    _reset_table(monkeypatch)
+    assert stats.quadratic_error(*args) == -1.0
+    assert compiled.aot_status() == "stale"
+    other.stamp = lambda: compiled.source_stamp(files)
     monkeypatch.setenv("ODTMESH_AOT", "0")
     _reset_table(monkeypatch)
     assert stats.quadratic_error(*args) == exact
     assert compiled.aot_status() == "off"
+
+
+def test_the_install_builds_every_ahead_of_time_module():
+    """setup.py declares the modules that odtmesh.compiled loads, and each listed
+    function is in one of them; the tetrahedral kernels are built beside the rest."""
+    import ast
+
+    text = (Path(__file__).resolve().parent.parent / "setup.py").read_text()
+    declared = next(
+        node.value for node in ast.parse(text).body
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "MODULES"
+    )  # fmt: skip
+    assert ast.literal_eval(declared) == compiled.AOT_MODULES
+    _files, entries = compiled.read_signatures()
+    parts = {compiled.aot_module(name) for _e, name, _k, _s in entries}
+    assert parts == set(compiled.AOT_MODULES)
+    assert compiled.aot_module("odtmesh.flips3d:_flip") == "_aot2"
+    assert compiled.aot_module("odtmesh.flips:_lawson") == "_aot1"
 
 
 def test_the_signature_list_names_compiled_functions():
