@@ -29,6 +29,12 @@ Each cycle:
    than COLLAPSE_LONG, no cell's shape in the metric worse than min(SHAPE_FLOOR, the
    worst of the star before), constrained vertices only along one straight line or
    plane between the same two materials, pinned vertices never);
+   then, for a vertex count, once the mesh is near a unit mesh (KAPPA_BAND) but its
+   count is off the goal by more than half of COUNT_TOLERANCE, the longest edges longer
+   than 1 are split (the shortest shorter than 1 collapsed) to make up the difference: a
+   new scale of the metric moves few edges out of [SHORT, LONG], and without this the
+   count crept towards the goal by a fraction of a percent a cycle (kappa is measured on
+   the count before these, so the next scale makes the count by itself);
 3. **flips** by the interpolation error of f and ``sweeps`` ODT sweeps, each followed by
    flips (``odtmesh.driver``), moving the vertices to where the error of f is smallest.
    Tetrahedral flips are guarded by the mean ratio in the target metric (SHAPE_FLOOR)
@@ -39,7 +45,8 @@ Each cycle:
    (``_flip_shapes``, at a small cost in error: SHAPE_BUDGET).
 
 The adaptation stops when the vertex count (or the error) is on target and a cycle
-splits and collapses little, else after ``cycles`` cycles.
+splits and collapses little (QUIET) or leaves the error where it was (STALL), else after
+``cycles`` cycles.
 """
 
 from __future__ import annotations
@@ -101,6 +108,11 @@ KAPPA_GAIN = {2: 0.0, 3: 0.5}
 COUNT_TOLERANCE = 0.015
 #: a cycle that splits and collapses at most this fraction of the vertices changes little
 QUIET = 0.05
+#: ... as does one whose error moved by at most this fraction of the cycle's before: on
+#: an anisotropic layer the splits and collapses settle at several percent per cycle
+#: each, balancing, with the error flat (the paper's layer at 4000 vertices: 9% of the
+#: vertices a cycle, the error within 0.5% from the fourth cycle to the twentieth)
+STALL = 0.01
 #: flips and moves never make a cell's smallest angle (triangles: in the metric of f;
 #: tetrahedra: dihedral) smaller than min(this, the angle before, in degrees), nor
 #: smaller than the input's worst where that is larger (the driver's angle guard)
@@ -170,8 +182,8 @@ class AdaptResult:
 
     mesh: Mesh
     records: list[CycleRecord]
-    #: "converged" (on target, little changing), "cycles" (the limit reached: the target
-    #: is named in ``stop_detail``), "callback"
+    #: "converged" (on target, little changing or the error flat), "cycles" (the limit
+    #: reached: the target is named in ``stop_detail``), "callback"
     stop_reason: str
     stop_detail: str = ""
     info: dict[str, Any] = field(default_factory=dict)
@@ -256,29 +268,29 @@ def adapt(
         stop = "callback"
     for cycle in range(1, cycles + 1 if stop != "callback" else 1):
         t0 = time.perf_counter()
-        mets = scale * h
-        n_split = n_flip = 0
         fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
-        outliers = _outliers(cell_err)
-        for _ in range(SPLIT_PASSES):
-            picked = _long_edges(wm, mets, int(OVERSHOOT * goal) - len(wm.points), outliers)
-            outliers = None
-            if not len(picked):
-                break
-            new = wm.split_edges(picked)
-            h = np.concatenate([h, target.tensors(wm.points[new])])
-            mets = scale * h
-            n_split += len(new)
-            fd = _extend(fd, metric, wm.points[new])
-            n_flip += _flip(wm, fd, mets)
-        n_coll = 0
-        for _ in range(COLLAPSE_PASSES):
-            cand = _short_edges(wm, mets)
-            done = (wm.collapse_edges(cand, mets, COLLAPSE_LONG[dim], SHAPE_FLOOR[dim])
-                    if len(cand) else 0)  # fmt: skip
-            n_coll += done
-            if not done:
-                break
+        most = int(OVERSHOOT * goal) - len(wm.points)
+        h, fd, n_split, n_flip = _split_passes(
+            wm, target, metric, scale, h, fd, most, LONG, _outliers(cell_err)
+        )
+        n_coll = _collapse_passes(wm, scale * h, None, SHORT)
+        # a mesh near its unit mesh but off the count: the metric's new scale moves few
+        # edges out of [SHORT, LONG], so the count would creep; the longest (shortest)
+        # edges within it make up the difference (what kappa measures below is the count
+        # before them: the scale then makes the next cycle's count of itself)
+        forced = 0
+        if error is None and records[-1].in_band >= KAPPA_BAND:
+            n_alive = int(wm.alive.sum())
+            off = goal - n_alive
+            if abs(off) > COUNT_TOLERANCE / 2 * goal:
+                if off > 0:
+                    h, fd, more, flips = _split_passes(
+                        wm, target, metric, scale, h, fd, off, 1.0, None
+                    )
+                    n_split, n_flip = n_split + more, n_flip + flips
+                else:
+                    n_coll += _collapse_passes(wm, scale * h, -off, 1.0)
+                forced = int(wm.alive.sum()) - n_alive
         alive = wm.alive.copy()
         wm.drop_removed()
         h = h[alive][wm.reorder()]
@@ -301,7 +313,7 @@ def adapt(
             break
         # the unit mesh's count per unit of integral, as this cycle made it (once the
         # mesh is near a unit mesh: during the first refinements it is not)
-        measured = n_now / (scale ** (dim / 2.0) * density)
+        measured = (n_now - forced) / (scale ** (dim / 2.0) * density)
         gain = KAPPA_GAIN[dim]
         if gain:
             kappa = kappa ** (1.0 - gain) * measured**gain
@@ -313,7 +325,8 @@ def adapt(
         else:
             on_target = abs(n_now - goal) <= COUNT_TOLERANCE * goal
         scale = (goal / (kappa * density)) ** (2.0 / dim)
-        if on_target and n_split + n_coll <= QUIET * n_now:
+        stalled = abs(err - records[-2].error) <= STALL * records[-2].error
+        if on_target and (n_split + n_coll <= QUIET * n_now or stalled):
             stop = "converged"
             break
     if stop == "cycles":
@@ -477,12 +490,61 @@ def _outliers(cell_err: np.ndarray | None) -> np.ndarray | None:
     return cell_err > OUTLIER * cell_err.mean()
 
 
+def _split_passes(
+    wm: WorkingMesh,
+    target: _Target,
+    metric: Metric,
+    scale: float,
+    h: np.ndarray,
+    fd: FlipData,
+    most: int,
+    longer: float,
+    outliers: np.ndarray | None,
+) -> tuple[np.ndarray, FlipData, int, int]:
+    """Passes of splits (``_long_edges``), each followed by flips, until none is left or
+    ``most`` vertices are new: (the tensors and flip data with the new vertices', the
+    vertices made, the flips)."""
+    made = flips = 0
+    for _ in range(SPLIT_PASSES):
+        picked = _long_edges(wm, scale * h, most - made, outliers, longer)
+        outliers = None
+        if not len(picked):
+            break
+        new = wm.split_edges(picked)
+        h = np.concatenate([h, target.tensors(wm.points[new])])
+        made += len(new)
+        fd = _extend(fd, metric, wm.points[new])
+        flips += _flip(wm, fd, scale * h)
+    return h, fd, made, flips
+
+
+def _collapse_passes(wm: WorkingMesh, mets: np.ndarray, most: int | None, shorter: float) -> int:
+    """Passes of collapses of the edges shorter than ``shorter`` (``_short_edges``), at
+    most ``most`` (None: all that pass); the number of vertices removed."""
+    removed = 0
+    dim = wm.dim
+    for _ in range(COLLAPSE_PASSES):
+        cand = _short_edges(wm, mets, shorter)
+        if most is not None:
+            cand = cand[: 2 * (most - removed)]  # both directions of each edge
+        done = (wm.collapse_edges(cand, mets, COLLAPSE_LONG[dim], SHAPE_FLOOR[dim])
+                if len(cand) else 0)  # fmt: skip
+        removed += done
+        if not done:
+            break
+    return removed
+
+
 def _long_edges(
-    wm: WorkingMesh, mets: np.ndarray, most: int, outliers: np.ndarray | None = None
+    wm: WorkingMesh,
+    mets: np.ndarray,
+    most: int,
+    outliers: np.ndarray | None = None,
+    longer: float = LONG,
 ) -> np.ndarray:
-    """The edges of one pass of conforming bisection: those longer than LONG that are
-    the longest long edge of every cell holding them (and of no nearly flat cell), the
-    longest edge of each ``outliers`` cell counted as longer than all; of these the
+    """The edges of one pass of conforming bisection: those longer than ``longer`` that
+    are the longest long edge of every cell holding them (and of no nearly flat cell),
+    the longest edge of each ``outliers`` cell counted as longer than all; of these the
     ``most`` longest."""
     if most <= 0:
         return np.zeros((0, 2), dtype=np.int64)
@@ -490,7 +552,7 @@ def _long_edges(
     length = refine.edge_lengths(wm.points, mets, edges)
     none = np.zeros(0, dtype=bool)
     ok = refine.bisection_votes(
-        wm.points, wm.cells, ce, length, length > LONG, signed_volumes(wm.points, wm.cells),
+        wm.points, wm.cells, ce, length, length > longer, signed_volumes(wm.points, wm.cells),
         FLAT_CELL, none if outliers is None else outliers,
     )  # fmt: skip
     picked = _in_key_order(edges, np.flatnonzero(ok))
@@ -506,13 +568,13 @@ def _in_key_order(edges: np.ndarray, which: np.ndarray) -> np.ndarray:
     return which[np.lexsort((e[:, 1], e[:, 0]))]
 
 
-def _short_edges(wm: WorkingMesh, mets: np.ndarray) -> np.ndarray:
+def _short_edges(wm: WorkingMesh, mets: np.ndarray, shorter: float = SHORT) -> np.ndarray:
     """Collapse candidates (b, a), shortest edge first, both directions of each: the
-    edges shorter than SHORT and, for tetrahedra, the shortest edge of each cell whose
-    mean ratio in the metric is below BAD_SHAPE."""
+    edges shorter than ``shorter`` and, for tetrahedra, the shortest edge of each cell
+    whose mean ratio in the metric is below BAD_SHAPE."""
     edges, ce = wm.edges_any_order()
     length = refine.edge_lengths(wm.points, mets, edges)
-    pick = length < SHORT
+    pick = length < shorter
     if wm.dim == 3 and BAD_SHAPE > 0:
         bad = refine.mean_ratios(wm.points, mets, wm.cells) < BAD_SHAPE
         rows = ce[bad]

@@ -94,6 +94,27 @@ def test_an_anisotropic_layer_gets_its_vertices_in_the_layer():
     assert res.records[-1].error < res.records[0].error / 10
 
 
+#: the paper's third example: the layer of width 1e-3 about the circle of radius 1/2
+#: around (-0.1, -0.1)
+PAPER_LAYER = "exp(-((sqrt((x+0.1)^2+(y+0.1)^2)-0.5)/0.001)^2) + 0.5*((x+0.1)^2+(y+0.1)^2)"
+
+
+def test_the_paper_layer_lands_on_the_count_in_a_few_cycles():
+    """Near its unit mesh, a count a few percent off is made up within the cycle instead
+    of creeping back over many (it took 20 cycles, ending 0.65% off); then, with the
+    splits and collapses balancing at about 9% of the vertices a cycle, a flat error
+    stops it."""
+    res = adapt(odtmesh.read(SQUARE), "expr:" + PAPER_LAYER, vertices=4000)
+    cyc = [r for r in res.records if r.stage == "cycle"]
+    assert res.stop_reason == "converged" and len(cyc) <= 8
+    assert abs(len(res.mesh.points) - 4000) <= 0.0075 * 4000
+    # it stopped on a flat error, not on a quiet cycle
+    assert cyc[-1].split + cyc[-1].collapsed > 0.05 * cyc[-1].vertices
+    assert abs(cyc[-1].error - cyc[-2].error) <= 0.01 * cyc[-2].error
+    assert signed_volumes(np.asarray(res.mesh.points), np.asarray(res.mesh.cells)).min() > 0
+    assert res.records[-1].error < res.records[0].error / 20
+
+
 def test_tetrahedra_are_adapted_within_the_cube():
     mesh = grid_mesh(3, 4, 5, jitter=0.2)
     flat = odtmesh.Mesh(mesh.points, mesh.cells)  # one material
