@@ -218,9 +218,14 @@ class Function:
 
 Program = Callable[[np.ndarray], list[np.ndarray]]
 
+#: points per block of a program's evaluation: every common subexpression is an array
+#: of this many values, whatever the number of points (the values are the same)
+BLOCK = 1 << 15
+
 
 def _program(exprs: list, names: tuple[str, ...]) -> Program:
-    """Evaluate ``exprs`` on arrays of points, their common subexpressions once."""
+    """Evaluate ``exprs`` on arrays of points, their common subexpressions once, in
+    blocks of BLOCK points."""
     sp = _sympy()
     subs, reduced = sp.cse(exprs)
     steps = [(str(s), _compile_node(e, names)) for s, e in subs]
@@ -228,10 +233,15 @@ def _program(exprs: list, names: tuple[str, ...]) -> Program:
 
     def run(points: np.ndarray) -> list[np.ndarray]:
         n = len(points)
-        env = {c: points[:, j] for j, c in enumerate(names)}
+        result = [np.empty(n) for _ in outs]
         with np.errstate(all="ignore"):
-            for name, fn in steps:
-                env[name] = fn(env)
-            return [np.broadcast_to(np.asarray(f(env), dtype=float), (n,)).copy() for f in outs]
+            for lo in range(0, n, BLOCK):
+                block = points[lo : lo + BLOCK]
+                env = {c: block[:, j] for j, c in enumerate(names)}
+                for name, fn in steps:
+                    env[name] = fn(env)
+                for out, f in zip(result, outs):
+                    out[lo : lo + len(block)] = f(env)
+        return result
 
     return run

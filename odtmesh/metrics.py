@@ -92,19 +92,43 @@ class FlipData:
         )
 
 
+#: matrices per block of ``usable`` (its temporaries are this size, not the input's)
+BLOCK = 1 << 15
+
+
 def usable(h: np.ndarray, floor: float, lp: float | None = None) -> np.ndarray:
     """|H| with eigenvalues at least ``floor`` times the largest (and 1e-12 of the largest
-    over all H), optionally scaled for the L^p norm: det(H)^(-1/(2p+n)) H (eq. 3)."""
+    over all H), optionally scaled for the L^p norm: det(H)^(-1/(2p+n)) H (eq. 3). An H
+    that is not finite (f singular there: the apex of sqrt(x^2 + y^2), say) is taken
+    as the largest eigenvalue over all H times the identity, the finest metric there is."""
     n = h.shape[-1]
-    h = 0.5 * (h + np.swapaxes(h, -1, -2))
-    w, v = np.linalg.eigh(h)
+    flat = h.reshape(-1, n, n)
+    w = np.empty(flat.shape[:2])
+    v = np.empty(flat.shape)
+    singular = ~np.isfinite(flat).all(axis=(1, 2))
+    for lo in range(0, len(flat), BLOCK):
+        part = flat[lo : lo + BLOCK]
+        bad = singular[lo : lo + BLOCK]
+        if bad.any():
+            part = np.where(bad[:, None, None], 0.0, part)
+        w[lo : lo + BLOCK], v[lo : lo + BLOCK] = np.linalg.eigh(
+            0.5 * (part + np.swapaxes(part, -1, -2))
+        )
     a = np.abs(w)
-    top = a.max(axis=-1, keepdims=True)
     overall = float(a.max()) if a.size else 0.0
+    if singular.any():
+        if singular.all():
+            raise MetricError("the Hessian of f is not finite at any point where it is needed")
+        a[singular] = overall
+        v[singular] = np.eye(n)
+    top = a.max(axis=-1, keepdims=True)
     a = np.maximum(a, np.maximum(floor * top, max(1e-12 * overall, 1e-300)))
     if lp is not None:
         a = a * np.prod(a, axis=-1, keepdims=True) ** (-1.0 / (2 * lp + n))
-    return (v * a[..., None, :]) @ np.swapaxes(v, -1, -2)
+    for lo in range(0, len(flat), BLOCK):  # V diag(a) V^T, into V's own memory
+        part = v[lo : lo + BLOCK]
+        part[...] = (part * a[lo : lo + BLOCK, None, :]) @ np.swapaxes(part, -1, -2)
+    return v.reshape(h.shape)
 
 
 def _patch_average(cells: np.ndarray, vol: np.ndarray, cell_h: np.ndarray, n: int) -> np.ndarray:
@@ -175,8 +199,9 @@ class Expression(Variable):
 
     def flip_data(self, points, cells, ids=None) -> FlipData:
         h = self.fn.hessians(points)
-        ev = np.linalg.eigvalsh(0.5 * (h + np.swapaxes(h, -1, -2)))
-        convex = np.all(ev >= 0, axis=1)
+        finite = np.isfinite(h).all(axis=(1, 2))
+        sym = np.where(finite[:, None, None], 0.5 * (h + np.swapaxes(h, -1, -2)), 0.0)
+        convex = np.all(np.linalg.eigvalsh(sym) >= 0, axis=1) & finite
         return FlipData(usable(h, self.floor, self.lp), self.fn.values(points), convex)
 
     def cell_errors(self, points, cells) -> np.ndarray:

@@ -157,6 +157,70 @@ def test_usable_hessian_floor_and_lp():
     assert np.allclose(v[0], np.diag([4.0, 1.0]) * 4 ** (-0.25))
 
 
+def test_usable_is_the_same_in_blocks_and_takes_a_singular_hessian_as_the_finest(monkeypatch):
+    """The blocks of ``usable`` (its memory bound) leave every value as one pass gives it
+    (the floor 1e-12 of the largest over all H included); an H that is not finite (f
+    singular at that point) becomes the largest eigenvalue over all H times I."""
+    rng = np.random.default_rng(5)
+    h = rng.normal(size=(1001, 2, 2))
+    h[7] *= 1e-14  # below 1e-12 of the largest over all: the overall floor decides
+    whole = metrics.usable(h, 1e-3, 1.0)
+    monkeypatch.setattr(metrics, "BLOCK", 64)
+    assert np.array_equal(metrics.usable(h, 1e-3, 1.0), whole)
+    top = np.abs(np.linalg.eigvalsh(0.5 * (h + np.swapaxes(h, 1, 2)))).max()
+    assert np.allclose(np.linalg.eigvalsh(metrics.usable(h, 1e-3)[7]), 1e-12 * top, rtol=1e-9)
+    bad = h.copy()
+    bad[3, 0, 1] = bad[3, 1, 0] = np.inf
+    bad[900, 1, 1] = np.nan
+    got = metrics.usable(bad, 1e-3)
+    assert np.allclose(got[[3, 900]], top * np.eye(2))
+    keep = np.setdiff1d(np.arange(len(h)), [3, 900])
+    assert np.array_equal(got[keep], metrics.usable(h, 1e-3)[keep])
+    with pytest.raises(metrics.MetricError, match="not finite"):
+        metrics.usable(np.full((4, 2, 2), np.nan), 1e-3)
+
+
+def test_an_expression_gives_the_same_values_in_blocks(monkeypatch):
+    """f and its Hessian are evaluated in blocks of points (their temporaries bounded):
+    the values are those of one pass over all points, constants and 3D included."""
+    from odtmesh import expr
+
+    rng = np.random.default_rng(2)
+    cases = [("exp(-((sqrt(x^2+y^2)-0.5)/0.01)^2) + x*y^3", 2), ("x^2 + 3", 2),
+             ("sin(3*x)*exp(y*z) + sqrt(1+x^2+z^2)", 3)]  # fmt: skip
+    for text, dim in cases:
+        f = Function(text, dim)
+        pts = rng.uniform(-1.0, 1.0, (5003, dim))
+        whole = f.values(pts), f.hessians(pts)
+        monkeypatch.setattr(expr, "BLOCK", 100)
+        assert np.array_equal(f.values(pts), whole[0]), text
+        assert np.array_equal(f.hessians(pts), whole[1]), text
+        assert f.values(pts[:0]).shape == (0,) and f.hessians(pts[:0]).shape == (0, dim, dim)
+        monkeypatch.undo()
+
+
+def test_a_new_vertex_where_the_hessian_is_singular_gets_the_finest_metric():
+    """f = |x - c| (a cone: its Hessian is infinite at the apex c). At an input vertex
+    such an f is refused upfront; a vertex that a split puts on c (a midpoint: it
+    happens) gets the finest tensor of the others, and the flips take f as not convex
+    there, instead of the eigensolver failing."""
+    from odtmesh.adaptation import _Target
+
+    cone = "expr:sqrt((x-0.375)^2+(y-0.375)^2)"
+    metric = metrics.parse_metric(cone, 2)
+    pts = np.array([[0.375, 0.375], [0.1, 0.2], [0.9, 0.4], [0.5, 0.5]])
+    h = _Target(metric, metrics.HESSIAN_FLOOR, 1.0).tensors(pts)
+    assert np.isfinite(h).all()
+    # top I, top the largest |eigenvalue| of the others' Hessians, then eq. (3) with p = 1,
+    # n = 2: det(top I)^(-1/4) top I = sqrt(top) I
+    top = np.abs(np.linalg.eigvalsh(metric.fn.hessians(pts[1:]))).max()
+    assert np.allclose(h[0], np.sqrt(top) * np.eye(2), rtol=1e-12)
+    fd = metric.flip_data(pts, None)
+    assert not fd.convex[0] and np.isfinite(fd.hessians).all()
+    with pytest.raises(metrics.MetricError, match="not finite at vertex"):
+        metrics.parse_metric(cone, 2, odtmesh.Mesh(pts[[0, 1, 2]], np.array([[0, 1, 2]])))
+
+
 def layer_case(width, n_interior=1424):
     pts, cells = paper_square(30, per_side=20, interior=n_interior)
     return pts, cells, LAYER.format(w=width)
