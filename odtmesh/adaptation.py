@@ -505,16 +505,18 @@ def _split_passes(
     ``most`` vertices are new: (the tensors and flip data with the new vertices', the
     vertices made, the flips)."""
     made = flips = 0
+    mets = scale * h
     for _ in range(SPLIT_PASSES):
-        picked = _long_edges(wm, scale * h, most - made, outliers, longer)
+        picked = _long_edges(wm, mets, most - made, outliers, longer)
         outliers = None
         if not len(picked):
             break
         new = wm.split_edges(picked)
         h = np.concatenate([h, target.tensors(wm.points[new])])
+        mets = scale * h
         made += len(new)
         fd = _extend(fd, metric, wm.points[new])
-        flips += _flip(wm, fd, scale * h)
+        flips += _flip(wm, fd, mets)
     return h, fd, made, flips
 
 
