@@ -200,8 +200,9 @@ class Expression(Variable):
     def flip_data(self, points, cells, ids=None) -> FlipData:
         h = self.fn.hessians(points)
         finite = np.isfinite(h).all(axis=(1, 2))
-        sym = np.where(finite[:, None, None], 0.5 * (h + np.swapaxes(h, -1, -2)), 0.0)
-        convex = np.all(np.linalg.eigvalsh(sym) >= 0, axis=1) & finite
+        g = np.where(finite[:, None, None], h, 0.0)  # before the sum: inf - inf warns
+        convex = np.all(np.linalg.eigvalsh(0.5 * (g + np.swapaxes(g, -1, -2))) >= 0, axis=1)
+        convex &= finite
         return FlipData(usable(h, self.floor, self.lp), self.fn.values(points), convex)
 
     def cell_errors(self, points, cells) -> np.ndarray:

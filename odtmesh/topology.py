@@ -311,7 +311,7 @@ def edge_list(cells, ptr, inc_t, n):
     incidence (``incidence``): the same as sorting the cells' vertex pairs, without the
     sort; and False if the incidence is not that of these cells."""
     m, c = cells.shape
-    # each vertex's higher neighbours (``adjacency``), sorted within the vertex
+    # each vertex's neighbours (``adjacency``, in no order); its edges go to the higher ones
     aptr, adj = adjacency(cells, n, ptr, inc_t)
     eptr = np.zeros(n + 1, dtype=np.int64)
     for v in range(n):
