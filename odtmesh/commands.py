@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -339,7 +340,7 @@ def smooth(
                 if outcome is not None and not quiet:
                     console.print(summary_table(outcome.records, outcome.info, f"{inp} -> {out}"))
                 continue
-            result = _smooth_one(
+            result, shape_in = _smooth_one(
                 inp, out, log, options, console, quiet, no_timings, fix_tags, material
             )
         except OdtmeshError as exc:
@@ -361,13 +362,7 @@ def smooth(
                 soft_wrap=True,
             )
         else:
-            from .report_quality import assess
-
-            iso_metric = parse_metric("iso", result.mesh.dim)
-            shapes = [
-                assess(np.asarray(m.points), np.asarray(m.cells), iso_metric, [])
-                for m in (result.input, result.mesh)
-            ]
+            shapes = [shape_in, _shape(result.mesh)]
             console.print(summary_table(result.records, info, f"{inp} -> {out}", shapes))
     if many and not quiet:
         console.print(f"{len(jobs)} files: {len(jobs) - failed} smoothed, {failed} failed")
@@ -751,9 +746,14 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(),
 
         result = run_smooth(mesh, callback=record, pin=pin, **options)
     _signals.check()
+    # what the summary needs of the input, then the input goes: at 10^6 vertices its
+    # arrays are a fifth of the run's memory, and the write makes copies of the output's
+    m_in, shape_in = len(result.input.cells), None if quiet else _shape(result.input)
+    result = dataclasses.replace(result, input=None)
+    del mesh
     lost = write(result.mesh, out)
     if not quiet:
-        m_in, m_out = len(result.input.cells), len(result.mesh.cells)
+        m_out = len(result.mesh.cells)
         if m_in != m_out:
             what = "tetrahedra" if result.mesh.dim == 3 else "triangles"
             why = "flips replace cells" if result.mesh.dim == 3 else "boundary transitions"
@@ -763,7 +763,15 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(),
     if log is not None:
         meta = {"version": _version(), "command": " ".join(["odtmesh", *sys.argv[1:]])}
         write_log(result.records, log, meta, timings=not no_timings)
-    return result
+    return result, shape_in
+
+
+def _shape(mesh):
+    """The shape figures of ``mesh`` that the summary table shows (``assess``, iso)."""
+    from .report_quality import assess
+
+    iso_metric = parse_metric("iso", mesh.dim)
+    return assess(np.asarray(mesh.points), np.asarray(mesh.cells), iso_metric, [])
 
 
 @click.command(epilog=EXIT_CODES, short_help=COMMANDS["partition"][2])

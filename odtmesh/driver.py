@@ -200,8 +200,10 @@ def smooth(
             records.append(rec)
             if callback is not None:
                 callback(rec)
-    out = Mesh._trusted(mesh, *wm.arrays(), constrained=wm.constrained_out())
     info = dict(run.info(sm), keep_topology=mesh.keep_topology)
+    arrays, constrained = wm.arrays(), wm.constrained_out()
+    del run, exts, wm  # the working arrays go before the output's copies are made
+    out = Mesh._trusted(mesh, *arrays, constrained=constrained)
     return Result(out, records, stop, info, mesh)
 
 

@@ -651,8 +651,9 @@ def _blocks(mesh: Mesh, src: Source) -> tuple[list, dict[int, np.ndarray]]:
     (``Mesh.constrained_origin``)."""
     m = src.meshio_mesh
     origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
-    out_cells = np.array(mesh.cells)
+    out_cells = np.asarray(mesh.cells)
     if src.reversed is not None:
+        out_cells = out_cells.copy()
         flip = src.reversed[origin]
         out_cells[flip, :2] = out_cells[flip, 1::-1]
     lines = mesh.constrained_origin is not None and src.line_rows is not None
@@ -675,10 +676,11 @@ def _blocks(mesh: Mesh, src: Source) -> tuple[list, dict[int, np.ndarray]]:
         lo = src.offsets[src.blocks.index(i)]
         sel = np.flatnonzero((origin >= lo) & (origin < lo + len(b.data)))
         rows[i] = origin[sel] - lo
-        data = out_cells[sel]
+        # every cell in this block (one block of simplices): no copy of the connectivity
+        data = out_cells if len(sel) == len(out_cells) else out_cells[sel]
         if src.high_order is not None:  # connectivity kept: the stored rows as they were
             data = np.asarray(b.data)[rows[i]]
-        cells.append(meshio.CellBlock(b.type, np.asarray(data).astype(dtype)))
+        cells.append(meshio.CellBlock(b.type, np.asarray(data).astype(dtype, copy=False)))
     return cells, rows
 
 

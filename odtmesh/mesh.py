@@ -265,9 +265,11 @@ def constrained_facets(
         cells, nbr = cells[rows], nbr[rows]
         own = labels[rows] if labels is not None else None
     cf = nbr < 0
-    if labels is not None:
-        other = labels[np.where(nbr < 0, 0, nbr)]
-        cf |= (nbr >= 0) & (other != own[:, None])
+    if labels is not None and len(labels) and labels.min() != labels.max():
+        # a column at a time: (M, d+1) index arrays are several times the labels' size
+        for k in range(nbr.shape[1]):
+            nk = nbr[:, k]
+            cf[:, k] |= (nk >= 0) & (labels[np.maximum(nk, 0)] != own)
     if constrained is not None and len(constrained) and cells.shape[1] == 3:
         n = int(max(cells.max(), constrained.max())) + 1
         ce = np.sort(np.asarray(constrained, dtype=np.int64), axis=1)

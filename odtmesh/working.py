@@ -67,21 +67,36 @@ class Star:
     inc_k: np.ndarray
 
 
-def _numbering(points: np.ndarray, cells: np.ndarray, nbr: np.ndarray) -> tuple:
+def _numbering(
+    points: np.ndarray,
+    cells: np.ndarray,
+    nbr: np.ndarray,
+    out: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple:
     """The working mesh's numbering: vertices along the space-filling curve, cells by
     their lowest vertex. Returns (perm, inv, cperm, cells, nbr): new vertex i is old
     vertex perm[i] (inv the inverse), new cell j old cell cperm[j], and the cells and
-    neighbours renumbered and reordered."""
-    n = len(points)
+    neighbours renumbered and reordered, written into ``out`` (two arrays of the cells'
+    shape) if given. One index array at a time: at 10^6 vertices a whole-array
+    expression held several copies of the cells at once."""
+    n, m = len(points), len(cells)
     perm = spatial_order(points)
     inv = np.empty(n, dtype=np.int64)
     inv[perm] = np.arange(n)
-    cells = inv[cells]
-    cperm = np.argsort(cells.min(axis=1), kind="stable")
-    cinv = np.empty(len(cells), dtype=np.int64)
-    cinv[cperm] = np.arange(len(cells))
-    nb = nbr[cperm]
-    return perm, inv, cperm, cells[cperm], np.where(nb >= 0, cinv[np.maximum(nb, 0)], -1)
+    lowest = inv[cells[:, 0]]
+    for j in range(1, cells.shape[1]):
+        np.minimum(lowest, inv[cells[:, j]], out=lowest)
+    cperm = np.argsort(lowest, kind="stable")
+    del lowest
+    # the new number of each cell, and -1 for "no neighbour" (index -1: the last entry)
+    cinv = np.empty(m + 1, dtype=np.int64)
+    cinv[cperm] = np.arange(m)
+    cinv[m] = -1
+    if out is None:
+        return perm, inv, cperm, inv[cells[cperm]], cinv[nbr[cperm]]
+    np.take(inv, cells[cperm], out=out[0])
+    np.take(cinv, nbr[cperm], out=out[1])
+    return perm, inv, cperm, out[0], out[1]
 
 
 class WorkingMesh:
@@ -90,8 +105,13 @@ class WorkingMesh:
     def __init__(self, mesh: Mesh) -> None:
         pts = np.asarray(mesh.points, dtype=np.float64)
         n = len(pts)
-        perm, inv, cperm, cells, nbr = _numbering(pts, mesh.cells, np.asarray(mesh.neighbours))
-        m = len(cells)
+        m, c = mesh.cells.shape
+        rows = m + m // 4 + 64
+        self._cells = np.empty((rows, c), dtype=np.int64)
+        self._nbr = np.full((rows, c), -1, dtype=np.int64)
+        perm, inv, cperm, _, _ = _numbering(
+            pts, mesh.cells, np.asarray(mesh.neighbours), (self._cells[:m], self._nbr[:m])
+        )
         self.points_in = n
         self.cells_in = m
         self.points = pts[perm]
@@ -101,14 +121,8 @@ class WorkingMesh:
         self.pinned = (
             np.zeros(n, dtype=bool) if mesh.pinned is None else np.asarray(mesh.pinned)[perm]
         )
-        rows = m + m // 4 + 64
-        c = cells.shape[1]
-        self._cells = np.empty((rows, c), dtype=np.int64)
-        self._nbr = np.full((rows, c), -1, dtype=np.int64)
         self._cons = np.ones((rows, c), dtype=np.bool_)
         self._origin = np.full(rows, -1, dtype=np.int64)
-        self._cells[:m] = cells
-        self._nbr[:m] = nbr
         self._cons[:m] = np.asarray(mesh.constrained_facets)[cperm]
         self._origin[:m] = cperm
         self.m = m
@@ -209,7 +223,9 @@ class WorkingMesh:
         points = np.empty_like(self.points)
         points[perm] = self.points
         order = np.argsort(self.origin, kind="stable")
-        cells = perm[self.cells[order]]
+        cells = self.cells[order]
+        for j in range(cells.shape[1]):  # a column at a time: no second copy of the cells
+            cells[:, j] = perm[cells[:, j]]
         origin = self.origin[order]
         if len(origin) == self.cells_in and np.array_equal(origin, np.arange(self.cells_in)):
             origin = None
