@@ -84,8 +84,11 @@ from .working import WorkingMesh
 LONG = math.sqrt(2.0)
 SHORT = 1.0 / math.sqrt(2.0)
 #: a collapse may make edges up to this long: tetrahedral meshes of an anisotropic layer
-#: keep many edges just above LONG, next to which no collapse bounded by LONG passed
-COLLAPSE_LONG = {2: LONG, 3: 2.0}
+#: keep many edges just above LONG, next to which no collapse bounded by LONG passed;
+#: the next cycle splits what is too long. On the spherical layer of
+#: benchmarks/adapt_vs_mmg.py (20,000 vertices) 3 rather than 2 lowered the L1 error by
+#: 12% and raised the median mean ratio in the metric from 0.40 to 0.49
+COLLAPSE_LONG = {2: LONG, 3: 3.0}
 #: the band the summary counts edges in
 BAND = (0.7, 1.4)
 #: vertices of a unit mesh per unit of integral sqrt(det M): 2D two triangles of area
