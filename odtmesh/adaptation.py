@@ -42,7 +42,11 @@ Each cycle:
    of an anisotropic layer is flat in Euclidean terms, and the error criterion alone
    favours cells of small volume, slivers in the metric included. Before the sweeps,
    flips that raise the worst mean ratio start from the cells below SHAPE_FLOOR
-   (``_flip_shapes``, at a small cost in error: SHAPE_BUDGET).
+   (``_flip_shapes``, at a small cost in error: SHAPE_BUDGET), and before and after
+   them the edges of those cells are removed where the best fan of the edge's ring
+   raises the worst mean ratio of its cells (``odtmesh.shells``: the 3 to 7 cells around
+   an edge become 2(n - 2); counted with the flips in the log), again after the last
+   cycle's smoothing.
 
 The adaptation stops when the vertex count (or the error) is on target and a cycle
 splits and collapses little (QUIET) or leaves the error where it was (STALL), else after
@@ -132,6 +136,11 @@ SHAPE_BUDGET = 0.01
 #: tetrahedra: the shortest edge of a cell whose mean ratio in the metric is below this
 #: is a collapse candidate, however long (the collapse then must improve the worst cell)
 BAD_SHAPE = 0.1
+#: tetrahedra: passes of edge removal (``_remove_edges``) before and after a cycle's
+#: sweeps and after the last: on the spherical layer of benchmarks/adapt_vs_mmg.py the
+#: removals took the L1 error at 5,000 vertices from 0.0207 to 0.0152 (MMG3D: 0.0150) and
+#: the cells with a mean ratio below 0.1 in the metric from 11% to none
+REMOVE_PASSES = 3
 #: a move may shrink a cell to this fraction of its star's mean and no further (the
 #: smoothing's own floor is 1%: over many cycles that lets clusters of cells shrink)
 MOVE_VOLUME_FRACTION = 0.1
@@ -302,7 +311,10 @@ def adapt(
         n_flip += run.flip(fd)
         if dim == 3:  # flips move no vertex: the same flip data
             n_flip += _flip_shapes(wm, fd, scale * h, records[-1].error)
+            n_flip += _remove_edges(wm, scale * h)
         moved, nflips = _sweeps(run, sm, sweeps)
+        if dim == 3:  # the moves leave cells poor in the metric behind
+            nflips += _remove_edges(wm, scale * target.tensors(wm.points))
         nflips += n_flip
         h = target.tensors(wm.points)
         density = _unit_count(wm.points, wm.cells, h)
@@ -347,6 +359,8 @@ def adapt(
             if done is not None:
                 moved, nflips = moved + done[0], nflips + done[1]
         h = target.tensors(wm.points)
+        if dim == 3:
+            nflips += _remove_edges(wm, scale * h)
         err = metric.error(wm.points, wm.cells, wm.vertex_origin)
         records.append(_record(wm, metric, records[-1].cycle, scale * h, 0, 0, nflips, moved,
                                time.perf_counter() - t0, "final", err))  # fmt: skip
@@ -469,6 +483,30 @@ def _flip_shapes(wm: WorkingMesh, fd: FlipData, mets: np.ndarray, error: float) 
         SHAPE_BUDGET * error,
         3 * wm.m,
     )
+
+
+def _remove_edges(wm: WorkingMesh, mets: np.ndarray) -> int:
+    """Tetrahedra: passes (at most REMOVE_PASSES) over the edges of the cells below
+    SHAPE_FLOOR in the target metric, the worst cells first, each edge removed where a
+    fan of its ring raises the worst mean ratio of its shell (``odtmesh.shells``).
+    Returns the number of edges removed."""
+    mets = np.ascontiguousarray(mets, dtype=np.float64)
+    pairs = np.array([(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)])
+    done = 0
+    for _ in range(REMOVE_PASSES):
+        q = refine.mean_ratios(wm.points, mets, wm.cells)
+        bad = np.flatnonzero(q < SHAPE_FLOOR[3])
+        if not len(bad):
+            break
+        bad = bad[np.argsort(q[bad], kind="stable")]
+        c = wm.cells[bad]
+        cand = np.stack([np.repeat(bad, 6), c[:, pairs[:, 0]].ravel(),
+                         c[:, pairs[:, 1]].ravel()], axis=1)  # fmt: skip
+        n = wm.remove_edges(mets, cand)
+        done += n
+        if not n:
+            break
+    return done
 
 
 #: a cell flatter than this (volume over its longest edge to the power d) is not split

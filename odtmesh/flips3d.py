@@ -639,7 +639,15 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
                     st_t[top] = new[i]
                     st_k[top] = j
                     top += 1
-    # fill the holes left by 3-2 flips with the last live cells
+    m_new = fill_holes(cells, nbr, cons, origin, alive, free, nfree, used)
+    return (cells, nbr, cons, origin), m_new, nflips, made[:nmade], derr_total
+
+
+@njit(cache=True)
+def fill_holes(cells, nbr, cons, origin, alive, free, nfree, used):
+    """Fill the slots ``free[:nfree]`` that operations emptied (rows below ``used``)
+    with the last live cells, their neighbours pointing to the new rows. Returns the
+    number of cells, now rows 0 .. used - nfree - 1."""
     holes = np.sort(free[:nfree])
     last = used - 1
     for hole in holes:
@@ -660,8 +668,7 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
         alive[hole] = True
         alive[last] = False
         last -= 1
-    m_new = used - nfree
-    return (cells, nbr, cons, origin), m_new, nflips, made[:nmade], derr_total
+    return used - nfree
 
 
 @njit(cache=True)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import flips, flips3d, refine
+from . import flips, flips3d, refine, shells
 from .geometry import facet_keys, spatial_order
 from .mesh import Mesh, constrained_facets, fixed_vertices
 from .simplex import signed_volumes
@@ -380,6 +380,18 @@ class WorkingMesh:
             max_flips, shape,
         )  # fmt: skip
         self.adopt(arrays, int(m), made)
+        return int(n)
+
+    def remove_edges(self, mets: np.ndarray, cand: np.ndarray) -> int:
+        """Tetrahedra: remove the edges ``cand`` (K, 3) rows (cell, a, b), in order, where
+        a fan of the edge's ring raises the worst mean ratio of its cells in the tensors
+        ``mets`` (``odtmesh.shells``). Returns the number of edges removed."""
+        arrays, m, n, made = shells.remove_edges(
+            self.points, self.capacity(), self.m, np.ascontiguousarray(mets, dtype=np.float64),
+            np.ascontiguousarray(cand, dtype=np.int64),
+        )  # fmt: skip
+        if n:
+            self.adopt(arrays, int(m), made)
         return int(n)
 
     def _adopt(self, arrays: tuple[np.ndarray, ...], m: int) -> None:
