@@ -42,11 +42,11 @@ Each cycle:
    of an anisotropic layer is flat in Euclidean terms, and the error criterion alone
    favours cells of small volume, slivers in the metric included. Before the sweeps,
    flips that raise the worst mean ratio start from the cells below SHAPE_FLOOR
-   (``_flip_shapes``, at a small cost in error: SHAPE_BUDGET), and before and after
-   them the edges of those cells are removed where the best fan of the edge's ring
-   raises the worst mean ratio of its cells (``odtmesh.shells``: the 3 to 7 cells around
-   an edge become 2(n - 2); counted with the flips in the log), again after the last
-   cycle's smoothing.
+   (``_flip_shapes``, at a small cost in error: SHAPE_BUDGET); before and after the
+   sweeps, and after the last cycle's smoothing, the edges of the cells below
+   REMOVE_BELOW are removed where the best fan of the edge's ring raises the worst
+   mean ratio of its cells (``odtmesh.shells``: the 3 to 7 cells around an edge become
+   2(n - 2); counted with the flips in the log).
 
 The adaptation stops when the vertex count (or the error) is on target and a cycle
 splits and collapses little (QUIET) or leaves the error where it was (STALL), else after
@@ -137,10 +137,13 @@ SHAPE_BUDGET = 0.01
 #: is a collapse candidate, however long (the collapse then must improve the worst cell)
 BAD_SHAPE = 0.1
 #: tetrahedra: passes of edge removal (``_remove_edges``) before and after a cycle's
-#: sweeps and after the last: on the spherical layer of benchmarks/adapt_vs_mmg.py the
-#: removals took the L1 error at 5,000 vertices from 0.0207 to 0.0152 (MMG3D: 0.0150) and
-#: the cells with a mean ratio below 0.1 in the metric from 11% to none
+#: sweeps and after the last, on the edges of the cells whose mean ratio in the target
+#: metric is below REMOVE_BELOW. On the spherical layer of benchmarks/adapt_vs_mmg.py
+#: at 20,000 vertices the L1 error fell from 0.0085 to 0.0055 (MMG3D: 0.0049) and the
+#: cells below 0.1 from 27% to 3% (0.3 instead of 0.5: 0.0057 and 6%; 0.8: no better
+#: and slower; 6 passes instead of 3: the same)
 REMOVE_PASSES = 3
+REMOVE_BELOW = 0.5
 #: a move may shrink a cell to this fraction of its star's mean and no further (the
 #: smoothing's own floor is 1%: over many cycles that lets clusters of cells shrink)
 MOVE_VOLUME_FRACTION = 0.1
@@ -487,7 +490,7 @@ def _flip_shapes(wm: WorkingMesh, fd: FlipData, mets: np.ndarray, error: float) 
 
 def _remove_edges(wm: WorkingMesh, mets: np.ndarray) -> int:
     """Tetrahedra: passes (at most REMOVE_PASSES) over the edges of the cells below
-    SHAPE_FLOOR in the target metric, the worst cells first, each edge removed where a
+    REMOVE_BELOW in the target metric, the worst cells first, each edge removed where a
     fan of its ring raises the worst mean ratio of its shell (``odtmesh.shells``).
     Returns the number of edges removed."""
     mets = np.ascontiguousarray(mets, dtype=np.float64)
@@ -495,7 +498,7 @@ def _remove_edges(wm: WorkingMesh, mets: np.ndarray) -> int:
     done = 0
     for _ in range(REMOVE_PASSES):
         q = refine.mean_ratios(wm.points, mets, wm.cells)
-        bad = np.flatnonzero(q < SHAPE_FLOOR[3])
+        bad = np.flatnonzero(q < REMOVE_BELOW)
         if not len(bad):
             break
         bad = bad[np.argsort(q[bad], kind="stable")]
