@@ -575,16 +575,9 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
         if kind == FLIP23:
             old[0], old[1] = t, u
             no = _outer(cells, nbr, cons, old, COUNT[2], ov, on, oc)
-            if nfree > 0:
-                nfree -= 1
-                s = free[nfree]
-            else:
-                if used == cells.shape[0]:
-                    cells, nbr, cons, origin, alive, free = _grow(
-                        cells, nbr, cons, origin, alive, free
-                    )
-                s = used
-                used += 1
+            s, nfree, used, cells, nbr, cons, origin, alive, free = take_slot(
+                cells, nbr, cons, origin, alive, free, nfree, used
+            )
             cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3] = a, b, e, d
             cells[u, 0], cells[u, 1], cells[u, 2], cells[u, 3] = b, c, e, d
             cells[s, 0], cells[s, 1], cells[s, 2], cells[s, 3] = c, a, e, d
@@ -641,6 +634,18 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
                     top += 1
     m_new = fill_holes(cells, nbr, cons, origin, alive, free, nfree, used)
     return (cells, nbr, cons, origin), m_new, nflips, made[:nmade], derr_total
+
+
+@njit(cache=True)
+def take_slot(cells, nbr, cons, origin, alive, free, nfree, used):
+    """A row for a new cell: the last freed slot, else the next unused row (the arrays
+    grown when full). Returns (row, nfree, used, cells, nbr, cons, origin, alive, free)."""
+    if nfree > 0:
+        nfree -= 1
+        return free[nfree], nfree, used, cells, nbr, cons, origin, alive, free
+    if used == cells.shape[0]:
+        cells, nbr, cons, origin, alive, free = _grow(cells, nbr, cons, origin, alive, free)
+    return used, nfree, used + 1, cells, nbr, cons, origin, alive, free
 
 
 @njit(cache=True)

@@ -23,7 +23,7 @@ import numpy as np
 
 from .compiled import njit
 from .flips import push_edge
-from .flips3d import MIN_VOLUME, _grow, _link, _local, _outer, _set_positive, fill_holes
+from .flips3d import MIN_VOLUME, _link, _local, _outer, _set_positive, fill_holes, take_slot
 from .refine import tet_mean_ratio
 from .simplex import tet_volume
 from .topology import NONE
@@ -167,16 +167,9 @@ def remove_edges(points, mesh, m, mets, cand):
                 if nn < n:
                     s = shell[nn]
                 else:
-                    if nfree > 0:
-                        nfree -= 1
-                        s = free[nfree]
-                    else:
-                        if used == cells.shape[0]:
-                            cells, nbr, cons, origin, alive, free = _grow(
-                                cells, nbr, cons, origin, alive, free
-                            )
-                        s = used
-                        used += 1
+                    s, nfree, used, cells, nbr, cons, origin, alive, free = take_slot(
+                        cells, nbr, cons, origin, alive, free, nfree, used
+                    )
                     origin[s] = origin[shell[0]]
                     alive[s] = True
                 _set_positive(points, cells, s, rk, ring[i], ring[(i + 1) % n], apex)

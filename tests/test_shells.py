@@ -14,8 +14,6 @@ import odtmesh
 from odtmesh.simplex import signed_volumes
 from odtmesh.working import WorkingMesh
 
-RNG = np.random.default_rng(7)
-
 
 def mean_ratio(x: np.ndarray) -> float:
     """12 (3 |T|)^(2/3) / sum of the squared edge lengths (identity metric): 1 for the
@@ -28,8 +26,9 @@ def mean_ratio(x: np.ndarray) -> float:
 def shell_mesh(n: int, half: float, jitter: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The n cells around the edge (0, 0, -half)-(0, 0, half) with a ring of n points near
     the unit circle in z = 0; points 0, 1 are the edge's ends, 2 .. n + 1 the ring."""
-    ang = 2 * np.pi * np.arange(n) / n + RNG.uniform(-jitter, jitter, n)
-    ring = np.c_[np.cos(ang), np.sin(ang), RNG.uniform(-jitter, jitter, n) * 0.2]
+    rng = np.random.default_rng(n)
+    ang = 2 * np.pi * np.arange(n) / n + rng.uniform(-jitter, jitter, n)
+    ring = np.c_[np.cos(ang), np.sin(ang), rng.uniform(-jitter, jitter, n) * 0.2]
     pts = np.vstack([[0, 0, -half], [0, 0, half], ring])
     cells = np.array([[0, 1, 2 + i, 2 + (i + 1) % n] for i in range(n)])
     vol = signed_volumes(pts, cells)
@@ -100,8 +99,9 @@ def test_an_edge_on_a_material_interface_stays():
 def test_removals_on_a_mesh_keep_it_valid_and_its_worst_cell_better():
     """A Delaunay cube, stretched along z in the metric: every removal keeps the mesh
     conforming (neighbours and constraints equal their rebuild), its volume and labels,
-    and raises the worst of what it replaced; the mesh's worst cell does not get worse."""
-    pts = RNG.uniform(0, 1, (400, 3))
+    and raises the worst of what it replaced; the mesh's worst cell does not get worse and
+    fewer cells are poor."""
+    pts = np.random.default_rng(11).uniform(0, 1, (400, 3))
     pts = np.vstack([pts, np.array(np.meshgrid(*[[0.0, 1.0]] * 3)).reshape(3, -1).T])
     cells = Delaunay(pts).simplices
     vol = signed_volumes(pts, cells)
@@ -115,14 +115,14 @@ def test_removals_on_a_mesh_keep_it_valid_and_its_worst_cell_better():
     wm = WorkingMesh(odtmesh.Mesh(pts, cells, labels=labels))
     q0 = mean_ratios(wm.points, mets, wm.cells)
     vol_of = {lab: signed_volumes(pts, cells)[labels == lab].sum() for lab in (0, 1)}
-    bad = np.argsort(q0)[:200]
+    bad = np.argsort(q0)[: int((q0 < 0.5).sum())]
     cand = np.array([[t, a, b] for t in bad for a, b in combinations(wm.cells[t], 2)])
     done = wm.remove_edges(mets, cand)
     assert done > 10
     wm.check()
     q1 = mean_ratios(wm.points, mets, wm.cells)
     assert q1.min() >= q0.min()
-    assert np.sort(q1)[:50].mean() > np.sort(q0)[:50].mean()
+    assert (q1 < 0.1).sum() < (q0 < 0.1).sum()
     vol1 = signed_volumes(wm.points, wm.cells)
     for lab in (0, 1):
         assert vol1[wm.labels == lab].sum() == pytest.approx(vol_of[lab], rel=1e-12)
