@@ -13,7 +13,7 @@ Cases (from sample_meshes/square.vtu unless said otherwise):
   (``-hsiz``, its defaults otherwise);
 - ``sphere``: the unit cube (8^3 boxes of six tetrahedra, interior jittered), f a spherical layer
   exp(-((r - 0.5)/0.02)^2) + 0.5 r^2 around the cube's centre, 20000 vertices
-  (``sphere5000``: 5000).
+  (``sphere5000``: 5000; ``sphere-odt2``: 20000, smoothed by odt2).
 
 Progress goes to stderr, one line per odtmesh cycle.
 
@@ -64,6 +64,7 @@ CASES = {
     "iso": (2, "iso", 10000, "odt1"),
     "sphere": (3, "expr:" + SPHERE, 20000, "odt1"),
     "sphere5000": (3, "expr:" + SPHERE, 5000, "odt1"),
+    "sphere-odt2": (3, "expr:" + SPHERE, 20000, "odt2"),
 }
 MMG_ROUNDS = 6
 #: quadrature levels of the error (2D, 3D)

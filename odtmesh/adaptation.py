@@ -19,8 +19,8 @@ Each cycle:
    between them), in passes of conforming bisection at the midpoint: each cell takes
    part in at most one split per pass, that of its longest long edge, and an edge is
    split when it is the longest of all its cells (so every cell holding it is bisected
-   and the mesh stays conforming); the passes stop at OVERSHOOT times the vertex goal, longest edges
-   first. A midpoint of a boundary or interface edge lies on that edge, which is a
+   and the mesh stays conforming); the passes stop at OVERSHOOT times the vertex goal,
+   longest edges first. A midpoint of a boundary or interface edge lies on that edge, which is a
    piece of the input's boundary or interface polyline (surface): collapses never move
    those, so their edges always are;
 2. **collapse** the edges shorter than SHORT (for tetrahedra also the shortest edge of
@@ -157,8 +157,15 @@ MAX_GROWTH = 8.0
 OUTLIER = 5.0
 #: the splits of a cycle stop at this many times the vertex goal (the longest edges go
 #: first): refining a coarse tetrahedral mesh that is not yet aligned with a thin layer
-#: splits nearly isotropically, and left alone ran to six times the goal in one cycle
-OVERSHOOT = 2.0
+#: splits nearly isotropically, and left alone ran to six times the goal in one cycle.
+#: Tetrahedra stop sooner: what the first cycles refine where a layer meets the coarse
+#: part stays (its short edges cannot collapse without inverting or spoiling a cell); on
+#: the spherical layer of benchmarks/adapt_vs_mmg.py at 20,000 vertices 1.5 instead of 2
+#: took the L1 error from 0.0055 to 0.0050 (MMG3D: 0.0049) and the edges shorter than
+#: 0.7 of the median from 14% to 7%; 1.2 did a little better there (0.00497) but on a
+#: small planar layer (the test of tests/test_adapt.py) ran out of cycles with 8% more
+#: error than 2, where 1.5 converged with 4% less
+OVERSHOOT = {2: 2.0, 3: 1.5}
 
 
 @dataclass(frozen=True)
@@ -284,7 +291,7 @@ def adapt(
     for cycle in range(1, cycles + 1 if stop != "callback" else 1):
         t0 = time.perf_counter()
         fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
-        most = int(OVERSHOOT * goal) - len(wm.points)
+        most = int(OVERSHOOT[dim] * goal) - len(wm.points)
         h, fd, n_split, n_flip = _split_passes(
             wm, target, metric, scale, h, fd, most, LONG, _outliers(cell_err)
         )
