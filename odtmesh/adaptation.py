@@ -20,9 +20,9 @@ Each cycle:
    part in at most one split per pass, that of its longest long edge, and an edge is
    split when it is the longest of all its cells (so every cell holding it is bisected
    and the mesh stays conforming); the passes stop at OVERSHOOT times the vertex goal,
-   longest edges first. A midpoint of a boundary or interface edge lies on that edge, which is a
-   piece of the input's boundary or interface polyline (surface): collapses never move
-   those, so their edges always are;
+   longest edges first. A midpoint of a boundary or interface edge lies on that edge,
+   which is a piece of the input's boundary or interface polyline (surface): collapses
+   never move those, so their edges always are;
 2. **collapse** the edges shorter than SHORT (for tetrahedra also the shortest edge of
    each cell whose mean ratio in the metric is below BAD_SHAPE), shortest first
    (``WorkingMesh.collapse_edges``: no cell inverted or flattened, no new edge longer
@@ -323,10 +323,10 @@ def adapt(
             n_flip += _flip_shapes(wm, fd, scale * h, records[-1].error)
             n_flip += _remove_edges(wm, scale * h)
         moved, nflips = _sweeps(run, sm, sweeps)
-        if dim == 3:  # the moves leave cells poor in the metric behind
-            nflips += _remove_edges(wm, scale * target.tensors(wm.points))
         nflips += n_flip
         h = target.tensors(wm.points)
+        if dim == 3:  # the moves leave cells poor in the metric behind (no vertex moves)
+            nflips += _remove_edges(wm, scale * h)
         density = _unit_count(wm.points, wm.cells, h)
         n_now = len(wm.points)
         err, cell_err = _errors(wm, metric)
