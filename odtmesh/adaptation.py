@@ -501,18 +501,13 @@ def _remove_edges(wm: WorkingMesh, mets: np.ndarray) -> int:
     fan of its ring raises the worst mean ratio of its shell (``odtmesh.shells``).
     Returns the number of edges removed."""
     mets = np.ascontiguousarray(mets, dtype=np.float64)
-    pairs = np.array([(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)])
     done = 0
     for _ in range(REMOVE_PASSES):
         q = refine.mean_ratios(wm.points, mets, wm.cells)
         bad = np.flatnonzero(q < REMOVE_BELOW)
         if not len(bad):
             break
-        bad = bad[np.argsort(q[bad], kind="stable")]
-        c = wm.cells[bad]
-        cand = np.stack([np.repeat(bad, 6), c[:, pairs[:, 0]].ravel(),
-                         c[:, pairs[:, 1]].ravel()], axis=1)  # fmt: skip
-        n = wm.remove_edges(mets, cand)
+        n = wm.remove_edges(mets, bad[np.argsort(q[bad], kind="stable")])
         done += n
         if not n:
             break

@@ -524,11 +524,8 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
     """``flip`` from the candidate flags ``flag`` of ``_candidates``."""
     cells, nbr, cons, origin = mesh
     h, fv, convex = f
-    cap = cells.shape[0]
-    alive = np.zeros(cap, dtype=np.bool_)
-    alive[:m] = True
+    alive, free = slots(cells.shape[0], m)
     used = m
-    free = np.empty(cap, dtype=np.int64)
     nfree = 0
     top = 0
     nf = flag.shape[0]
@@ -634,6 +631,16 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
                     top += 1
     m_new = fill_holes(cells, nbr, cons, origin, alive, free, nfree, used)
     return (cells, nbr, cons, origin), m_new, nflips, made[:nmade], derr_total
+
+
+@njit(cache=True)
+def slots(cap, m):
+    """The slot state of an operation that adds and removes cells (``take_slot``,
+    ``fill_holes``): which of ``cap`` rows hold a cell (the first m), and room for the
+    rows it frees."""
+    alive = np.zeros(cap, dtype=np.bool_)
+    alive[:m] = True
+    return alive, np.empty(cap, dtype=np.int64)
 
 
 @njit(cache=True)

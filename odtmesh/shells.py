@@ -23,7 +23,16 @@ import numpy as np
 
 from .compiled import njit
 from .flips import push_edge
-from .flips3d import MIN_VOLUME, _link, _local, _outer, _set_positive, fill_holes, take_slot
+from .flips3d import (
+    MIN_VOLUME,
+    _link,
+    _local,
+    _outer,
+    _set_positive,
+    fill_holes,
+    slots,
+    take_slot,
+)
 from .refine import tet_mean_ratio
 from .simplex import tet_volume
 from .topology import NONE
@@ -84,7 +93,7 @@ def _shell(cells, nbr, cons, t, a, b, ring, shell):
 @njit(cache=True)
 def _best_fan(points, mets, a, b, ring, n, vol, worst, quad):
     """The ring vertex whose fan replaces the shell best (see the module text), or -1 if
-    none is valid and better than ``worst``; and that fan's worst mean ratio."""
+    none is valid and better than ``worst``."""
     best = worst
     best_k = NONE
     thr = MIN_VOLUME * vol
@@ -113,7 +122,7 @@ def _best_fan(points, mets, a, b, ring, n, vol, worst, quad):
         if ok and abs(total - vol) <= VOLUME_RTOL * vol and q_min - best > RTOL * best:
             best = q_min
             best_k = k
-    return best_k, best
+    return best_k
 
 
 @njit(cache=True)
@@ -125,11 +134,8 @@ def remove_edges(points, mesh, m, mets, cand):
     ``flips3d.flip`` takes them. Returns ((cells, nbr, cons, origin), new m, removals,
     new edges (F, 2))."""
     cells, nbr, cons, origin = mesh
-    cap = cells.shape[0]
-    alive = np.zeros(cap, dtype=np.bool_)
-    alive[:m] = True
+    alive, free = slots(cells.shape[0], m)
     used = m
-    free = np.empty(cap, dtype=np.int64)
     nfree = 0
     ring = np.empty(MAX_RING + 1, dtype=np.int64)
     shell = np.empty(MAX_RING, dtype=np.int64)
@@ -143,7 +149,7 @@ def remove_edges(points, mesh, m, mets, cand):
     done = 0
     for r in range(cand.shape[0]):
         t, a, b = cand[r, 0], cand[r, 1], cand[r, 2]
-        if t >= used or not alive[t] or _local(cells, t, a) == NONE or _local(cells, t, b) == NONE:
+        if not alive[t] or _local(cells, t, a) == NONE or _local(cells, t, b) == NONE:
             continue
         n = _shell(cells, nbr, cons, t, a, b, ring, shell)
         if n < 3:
@@ -154,7 +160,7 @@ def remove_edges(points, mesh, m, mets, cand):
             s = shell[i]
             vol += abs(tet_volume(points, cells[s, 0], cells[s, 1], cells[s, 2], cells[s, 3]))
             worst = min(worst, tet_mean_ratio(points, mets, cells[s]))
-        k, _ = _best_fan(points, mets, a, b, ring, n, vol, worst, quad)
+        k = _best_fan(points, mets, a, b, ring, n, vol, worst, quad)
         if k == NONE:
             continue
         no = _outer(cells, nbr, cons, shell, n, ov, on, oc)

@@ -67,18 +67,12 @@ class Star:
     inc_k: np.ndarray
 
 
-def _numbering(
-    points: np.ndarray,
-    cells: np.ndarray,
-    nbr: np.ndarray,
-    out: tuple[np.ndarray, np.ndarray] | None = None,
-) -> tuple:
+def _numbering(points: np.ndarray, cells: np.ndarray, nbr: np.ndarray) -> tuple:
     """The working mesh's numbering: vertices along the space-filling curve, cells by
     their lowest vertex. Returns (perm, inv, cperm, cells, nbr): new vertex i is old
     vertex perm[i] (inv the inverse), new cell j old cell cperm[j], and the cells and
-    neighbours renumbered and reordered, written into ``out`` (two arrays of the cells'
-    shape) if given. One index array at a time: at 10^6 vertices a whole-array
-    expression held several copies of the cells at once."""
+    neighbours renumbered and reordered. One index array at a time: at 10^6 vertices a
+    whole-array expression held several copies of the cells at once."""
     n, m = len(points), len(cells)
     perm = spatial_order(points)
     inv = np.empty(n, dtype=np.int64)
@@ -92,11 +86,7 @@ def _numbering(
     cinv = np.empty(m + 1, dtype=np.int64)
     cinv[cperm] = np.arange(m)
     cinv[m] = -1
-    if out is None:
-        return perm, inv, cperm, inv[cells[cperm]], cinv[nbr[cperm]]
-    np.take(inv, cells[cperm], out=out[0])
-    np.take(cinv, nbr[cperm], out=out[1])
-    return perm, inv, cperm, out[0], out[1]
+    return perm, inv, cperm, inv[cells[cperm]], cinv[nbr[cperm]]
 
 
 class WorkingMesh:
@@ -105,13 +95,16 @@ class WorkingMesh:
     def __init__(self, mesh: Mesh) -> None:
         pts = np.asarray(mesh.points, dtype=np.float64)
         n = len(pts)
-        m, c = mesh.cells.shape
+        perm, inv, cperm, cells, nbr = _numbering(pts, mesh.cells, np.asarray(mesh.neighbours))
+        m, c = cells.shape
         rows = m + m // 4 + 64
+        # each renumbered array is let go once copied (at 10^6 vertices 48 MB each)
         self._cells = np.empty((rows, c), dtype=np.int64)
+        self._cells[:m] = cells
+        del cells
         self._nbr = np.full((rows, c), -1, dtype=np.int64)
-        perm, inv, cperm, _, _ = _numbering(
-            pts, mesh.cells, np.asarray(mesh.neighbours), (self._cells[:m], self._nbr[:m])
-        )
+        self._nbr[:m] = nbr
+        del nbr
         self.points_in = n
         self.cells_in = m
         self.points = pts[perm]
@@ -382,13 +375,17 @@ class WorkingMesh:
         self.adopt(arrays, int(m), made)
         return int(n)
 
-    def remove_edges(self, mets: np.ndarray, cand: np.ndarray) -> int:
-        """Tetrahedra: remove the edges ``cand`` (K, 3) rows (cell, a, b), in order, where
-        a fan of the edge's ring raises the worst mean ratio of its cells in the tensors
-        ``mets`` (``odtmesh.shells``). Returns the number of edges removed."""
+    def remove_edges(self, mets: np.ndarray, start: np.ndarray) -> int:
+        """Tetrahedra: remove the edges of the cells ``start`` (the first cell's first),
+        each where a fan of the edge's ring raises the worst mean ratio of its cells in
+        the tensors ``mets`` (``odtmesh.shells``). Returns the number of edges removed."""
+        start = np.asarray(start, dtype=np.int64)
+        i, j = _local_pairs(4)
+        c = self.cells[start]
+        cand = np.stack([np.repeat(start, len(i)), c[:, i].ravel(), c[:, j].ravel()], axis=1)
         arrays, m, n, made = shells.remove_edges(
             self.points, self.capacity(), self.m, np.ascontiguousarray(mets, dtype=np.float64),
-            np.ascontiguousarray(cand, dtype=np.int64),
+            cand,
         )  # fmt: skip
         if n:
             self.adopt(arrays, int(m), made)

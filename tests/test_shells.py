@@ -57,8 +57,7 @@ def fan_worst(pts: np.ndarray, n: int, k: int) -> float:
 def removed(pts, cells, labels=None, mets=None):
     wm = WorkingMesh(odtmesh.Mesh(pts, cells, labels=labels))
     mets = np.eye(3)[None] if mets is None else mets
-    cand = np.array([[t, a, b] for t in range(wm.m) for a, b in combinations(wm.cells[t], 2)])
-    n = wm.remove_edges(mets, cand)
+    n = wm.remove_edges(mets, np.arange(wm.m))
     return wm, n
 
 
@@ -116,8 +115,7 @@ def test_removals_on_a_mesh_keep_it_valid_and_its_worst_cell_better():
     q0 = mean_ratios(wm.points, mets, wm.cells)
     vol_of = {lab: signed_volumes(pts, cells)[labels == lab].sum() for lab in (0, 1)}
     bad = np.argsort(q0)[: int((q0 < 0.5).sum())]
-    cand = np.array([[t, a, b] for t in bad for a, b in combinations(wm.cells[t], 2)])
-    done = wm.remove_edges(mets, cand)
+    done = wm.remove_edges(mets, bad)
     assert done > 10
     wm.check()
     q1 = mean_ratios(wm.points, mets, wm.cells)
