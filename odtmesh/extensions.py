@@ -14,7 +14,7 @@ import numpy as np
 from .boundary import Curves, curves, slide
 from .errors import OdtmeshError
 from .mesh import Mesh
-from .slivers import remove_slivers
+from .slivers import SLIVER_ANGLE, remove_slivers
 from .working import WorkingMesh
 
 #: no vertex: the empty index array the hooks return by default
@@ -124,13 +124,23 @@ class SliverStage(Extension):
 
     stage = "slivers"
 
-    def finish(self, run, tolerance: float) -> tuple[int, int]:
+    def finish(
+        self,
+        run,
+        tolerance: float,
+        angle: float = SLIVER_ANGLE,
+        shape: tuple | None = None,
+        slide: tuple | None = None,
+    ) -> tuple[int, int]:
+        """The stage on the cells ``slivers.flat_cells(..., angle, shape)``, boundary
+        vertices sliding by ``slide`` if given (``slivers.remove_slivers``): (moved,
+        flips)."""
         wm = run.wm
         fd = run.metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
         err = run.metric.error(wm.points, wm.cells, wm.vertex_origin)
         cap, m, nflips, moved, made, _ = remove_slivers(
             wm.points, wm.capacity(), wm.m, run.free, fd, err, run.frac,
-            run.max_flips * wm.m, tolerance,
+            run.max_flips * wm.m, tolerance, angle, shape, slide,
         )  # fmt: skip
         wm.adopt(cap, m, made)
         return moved, nflips

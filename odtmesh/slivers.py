@@ -27,8 +27,9 @@ import math
 
 import numpy as np
 
-from . import feasibility, flips3d, stats, topology
+from . import feasibility, flips3d, refine, stats, topology
 from .compiled import njit
+from .feasibility import LINE, PLANE
 from .flips3d import MEAN_HESSIAN, ONE_HESSIAN, tet_error
 from .simplex import tet_volume
 
@@ -130,15 +131,53 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
     return moved, spent
 
 
+def _in_place(dirs: np.ndarray, kind: np.ndarray, direction: np.ndarray) -> None:
+    """Project the directions dirs (V, T, 3) of plane vertices onto their plane (normal
+    ``direction``) and of line vertices onto their line, in place."""
+    plane, line = kind == PLANE, kind == LINE
+    n = direction[plane][:, None, :]
+    dirs[plane] -= (dirs[plane] * n).sum(axis=2, keepdims=True) * n
+    e = direction[line][:, None, :]
+    dirs[line] = (dirs[line] * e).sum(axis=2, keepdims=True) * e
+
+
+def flat_cells(
+    points: np.ndarray, cells: np.ndarray, angle: float, shape: tuple | None = None
+) -> np.ndarray:
+    """The tetrahedra with a dihedral angle below ``angle`` (degrees), the flattest first;
+    with ``shape`` = (mets, below, hard) only those whose mean ratio in the tensors mets
+    (N, 3, 3) or (1, 3, 3) is below ``below`` too (``refine.mean_ratios``) or whose
+    dihedral angle is below ``hard`` degrees."""
+    mc = stats.min_dihedral_cos(points, cells)
+    bad = np.flatnonzero(mc > math.cos(math.radians(angle)))
+    if shape is not None and len(bad):
+        mets, below, hard = shape
+        poor = refine.mean_ratios(points, mets, cells[bad]) < below
+        bad = bad[poor | (mc[bad] > math.cos(math.radians(hard)))]
+    return bad[np.argsort(-mc[bad], kind="stable")]
+
+
 def remove_slivers(
-    points, cap, m, free, flip_data, error, frac, max_flips, tolerance=SLIVER_TOLERANCE
+    points,
+    cap,
+    m,
+    free,
+    flip_data,
+    error,
+    frac,
+    max_flips,
+    tolerance=SLIVER_TOLERANCE,
+    angle=SLIVER_ANGLE,
+    shape=None,
+    slide=None,
 ):
     """The stage on the working arrays (points moved in place; ``cap``: cells, nbr,
-    cons, origin with spare rows, m cells, as ``flips3d.flip`` takes them), its error
-    increases summing to at most ``tolerance`` times ``error``: returns
-    (cap, m, flips, moved, new edges, error increase bound)."""
+    cons, origin with spare rows, m cells, as ``flips3d.flip`` takes them) for the cells
+    ``flat_cells(points, cells, angle, shape)``, its error increases summing to at most
+    ``tolerance`` times ``error``: returns (cap, m, flips, moved, new edges, error
+    increase bound). With ``slide`` = (kind, direction) (``odtmesh.surface``), vertices
+    on a boundary plane (line) try positions within it too: the domain stays the same."""
     budget = tolerance * error
-    small = math.cos(math.radians(SLIVER_ANGLE))
     h = np.ascontiguousarray(flip_data.hessians, dtype=np.float64)
     fv = np.ascontiguousarray(flip_data.values, dtype=np.float64)
     convex = np.ascontiguousarray(flip_data.convex)
@@ -146,25 +185,24 @@ def remove_slivers(
     nflips = moved = 0
     made = [np.zeros((0, 2), dtype=np.int64)]
     rng = np.random.default_rng(SEED)
+    movable = free if slide is None else free | (slide[0] == PLANE) | (slide[0] == LINE)
     for _ in range(SLIVER_ROUNDS):
         cells = cap[0][:m]
         ptr, inc_t, _ = topology.incidence(cells, len(points))
-        mc = stats.min_dihedral_cos(points, cells)
-        bad = np.flatnonzero(mc > small)
+        bad = flat_cells(points, cells, angle, shape)
         if not bad.size:
             break
-        bad = bad[np.argsort(-mc[bad], kind="stable")]  # the worst first
         worst_first = cells[bad].ravel()
         _, first = np.unique(worst_first, return_index=True)
         verts = worst_first[np.sort(first)]
-        verts = verts[free[verts]]
+        verts = verts[movable[verts]]
         dirs = rng.standard_normal((len(verts), TRIES, 3))
+        if slide is not None:
+            _in_place(dirs, *(a[verts] for a in slide))
         mv, dm = perturb(points, cells, ptr, inc_t, verts, h, budget - spent, frac, dirs,
                         np.array(RADII))  # fmt: skip
         spent += dm
-        mc = stats.min_dihedral_cos(points, cells)
-        bad = np.flatnonzero(mc > small)
-        bad = bad[np.argsort(-mc[bad], kind="stable")]
+        bad = flat_cells(points, cells, angle, shape)
         cap, m, n, new_edges, de = flips3d.flip(
             points, cap, m, (h, fv, convex), flips3d.DIHEDRAL, 1.0, budget - spent, bad,
             max_flips,

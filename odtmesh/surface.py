@@ -29,12 +29,25 @@ PLANAR = 1e-9
 def constraints(mesh: Mesh, pinned: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(kind (N,), direction (N, 3)): INTERIOR for free interior vertices, PLANE with the
     plane's unit normal, LINE with the line's unit direction, FIXED otherwise."""
-    pts = np.asarray(mesh.points)
-    cells = np.asarray(mesh.cells)
-    nbr = np.asarray(mesh.neighbours)
-    cf = np.asarray(mesh.constrained_facets)
+    return array_constraints(
+        np.asarray(mesh.points), np.asarray(mesh.cells), np.asarray(mesh.neighbours),
+        np.asarray(mesh.constrained_facets), np.asarray(mesh.fixed), pinned,
+    )  # fmt: skip
+
+
+def array_constraints(
+    pts: np.ndarray,
+    cells: np.ndarray,
+    nbr: np.ndarray,
+    cf: np.ndarray,
+    fixed: np.ndarray,
+    pinned: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``constraints`` of the tetrahedra ``cells`` with neighbours ``nbr`` (-1 across the
+    boundary), constrained facets ``cf`` (M, 4) and the vertices that do not move
+    otherwise, ``fixed`` (the boundary's among them)."""
     n = len(pts)
-    kind = np.where(np.asarray(mesh.fixed), FIXED, INTERIOR).astype(np.int64)
+    kind = np.where(fixed, FIXED, INTERIOR).astype(np.int64)
     direction = np.zeros((n, 3))
     # boundary faces (outward unit normals); vertices on other constrained faces stay put
     t, k = np.nonzero(nbr < 0)

@@ -445,3 +445,32 @@ def test_error_flips_guarded_by_the_mean_ratio_keep_the_worst_cell():
                 np.ascontiguousarray(fd.convex), h, 1.0 - floor, 3 * wm.m, m)  # fmt: skip
         wm.check()
         assert mean_ratios(wm.points, m, wm.cells).min() >= min(floor, before) - 1e-12
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_boundary_vertices_slide_in_their_planes_in_the_sliver_stage(seed):
+    # random points on the cube's faces make flat boundary triangles: only moving their
+    # vertices within the faces opens them
+    from odtmesh.adaptation import _smoothing
+    from odtmesh.extensions import SliverStage
+    from odtmesh.surface import array_constraints
+
+    pts, cells = cube_mesh(seed)
+    lows = []
+    for slide in (False, True):
+        wm = WorkingMesh(odtmesh.Mesh(pts, cells))
+        run = _smoothing(wm, iso(3), False, [], None)
+        planes = None
+        if slide:
+            planes = array_constraints(wm.points, wm.cells, wm.nbr, wm.cons, wm.fixed(),
+                                       wm.pinned)  # fmt: skip
+        SliverStage().finish(run, 1.0, 15.0, None, planes)
+        before = pts[wm.vertex_origin]
+        on_face = (before == 0.0) | (before == 1.0)
+        assert (wm.points[on_face] == before[on_face]).all()  # exactly on their faces
+        vol = np.array([ref.vol(wm.points[t]) for t in wm.cells])
+        assert vol.min() > 0 and vol.sum() == pytest.approx(1.0, abs=1e-12)
+        moved = (wm.points != before).any(axis=1)
+        assert slide or not (on_face.any(axis=1) & moved).any()
+        lows.append(dihedral_angles(wm.points, wm.cells).min())
+    assert lows[1] > 3 * lows[0]
