@@ -48,6 +48,18 @@ Each cycle:
    mean ratio of its cells (``odtmesh.shells``: the 3 to 7 cells around an edge become
    2(n - 2); counted with the flips in the log).
 
+After the last cycle: closing sweeps and, for tetrahedra, the sliver stage, edge
+removal in the metric, and a clean-up of the cells with a dihedral angle below
+CLEAN_ANGLE that are poor in the metric (``_clean``: removal and collapses judged by the
+Euclidean shape; then, while such cells are left, up to CLEAN_STAGES times the sliver
+stage on them and on the cells below CLEAN_HARD, each at most CLEAN_TOLERANCE dearer in
+error, vertices on a planar piece of the boundary (a straight feature edge) moving within
+it, and ``_clean`` again). On the spherical layer of
+benchmarks/adapt_vs_mmg.py (20,000 vertices) the metric-driven operations leave a few
+hundred nearly flat cells (dihedral angles down to 0.02 degrees, mean ratio in the
+metric about 0.003), most where the Hessian of f changes sign on the layer's flanks,
+which the removals and collapses in the metric do not take.
+
 The adaptation stops when the vertex count (or the error) is on target and a cycle
 splits and collapses little (QUIET) or leaves the error where it was (STALL), else after
 ``cycles`` cycles.
@@ -79,8 +91,10 @@ from .metrics import (
     usable,
 )
 from .simplex import signed_volumes
+from .slivers import flat_cells
 from .smoothers import get
-from .working import WorkingMesh
+from .surface import array_constraints
+from .working import WorkingMesh, _local_pairs
 
 #: an edge longer than this in the target metric is split, one shorter than SHORT
 #: collapsed; [SHORT, LONG] = [1/sqrt 2, sqrt 2] is what a split of a long edge and the
@@ -144,6 +158,22 @@ BAD_SHAPE = 0.1
 #: and slower; 6 passes instead of 3: the same)
 REMOVE_PASSES = 3
 REMOVE_BELOW = 0.5
+#: tetrahedra: the closing clean-up (``_clean``) works on the cells with a dihedral
+#: angle below CLEAN_ANGLE (degrees), in at most CLEAN_ROUNDS rounds, before and after
+#: the sliver stage
+CLEAN_ANGLE = 5.0
+CLEAN_SHAPE = 0.5
+CLEAN_ROUNDS = 3
+#: ... then, while such cells are left, at most CLEAN_STAGES times the sliver stage on
+#: them and on every cell with a dihedral angle below CLEAN_HARD (degrees), good in the
+#: metric or not (each stage may raise the error of f by CLEAN_TOLERANCE of it), and the
+#: clean-up again. On the spherical layer at 20,000 vertices (odt1) CLEAN_HARD raised
+#: the smallest dihedral angle from 1.75 to 2.54 degrees, the L1 error the same (0.00506);
+#: with odt2 the boundary vertices' sliding raised it from 1.62 degrees (a cell on a
+#: nearly collinear boundary triangle, which only a move in the face opens) to 2.64
+CLEAN_STAGES = 3
+CLEAN_TOLERANCE = 0.003
+CLEAN_HARD = 2.5
 #: a move may shrink a cell to this fraction of its star's mean and no further (the
 #: smoothing's own floor is 1%: over many cycles that lets clusters of cells shrink)
 MOVE_VOLUME_FRACTION = 0.1
@@ -361,18 +391,32 @@ def adapt(
             detail = f"{records[-1].vertices} vertices (target {vertices})"
     if stop != "callback":
         t0 = time.perf_counter()
-        exts = [extensions.SliverStage()] if dim == 3 else []
-        run = _smoothing(wm, metric, line_search, exts, scale * h)
+        slivers = extensions.SliverStage() if dim == 3 else None
+        run = _smoothing(wm, metric, line_search, [slivers] if slivers else [], scale * h)
         moved, nflips = _sweeps(run, sm, max(sweeps, FINAL_SWEEPS))
-        for ext in exts:
-            done = ext.finish(run, 0.01)
-            if done is not None:
-                moved, nflips = moved + done[0], nflips + done[1]
+        n_coll = 0
+        if slivers is not None:
+            stages = [slivers.finish(run, 0.01)]
+            mets = np.ascontiguousarray(scale * target.tensors(wm.points))
+            nflips += _remove_edges(wm, mets)
+            # the cells flat in Euclidean terms and poor in the metric that the operations
+            # driven by the metric leave: by their Euclidean shape
+            removed, n_coll = _clean(wm, mets)
+            shape = (mets, CLEAN_SHAPE, CLEAN_HARD)
+            for _ in range(CLEAN_STAGES):
+                if not len(flat_cells(wm.points, wm.cells, CLEAN_ANGLE, shape)):
+                    break
+                slide = array_constraints(wm.points, wm.cells, wm.nbr, wm.cons, wm.fixed(),
+                                          wm.pinned)  # fmt: skip
+                stages.append(slivers.finish(run, CLEAN_TOLERANCE, CLEAN_ANGLE, shape, slide))
+                more_removed, more = _clean(wm, mets)
+                removed, n_coll = removed + more_removed, n_coll + more
+            wm.drop_removed()
+            moved += sum(s[0] for s in stages)
+            nflips += sum(s[1] for s in stages) + removed
         h = target.tensors(wm.points)
-        if dim == 3:
-            nflips += _remove_edges(wm, scale * h)
         err = metric.error(wm.points, wm.cells, wm.vertex_origin)
-        records.append(_record(wm, metric, records[-1].cycle, scale * h, 0, 0, nflips, moved,
+        records.append(_record(wm, metric, records[-1].cycle, scale * h, 0, n_coll, nflips, moved,
                                time.perf_counter() - t0, "final", err))  # fmt: skip
         if callback is not None:
             callback(records[-1])
@@ -512,6 +556,37 @@ def _remove_edges(wm: WorkingMesh, mets: np.ndarray) -> int:
         if not n:
             break
     return done
+
+
+def _clean(wm: WorkingMesh, mets: np.ndarray) -> tuple[int, int]:
+    """Tetrahedra, after the last sweeps: rounds (at most CLEAN_ROUNDS) of edge removal
+    and collapses on the cells with a dihedral angle below CLEAN_ANGLE and a mean ratio
+    below CLEAN_SHAPE in the target metric ``mets`` (a cell flat in Euclidean terms but
+    good in the metric is what an anisotropic f asks for), the worst first, judged by the
+    Euclidean mean ratio (a removal's best fan must raise the shell's worst; a collapse
+    must not lower its star's worst below min(SHAPE_FLOOR, that worst), its edges in any
+    length): the operations driven by the metric leave these behind (module docstring).
+    Returns (edges removed, vertices removed)."""
+    eye = np.eye(3)[None]
+    i, j = _local_pairs(4)
+    shape = (mets, CLEAN_SHAPE, 0.0)
+    removed = collapsed = 0
+    for _ in range(CLEAN_ROUNDS):
+        bad = flat_cells(wm.points, wm.cells, CLEAN_ANGLE, shape)
+        n = wm.remove_edges(eye, bad) if len(bad) else 0
+        bad = flat_cells(wm.points, wm.cells, CLEAN_ANGLE, shape)
+        k = 0
+        if len(bad):
+            c = wm.cells[bad]
+            e = np.stack([c[:, i].ravel(), c[:, j].ravel()], axis=1)
+            e = e[np.argsort(np.linalg.norm(wm.points[e[:, 0]] - wm.points[e[:, 1]], axis=1),
+                             kind="stable")]  # fmt: skip
+            k = wm.collapse_edges(np.stack([e, e[:, ::-1]], axis=1), eye, math.inf,
+                                  SHAPE_FLOOR[3])  # fmt: skip
+        removed, collapsed = removed + n, collapsed + k
+        if not n + k:
+            break
+    return removed, collapsed
 
 
 #: a cell flatter than this (volume over its longest edge to the power d) is not split

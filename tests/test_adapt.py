@@ -4,6 +4,7 @@ and bad input."""
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 import shutil
 from pathlib import Path
@@ -13,13 +14,15 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from reference import signed_volumes
+from scipy.spatial import Delaunay
 from test_working import grid_mesh
 
 import odtmesh
-from odtmesh.adaptation import _Target, adapt
+from odtmesh.adaptation import CLEAN_ANGLE, _clean, _Target, adapt
 from odtmesh.cli import cli
 from odtmesh.geometry import triangle_angles
 from odtmesh.metrics import parse_metric
+from odtmesh.working import WorkingMesh
 
 ROOT = Path(__file__).resolve().parents[1]
 SQUARE = ROOT / "sample_meshes" / "square.vtu"
@@ -142,6 +145,65 @@ def test_a_tetrahedral_layer_lands_on_the_count_without_running_away():
     # the layer, a fifth of the cube's width, holds twice its share of the vertices
     assert (np.abs(pts[:, 0] - 0.5) < 0.1).mean() > 0.4
     assert res.records[-1].error < res.records[0].error / 4
+
+
+def smallest_dihedrals(pts: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Each tetrahedron's smallest dihedral angle in degrees, from its face normals."""
+    x = pts[cells]
+    out = np.full(len(cells), 180.0)
+    for a, b in itertools.combinations(range(4), 2):
+        c, d = (k for k in range(4) if k not in (a, b))
+        e = x[:, b] - x[:, a]
+        n1 = np.cross(e, x[:, c] - x[:, a])
+        n2 = np.cross(e, x[:, d] - x[:, a])
+        cos = (n1 * n2).sum(1) / np.linalg.norm(n1, axis=1) / np.linalg.norm(n2, axis=1)
+        out = np.minimum(out, np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_closing_clean_up_removes_flat_tetrahedra(seed):
+    # a Delaunay cube of random points is full of slivers and caps
+    rng = np.random.default_rng(seed)
+    corners = np.array(list(itertools.product((0.0, 1.0), repeat=3)))
+    pts = np.vstack([corners, rng.uniform(0.05, 0.95, (400, 3))])
+    wm = WorkingMesh(odtmesh.Mesh(pts, Delaunay(pts).simplices))
+    before = smallest_dihedrals(wm.points, wm.cells)
+    removed, collapsed = _clean(wm, np.eye(3)[None])  # the metric: Euclidean
+    wm.drop_removed()
+    wm.check()  # conforming, neighbours and constraints consistent
+    after = smallest_dihedrals(wm.points, wm.cells)
+    assert removed > 0 and collapsed > 0 and len(wm.points) == len(pts) - collapsed
+    vol = signed_volumes(wm.points, wm.cells)
+    assert vol.min() > 0 and vol.sum() == pytest.approx(1.0, abs=1e-12)
+    assert (wm.points[:, None] == corners).all(axis=2).any(axis=0).all()  # corners stay
+    assert after.min() > 2 * before.min()
+    assert (after < CLEAN_ANGLE).sum() < 0.35 * (before < CLEAN_ANGLE).sum()
+
+
+def test_the_clean_up_leaves_cells_flat_only_in_euclidean_terms():
+    # a Kuhn cube squashed 50 times along z: every cell is flat, and regular enough in
+    # the metric that undoes the squash, which is what an anisotropic f asks for
+    grid = grid_mesh(3, 4, 0, jitter=0.0)
+    pts = np.asarray(grid.points) * [1.0, 1.0, 0.02]
+    cells = np.asarray(grid.cells)
+    assert smallest_dihedrals(pts, cells).max() < CLEAN_ANGLE
+    squash = np.diag([1.0, 1.0, 2500.0])[None]
+    wm = WorkingMesh(odtmesh.Mesh(pts, cells))
+    assert _clean(wm, squash) == (0, 0)
+    # one vertex pushed most of the way to its neighbour: its cells are poor in the
+    # metric too, and only those change
+    v = int(np.argmin(np.linalg.norm(pts - [0.5, 0.5, 0.01], axis=1)))
+    pts[v] += [0.2, 0.0, 0.0]
+    wm = WorkingMesh(odtmesh.Mesh(pts, cells))
+    removed, collapsed = _clean(wm, squash)
+    assert removed + collapsed > 0
+    vol = signed_volumes(wm.points, wm.cells)
+    assert vol.min() > 0 and vol.sum() == pytest.approx(0.02, rel=1e-12)
+    near = np.linalg.norm((pts - pts[v]) / [1, 1, 0.02], axis=1) < 0.6
+    now = wm.vertex_origin[wm.cells]  # in the input's numbering
+    kept = {tuple(sorted(c)) for c in cells[~near[cells].any(axis=1)]}
+    assert {tuple(sorted(c)) for c in now[~near[now].any(axis=1)]} == kept
 
 
 def test_a_cell_with_a_bump_between_its_vertices_is_split():
