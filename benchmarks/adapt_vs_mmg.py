@@ -251,7 +251,7 @@ def speed(count: int, names: list[str]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cases", default="layer4000,layer16000,iso,sphere")
+    ap.add_argument("--cases", help=f"comma-separated, of: {', '.join(CASES)} [default: all]")
     ap.add_argument("--no-write", action="store_true")
     ap.add_argument(
         "--speed",
@@ -261,9 +261,10 @@ def main() -> None:
     )
     args = ap.parse_args()
     if args.speed:
-        names = [c for c in args.cases.split(",") if c in ("iso", "layer")]
+        names = [c for c in (args.cases or "").split(",") if c in ("iso", "layer")]
         print(speed(args.speed, names or ["iso", "layer"]))
         return
+    args.cases = args.cases or ",".join(CASES)
     rows = []
     for name in args.cases.split(","):
         rows += run_case(name)
