@@ -48,7 +48,11 @@ Each cycle:
    mean ratio of its cells (``odtmesh.shells``: the 3 to 7 cells around an edge become
    2(n - 2); counted with the flips in the log).
 
-After the last cycle: closing sweeps and, for tetrahedra, the sliver stage, edge
+After the last cycle: closing sweeps (for tetrahedra with f known, an ``expr:``, by odt2
+with the true local error whatever the cycles' smoother: on the spherical layer of
+benchmarks/adapt_vs_mmg.py at 20,000 vertices, odt1 cycles then odt2 closing sweeps gave
+an L1 error of 0.00488 in 242 s, odt1 throughout 0.00508 in 199 s and odt2 throughout
+0.00483 in 323 s) and, for tetrahedra, the sliver stage, edge
 removal in the metric, and a clean-up of the cells with a dihedral angle below
 CLEAN_ANGLE that are poor in the metric (``_clean``: removal and collapses judged by the
 Euclidean shape; then, while such cells are left, up to CLEAN_STAGES times the sliver
@@ -258,7 +262,8 @@ def adapt(
     COUNT_TOLERANCE when it converges) or the error ``error`` (Q(T, f, p) as the log
     measures it), by cycles of splits, collapses, flips and ``sweeps`` sweeps of
     ``smoother`` (``odt1``, or ``odt2``: with an ``expr:`` f each step by the true
-    local error, several times slower); see the module docstring.
+    local error, several times slower; tetrahedra with an ``expr:`` f close with odt2
+    sweeps either way); see the module docstring.
 
     ``metric``: the function f as for ``smooth`` (a spec string: ``iso``, ``quad:``,
     ``expr:``, ``field:NAME`` read from ``mesh`` as the background mesh). Material
@@ -392,8 +397,12 @@ def adapt(
     if stop != "callback":
         t0 = time.perf_counter()
         slivers = extensions.SliverStage() if dim == 3 else None
-        run = _smoothing(wm, metric, line_search, [slivers] if slivers else [], scale * h)
-        moved, nflips = _sweeps(run, sm, max(sweeps, FINAL_SWEEPS))
+        closing, closing_search = sm, line_search
+        if dim == 3 and known_f:  # the closing sweeps by the true local error (odt2)
+            closing = get("odt2")
+            closing_search = closing.minimises_known_f
+        run = _smoothing(wm, metric, closing_search, [slivers] if slivers else [], scale * h)
+        moved, nflips = _sweeps(run, closing, max(sweeps, FINAL_SWEEPS))
         n_coll = 0
         if slivers is not None:
             stages = [slivers.finish(run, 0.01)]

@@ -416,7 +416,8 @@ def smooth(
     show_default=True,
     help="The ODT smoother of each cycle's sweeps: odt1 (eq. 16), or odt2 (eq. 19, the "
     "paper's for its third example: with an expr: metric each step by the true local L1 "
-    "error, several times slower).",
+    "error, several times slower). Tetrahedra with an expr: metric close with odt2 "
+    "sweeps either way.",
 )
 @click.option(
     "-n",
