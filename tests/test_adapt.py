@@ -393,3 +393,23 @@ def test_library_arguments_are_checked():
                {"vertices": 100, "smoother": "laplace"}):  # fmt: skip
         with pytest.raises(odtmesh.OdtmeshError):
             adapt(mesh, "iso", **kw)
+
+
+def test_tetrahedra_with_a_known_f_close_with_odt2(monkeypatch):
+    from odtmesh import adaptation
+
+    used = []
+    real = adaptation._sweeps
+
+    def spy(run, sm, n):
+        used.append(sm.name)
+        return real(run, sm, n)
+
+    monkeypatch.setattr(adaptation, "_sweeps", spy)
+    mesh = grid_mesh(3, 3, 5, jitter=0.2)
+    flat = odtmesh.Mesh(mesh.points, mesh.cells)
+    adapt(flat, "expr:exp(-((x-0.5)/0.1)^2)", vertices=200, sweeps=1, cycles=2)
+    assert used[:-1] == ["odt1"] * (len(used) - 1) and used[-1] == "odt2"
+    used.clear()
+    adapt(flat, "iso", vertices=200, sweeps=1, cycles=2)  # f not known: odt1 throughout
+    assert set(used) == {"odt1"}
