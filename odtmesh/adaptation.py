@@ -163,8 +163,8 @@ BAD_SHAPE = 0.1
 REMOVE_PASSES = 3
 REMOVE_BELOW = 0.5
 #: tetrahedra: the closing clean-up (``_clean``) works on the cells with a dihedral
-#: angle below CLEAN_ANGLE (degrees), in at most CLEAN_ROUNDS rounds, before and after
-#: the sliver stage
+#: angle below CLEAN_ANGLE (degrees) and a mean ratio below CLEAN_SHAPE in the target
+#: metric, in at most CLEAN_ROUNDS rounds
 CLEAN_ANGLE = 5.0
 CLEAN_SHAPE = 0.5
 CLEAN_ROUNDS = 3
