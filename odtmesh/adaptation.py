@@ -98,7 +98,7 @@ from .simplex import signed_volumes
 from .slivers import flat_cells
 from .smoothers import get
 from .surface import array_constraints
-from .working import WorkingMesh, _local_pairs
+from .working import WorkingMesh
 
 #: an edge longer than this in the target metric is split, one shorter than SHORT
 #: collapsed; [SHORT, LONG] = [1/sqrt 2, sqrt 2] is what a split of a long edge and the
@@ -577,7 +577,6 @@ def _clean(wm: WorkingMesh, mets: np.ndarray) -> tuple[int, int]:
     length): the operations driven by the metric leave these behind (module docstring).
     Returns (edges removed, vertices removed)."""
     eye = np.eye(3)[None]
-    i, j = _local_pairs(4)
     shape = (mets, CLEAN_SHAPE, 0.0)
     removed = collapsed = 0
     for _ in range(CLEAN_ROUNDS):
@@ -586,8 +585,7 @@ def _clean(wm: WorkingMesh, mets: np.ndarray) -> tuple[int, int]:
         bad = flat_cells(wm.points, wm.cells, CLEAN_ANGLE, shape)
         k = 0
         if len(bad):
-            c = wm.cells[bad]
-            e = np.stack([c[:, i].ravel(), c[:, j].ravel()], axis=1)
+            e = wm.edges_of(bad)
             e = e[np.argsort(np.linalg.norm(wm.points[e[:, 0]] - wm.points[e[:, 1]], axis=1),
                              kind="stable")]  # fmt: skip
             k = wm.collapse_edges(np.stack([e, e[:, ::-1]], axis=1), eye, math.inf,

@@ -375,14 +375,20 @@ class WorkingMesh:
         self.adopt(arrays, int(m), made)
         return int(n)
 
+    def edges_of(self, rows: np.ndarray) -> np.ndarray:
+        """The edges (a, b) of the cells ``rows``, cell by cell (three per triangle, six
+        per tetrahedron, in the order of ``itertools.combinations``)."""
+        i, j = _local_pairs(self._cells.shape[1])
+        c = self.cells[np.asarray(rows, dtype=np.int64)]
+        return np.stack([c[:, i].ravel(), c[:, j].ravel()], axis=1)
+
     def remove_edges(self, mets: np.ndarray, start: np.ndarray) -> int:
         """Tetrahedra: remove the edges of the cells ``start`` (the first cell's first),
         each where a fan of the edge's ring raises the worst mean ratio of its cells in
         the tensors ``mets`` (``odtmesh.shells``). Returns the number of edges removed."""
         start = np.asarray(start, dtype=np.int64)
-        i, j = _local_pairs(4)
-        c = self.cells[start]
-        cand = np.stack([np.repeat(start, len(i)), c[:, i].ravel(), c[:, j].ravel()], axis=1)
+        e = self.edges_of(start)
+        cand = np.c_[np.repeat(start, 6), e]
         arrays, m, n, made = shells.remove_edges(
             self.points, self.capacity(), self.m, np.ascontiguousarray(mets, dtype=np.float64),
             cand,
