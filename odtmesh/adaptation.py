@@ -412,11 +412,13 @@ def adapt(
             # driven by the metric leave: by their Euclidean shape
             removed, n_coll = _clean(wm, mets)
             shape = (mets, CLEAN_SHAPE, CLEAN_HARD)
+            slide = None  # the planes and lines: collapses along them keep them
             for _ in range(CLEAN_STAGES):
                 if not len(flat_cells(wm.points, wm.cells, CLEAN_ANGLE, shape)):
                     break
-                slide = array_constraints(wm.points, wm.cells, wm.nbr, wm.cons, wm.fixed(),
-                                          wm.pinned)  # fmt: skip
+                if slide is None:
+                    slide = array_constraints(wm.points, wm.cells, wm.nbr, wm.cons,
+                                              wm.fixed(), wm.pinned)  # fmt: skip
                 stages.append(slivers.finish(run, CLEAN_TOLERANCE, CLEAN_ANGLE, shape, slide))
                 more_removed, more = _clean(wm, mets)
                 removed, n_coll = removed + more_removed, n_coll + more
@@ -576,7 +578,7 @@ def _clean(wm: WorkingMesh, mets: np.ndarray) -> tuple[int, int]:
     must not lower its star's worst below min(SHAPE_FLOOR, that worst), its edges in any
     length): the operations driven by the metric leave these behind (module docstring).
     Returns (edges removed, vertices removed)."""
-    eye = np.eye(3)[None]
+    eye = np.eye(3)[None]  # Euclidean
     shape = (mets, CLEAN_SHAPE, 0.0)
     removed = collapsed = 0
     for _ in range(CLEAN_ROUNDS):
@@ -586,10 +588,8 @@ def _clean(wm: WorkingMesh, mets: np.ndarray) -> tuple[int, int]:
         k = 0
         if len(bad):
             e = wm.edges_of(bad)
-            e = e[np.argsort(np.linalg.norm(wm.points[e[:, 0]] - wm.points[e[:, 1]], axis=1),
-                             kind="stable")]  # fmt: skip
-            k = wm.collapse_edges(np.stack([e, e[:, ::-1]], axis=1), eye, math.inf,
-                                  SHAPE_FLOOR[3])  # fmt: skip
+            e = e[np.argsort(refine.edge_lengths(wm.points, eye, e), kind="stable")]
+            k = wm.collapse_edges(_both_ways(e), eye, math.inf, SHAPE_FLOOR[3])
         removed, collapsed = removed + n, collapsed + k
         if not n + k:
             break
@@ -711,7 +711,12 @@ def _short_edges(wm: WorkingMesh, mets: np.ndarray, shorter: float = SHORT) -> n
         pick[rows[np.arange(len(rows)), np.argmin(length[rows], axis=1)]] = True
     short = _in_key_order(edges, np.flatnonzero(pick))
     short = short[np.argsort(length[short], kind="stable")]
-    e = edges[short]
+    return _both_ways(edges[short])
+
+
+def _both_ways(e: np.ndarray) -> np.ndarray:
+    """Collapse candidates (b, a) of the edges e (K, 2): (e0, e1), (e1, e0) for each, in
+    the edges' order."""
     return np.stack([e, e[:, ::-1]], axis=1).reshape(-1, 2)
 
 
