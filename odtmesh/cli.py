@@ -104,6 +104,9 @@ class _LazyGroup(click.Group):
         if cmd_name in self.commands or cmd_name not in COMMANDS:
             return super().get_command(ctx, cmd_name)
         module, name, _ = COMMANDS[cmd_name]
+        from ._malloc import fix_mmap_threshold
+
+        fix_mmap_threshold()  # before the command allocates anything large
         command = getattr(importlib.import_module(module), name)
         self.add_command(command, cmd_name)
         return command

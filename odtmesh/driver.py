@@ -45,6 +45,9 @@ SLIDES = 3
 #: the error, so the pass ends by itself; with a metric that varies from quadrilateral to
 #: quadrilateral there is no such global energy and flips could cycle
 MAX_FLIPS_PER_CELL = 3
+#: the working mesh's spare rows, as a fraction of the cells: smoothing adds cells only
+#: by 2-3 flips (tetrahedra) and boundary transitions (a few per pass)
+SPARE = {2: 1 / 32, 3: 0.25}
 
 
 @dataclass(frozen=True)
@@ -161,9 +164,10 @@ def smooth(
     if not (isinstance(sliver_tolerance, (int, float)) and 0 <= sliver_tolerance < math.inf):
         raise OdtmeshError(f"the sliver tolerance must be >= 0, got {sliver_tolerance!r}")
 
-    wm = WorkingMesh(mesh)
+    wm = WorkingMesh(mesh, spare=SPARE[mesh.dim])
     exts = extensions.build(mesh, wm, free_boundary, corner_angle, pin, transitions, slivers,
                             swap)  # fmt: skip
+    mesh.forget_derived()  # the working mesh has its own (renumbered) copies
     run = _Run(wm, metric, density, sm.minimises_known_f and known_f, exts, guard, _floor_cos)
     records = [run.record(0, 0, 0, 0.0, stage="input")]
     stop = "sweeps"

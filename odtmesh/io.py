@@ -218,7 +218,24 @@ def read(
     if is_pvtu(p) and file_format is None:  # the pieces, joined
         return from_meshio(without_bookkeeping(read_pvtu(p)[0]), p, None, material)
     m, g = _read_any(p, file_format)
-    return from_meshio(m, p, g, material)
+    return _shared(from_meshio(m, p, g, material))
+
+
+def _shared(mesh: Mesh) -> Mesh:
+    """``mesh`` with its source's block of simplices, when that holds exactly
+    ``mesh.cells`` (one block of linear simplices, stored positively oriented, as int64),
+    made a view of them: the two copies are equal, and at 10^6 vertices each is 48 MB.
+    Only for a meshio mesh read here, never one a caller passed in."""
+    src = mesh.source
+    if not isinstance(src, Source) or len(src.blocks) != 1 or src.reversed is not None:
+        return mesh
+    i = src.blocks[0]
+    block = src.meshio_mesh.cells[i]
+    data = block.data
+    if isinstance(data, np.ndarray) and data.dtype == np.int64 and data.shape == mesh.cells.shape:
+        if np.array_equal(data, mesh.cells):
+            block.data = mesh.cells
+    return mesh
 
 
 def from_meshio(
@@ -242,7 +259,7 @@ def _integer_array(a: np.ndarray) -> np.ndarray | None:
     whole, as meshio reads some unsigned VTK arrays), else None."""
     a = np.asarray(a)
     if np.issubdtype(a.dtype, np.integer):
-        return a.astype(np.int64)
+        return a.astype(np.int64, copy=False)
     if np.issubdtype(a.dtype, np.floating) and a.size and np.all(np.isfinite(a)):
         if np.all(a == np.round(a)) and np.abs(a).max() < 2**53:
             return a.astype(np.int64)
@@ -285,17 +302,23 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: msh.MshFile | None, materi
         a = _integer_array(m.cells[i].data)
         if a is None:
             raise MeshError(f"{where}: cell indices are not integers")
-        raw.append(a.reshape(len(a), -1))
+        raw.append(a.reshape(len(a), -1) if a.size else a.reshape(0, d + 1))
     offsets = tuple(int(x) for x in np.cumsum([0] + [len(a) for a in raw[:-1]]))
-    cells = np.concatenate([a[:, : d + 1] for a in raw])
-    allnodes = np.concatenate([a.ravel() for a in raw])
-    if len(allnodes) and (allnodes.min() < 0 or allnodes.max() >= len(pts)):
-        bad = int(allnodes.min() if allnodes.min() < 0 else allnodes.max())
+    # one block of linear simplices (the usual case): its own array, the Mesh copies it
+    cells = raw[0] if len(raw) == 1 else np.concatenate([a[:, : d + 1] for a in raw])
+    cells = cells[:, : d + 1]
+    lo = min(int(a.min()) for a in raw if a.size) if cells.size else 0
+    hi = max(int(a.max()) for a in raw if a.size) if cells.size else 0
+    if lo < 0 or hi >= len(pts):
+        bad = lo if lo < 0 else hi
         raise MeshError(f"{where}: a cell refers to point {bad}, but there are {len(pts)} points")
     pts = pts.astype(np.float64)
     extra = None
     if pts.shape[1] == 3 and d == 2:
-        z = pts[np.bincount(allnodes, minlength=len(pts)) > 0, 2]
+        used = np.zeros(len(pts), dtype=bool)
+        for a in raw:
+            used[a.ravel()] = True
+        z = pts[used, 2]
         if z.size and not np.all(np.isfinite(z)):
             raise MeshError(f"{where}: points have NaN or infinite coordinates")
         if z.size and z.min() != z.max():
@@ -480,8 +503,10 @@ def _labels(
             continue
         cols.append(col)
         used.append(name)
-    if not cols:
-        cols = [np.repeat(np.arange(len(blocks)), [len(m.cells[i].data) for i in blocks])]
+    if not cols:  # the blocks' own numbers, 0..L-1 over the blocks that hold cells
+        sizes = np.array([len(m.cells[i].data) for i in blocks])
+        ids = np.cumsum(sizes > 0, dtype=np.int64) - 1
+        return np.repeat(ids, sizes), (), notes
     if len(cols) == 1:
         _, labels = np.unique(cols[0], return_inverse=True)
     else:
@@ -781,6 +806,8 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
         return notes
     if fmt == "su2":
         m = _su2_cells(m)
+    if fmt in ("vtu", "vtk"):
+        m = _without_empty_blocks(m)
     known = {b.type for b in m.cells}
 
     medit, dropped = _medit_out(mesh, src, p)
@@ -827,6 +854,24 @@ def _medit_out(mesh: Mesh, src: Source | None, p: Path) -> tuple[str, list[str]]
             ids = src.medit[name]
             text.append(f"\n{name}\n{len(ids)}\n" + "".join(f"{i}\n" for i in ids))
     return "".join(text) + ("\n" if text else ""), dropped
+
+
+def _without_empty_blocks(m: meshio.Mesh) -> meshio.Mesh:
+    """``m`` without its cell blocks that hold no cell, for the VTK formats: they store
+    one list of cells with a type each, so an empty block is not in the file anyway, and
+    meshio's VTK writers fail on one."""
+    keep = [i for i, b in enumerate(m.cells) if len(b.data)]
+    if len(keep) == len(m.cells):
+        return m
+    return meshio.Mesh(
+        m.points,
+        [m.cells[i] for i in keep],
+        point_data=m.point_data,
+        cell_data={k: [v[i] for i in keep] for k, v in m.cell_data.items()},
+        field_data=m.field_data,
+        point_sets=m.point_sets,
+        cell_sets={k: [v[i] for i in keep] for k, v in m.cell_sets.items()},
+    )
 
 
 def _su2_cells(m: meshio.Mesh) -> meshio.Mesh:

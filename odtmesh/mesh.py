@@ -107,7 +107,10 @@ class Mesh:
                 f"{bad.size} point(s) have NaN or infinite coordinates, e.g. point {bad[0]}"
             )
         _check_duplicates(pts, used)
-        cells = cells.astype(np.int64)
+        # the mesh's own copies, made once (at 10^6 vertices each copy of the cells is
+        # 48 MB), then read-only views of them
+        pts = np.array(pts, dtype=np.float64, order="C")
+        cells = np.array(cells, dtype=np.int64, order="C")
         vol = simplex.signed_volumes(pts, cells)
         extent = float(np.ptp(pts[used], axis=0).max())
         tiny = np.abs(vol) <= 1e-14 * max(extent, np.finfo(float).tiny) ** d
@@ -117,7 +120,8 @@ class Mesh:
                 f"{i.size} degenerate cell(s) with zero {'area' if d == 2 else 'volume'}, "
                 f"e.g. cell {i[0]}: {cells[i[0]].tolist()}"
             )
-        cells = reoriented(cells, vol)
+        cells = reoriented(cells, vol)  # a copy only where some cell is reversed
+        del vol
         for name in ("labels", "pinned", "constrained", "origin"):
             v = getattr(self, name)
             if v is not None:
@@ -128,8 +132,8 @@ class Mesh:
             raise MeshError(f"origin must have shape ({len(cells)},), got {self.origin.shape}")
         if self.pinned is not None and self.pinned.shape != (len(pts),):
             raise MeshError(f"pinned must have shape ({len(pts)},), got {self.pinned.shape}")
-        object.__setattr__(self, "points", _frozen(pts))
-        object.__setattr__(self, "cells", _frozen(cells))
+        object.__setattr__(self, "points", _read_only(pts))
+        object.__setattr__(self, "cells", _read_only(cells))
         _check_folds(_readable(self.points), _readable(self.cells), _readable(self.neighbours))
 
     @classmethod
@@ -204,6 +208,16 @@ class Mesh:
     def with_cells(self, cells: np.ndarray) -> Mesh:
         """The same points with new cells (validated); labels and origin must still fit."""
         return replace(self, cells=cells)
+
+    #: what the mesh derives from its arrays and keeps once asked for (cached)
+    DERIVED = ("volumes", "neighbours", "constrained_facets", "fixed")
+
+    def forget_derived(self) -> None:
+        """Let go of the derived arrays (``DERIVED``), computed again when next asked
+        for: a run that has its own copies of them frees their memory (at 10^6 vertices
+        the neighbours alone are 48 MB in 2D). The mesh itself does not change."""
+        for name in self.DERIVED:
+            self.__dict__.pop(name, None)
 
     @cached_property
     def volumes(self) -> np.ndarray:

@@ -39,8 +39,10 @@ def grown_vector(a, size, fill):
 
 
 @njit(cache=True)
-def incidence(cells, n):
-    """Vertex -> (cell, local index) incidence in CSR form: ptr (n+1,), inc_t, inc_k."""
+def vertex_cells(cells, n):
+    """Vertex -> cell incidence in CSR form: ptr (n+1,) and inc_t, the cells of vertex i
+    being ``inc_t[ptr[i]:ptr[i+1]]`` in increasing order (``incidence`` without the
+    local indices, for passes that only walk the cells around a vertex)."""
     m, c = cells.shape
     count = np.zeros(n + 1, dtype=np.int64)
     for t in range(m):
@@ -49,15 +51,27 @@ def incidence(cells, n):
     for i in range(n):
         count[i + 1] += count[i]
     ptr = count.copy()
-    pos = count[:-1].copy()
+    pos = count[:-1]  # count is not needed after the copy: it becomes the fill positions
     inc_t = np.empty(m * c, dtype=np.int64)
-    inc_k = np.empty(m * c, dtype=np.int64)
     for t in range(m):
         for k in range(c):
             v = cells[t, k]
             inc_t[pos[v]] = t
-            inc_k[pos[v]] = k
             pos[v] += 1
+    return ptr, inc_t
+
+
+@njit(cache=True)
+def incidence(cells, n):
+    """Vertex -> (cell, local index) incidence in CSR form: ptr (n+1,), inc_t, inc_k."""
+    ptr, inc_t = vertex_cells(cells, n)
+    inc_k = np.empty(inc_t.shape[0], dtype=np.int64)
+    for v in range(n):
+        for e in range(ptr[v], ptr[v + 1]):
+            t = inc_t[e]
+            for k in range(cells.shape[1]):
+                if cells[t, k] == v:
+                    inc_k[e] = k
     return ptr, inc_t, inc_k
 
 
@@ -224,7 +238,7 @@ def facet_neighbours(cells, n):
     cells (non-manifold), or (-1, -1).
     """
     m, c = cells.shape
-    ptr, inc_t, inc_k = incidence(cells, n)
+    ptr, inc_t = vertex_cells(cells, n)
     nbr = np.full((m, c), -1, dtype=np.int64)
     for t in range(m):
         for k in range(c):

@@ -92,12 +92,14 @@ def _numbering(points: np.ndarray, cells: np.ndarray, nbr: np.ndarray) -> tuple:
 class WorkingMesh:
     """A mutable simplicial mesh in a working numbering (see the module docstring)."""
 
-    def __init__(self, mesh: Mesh) -> None:
+    def __init__(self, mesh: Mesh, spare: float = 0.25) -> None:
+        """The working mesh of ``mesh``, with room for ``spare`` times its cells more
+        (refinement and 2-3 flips add cells; the arrays grow when that is not enough)."""
         pts = np.asarray(mesh.points, dtype=np.float64)
         n = len(pts)
         perm, inv, cperm, cells, nbr = _numbering(pts, mesh.cells, np.asarray(mesh.neighbours))
         m, c = cells.shape
-        rows = m + m // 4 + 64
+        rows = m + int(m * spare) + 64
         # each renumbered array is let go once copied (at 10^6 vertices 48 MB each)
         self._cells = np.empty((rows, c), dtype=np.int64)
         self._cells[:m] = cells
