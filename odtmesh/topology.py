@@ -39,10 +39,8 @@ def grown_vector(a, size, fill):
 
 
 @njit(cache=True)
-def vertex_cells(cells, n):
-    """Vertex -> cell incidence in CSR form: ptr (n+1,) and inc_t, the cells of vertex i
-    being ``inc_t[ptr[i]:ptr[i+1]]`` in increasing order (``incidence`` without the
-    local indices, for passes that only walk the cells around a vertex)."""
+def _incidence(cells, n, local):
+    """``incidence``; with ``local`` False, inc_k is empty (not filled)."""
     m, c = cells.shape
     count = np.zeros(n + 1, dtype=np.int64)
     for t in range(m):
@@ -53,26 +51,30 @@ def vertex_cells(cells, n):
     ptr = count.copy()
     pos = count[:-1]  # count is not needed after the copy: it becomes the fill positions
     inc_t = np.empty(m * c, dtype=np.int64)
+    inc_k = np.empty(m * c if local else 0, dtype=np.int64)
     for t in range(m):
         for k in range(c):
             v = cells[t, k]
             inc_t[pos[v]] = t
+            if local:
+                inc_k[pos[v]] = k
             pos[v] += 1
-    return ptr, inc_t
+    return ptr, inc_t, inc_k
 
 
 @njit(cache=True)
 def incidence(cells, n):
-    """Vertex -> (cell, local index) incidence in CSR form: ptr (n+1,), inc_t, inc_k."""
-    ptr, inc_t = vertex_cells(cells, n)
-    inc_k = np.empty(inc_t.shape[0], dtype=np.int64)
-    for v in range(n):
-        for e in range(ptr[v], ptr[v + 1]):
-            t = inc_t[e]
-            for k in range(cells.shape[1]):
-                if cells[t, k] == v:
-                    inc_k[e] = k
-    return ptr, inc_t, inc_k
+    """Vertex -> (cell, local index) incidence in CSR form: ptr (n+1,), inc_t, inc_k; the
+    cells of each vertex in increasing order."""
+    return _incidence(cells, n, True)
+
+
+@njit(cache=True)
+def vertex_cells(cells, n):
+    """Vertex -> cell incidence in CSR form (``incidence`` without the local indices, for
+    passes that only walk the cells around a vertex): ptr (n+1,), inc_t."""
+    ptr, inc_t, _ = _incidence(cells, n, False)
+    return ptr, inc_t
 
 
 def star_entries(ptr: np.ndarray, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
