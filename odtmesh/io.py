@@ -31,6 +31,7 @@ import meshio
 import numpy as np
 
 from . import highorder, msh
+from ._malloc import release_free_memory
 from .errors import MeshError, OutputError
 from .geometry import facet_keys
 from .mesh import Mesh
@@ -143,7 +144,9 @@ def _read_meshio(p: Path, file_format: str | None = None) -> meshio.Mesh:
             warnings.catch_warnings(),
         ):
             warnings.simplefilter("ignore")  # meshio's readers warn as they guess
-            return meshio.read(p, file_format=file_format)
+            m = meshio.read(p, file_format=file_format)
+        release_free_memory()  # the readers' pieces of the file's text
+        return m
     except ModuleNotFoundError as exc:
         raise MeshError(f"cannot read '{p}': {_missing_module(exc, 'this format')}") from None
     except (Exception, SystemExit) as exc:  # meshio raises many kinds, and may sys.exit
@@ -218,24 +221,21 @@ def read(
     if is_pvtu(p) and file_format is None:  # the pieces, joined
         return from_meshio(without_bookkeeping(read_pvtu(p)[0]), p, None, material)
     m, g = _read_any(p, file_format)
-    return _shared(from_meshio(m, p, g, material))
+    return from_meshio(m, p, g, material, share=True)
 
 
-def _shared(mesh: Mesh) -> Mesh:
-    """``mesh`` with its source's block of simplices, when that holds exactly
-    ``mesh.cells`` (one block of linear simplices, stored positively oriented, as int64),
-    made a view of them: the two copies are equal, and at 10^6 vertices each is 48 MB.
-    Only for a meshio mesh read here, never one a caller passed in."""
+def _share_cells(mesh: Mesh) -> None:
+    """Make the source's block of simplices, when it holds exactly ``mesh.cells`` (one
+    block of linear simplices, stored positively oriented, as int64), a view of them:
+    the two copies are equal, and at 10^6 vertices each is 48 MB."""
     src = mesh.source
     if not isinstance(src, Source) or len(src.blocks) != 1 or src.reversed is not None:
-        return mesh
-    i = src.blocks[0]
-    block = src.meshio_mesh.cells[i]
+        return
+    block = src.meshio_mesh.cells[src.blocks[0]]
     data = block.data
     if isinstance(data, np.ndarray) and data.dtype == np.int64 and data.shape == mesh.cells.shape:
         if np.array_equal(data, mesh.cells):
             block.data = mesh.cells
-    return mesh
 
 
 def from_meshio(
@@ -243,15 +243,21 @@ def from_meshio(
     path: Path | None = None,
     gmsh: msh.MshFile | None = None,
     material: str | None = None,
+    share: bool = False,
 ) -> Mesh:
-    """Build a Mesh from a meshio mesh (see ``read``)."""
+    """Build a Mesh from a meshio mesh (see ``read``). ``share``: ``m`` is the caller's
+    own, read for this Mesh (never one a user passed in), and its block of simplices may
+    become a view of the Mesh's cells."""
     where = f"'{path}'" if path is not None else "the mesh"
     pts, cells, labels, pinned, cons, src = _extract(m, path, gmsh, material)
     keep = "higher-order cells keep their connectivity" if src.high_order is not None else None
     try:
-        return Mesh(pts, cells, labels, pinned, cons, src, keep_topology=keep)
+        mesh = Mesh(pts, cells, labels, pinned, cons, src, keep_topology=keep)
     except MeshError as exc:
         raise MeshError(f"{where}: {exc}") from None
+    if share:
+        _share_cells(mesh)
+    return mesh
 
 
 def _integer_array(a: np.ndarray) -> np.ndarray | None:

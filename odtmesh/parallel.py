@@ -37,7 +37,7 @@ from typing import Any
 import meshio
 import numpy as np
 
-from . import compiled, io, partition
+from . import compiled, io, partition, topology
 from .driver import Result, SweepRecord, floor_cos, smooth
 from .errors import MeshError, OdtmeshError
 from .geometry import angle_stats, reoriented
@@ -264,7 +264,7 @@ def _mesh_boundary(mesh) -> np.ndarray:
 
 
 def _mesh(piece: meshio.Mesh, material: str | None):
-    return io.from_meshio(piece, None, None, material)
+    return io.from_meshio(piece, None, None, material, share=True)
 
 
 @dataclass
@@ -303,36 +303,58 @@ def _run(
 
 def _rings(cells: np.ndarray, n: int, seeds: np.ndarray, labels: np.ndarray):
     """Rings from ``seeds`` through the cells: each vertex's distance (in rings, up to
-    RINGS; NEVER beyond) and the lowest seed label within RINGS rings."""
+    RINGS; NEVER beyond) and the lowest seed label within RINGS rings (NEVER beyond);
+    with them the vertex -> cell incidence (ptr, inc_t) and the cells with a vertex
+    within RINGS rings. Only the cells around the seeds are visited, not the part."""
+    ptr, inc_t, _ = topology.incidence(cells, n)
     dist = np.full(n, NEVER, dtype=np.int64)
-    lab = np.full(n, NEVER, dtype=np.int64)
     dist[seeds] = 0
+    front = np.unique(seeds)
+    seen = np.zeros(len(cells), dtype=bool)
+    reached = []  # the cells first met around each ring's vertices, rings 0 to RINGS
+    for ring in range(RINGS + 1):
+        near = np.unique(inc_t[topology.star_entries(ptr, front)[1]])
+        near = near[~seen[near]]
+        seen[near] = True
+        reached.append(near)
+        if ring < RINGS:
+            v = cells[near].ravel()
+            front = np.unique(v[dist[v] == NEVER])
+            dist[front] = ring + 1
+    # the lowest label spreads a ring per step through the cells within RINGS - 1 rings:
+    # after j < RINGS steps only vertices within j rings carry one, so no other cell can
+    inner = cells[np.concatenate(reached[:RINGS])]
+    lab = np.full(n, NEVER, dtype=np.int64)
     lab[seeds] = labels
-    k = cells.shape[1]
-    flat = cells.ravel()
+    flat = inner.ravel()
     for _ in range(RINGS):
-        cd = dist[cells].min(axis=1)
-        cl = lab[cells].min(axis=1)
-        np.minimum.at(dist, flat, np.repeat(np.where(cd < NEVER, cd + 1, NEVER), k))
-        np.minimum.at(lab, flat, np.repeat(cl, k))
-    return dist, lab
+        np.minimum.at(lab, flat, np.repeat(lab[inner].min(axis=1), inner.shape[1]))
+    return dist, lab, (ptr, inc_t), np.concatenate(reached)
 
 
 def _band_groups(part: Part, seeds_gid: np.ndarray, seed_label: np.ndarray, ranks: int):
     """For a band stage: each simplex's group (the rank whose band it joins; ``ranks``:
     it stays), each point's rings from the seeds, and the lowest and highest group of
-    the point's cells on this rank."""
+    the point's cells on this rank (NEVER and -1 for a point in no cell)."""
     cells = partition.simplices(part.piece)
-    d = cells.shape[1] - 1
     n = len(part.gid)
     seeds, here = part.local(seeds_gid)
-    dist, lab = _rings(cells, n, seeds, np.asarray(seed_label)[here])
-    target = lab[cells].min(axis=1)
-    group = np.where(target < NEVER, target, ranks).astype(np.int64)
-    gmin = np.full(n, NEVER, dtype=np.int64)
-    gmax = np.full(n, -1, dtype=np.int64)
-    np.minimum.at(gmin, cells.ravel(), np.repeat(group, d + 1))
-    np.maximum.at(gmax, cells.ravel(), np.repeat(group, d + 1))
+    dist, lab, (ptr, inc_t), band = _rings(cells, n, seeds, np.asarray(seed_label)[here])
+    # a cell joins a band if it has a vertex within RINGS rings: one of ``band``
+    group = np.full(len(cells), ranks, dtype=np.int64)
+    group[band] = lab[cells[band]].min(axis=1)
+    in_cells = ptr[1:] > ptr[:-1]
+    gmin = np.where(in_cells, ranks, NEVER)
+    gmax = np.where(in_cells, ranks, -1)
+    # only the points of band cells can have a cell of a band
+    touched = np.unique(cells[band])
+    owner, e = topology.star_entries(ptr, touched)
+    g = group[inc_t[e]]
+    lo = np.full(len(touched), NEVER, dtype=np.int64)
+    hi = np.full(len(touched), -1, dtype=np.int64)
+    np.minimum.at(lo, owner, g)
+    np.maximum.at(hi, owner, g)
+    gmin[touched], gmax[touched] = lo, hi
     return group, dist, gmin, gmax
 
 
@@ -415,26 +437,36 @@ def band_stage(
     material: str | None,
 ):
     """One band stage on every rank (see the module docstring)."""
-    p = comm.size
-    group, dist, gmin, gmax = collective(comm, lambda: _band_groups(part, seeds_gid, seed_label, p))
-    t0 = time.perf_counter()
-    bnd = part.local(part.maybe_shared)[0]
-    lo, hi = rendezvous(comm, part.gid[bnd], [gmin[bnd], gmax[bnd]], [np.minimum, np.maximum])
-    gmin[bnd], gmax[bnd] = lo, hi
-    out, rest = collective(comm, lambda: _band_pieces(part, group, dist, gmin == gmax, p))
+    (out, rest), comm_s = _band_cut(comm, part, seeds_gid, seed_label)
+    part.piece = partition.empty_like(part.piece)  # it is in the pieces now
     mine = out[comm.rank]
     out[comm.rank] = None
     sent = [np.asarray(x.point_data[GLOBAL_POINT]) for x in out if x is not None]
     sent = np.concatenate(sent) if sent else np.zeros(0, dtype=np.int64)
+    t0 = time.perf_counter()
     got = comm.alltoall(out)
     got[comm.rank] = mine
-    comm_s = time.perf_counter() - t0
+    comm_s += time.perf_counter() - t0
     return collective(
         comm,
         lambda: _band_smooth(
             part, got, rest, seeds_gid, name, options, floor, material, comm_s, sent
         ),
     )
+
+
+def _band_cut(comm, part: Part, seeds_gid, seed_label):
+    """This rank's cells cut into the pieces for each rank's band and the rest
+    (``_band_pieces``), and the seconds spent communicating; the groups and rings go
+    when it returns."""
+    p = comm.size
+    group, dist, gmin, gmax = collective(comm, lambda: _band_groups(part, seeds_gid, seed_label, p))
+    t0 = time.perf_counter()
+    bnd = part.local(part.maybe_shared)[0]
+    lo, hi = rendezvous(comm, part.gid[bnd], [gmin[bnd], gmax[bnd]], [np.minimum, np.maximum])
+    gmin[bnd], gmax[bnd] = lo, hi
+    comm_s = time.perf_counter() - t0
+    return collective(comm, lambda: _band_pieces(part, group, dist, gmin == gmax, p)), comm_s
 
 
 _NOTHING = (0.0, float("inf"), float("-inf"), 0)
@@ -591,12 +623,14 @@ def run(
     t0 = time.perf_counter()
     part = read(comm, inp, material)
     say(f"{inp}: read on {p} rank{'s' if p > 1 else ''} ({time.perf_counter() - t0:.2f} s)")
-    cells = collective(comm, lambda: partition.simplices(part.piece))
+    has_cells = collective(
+        comm, lambda: any(len(part.piece.cells[i].data) for i in partition.main_blocks(part.piece))
+    )
     if p > 1 and options.get("free_boundary"):
         # a boundary transition beside an interface would change the interface
         options["transitions"] = False
     prepared = collective(
-        comm, lambda: _prepare(part.piece, options, material) if len(cells) else None
+        comm, lambda: _prepare(part.piece, options, material) if has_cells else None
     )
     bnd = _mesh_boundary(prepared[0]) if prepared else np.zeros(0, dtype=np.int64)
     count, lowest, total = shared(comm, part.gid[bnd])

@@ -118,6 +118,8 @@ def element_groups(m: meshio.Mesh, cell_group: np.ndarray) -> list[np.ndarray]:
         n = len(m.cells[i].data)
         groups[i] = np.asarray(cell_group[at : at + n], dtype=np.int64)
         at += n
+    if all(g is not None for g in groups):  # simplices only
+        return groups  # type: ignore[return-value]
     k = int(cell_group.max()) + 1 if len(cell_group) else 1
     nodes = np.concatenate([np.asarray(m.cells[i].data, dtype=np.int64).ravel() for i in blocks])
     per = np.concatenate(
@@ -156,7 +158,10 @@ def select(m: meshio.Mesh, rows: Sequence[np.ndarray], points: np.ndarray | None
     used = [np.asarray(b.data)[r].ravel() for b, r in zip(m.cells, rows)]
     if points is not None:
         used.append(np.asarray(points))
-    keep = np.unique(np.concatenate(used).astype(np.int64)) if used else np.zeros(0, np.int64)
+    kept = np.zeros(len(m.points), dtype=bool)
+    for u in used:
+        kept[u] = True
+    keep = np.flatnonzero(kept)
     local = np.full(len(m.points), -1, dtype=np.int64)
     local[keep] = np.arange(len(keep))
     cells, taken = [], []

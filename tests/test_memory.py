@@ -46,6 +46,20 @@ def test_a_read_mesh_shares_its_connectivity_with_its_source(tmp_path):
     assert np.array_equal(back.cells[0].data, [[0, 1]])
 
 
+def test_a_ranks_piece_shares_its_connectivity_with_its_mesh(tmp_path):
+    from odtmesh import parallel
+
+    _, pts, cells = _square_file(tmp_path)
+    piece = meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells.copy())])
+    mesh, _ = parallel._prepare(piece, {"metric": "iso", "hessian_floor": 1e-8, "lp": None}, None)
+    assert np.shares_memory(piece.cells[0].data, mesh.cells)
+    assert np.array_equal(piece.cells[0].data, cells)
+    # a caller's meshio mesh is never changed
+    mine = meshio.Mesh(pts, [("triangle", cells)])
+    assert not np.shares_memory(from_meshio(mine).cells, mine.cells[0].data)
+    assert mine.cells[0].data is cells
+
+
 def test_a_reversed_cell_keeps_the_sources_own_copy(tmp_path):
     path, _, cells = _square_file(tmp_path, reverse=True)
     mesh = odtmesh.read(path)
@@ -137,3 +151,27 @@ def test_the_mmap_threshold_is_set_on_linux():
     # a large array is still an ordinary array
     a = np.ones(_malloc.THRESHOLD // 8 + 1)
     assert a.sum() == len(a)
+
+
+def _rss_kb() -> int:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    raise AssertionError("no VmRSS")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc_trim")
+def test_freed_heap_memory_is_given_back_after_a_read():
+    import platform
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("not glibc")
+    blocks = [bytes(1000) + bytes([i % 256]) for i in range(60_000)]  # 60 MB in the heap
+    above = bytes(1000) + b"x"  # alive above them: freeing them cannot shrink the heap
+    held = _rss_kb()
+    del blocks
+    assert _rss_kb() > held - 10_000  # freed, but still the process's
+    assert _malloc.release_free_memory() is True
+    assert _rss_kb() < held - 30_000  # most of it given back
+    assert len(above) == 1001

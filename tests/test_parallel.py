@@ -313,6 +313,54 @@ def test_band_owner_shares_interfaces_between_their_two_ranks():
     assert parallel.band_owner(count, lowest, total).tolist() == [1, 2, 0, 0, 3]
 
 
+def _rings_over_every_cell(cells, n, seeds, labels, ranks):
+    """The band groups by spreading ring distances and seed labels over every cell of
+    the part, RINGS times (the plain definition)."""
+    dist = np.full(n, parallel.NEVER)
+    lab = np.full(n, parallel.NEVER)
+    dist[seeds], lab[seeds] = 0, labels
+    for _ in range(parallel.RINGS):
+        cd, cl = dist[cells].min(axis=1), lab[cells].min(axis=1)
+        for k in range(cells.shape[1]):
+            np.minimum.at(dist, cells[:, k], np.where(cd < parallel.NEVER, cd + 1, cd))
+            np.minimum.at(lab, cells[:, k], cl)
+    target = lab[cells].min(axis=1)
+    group = np.where(target < parallel.NEVER, target, ranks)
+    gmin, gmax = np.full(n, parallel.NEVER), np.full(n, -1)
+    for k in range(cells.shape[1]):
+        np.minimum.at(gmin, cells[:, k], group)
+        np.maximum.at(gmax, cells[:, k], group)
+    return group, dist, gmin, gmax
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_band_groups_visit_the_band_only_and_match_spreading_over_every_cell(dim):
+    m = random_square(3000, seed=4) if dim == 2 else random_cube(2000, seed=5)
+    cells = simplices(m)
+    n = len(m.points) + 3  # three points in no cell
+    points = np.vstack([m.points, np.full((3, m.points.shape[1]), 0.5)])
+    gid = np.arange(n, dtype=np.int64) * 7 + 11  # global ids are not local indices
+    piece = meshio.Mesh(points, [(m.cells[0].type, cells)])
+    piece.point_data[partition.GLOBAL_POINT] = gid
+    part = parallel.Part(piece, {})
+    rng = np.random.default_rng(6)
+    # seeds with labels 0..3 along two lines (2D) or near a corner (3D: six rings from a
+    # plane would reach every cell of this cube), and one held by another rank only
+    x = np.asarray(points)[: n - 3]
+    if dim == 2:
+        seeds = np.flatnonzero((np.abs(x[:, 0] - 0.3) < 0.02) | (np.abs(x[:, 1] - 0.7) < 0.02))
+    else:
+        seeds = np.flatnonzero(np.linalg.norm(x - 0.1, axis=1) < 0.12)
+    labels = rng.integers(0, 4, len(seeds))
+    seeds_gid = np.append(gid[seeds], 5)  # 5 is no id here
+    seed_label = np.append(labels, 0)
+    got = parallel._band_groups(part, seeds_gid, seed_label, 4)
+    want = _rings_over_every_cell(cells, n, seeds, labels, 4)
+    for g, w in zip(got, want):
+        assert np.array_equal(g, w)
+    assert 0 < (got[0] < 4).sum() < len(cells)  # some cells join a band, not all
+
+
 # --- smoothing under mpiexec -----------------------------------------------------------
 
 
