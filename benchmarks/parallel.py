@@ -158,12 +158,10 @@ def main() -> None:
         ("mpiexec, 2 pieces", two_big, 2 * n, 2, serial_big),
     ]:
         peak = max(r[1]) / 1024
-        ratio = max(r[1]) / (base / ranks) if verts == n else float("nan")
+        # against the serial peak on N only (the 2N rows leave the column empty)
+        ratio = f"{max(r[1]) / (base / ranks):.2f}" if verts == n else ""
         rel = (r[2] / ref[2] - 1) * 100
-        print(
-            f"| {name} | {verts:,} | {ranks} | {r[0]:.2f} | {peak:.0f} | {ratio:.2f} "
-            f"| {rel:+.3f}% |"
-        )
+        print(f"| {name} | {verts:,} | {ranks} | {r[0]:.2f} | {peak:.0f} | {ratio} | {rel:+.3f}% |")
     for what, base1, base2 in (
         ("1 rank on all cores (threads)", one, one_big),
         ("one core per rank", one_core, one_core_big),
