@@ -26,10 +26,12 @@ def quadratic_error(points, cells, h):
 @kernel(size=1)
 def triangle_angle_range(points, cells, small_cos):
     """(min, max) interior angle of the triangles in degrees, and the number of triangles
-    with an angle below the angle of cosine ``small_cos``."""
+    with an angle below the angle of cosine ``small_cos`` (reductions over the cells:
+    no array per cell)."""
     m = cells.shape[0]
-    cmax = np.empty(m)
-    cmin = np.empty(m)
+    top = -1.0
+    bottom = 1.0
+    n = 0
     for t in prange(m):
         hi = -1.0
         lo = 1.0
@@ -44,36 +46,33 @@ def triangle_angle_range(points, cells, small_cos):
             cs = (u0 * v0 + u1 * v1) / math.sqrt((u0 * u0 + u1 * u1) * (v0 * v0 + v1 * v1))
             hi = max(hi, cs)
             lo = min(lo, cs)
-        cmax[t] = hi
-        cmin[t] = lo
-    return _angle_summary(cmax, cmin, small_cos)
+        top = max(top, hi)
+        bottom = min(bottom, lo)
+        n += 1 if hi > small_cos else 0
+    return _degrees(top, bottom, n)
 
 
 @njit(cache=True)
-def _angle_summary(his, los, small_cos):
-    """(min, max) angle in degrees from the cells' largest and smallest cosines, and the
-    number of cells whose largest cosine exceeds ``small_cos`` (loops: numba compiles
-    numpy's reductions for every array type, a second each on a first run)."""
-    hi = -1.0
-    lo = 1.0
-    n = 0
-    for t in range(his.shape[0]):
-        hi = max(hi, his[t])
-        lo = min(lo, los[t])
-        n += his[t] > small_cos
-    return math.degrees(math.acos(min(hi, 1.0))), math.degrees(math.acos(max(lo, -1.0))), n
+def _degrees(top, bottom, n):
+    """(min, max) angle in degrees from the largest and smallest cosine, and ``n``."""
+    return math.degrees(math.acos(min(top, 1.0))), math.degrees(math.acos(max(bottom, -1.0))), n
 
 
 @kernel(size=1)
 def dihedral_stats(points, cells, small_cos):
     """(min, max) dihedral angle in degrees and the number of tetrahedra whose smallest
-    dihedral angle is below the angle of cosine ``small_cos``."""
+    dihedral angle is below the angle of cosine ``small_cos`` (reductions over the
+    cells: no array per cell)."""
     m = cells.shape[0]
-    his = np.empty(m)
-    los = np.empty(m)
+    top = -1.0
+    bottom = 1.0
+    n = 0
     for t in prange(m):
-        his[t], los[t] = cos_range(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
-    return _angle_summary(his, los, small_cos)
+        hi, lo = cos_range(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3])
+        top = max(top, hi)
+        bottom = min(bottom, lo)
+        n += 1 if hi > small_cos else 0
+    return _degrees(top, bottom, n)
 
 
 @kernel(size=1)

@@ -1,15 +1,16 @@
 """Kernel invariants: colourings are proper (also after flips), incidence is exact, the
-internal spatial renumbering is invisible."""
+internal spatial renumbering is invisible, the angle statistics are the angles'."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from conftest import paper_square
 from test_flips import bad_triangulation
 
 import odtmesh
 from odtmesh import flips, topology
-from odtmesh.geometry import spatial_order
+from odtmesh.geometry import SMALL_ANGLE, angle_stats, spatial_order
 
 
 def proper(col, cells, free):
@@ -69,3 +70,44 @@ def test_spatial_order_is_a_permutation_and_invisible():
     # the same mesh given in another numbering gives the same result, in that numbering
     assert np.allclose(b.mesh.points[inv], a.mesh.points, atol=1e-12)
     assert abs(a.records[-1].error - b.records[-1].error) < 1e-12 * a.records[-1].error
+
+
+def _angles_by_hand(pts, cells):
+    """Each cell's angles in degrees, computed plainly: a triangle's three interior
+    angles; a tetrahedron's six dihedral angles (the two faces at an edge, seen along
+    the edge: the angle between the other two vertices projected across it)."""
+    out = []
+    for cell in cells:
+        x = pts[cell]
+        angles = []
+        if len(cell) == 3:
+            for k in range(3):
+                u, v = x[(k + 1) % 3] - x[k], x[(k + 2) % 3] - x[k]
+                angles.append(np.arccos(u @ v / np.linalg.norm(u) / np.linalg.norm(v)))
+        else:
+            for a, b in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)):
+                c, d = (k for k in range(4) if k not in (a, b))
+                e = (x[b] - x[a]) / np.linalg.norm(x[b] - x[a])
+                u = x[c] - x[a] - ((x[c] - x[a]) @ e) * e
+                v = x[d] - x[a] - ((x[d] - x[a]) @ e) * e
+                angles.append(np.arccos(u @ v / np.linalg.norm(u) / np.linalg.norm(v)))
+        out.append(np.degrees(angles))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("dim, n", [(2, 150), (2, 3000), (3, 120), (3, 900)])
+def test_angle_statistics_against_the_angles_computed_by_hand(dim, n):
+    """Smallest and largest angle and the cells with an angle below 10 degrees, on
+    meshes small (serial builds) and large enough for the parallel builds (2,000 cells
+    and more)."""
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(dim * 100 + n)
+    pts = rng.uniform(0.0, 1.0, (n, dim))
+    cells = Delaunay(pts).simplices.astype(np.int64)
+    lo, hi, small = angle_stats(pts, cells)
+    ref = _angles_by_hand(pts, cells)
+    assert lo == pytest.approx(ref.min(), rel=1e-9, abs=1e-9)
+    assert hi == pytest.approx(ref.max(), rel=1e-12)
+    assert small == int((ref.min(axis=1) < SMALL_ANGLE).sum())
+    assert 0 < small < len(cells)
