@@ -17,6 +17,7 @@ Elsewhere (musl, macOS, Windows) both do nothing.
 from __future__ import annotations
 
 import ctypes
+import functools
 import sys
 
 #: glibc's mallopt parameter number of M_MMAP_THRESHOLD (malloc.h)
@@ -25,7 +26,9 @@ _M_MMAP_THRESHOLD = -3
 THRESHOLD = 4 * 1024 * 1024
 
 
+@functools.cache
 def _libc():
+    """The C library's functions (once per process), None off Linux."""
     if not sys.platform.startswith("linux"):
         return None
     try:

@@ -306,6 +306,8 @@ def _rings(cells: np.ndarray, n: int, seeds: np.ndarray, labels: np.ndarray):
     RINGS; NEVER beyond) and the lowest seed label within RINGS rings (NEVER beyond);
     with them the vertex -> cell incidence (ptr, inc_t) and the cells with a vertex
     within RINGS rings. Only the cells around the seeds are visited, not the part."""
+    # incidence, not vertex_cells: the ahead-of-time build exports it (a rank on one
+    # core imports no numba), and the local indices are only 8 bytes per entry more
     ptr, inc_t, _ = topology.incidence(cells, n)
     dist = np.full(n, NEVER, dtype=np.int64)
     dist[seeds] = 0
@@ -419,9 +421,7 @@ def _band_smooth(
         for key in (_DIST, _FREE):
             new.point_data.pop(key, None)
         pieces.insert(0, new)
-    if not pieces:  # every cell went to other ranks' bands
-        part.piece = partition.empty_like(part.piece)
-    else:
+    if pieces:  # else every cell went to other ranks' bands: the part stays empty
         part.piece = partition.join(pieces) if len(pieces) > 1 else pieces[0]
     return Stage(name, records, rest_stats, comm_s, info), stuck
 
