@@ -39,7 +39,7 @@ def _corner_cos(points, m00, m01, m11, p, q, r):
     return uv / math.sqrt(uu * vv)
 
 
-@njit(cache=True, fastmath=FAST)
+@njit(cache=True, fastmath=FAST, inline="always")
 def tri_metric(h, a, b, c):
     """The metric (m00, m01, m11) of triangle (a, b, c): the one Hessian h (1, 2, 2), or
     the mean of its vertices' (h of shape (N, 2, 2))."""
@@ -84,7 +84,7 @@ def tri_min_sin(points, h, a, b, c):
     return math.sqrt(min(max(s2, 0.0), 1.0))
 
 
-@njit(cache=True, fastmath=FAST)
+@njit(cache=True, fastmath=FAST, inline="always")
 def tri_exceeds_at(points, h, a, b, c, i, y0, y1, lim):
     """Whether ``tri_max_cos`` of triangle (a, b, c), with its vertex i (one of a, b, c)
     placed at y, is above lim, i.e. whether its smallest angle (metric of f) is below

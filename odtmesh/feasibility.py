@@ -25,8 +25,8 @@ def hidx(h, i):
     return 0 if h.shape[0] == 1 else i
 
 
-@njit(cache=True, fastmath=FAST)
-def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides, total=-1.0):
+@njit(cache=True, fastmath=FAST, inline="always")
+def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides, total):
     """The new position of vertex i: its target t, or the best feasible point towards it.
 
     Feasible: no cell of the star falls below ``frac`` of the star's mean cell volume (so
@@ -34,10 +34,13 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
     of the projection (18) onto the feasible set in the metric ``hinv``^-1: first the
     point where the segment x -> t leaves the set, then up to ``slides`` steps along the
     blocking cell's constraint towards the projection of t onto it, each again stopped
-    at the set's border. For odt1 the local error is E(y) = const + c ||y - t||_H^2
-    (c > 0) with the connectivity fixed, so every step lowers it and the error never
-    rises. A non-finite target does not move the vertex. ``total``: the star's volume
-    if the caller knows it (else -1).
+    at the set's border (``_slide``). For odt1 the local error is E(y) = const +
+    c ||y - t||_H^2 (c > 0) with the connectivity fixed, so every step lowers it and the
+    error never rises. A non-finite target does not move the vertex. ``total``: the
+    star's volume if the caller knows it (else -1).
+
+    Inlined into each sweep (the walk along the segment is most of a move's cost after
+    the target); the slides, needed only where the target is infeasible, are a call.
     """
     x0 = points[i, 0]
     x1 = points[i, 1]
@@ -66,6 +69,21 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
     p0 = x0 + s * d0
     p1 = x1 + s * d1
     p2 = x2 + s * d2
+    if act < 0 or slides <= 0:
+        return p0, p1, p2
+    return _slide(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, floor, slides, act,
+                  p0, p1, p2)  # fmt: skip
+
+
+@njit(cache=True, fastmath=FAST)
+def _slide(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, floor, slides, act, p0, p1,
+           p2):  # fmt: skip
+    """``feasible``'s steps along the blocking cell ``act``'s constraint, from the point p
+    where the segment x -> t left the feasible set; p itself where a slide would be
+    unsafe."""
+    x0 = points[i, 0]
+    x1 = points[i, 1]
+    x2 = points[i, 2] if points.shape[1] == 3 else 0.0
     q0, q1, q2 = p0, p1, p2
     it = 0
     while act >= 0 and it < slides:
@@ -217,7 +235,7 @@ def guard_holds(points, cells, ptr, inc_t, h, verts, new, floor_cos) -> np.ndarr
 GUARD_STEPS = (1.0, 0.5, 0.25, 0.125)
 
 
-@njit(cache=True, fastmath=FAST)
+@njit(cache=True, fastmath=FAST, inline="always")
 def star_exceeds(i, points, cells, ptr, inc_t, h, y0, y1, y2, lim):
     """Whether, with vertex i at y, some cell of its star has ``cell_max_cos`` above
     ``lim``. Triangles: by ``angles.tri_exceeds_at`` (no roots, ``points`` only read);
@@ -240,7 +258,7 @@ def star_exceeds(i, points, cells, ptr, inc_t, h, y0, y1, y2, lim):
     return out
 
 
-@njit(cache=True, fastmath=FAST)
+@njit(cache=True, fastmath=FAST, inline="always")
 def angle_guard(i, points, cells, ptr, inc_t, h, p0, p1, p2, floor_cos):
     """The move of vertex i to p, shortened if needed so that the smallest angle of its
     star (triangles: in the metric of f; tetrahedra: dihedral) stays at least
