@@ -147,8 +147,10 @@ def first_fold(points, cells, nbr):
     return -1, -1
 
 
-@njit(cache=True)
-def cell_quadratic_error(points, cells, t, hh):
+@njit(cache=True, inline="always")
+def cell_quadratic_error(points, cells, t, h, ht):
+    """Lemma 1 (``lemma1``) of cell t for f = x^T H x / 2, H = h[ht]: the sum over its
+    edges e of e^T H e, term by term (e_p H_pq e_q, p then q), times its volume."""
     c = cells.shape[1]
     d = c - 1
     s = 0.0
@@ -156,10 +158,24 @@ def cell_quadratic_error(points, cells, t, hh):
         for b in range(a + 1, c):
             va = cells[t, a]
             vb = cells[t, b]
-            for p in range(d):
-                ep = points[va, p] - points[vb, p]
-                for q in range(d):
-                    s += ep * hh[p, q] * (points[va, q] - points[vb, q])
+            e0 = points[va, 0] - points[vb, 0]
+            e1 = points[va, 1] - points[vb, 1]
+            if d == 2:
+                s += e0 * h[ht, 0, 0] * e0
+                s += e0 * h[ht, 0, 1] * e1
+                s += e1 * h[ht, 1, 0] * e0
+                s += e1 * h[ht, 1, 1] * e1
+            else:
+                e2 = points[va, 2] - points[vb, 2]
+                s += e0 * h[ht, 0, 0] * e0
+                s += e0 * h[ht, 0, 1] * e1
+                s += e0 * h[ht, 0, 2] * e2
+                s += e1 * h[ht, 1, 0] * e0
+                s += e1 * h[ht, 1, 1] * e1
+                s += e1 * h[ht, 1, 2] * e2
+                s += e2 * h[ht, 2, 0] * e0
+                s += e2 * h[ht, 2, 1] * e1
+                s += e2 * h[ht, 2, 2] * e2
     v0 = cells[t, 0]
     vol, g0, g1, g2 = star_cell(
         points, cells, t, ZERO, points[v0, 0], points[v0, 1], points[v0, 2] if d == 3 else 0.0

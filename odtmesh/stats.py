@@ -16,10 +16,10 @@ def quadratic_error(points, cells, h):
     """Sum over cells of Lemma 1: |tau| / (2(n+1)(n+2)) sum_{i<j} e_ij^T H e_ij, with one
     H (1, d, d) or one per cell (M, d, d)."""
     m = cells.shape[0]
-    one = h.shape[0] == 1
+    step = 0 if h.shape[0] == 1 else 1  # cell t's Hessian: h[t * step]
     total = 0.0
     for t in prange(m):
-        total += cell_quadratic_error(points, cells, t, h[0] if one else h[t])
+        total += cell_quadratic_error(points, cells, t, h, t * step)
     return total
 
 
