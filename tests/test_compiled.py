@@ -3,6 +3,7 @@ parallel=True above, the same Python function, so the same results."""
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import subprocess
@@ -86,6 +87,27 @@ def test_a_quadratic_error_against_its_formula():
     assert stats.quadratic_error(pts, cells.astype(np.int64), h) == pytest.approx(
         float(np.sum(area * s / 24.0)), rel=1e-12
     )
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_quadratic_error_with_one_hessian_per_cell_against_its_formula(dim):
+    """Lemma 1 with each cell's own H (M, d, d): |tau| / (2 (d+1)(d+2)) * sum over the
+    edges of e^T H_tau e, by numpy, for the serial and the parallel build."""
+    rng = np.random.default_rng(dim)
+    pts = rng.uniform(0.0, 1.0, (60, dim))
+    cells = Delaunay(pts).simplices.astype(np.int64)
+    a = rng.normal(size=(len(cells), dim, dim))
+    h = np.ascontiguousarray(a @ a.transpose(0, 2, 1) + np.eye(dim))
+    edges = [(i, j) for i in range(dim + 1) for j in range(i + 1, dim + 1)]
+    s = sum(
+        np.einsum("ti,tij,tj->t", pts[cells[:, i]] - pts[cells[:, j]], h,
+                  pts[cells[:, i]] - pts[cells[:, j]])
+        for i, j in edges
+    )  # fmt: skip
+    vol = np.abs(np.linalg.det(pts[cells[:, 1:]] - pts[cells[:, :1]])) / math.factorial(dim)
+    want = float(np.sum(vol * s) / (2 * (dim + 1) * (dim + 2)))
+    for build in (stats.quadratic_error.serial, stats.quadratic_error.parallel):
+        assert build(pts, cells, h) == pytest.approx(want, rel=1e-12)
 
 
 @kernel
