@@ -20,6 +20,7 @@ tools/regression.py. About 5 minutes with the defaults.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shutil
 import subprocess
@@ -61,8 +62,6 @@ def child(code: str, case: str, n: int, sweeps: int) -> None:
 
 def count(code: Path, case: str, n: int, sweeps: int) -> int:
     """Instructions of one child run under callgrind."""
-    import os
-
     me = str(Path(__file__).resolve())
     cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable,
            me, "--child", str(code), case, str(n), str(sweeps)]  # fmt: skip

@@ -24,12 +24,13 @@ imported, until a function is first called:
   is called from Python, not from another compiled function.
 
 The ahead-of-time and the numba builds of a function are the same code for the same CPU,
-but not always the same to the bit: with fused multiply-add (``angles.FAST``), where the
-two builds combine a kernel with its callees differently, a few kernels round differently
-in the last bits. In the regression matrix (tools/regression.py) the meshes of the
-``expr:`` and ``field:`` metrics agree to 1e-12 of the mesh's extent and the tetrahedral
-logs' smallest dihedral angle to about eleven digits; the Quick start's sample and a small
-tetrahedral run are identical (tests/test_compiled.py).
+but not always the same to the bit: with fused multiply-add (``angles.FAST``) a few
+kernels round differently in the last bits (presumably where the two builds combine a
+kernel with its callees differently; not traced to the kernel). In the regression matrix
+(tools/regression.py) the meshes of the ``expr:`` and ``field:`` metrics agree to 1e-12
+of the mesh's extent and the tetrahedral logs' smallest dihedral angle to about eleven
+digits; the Quick start's sample and a small tetrahedral run are identical
+(tests/test_compiled.py).
 """
 
 from __future__ import annotations
