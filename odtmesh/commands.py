@@ -679,13 +679,13 @@ def _version() -> str:
     return odtmesh.__version__
 
 
-def _kernels_compiled(smoother: str, vertices: int) -> bool:
-    """Whether the smoother's sweep kernel for a mesh of this size runs without compiling
-    (else the first run compiles, half a minute): built ahead of time, or in numba's
-    cache."""
+def _kernels_compiled(smoother: str, cells: int) -> bool:
+    """Whether the smoother's sweep kernel for a mesh of this many cells runs without
+    compiling (else the first run compiles, half a minute): built ahead of time, or in
+    numba's cache."""
     sweep = REGISTRY[smoother].sweep
     if isinstance(sweep, compiled.Kernel):
-        return sweep.ready(vertices)
+        return sweep.ready(cells)
     return compiled.in_numba_cache(sweep)  # a plug-in's numba function
 
 
@@ -736,7 +736,7 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(),
     if not quiet:
         for note in getattr(mesh.source, "notes", ()):
             console.print(f"odtmesh: note: {inp}: {note}", soft_wrap=True)
-    if not quiet and not _kernels_compiled(options["smoother"], len(mesh.points)):
+    if not quiet and not _kernels_compiled(options["smoother"], len(mesh.cells)):
         console.print("odtmesh: compiling the kernels (first run only, about half a minute)")
     pin = fix_tag_pins(mesh, list(fix_tags)) if fix_tags else None
     with Reporter(console, options["sweeps"], inp.name, quiet) as rep:

@@ -15,13 +15,16 @@ imported, until a function is first called:
   compiler), everything is compiled on first use as below. ODTMESH_AOT=0 turns it off.
 - **On first use.** Any other call goes to ``numba.njit`` with the declared options
   (``cache=True``: compiled once per machine, then loaded from numba's cache).
-- **Two builds of a kernel.** numba's ``parallel=True`` costs seconds of compilation per
-  kernel and a thread pool's start-up per run, and on a few thousand cells it is slower
-  than a plain loop. A ``@kernel`` has a serial build, used when its sizing argument has
-  fewer than ``PARALLEL_FROM`` rows, and a ``parallel=True`` build above that. ``prange``
-  is ``range`` in the serial build, so both compute the same thing; their results may
-  differ only in the rounding of reductions. The build is chosen in Python, so a kernel
-  is called from Python, not from another compiled function.
+- **Two builds of a kernel.** numba's ``parallel=True`` costs half a minute of
+  compilation for a run's kernels the first time, and numba's import, the loading of its
+  cached builds and a thread pool's start-up (about 0.6 s, 120 MB) on every run; below
+  about 10^5 cells that is more than it saves. A ``@kernel`` has a serial build (the
+  ahead-of-time one where the install built it), used when its sizing argument (the
+  cells, for the whole-mesh kernels) has fewer than ``PARALLEL_FROM`` rows, and a
+  ``parallel=True`` build above that. ``prange`` is ``range`` in the serial build, so
+  both compute the same thing; their results may differ only in the rounding of
+  reductions. The build is chosen in Python, so a kernel is called from Python, not from
+  another compiled function.
 
 The ahead-of-time and the numba builds of a function are the same code for the same CPU,
 but not always the same to the bit: with fused multiply-add (``angles.FAST``) a few
@@ -53,11 +56,16 @@ SIGNATURES = HERE / "aot_signatures.txt"
 
 def _parallel_from() -> int:
     value = os.environ.get("ODTMESH_PARALLEL_FROM", "")
-    return int(value) if value.isdigit() else 2_000
+    return int(value) if value.isdigit() else 100_000
 
 
-#: rows of the sizing argument from which the parallel build is used (the environment
-#: variable ODTMESH_PARALLEL_FROM overrides it; 0: always parallel)
+#: rows of the sizing argument (cells, for the whole-mesh kernels) from which the parallel
+#: build is used. On two cores (benchmarks/README.md) a whole ``odtmesh smooth`` run of 10
+#: sweeps with the parallel builds, numba's cache warm, is as fast as with the serial ones
+#: at about 4x10^5 triangles or 1.2x10^5 tetrahedra and slower below, and the first such
+#: run compiles for half a minute; per call the parallel build is faster from a few
+#: thousand cells, which pays in long runs (``adapt``). The environment variable
+#: ODTMESH_PARALLEL_FROM overrides it (0: always parallel)
 PARALLEL_FROM = _parallel_from()
 
 #: ``range`` until numba is imported, then ``numba.prange`` (here and in every module
@@ -137,12 +145,12 @@ class Compiled:
 
 
 class Kernel(Compiled):
-    """A compiled function in two builds, chosen per call by the length of argument
-    ``size`` (see the module's text). ``serial`` and ``parallel`` are numba's builds."""
+    """A compiled function in two builds, chosen per call by the rows of its sizing
+    argument ``size`` (see the module's text). ``serial`` and ``parallel`` are numba's builds."""
 
-    def __init__(self, fn: Callable, size: int, options: dict[str, Any]) -> None:
+    def __init__(self, fn: Callable, size: int | tuple[int, ...], options: dict[str, Any]) -> None:
         super().__init__(fn, dict(cache=True, **options))
-        self.size = size
+        self.size = (size,) if isinstance(size, int) else tuple(size)
         self._parallel: Any = None
 
     @property
@@ -162,7 +170,10 @@ class Kernel(Compiled):
         return self._parallel
 
     def _parallel_call(self, args: tuple) -> bool:
-        return args[self.size].shape[0] >= PARALLEL_FROM
+        sizing = args[self.size[0]]
+        for i in self.size[1:]:  # an element of a tuple argument
+            sizing = sizing[i]
+        return sizing.shape[0] >= PARALLEL_FROM
 
     def __call__(self, *args: Any) -> Any:
         if self._parallel_call(args):
@@ -193,9 +204,10 @@ def njit(fn: Callable | None = None, **options: Any) -> Any:
     return Compiled(fn, options)
 
 
-def kernel(fn: Callable | None = None, *, size: int = 0, **options: Any) -> Any:
-    """Decorator: ``@kernel`` or ``@kernel(size=1, fastmath=...)``; ``options`` go to
-    ``numba.njit`` for both builds (both cached)."""
+def kernel(fn: Callable | None = None, *, size: int | tuple[int, ...] = 0, **options: Any) -> Any:
+    """Decorator: ``@kernel`` or ``@kernel(size=1, fastmath=...)``: the build follows the
+    rows of argument ``size`` (``size=(1, 0)``: of element 0 of the tuple argument 1);
+    ``options`` go to ``numba.njit`` for both builds (both cached)."""
     if fn is None:
         return lambda f: Kernel(f, size, options)
     return Kernel(fn, size, options)

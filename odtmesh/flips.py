@@ -130,7 +130,7 @@ def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     return old - new, u, j, d
 
 
-@kernel
+@kernel(size=1)
 def _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos):
     """Interior edges (each once) whose flip lowers the error, flagged in parallel."""
     m = cells.shape[0]

@@ -45,16 +45,67 @@ def test_the_size_argument_chooses_the_build(monkeypatch):
     assert _weighted_sum.__doc__.startswith("A test kernel")
 
 
-def _smoothed(dim: int):
+@kernel(size=(1, 0))
+def _sized_by_a_tuple(weights, pair):
+    """A test kernel sized by element 0 of its tuple argument."""
+    rows, values = pair
+    total = 0.0
+    for i in prange(values.shape[0]):
+        total += weights[0] * values[i] * rows[i % rows.shape[0]]
+    return total
+
+
+def test_a_tuple_element_can_size_a_kernel(monkeypatch):
+    """``size=(1, 0)``: the rows of the first element of argument 1 choose the build,
+    not the other element's."""
+    w, rows, values = np.array([2.0]), np.ones(5), np.arange(10.0)
+    monkeypatch.setattr(compiled, "PARALLEL_FROM", 6)
+    assert _sized_by_a_tuple(w, (rows, values)) == 90.0
+    assert _sized_by_a_tuple.serial.signatures and not _sized_by_a_tuple.parallel.signatures
+    monkeypatch.setattr(compiled, "PARALLEL_FROM", 5)
+    assert _sized_by_a_tuple(w, (rows, values)) == 90.0
+    assert _sized_by_a_tuple.parallel.signatures
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_smoothing_run_chooses_every_build_by_the_cells(monkeypatch, dim):
+    """The whole-mesh kernels of a run (sweeps, flip candidates, statistics) take their
+    parallel builds from PARALLEL_FROM cells, whatever the vertex count: with the
+    threshold above the vertices and at the cells, every one of them asks for its
+    parallel build; one above the cells, none does. (The parallel builds are replaced by
+    the serial ones here, so nothing is compiled.)"""
+    asked: list[str] = []
+
+    def parallel(self):
+        asked.append(self.name)
+        return lambda *args: compiled.Compiled.__call__(self, *args)
+
+    monkeypatch.setattr(compiled.Kernel, "parallel", property(parallel))
+    pts, cells = _small_mesh(dim)
+    assert len(pts) < len(cells)
+    monkeypatch.setattr(compiled, "PARALLEL_FROM", len(cells))
+    odtmesh.smooth(odtmesh.Mesh(pts, cells), smoother="odt1", sweeps=2)
+    sweep = "odtmesh.smoothers.odt:odt_sweep"
+    flips = "odtmesh.flips:_candidates" if dim == 2 else "odtmesh.flips3d:_candidates"
+    assert {sweep, flips, "odtmesh.stats:quadratic_error"} <= set(asked)
+    asked.clear()
+    monkeypatch.setattr(compiled, "PARALLEL_FROM", len(cells) + 1)
+    odtmesh.smooth(odtmesh.Mesh(pts, cells), smoother="odt1", sweeps=2)
+    assert asked == []
+
+
+def _small_mesh(dim: int):
     if dim == 2:
-        pts, cells = paper_square(11)
-    else:
-        rng = np.random.default_rng(5)
-        g = np.array([0.0, 1.0])
-        corners = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
-        pts = np.vstack([corners, rng.uniform(0.05, 0.95, (150, 3))])
-        cells = Delaunay(pts).simplices
-    mesh = odtmesh.Mesh(pts, cells)
+        return paper_square(11)
+    rng = np.random.default_rng(5)
+    g = np.array([0.0, 1.0])
+    corners = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
+    pts = np.vstack([corners, rng.uniform(0.05, 0.95, (150, 3))])
+    return pts, Delaunay(pts).simplices
+
+
+def _smoothed(dim: int):
+    mesh = odtmesh.Mesh(*_small_mesh(dim))
     return odtmesh.smooth(mesh, smoother="odt1", sweeps=3)
 
 

@@ -17,6 +17,7 @@ from numba import njit
 
 import odtmesh
 from odtmesh.cli import cli
+from odtmesh.compiled import kernel
 from odtmesh.smoothers import REGISTRY, register
 from odtmesh.smoothers.sweep import run_classes
 
@@ -35,7 +36,7 @@ def _pair_mean_target(i, points, star, moves):
     return s0 / n, s1 / n, 0.0, -1.0
 
 
-@njit(parallel=True)
+@kernel(size=(1, 0))  # as docs/architecture.md says: serial or parallel by the cells
 def _pair_mean_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
     return run_classes(_pair_mean_target, False, points, star, moves, rules, c0, c1, order,
                        class_ptr, apply, out)  # fmt: skip

@@ -55,13 +55,13 @@ def cvt2_target(i, points, star, moves):
     return centroid_target(i, points, cells, ptr, inc_t, inc_k, 1, moves[2])
 
 
-@kernel(fastmath=FAST)
+@kernel(size=(1, 0), fastmath=FAST)
 def cvt1_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
     return run_classes(cvt1_target, False, points, star, moves, rules, c0, c1, order,
                        class_ptr, apply, out)  # fmt: skip
 
 
-@kernel(fastmath=FAST)
+@kernel(size=(1, 0), fastmath=FAST)
 def cvt2_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
     return run_classes(cvt2_target, False, points, star, moves, rules, c0, c1, order,
                        class_ptr, apply, out)  # fmt: skip

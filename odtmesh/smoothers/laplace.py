@@ -35,7 +35,7 @@ def laplace_target(i, points, star, moves):
     return s0 / k, s1 / k, s2 / k, -1.0
 
 
-@kernel(fastmath=FAST)
+@kernel(size=(1, 0), fastmath=FAST)
 def laplace_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
     return run_classes(laplace_target, False, points, star, moves, rules, c0, c1, order,
                        class_ptr, apply, out)  # fmt: skip

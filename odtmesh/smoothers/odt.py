@@ -67,7 +67,7 @@ def odt_target(i, points, star, moves):
     )
 
 
-@kernel(fastmath=FAST)
+@kernel(size=(1, 0), fastmath=FAST)
 def odt_sweep(points, star, moves, rules, c0, c1, order, class_ptr, apply, out):
     return run_classes(odt_target, True, points, star, moves, rules, c0, c1, order,
                        class_ptr, apply, out)  # fmt: skip
