@@ -2,7 +2,7 @@
 odtmesh._aot2).
 
 Everything else is in pyproject.toml. ``build_ext`` runs ``python -m odtmesh._aot_build``
-(numba's AOT compiler, for this machine's CPU; the two modules side by side, about 45 s
+(numba's AOT compiler, for this machine's CPU; the two modules side by side, about a minute
 on two cores). Where that fails, for example with no C compiler, the install goes on
 without them and the kernels are compiled by numba on first use instead (see
 odtmesh/compiled.py).

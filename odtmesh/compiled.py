@@ -6,7 +6,7 @@ numba's, and ``prange`` comes from here too. Nothing is compiled, and numba is n
 imported, until a function is first called:
 
 - **Ahead of time.** ``pip install`` compiles the serial builds of the functions that
-  ``odtmesh smooth`` and ``odtmesh quality`` call (the signatures listed in
+  ``odtmesh smooth``, ``odtmesh adapt`` and ``odtmesh quality`` call (the signatures listed in
   ``aot_signatures.txt``) into extension modules (``AOT_MODULES``) with numba's AOT
   compiler, for the installing machine's CPU (see ``_aot_build``). A call whose argument
   types match one of its functions runs it: no numba import, no compilation, no cache. A
@@ -246,8 +246,8 @@ _table: dict | None = None
 _status = ""
 
 #: the ahead-of-time build's two extension modules, compiled side by side at install (one
-#: process each, about equal times): the tetrahedral kernels and the CVT sweeps, which
-#: share few callees with the rest, and everything else
+#: process each, about equal times): the tetrahedral kernels (flips, slivers, edge
+#: removal) and the CVT sweeps, which share few callees with the rest, and everything else
 AOT_MODULES = ("_aot1", "_aot2")
 _SECOND = (
     "odtmesh.flips3d:",
@@ -255,6 +255,7 @@ _SECOND = (
     "odtmesh.stats:dihedral_stats",
     "odtmesh.stats:min_dihedral_cos",
     "odtmesh.smoothers.cvt:",
+    "odtmesh.shells:",
 )
 
 

@@ -327,7 +327,9 @@ def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     """Where the install could compile (a C compiler), the module is there (and current,
     unless the sources were edited since), and the Quick start's command runs on it
     alone: numba is never imported, and the result is the one numba's own builds give;
-    the same for a small tetrahedral mesh (flips and the sliver stage)."""
+    the same for a small tetrahedral mesh (flips and the sliver stage). An adaptation of
+    the sample (splits, collapses, flips, sweeps) runs without numba too; its result
+    against numba's builds is left out (16 s of compilation on a cold cache)."""
     status = compiled.aot_status()
     if status == "stale":  # sources edited since the install: a developer's checkout
         pytest.skip("odtmesh._aot is older than the sources: pip install -e . rebuilds it")
@@ -340,19 +342,26 @@ def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     odtmesh.write(odtmesh.Mesh(pts, Delaunay(pts).simplices), cube)
     code = (
         "import sys; from odtmesh.cli import main\n"
-        "for inp, out in zip(sys.argv[1::2], sys.argv[2::2]):\n"
-        "    try: main(['smooth', inp, '-n', '10', '-o', out])\n"
+        "for cmd, inp, out in zip(sys.argv[1::3], sys.argv[2::3], sys.argv[3::3]):\n"
+        "    opts = ['-n', '10'] if cmd == 'smooth' else ['-N', '1500']\n"
+        "    try: main([cmd, inp, *opts, '-o', out])\n"
         "    except SystemExit as e: assert not e.code\n"
         "print('numba' in sys.modules)"
     )
-    inputs = [SAMPLES / "square.vtu", cube]
+    inputs = [
+        ("smooth", SAMPLES / "square.vtu"),
+        ("smooth", cube),
+        ("adapt", SAMPLES / "square.vtu"),
+    ]
     runs = {}
     for aot in ("1", "0"):
-        outs = [tmp_path / f"{p.stem}-{aot}.vtu" for p in inputs]
-        args = [str(x) for pair in zip(inputs, outs) for x in pair]
+        which = inputs if aot == "1" else inputs[:2]
+        outs = [tmp_path / f"{cmd}-{p.stem}-{aot}.vtu" for cmd, p in which]
+        args = [str(x) for (cmd, p), out in zip(which, outs) for x in (cmd, p, out)]
         runs[aot] = (_python("-c", code, *args, ODTMESH_AOT=aot), outs)
     assert runs["1"][0] == "False" and runs["0"][0] == "True"
-    for a, b in zip(runs["1"][1], runs["0"][1], strict=True):
+    assert odtmesh.read(runs["1"][1][2]).points.shape[0] > 1000  # adapted
+    for a, b in zip(runs["1"][1][:2], runs["0"][1], strict=True):
         ma, mb = odtmesh.read(a), odtmesh.read(b)
         assert np.array_equal(ma.points, mb.points), a.name
         assert np.array_equal(ma.cells, mb.cells), a.name

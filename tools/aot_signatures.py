@@ -30,7 +30,8 @@ from odtmesh import compiled  # noqa: E402
 
 SAMPLE = str(ROOT / "sample_meshes" / "square.vtu")
 #: the commands whose calls are recorded: the sample with every smoother, metric kinds,
-#: the free boundary, quality; two small tetrahedral cubes (below)
+#: the free boundary, quality, adaptation; two small tetrahedral cubes (below: smooth,
+#: quality, adapt)
 RUNS_2D = [
     ["smooth", SAMPLE, "-s", s, "-n", "2"] for s in ("laplace", "cvt1", "cvt2", "odt1", "odt2")
 ] + [
@@ -38,6 +39,8 @@ RUNS_2D = [
     ["smooth", SAMPLE, "-s", "odt2", "-n", "2", "--metric", "expr:exp(-((x-0.5)/0.1)**2)"],
     ["smooth", SAMPLE, "-n", "2", "--free-boundary"],
     ["quality", SAMPLE],
+    ["adapt", SAMPLE, "-N", "1500"],
+    ["adapt", SAMPLE, "-N", "1500", "-s", "odt2", "--metric", "expr:exp(-((x-0.5)/0.1)**2)"],
 ]
 
 
@@ -82,8 +85,9 @@ def main() -> None:
         tmp = Path(tmp)
         cubes = _cube_files(tmp)
         runs = RUNS_2D + [cmd for c in cubes for cmd in (["smooth", c, "-n", "2"], ["quality", c])]
+        runs.append(["adapt", cubes[0], "-N", "600"])
         for args in runs:
-            out = ["-o", str(tmp / ("out" + Path(args[1]).suffix))] if args[0] == "smooth" else []
+            out = ["-o", str(tmp / ("out" + Path(args[1]).suffix))] if args[0] != "quality" else []
             try:
                 sink = io.StringIO()
                 with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
