@@ -112,7 +112,9 @@ def _share_cores(local_ranks: int) -> None:
     says otherwise. A rank with one core runs the serial builds of every kernel (the
     ahead-of-time ones where the install built them): a parallel build on one thread
     only costs its compilation, numba's import and its memory. So does a rank alone on
-    its node but confined to one core (``taskset``, ``srun --cpus-per-task=1``)."""
+    its node but confined to one core (``taskset``, ``srun --cpus-per-task=1``). numba
+    is not imported for this: a rank whose piece is below ``compiled.PARALLEL_FROM``
+    cells never imports it."""
     if "NUMBA_NUM_THREADS" in os.environ:
         return
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
@@ -121,6 +123,9 @@ def _share_cores(local_ranks: int) -> None:
         compiled.PARALLEL_FROM = sys.maxsize
         return
     if local_ranks <= 1:
+        return
+    if "numba" not in sys.modules:  # numba reads it when a parallel build first needs it
+        os.environ["NUMBA_NUM_THREADS"] = str(share)
         return
     import numba
 

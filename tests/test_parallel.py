@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import signal
 import subprocess
@@ -629,3 +630,22 @@ def test_a_rank_with_one_core_runs_the_serial_builds(monkeypatch):
     monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
     parallel._share_cores(4)
     assert compiled.PARALLEL_FROM == 2_000
+
+
+def test_ranks_sharing_a_node_get_their_share_of_threads_without_importing_numba():
+    """Two ranks on a four-core node: two threads each, through NUMBA_NUM_THREADS when
+    numba is not imported yet (it is not imported for this)."""
+    code = (
+        "import os, sys\n"
+        "os.sched_getaffinity = lambda pid: {0, 1, 2, 3}\n"
+        "from odtmesh import parallel\n"
+        "parallel._share_cores(2)\n"
+        "print('numba' in sys.modules, os.environ.get('NUMBA_NUM_THREADS'))\n"
+        "import numba\n"
+        "print(numba.config.NUMBA_NUM_THREADS)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    )
+    assert done.stdout.split() == ["False", "2", "2"]
