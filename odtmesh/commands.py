@@ -515,6 +515,11 @@ def adapt(
     if not quiet:
         for note in getattr(mesh.source, "notes", ()):
             console.print(f"odtmesh: note: {inp}: {note}", soft_wrap=True)
+        # the largest mesh of the run: the target's cells (about 2 per vertex for
+        # triangles, 6 for tetrahedra), or the input's for an error target
+        _note_compiling(
+            console, smoother, max(len(mesh.cells), (vertices or 0) * (2 if mesh.dim == 2 else 6))
+        )
 
     def progress(rec) -> None:
         _signals.check()
@@ -689,6 +694,12 @@ def _kernels_compiled(smoother: str, cells: int) -> bool:
     return compiled.in_numba_cache(sweep)  # a plug-in's numba function
 
 
+def _note_compiling(console, smoother: str, cells: int) -> None:
+    """Say so before a run whose sweep kernel, for meshes of this many cells, compiles."""
+    if not _kernels_compiled(smoother, cells):
+        console.print("odtmesh: compiling the kernels (first run only, about half a minute)")
+
+
 def parallel_requested(inp: Path, out: Path) -> bool:
     """Whether ``smooth`` runs through ``odtmesh.parallel`` (mpiexec, or .pvtu files)."""
     from .parallel import requested
@@ -736,8 +747,7 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(),
     if not quiet:
         for note in getattr(mesh.source, "notes", ()):
             console.print(f"odtmesh: note: {inp}: {note}", soft_wrap=True)
-    if not quiet and not _kernels_compiled(options["smoother"], len(mesh.cells)):
-        console.print("odtmesh: compiling the kernels (first run only, about half a minute)")
+        _note_compiling(console, options["smoother"], len(mesh.cells))
     pin = fix_tag_pins(mesh, list(fix_tags)) if fix_tags else None
     with Reporter(console, options["sweeps"], inp.name, quiet) as rep:
 

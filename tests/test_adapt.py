@@ -413,3 +413,23 @@ def test_tetrahedra_with_a_known_f_close_with_odt2(monkeypatch):
     used.clear()
     adapt(flat, "iso", vertices=200, sweeps=1, cycles=2)  # f not known: odt1 throughout
     assert set(used) == {"odt1"}
+
+
+def test_the_first_run_note_looks_at_the_target_size(monkeypatch, tmp_path):
+    """`adapt` says "compiling the kernels" when the sweep build for the run's largest
+    mesh (the target count's cells, about two per vertex for triangles) is not compiled;
+    with it compiled, nothing."""
+    from odtmesh import commands
+
+    asked = []
+
+    def compiled_for(smoother, cells):
+        asked.append((smoother, cells))
+        return cells < 3000
+
+    monkeypatch.setattr(commands, "_kernels_compiled", compiled_for)
+    for n, noted in ((1000, False), (2000, True)):
+        r = run(SQUARE, "-N", n, "-n", "0", "--cycles", "1", "-o", tmp_path / "out.vtu")
+        assert r.exit_code == 0, r.output
+        assert ("compiling the kernels" in r.output) == noted
+        assert asked[-1] == ("odt1", 2 * n)
