@@ -296,8 +296,12 @@ def _prepare(piece: meshio.Mesh, options: dict, material: str | None):
 def _run(
     mesh, metric, pinned: np.ndarray, options: dict, floor: float | None, callback
 ) -> tuple[meshio.Mesh, Result]:
-    """Smooth a piece's Mesh with ``pinned`` vertices also fixed; the result as meshio."""
-    mesh = mesh.with_pinned(pinned)
+    """Smooth a piece's Mesh with ``pinned`` vertices also fixed; the result as meshio.
+    ``mesh`` lets go of its derived arrays (its copy shares them, and the smoothing lets
+    go of the copy's): the caller still holds ``mesh``, and its neighbours alone are
+    48 MB at 2x10^6 cells."""
+    source, mesh = mesh, mesh.with_pinned(pinned)
+    source.forget_derived()
     opts = {k: v for k, v in options.items() if k not in ("metric", "hessian_floor", "lp")}
     tags = opts.pop("fix_tags", ())
     if tags:

@@ -649,3 +649,24 @@ def test_ranks_sharing_a_node_get_their_share_of_threads_without_importing_numba
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
     )
     assert done.stdout.split() == ["False", "2", "2"]
+
+
+def test_a_parts_smoothing_lets_the_input_meshs_derived_arrays_go():
+    """The rank holds its input Mesh while its part is smoothed; the pinned copy that is
+    smoothed shares the Mesh's derived arrays (neighbours, volumes...), and the smoothing
+    lets go of the copy's only, so the input Mesh must let go of its own (at 2x10^6 cells
+    the neighbours alone are 48 MB)."""
+    import odtmesh
+    from odtmesh.metrics import parse_metric
+
+    rng = np.random.default_rng(0)
+    pts = np.vstack([[[0, 0], [1, 0], [0, 1], [1, 1]], rng.uniform(0.1, 0.9, (40, 2))])
+    mesh = odtmesh.Mesh(pts, Delaunay(pts).simplices)
+    assert "neighbours" in mesh.__dict__  # computed by the checks, kept
+    pinned = np.zeros(len(pts), dtype=bool)
+    out, res = parallel._run(
+        mesh, parse_metric("iso", 2), pinned, {"smoother": "odt1", "sweeps": 1}, None, None
+    )
+    assert res.records[-1].moved > 0 and len(out.points) == len(pts)
+    assert not any(name in mesh.__dict__ for name in mesh.DERIVED)
+    assert mesh.neighbours.shape == (len(mesh.cells), 3)  # computed again when asked
