@@ -16,9 +16,12 @@ boundary line travels with the triangle it bounds. Points in no element go to pa
 
 On disk a partitioned mesh is ParaView's parallel unstructured grid: ``OUT.pvtu``, an
 index naming the pieces ``OUT/OUT_<k>.vtu`` (relative paths), written pieces first and
-the index last, each atomically. The field data of the input (gmsh's physical names),
-which the VTU format has no place for, is kept in the index as an XML comment
-``<!-- odtmesh:field_data {...} -->`` (JSON), which ParaView ignores.
+the index last, each atomically. The pieces hold their arrays as raw appended binary
+data (``rawvtu``: read and written array by array, where meshio's base64 text costs
+about five times the arrays); pieces of other layouts are read by meshio. The field
+data of the input (gmsh's physical names), which the VTU format has no place for, is
+kept in the index as an XML comment ``<!-- odtmesh:field_data {...} -->`` (JSON), which
+ParaView ignores.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 
+from . import rawvtu
 from .errors import MeshError, OdtmeshError, OutputError
 
 GLOBAL_POINT = "GlobalPointIds"
@@ -43,19 +47,6 @@ OWNER = "PointOwner"
 #: the arrays a piece carries for the partition (dropped by ``merge``)
 BOOKKEEPING = (GLOBAL_POINT, GLOBAL_CELL, OWNER)
 _FIELD_DATA = re.compile(r"<!--\s*odtmesh:field_data\s+(.*?)\s*-->", re.S)
-#: VTK's names of the numpy types meshio writes
-_VTK_TYPES = {
-    np.dtype(np.int8): "Int8",
-    np.dtype(np.int16): "Int16",
-    np.dtype(np.int32): "Int32",
-    np.dtype(np.int64): "Int64",
-    np.dtype(np.uint8): "UInt8",
-    np.dtype(np.uint16): "UInt16",
-    np.dtype(np.uint32): "UInt32",
-    np.dtype(np.uint64): "UInt64",
-    np.dtype(np.float32): "Float32",
-    np.dtype(np.float64): "Float64",
-}
 
 
 def top_family(m: meshio.Mesh) -> str:
@@ -320,7 +311,7 @@ def piece_paths(index: Path, count: int) -> list[Path]:
 
 
 def _vtk_type(a: np.ndarray) -> str:
-    t = _VTK_TYPES.get(np.asarray(a).dtype)
+    t = rawvtu.VTK_TYPES.get(np.asarray(a).dtype)
     if t is None:
         raise OutputError(f"the VTU format has no type for {np.asarray(a).dtype} data")
     return t
@@ -336,7 +327,7 @@ def index_text(piece: meshio.Mesh, sources: Sequence[str], field_data: dict | No
 
     def arrays(data: dict) -> str:
         return "".join(
-            f'      <PDataArray type="{_vtk_type(v)}" Name="{_xml(k)}" '
+            f'      <PDataArray type="{_vtk_type(v)}" Name="{rawvtu.xml_attr(k)}" '
             f'NumberOfComponents="{_components(v)}"/>\n'
             for k, v in data.items()
         )
@@ -347,7 +338,7 @@ def index_text(piece: meshio.Mesh, sources: Sequence[str], field_data: dict | No
     if field_data:
         plain = {k: np.asarray(v).tolist() for k, v in field_data.items()}
         comment = f"<!-- odtmesh:field_data {json.dumps(plain)} -->\n"
-    pieces = "".join(f'    <Piece Source="{_xml(s)}"/>\n' for s in sources)
+    pieces = "".join(f'    <Piece Source="{rawvtu.xml_attr(s)}"/>\n' for s in sources)
     return (
         '<?xml version="1.0"?>\n'
         f"{comment}"
@@ -364,21 +355,21 @@ def index_text(piece: meshio.Mesh, sources: Sequence[str], field_data: dict | No
     )
 
 
-def _xml(s: str) -> str:
-    return s.replace("&", "&amp;").replace('"', "&quot;").replace("<", "&lt;").replace(">", "&gt;")
-
-
 def write_piece(piece: meshio.Mesh, path: Path) -> None:
-    """Write one piece as VTU, atomically (points padded to 3D as VTK wants,
-    uncompressed)."""
+    """Write one piece as VTU, atomically (points padded to 3D as VTK wants): raw
+    appended data where ``rawvtu`` takes the piece, else meshio's base64, uncompressed
+    (zlib took a sixth of a run at 10^6 vertices)."""
     from .io import write_atomic
 
-    pts = np.asarray(piece.points, dtype=np.float64)
-    out = meshio.Mesh(
-        _columns(pts, 3), piece.cells, point_data=piece.point_data, cell_data=piece.cell_data
-    )
-    # uncompressed (base64 binary): zlib took a sixth of a run at 10^6 vertices
-    write_atomic(path, lambda tmp: meshio.vtu.write(tmp, out, compression=None))
+    out = meshio.Mesh(piece.points, piece.cells, point_data=piece.point_data,
+                      cell_data=piece.cell_data)  # fmt: skip
+
+    def by_meshio(tmp: Path) -> None:
+        pts = np.asarray(piece.points, dtype=np.float64)
+        padded = meshio.Mesh(_columns(pts, 3), out.cells, out.point_data, out.cell_data)
+        meshio.vtu.write(tmp, padded, compression=None)
+
+    write_atomic(path, lambda tmp: rawvtu.write(tmp, out) or by_meshio(tmp))
 
 
 class PieceWriter:
@@ -482,7 +473,9 @@ def read_piece(path: Path, k: int, count: int) -> meshio.Mesh:
         # a rank whose cells all went to others: meshio cannot read it back
         return meshio.Mesh(np.zeros((0, 3)), [], point_data={GLOBAL_POINT: np.zeros(0, np.int64)})
     try:
-        m = _read_meshio(path, "vtu")
+        m = _read_raw(path)
+        if m is None:
+            m = _read_meshio(path, "vtu")
     except MeshError as exc:
         raise MeshError(f"{what} cannot be read: {str(exc).split(': ', 1)[-1]}") from None
     if GLOBAL_POINT not in m.point_data:
@@ -494,6 +487,16 @@ def read_piece(path: Path, k: int, count: int) -> meshio.Mesh:
     ):
         raise MeshError(f"{what}: {GLOBAL_POINT} are not integers")
     return m
+
+
+def _read_raw(path: Path) -> meshio.Mesh | None:
+    """``rawvtu.read`` with its reasons as MeshErrors naming the file."""
+    try:
+        return rawvtu.read(path)
+    except MeshError as exc:
+        raise MeshError(f"cannot read '{path}': {exc}") from None
+    except (OSError, ValueError) as exc:
+        raise MeshError(f"cannot read '{path}': {' '.join(str(exc).split())}") from None
 
 
 def read_pvtu(index: Path) -> tuple[meshio.Mesh, dict]:

@@ -1,0 +1,160 @@
+"""VTU pieces with raw appended data: the same meshes as meshio's, read by VTK, and
+clear errors for cut or inconsistent files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from meshio import Mesh
+from meshio import read as meshio_read
+from meshio import vtu as meshio_vtu
+
+from odtmesh import partition, rawvtu
+from odtmesh.errors import MeshError
+
+
+def mixed_mesh(seed: int = 0) -> Mesh:
+    """Two triangle blocks with a line block and a wedge block between them (VTK and
+    meshio order a wedge's nodes differently), data of several types and widths."""
+    rng = np.random.default_rng(seed)
+    n = 60
+    blocks = [
+        ("triangle", rng.integers(0, n, (30, 3))),
+        ("line", rng.integers(0, n, (7, 2))),
+        ("wedge", rng.integers(0, n, (3, 6))),
+        ("triangle6", rng.integers(0, n, (2, 6)).astype(np.int32)),
+        ("triangle", rng.integers(0, n, (4, 3))),
+    ]
+    sizes = [len(b[1]) for b in blocks]
+    return Mesh(
+        rng.random((n, 2)),
+        blocks,
+        point_data={
+            "a": rng.random(n),
+            "v": rng.random((n, 3)).astype(np.float32),
+            "ids": np.arange(n, dtype=np.int32),
+            "flags": rng.integers(0, 3, n).astype(np.uint8),
+        },
+        cell_data={
+            "tag": [np.arange(s, dtype=np.int64) + 10 * k for k, s in enumerate(sizes)],
+            "w": [rng.random((s, 2)) for s in sizes],
+        },
+    )
+
+
+def same(a: Mesh, b: Mesh) -> None:
+    assert a.points.shape == b.points.shape and np.array_equal(a.points, b.points)
+    assert [c.type for c in a.cells] == [c.type for c in b.cells]
+    for x, y in zip(a.cells, b.cells):
+        assert x.data.dtype == y.data.dtype and np.array_equal(x.data, y.data)
+    assert a.point_data.keys() == b.point_data.keys()
+    for k in a.point_data:
+        x, y = a.point_data[k], b.point_data[k]
+        assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y)
+    assert a.cell_data.keys() == b.cell_data.keys()
+    for k in a.cell_data:
+        for x, y in zip(a.cell_data[k], b.cell_data[k], strict=True):
+            assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y)
+
+
+def test_what_it_writes_reads_back_as_meshio_reads_it(tmp_path):
+    m = mixed_mesh()
+    path = tmp_path / "a.vtu"
+    assert rawvtu.write(path, m)
+    ours, theirs = rawvtu.read(path), meshio_read(path)
+    same(ours, theirs)
+    assert np.array_equal(ours.points[:, :2], m.points) and not ours.points[:, 2].any()
+    for got, put in zip(ours.cells, m.cells):
+        assert np.array_equal(got.data, put.data)  # the wedge's nodes in meshio's order
+    for k, v in m.cell_data.items():
+        for got, put in zip(ours.cell_data[k], v):
+            assert np.array_equal(got, put)
+
+
+def test_vtk_reads_it(tmp_path):
+    vtk = pytest.importorskip("vtk")
+    m = mixed_mesh(1)
+    path = tmp_path / "a.vtu"
+    rawvtu.write(path, m)
+    reader = vtk.vtkXMLUnstructuredGridReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    grid = reader.GetOutput()
+    assert grid.GetNumberOfPoints() == len(m.points)
+    assert grid.GetNumberOfCells() == sum(len(c.data) for c in m.cells)
+    tri = m.cells[0].data
+    cell = grid.GetCell(3)
+    assert cell.GetCellType() == vtk.VTK_TRIANGLE
+    assert [cell.GetPointId(i) for i in range(3)] == tri[3].tolist()
+    wedge = grid.GetCell(30 + 7)
+    assert wedge.GetCellType() == vtk.VTK_WEDGE
+    vtk_order = m.cells[2].data[0, [0, 2, 1, 3, 5, 4]]
+    assert [wedge.GetPointId(i) for i in range(6)] == vtk_order.tolist()
+    v = grid.GetPointData().GetArray("v")
+    assert v.GetNumberOfComponents() == 3
+    assert np.allclose(v.GetTuple3(5), m.point_data["v"][5])
+    tag = grid.GetCellData().GetArray("tag")
+    assert tag.GetValue(30 + 7 + 3) == 30  # the first triangle6: block 3's first tag
+
+
+def test_what_it_leaves_to_meshio(tmp_path):
+    m = mixed_mesh()
+    path = tmp_path / "a.vtu"
+    for other in [
+        Mesh(m.points, [("polygon", np.array([[0, 1, 2, 3, 4]]))]),
+        Mesh(m.points, m.cells, point_data={"b": np.ones(len(m.points), dtype=bool)}),
+        Mesh(m.points, m.cells, point_data={"t": np.ones((len(m.points), 3, 3))}),
+        Mesh(m.points, m.cells, cell_sets={"s": [np.array([0])] + [np.array([], int)] * 4}),
+        Mesh(m.points, []),
+    ]:
+        assert not rawvtu.write(path, other)
+        assert not path.exists()
+    m.point_data[partition.GLOBAL_POINT] = np.arange(len(m.points))
+    for compression in (None, "zlib"):
+        meshio_vtu.write(path, m, compression=compression)
+        assert rawvtu.read(path) is None
+        piece = partition.read_piece(path, 0, 1)  # then meshio reads it
+        assert len(piece.cells) == len(m.cells)
+
+
+def test_cut_or_inconsistent_files_are_mesh_errors(tmp_path):
+    m = mixed_mesh()
+    path = tmp_path / "a.vtu"
+    rawvtu.write(path, m)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.vtu"
+    for size in (len(data) - 40, len(data) // 2, data.index(b"_", data.index(b"<Appended")) + 3):
+        cut.write_bytes(data[:size])
+        with pytest.raises(MeshError, match="cut short"):
+            rawvtu.read(cut)
+    bad = tmp_path / "bad.vtu"
+    bad.write_bytes(data.replace(b'NumberOfPoints="60"', b'NumberOfPoints="61"'))
+    with pytest.raises(MeshError, match="not 61"):
+        rawvtu.read(bad)
+    big = mixed_mesh()
+    big.cells[0].data[0, 0] = 60  # a node beyond the points
+    rawvtu.write(bad, big)
+    with pytest.raises(MeshError, match="point that does not exist"):
+        rawvtu.read(bad)
+    index = tmp_path / "p.pvtu"
+    partition.write_pvtu(partition.split(m, 2), index)
+    piece = tmp_path / "p" / "p_1.vtu"
+    piece.write_bytes(piece.read_bytes()[:-200])
+    with pytest.raises(MeshError, match=r"piece 2 of 2 .* cannot be read: array .* cut short"):
+        partition.read_pvtu(index)
+
+
+def test_pieces_are_written_raw_and_read_as_before(tmp_path):
+    m = mixed_mesh(2)
+    m.cells = [m.cells[0], m.cells[1], m.cells[4]]  # simplices with their lines
+    m.cell_data = {k: [v[0], v[1], v[4]] for k, v in m.cell_data.items()}
+    m.point_data = {}
+    index = tmp_path / "s.pvtu"
+    pieces = partition.split(m, 2)
+    partition.write_pvtu(pieces, index)
+    for k in range(len(pieces)):
+        path = tmp_path / "s" / f"s_{k}.vtu"
+        assert b'<AppendedData encoding="raw">' in path.read_bytes()
+        same(partition.read_piece(path, k, 2), meshio_read(path))
+    whole, _ = partition.read_pvtu(index)
+    assert sum(len(c.data) for c in whole.cells) == sum(len(c.data) for c in m.cells)
