@@ -233,50 +233,81 @@ def join(pieces: Sequence[meshio.Mesh], minimum: Sequence[str] = ()) -> meshio.M
     """One meshio mesh of pieces, their shared points (equal ``GlobalPointIds``) once,
     taken from the first piece that has them (the point data named in ``minimum``: the
     smallest value of all), points in global order, blocks by cell type, cells in global
-    order (``GlobalCellIds``); the point data and cell data all pieces have."""
+    order (``GlobalCellIds``); the point data and cell data all pieces have.
+
+    Each array of the result is filled in place from the pieces' arrays (later pieces
+    first, so that the first piece's values of a shared point stay), so that joining
+    costs little more than the result itself: this is the peak of a rank's memory
+    after a band stage."""
     pieces = [p for p in pieces if len(p.points)]
     if not pieces:
         raise MeshError("no piece holds any point")
-    gid = np.concatenate([np.asarray(p.point_data[GLOBAL_POINT], dtype=np.int64) for p in pieces])
-    order = np.argsort(gid, kind="stable")
-    uniq, first = np.unique(gid[order], return_index=True)
-    take = order[first]
+    gids = [np.asarray(p.point_data[GLOBAL_POINT], dtype=np.int64) for p in pieces]
+    uniq = np.unique(np.concatenate(gids) if len(gids) > 1 else gids[0])
+    # where each piece's points go in the result
+    pos = [np.searchsorted(uniq, g) for g in gids]
+    del gids
     width = max(np.asarray(p.points).shape[1] for p in pieces)
-    pts = np.concatenate([_columns(np.asarray(p.points, dtype=np.float64), width) for p in pieces])
+    pts = np.zeros((len(uniq), width))
+    for p, at in zip(pieces[::-1], pos[::-1]):
+        a = np.asarray(p.points)
+        pts[at, : a.shape[1]] = a
+        if a.shape[1] < width:
+            pts[at, a.shape[1] :] = 0.0
     names = set.intersection(*[set(p.point_data) for p in pieces])
     point_data = {}
     for name in sorted(names):
-        v = np.concatenate([np.asarray(p.point_data[name]) for p in pieces])
+        vs = [np.asarray(p.point_data[name]) for p in pieces]
+        v = np.empty((len(uniq),) + vs[0].shape[1:], dtype=np.result_type(*vs))
+        for a, at in zip(vs[::-1], pos[::-1]):
+            v[at] = a
         if name in minimum:
-            best = v[take].copy()
-            np.minimum.at(best, np.searchsorted(uniq, gid), v)
-            point_data[name] = best
-        else:
-            point_data[name] = v[take]
-    at = np.cumsum([0] + [len(p.points) for p in pieces])
-    cnames = set.intersection(*[set(p.cell_data) for p in pieces])
+            for a, at in zip(vs, pos):
+                np.minimum.at(v, at, a)
+        point_data[name] = v
+    cnames = sorted(set.intersection(*[set(p.cell_data) for p in pieces]))
     by_type: dict[str, list] = {}
     for k, p in enumerate(pieces):
-        to_global = np.searchsorted(uniq, gid[at[k] : at[k + 1]])
         for i, b in enumerate(p.cells):
-            data = to_global[np.asarray(b.data, dtype=np.int64)]
-            row = {name: np.asarray(p.cell_data[name][i]) for name in cnames}
-            by_type.setdefault(b.type, []).append((data, row))
-    cells, cell_data = [], {name: [] for name in sorted(cnames)}
+            by_type.setdefault(b.type, []).append((k, i))
+    cells, cell_data = [], {name: [] for name in cnames}
     for t, parts in by_type.items():
-        data = np.concatenate([d for d, _ in parts])
-        rows = {name: np.concatenate([r[name] for _, r in parts]) for name in cnames}
-        o = np.argsort(rows[GLOBAL_CELL], kind="stable") if GLOBAL_CELL in rows else slice(None)
-        cells.append(meshio.CellBlock(t, data[o]))
-        for name in cnames:
-            cell_data[name].append(rows[name][o])
+        blocks = [np.asarray(pieces[k].cells[i].data) for k, i in parts]
+        rows = [[np.asarray(pieces[k].cell_data[name][i]) for k, i in parts] for name in cnames]
+        total = sum(len(b) for b in blocks)
+        if GLOBAL_CELL in cnames:
+            gc = np.concatenate(rows[cnames.index(GLOBAL_CELL)])
+            dest = np.empty(total, dtype=np.int64)  # each row's place in the result
+            dest[np.argsort(gc, kind="stable")] = np.arange(total)
+            del gc
+        else:
+            dest = np.arange(total)
+        data = np.empty((total,) + blocks[0].shape[1:], dtype=np.int64)
+        start = 0
+        for (k, _), b in zip(parts, blocks):
+            for lo in range(0, len(b), _CHUNK):  # bounded temporaries
+                hi = min(lo + _CHUNK, len(b))
+                data[dest[start + lo : start + hi]] = pos[k][b[lo:hi]]
+            start += len(b)
+        cells.append(meshio.CellBlock(t, data))
+        for name, arrays in zip(cnames, rows):
+            v = np.empty((total,) + arrays[0].shape[1:], dtype=np.result_type(*arrays))
+            start = 0
+            for a in arrays:
+                v[dest[start : start + len(a)]] = a
+                start += len(a)
+            cell_data[name].append(v)
     return meshio.Mesh(
-        pts[take],
+        pts,
         cells,
         point_data=point_data,
         cell_data=cell_data,
         field_data=dict(pieces[0].field_data),
     )
+
+
+#: rows of cells renumbered at once by ``join``
+_CHUNK = 1 << 18
 
 
 def empty_like(m: meshio.Mesh) -> meshio.Mesh:

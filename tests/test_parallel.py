@@ -220,6 +220,105 @@ def test_pvtu_read_by_vtk_and_by_meshio_per_piece(tmp_path):
     assert gids == set(range(len(m.points)))  # every point owned exactly once
 
 
+def reference_join(pieces, minimum=()):
+    """``partition.join`` by plain loops over points and cells: (points by global id,
+    point data by name and global id, cells by type as global id rows with their cell
+    data, in global cell order)."""
+    points, pdata = {}, {}
+    names = set.intersection(*[set(p.point_data) for p in pieces])
+    cnames = set.intersection(*[set(p.cell_data) for p in pieces])
+    for p in pieces:
+        gid = p.point_data["GlobalPointIds"]
+        for j, g in enumerate(gid.tolist()):
+            row = list(p.points[j]) + [0.0] * (3 - len(p.points[j]))
+            points.setdefault(g, row)
+            for name in names:
+                v = p.point_data[name][j]
+                old = pdata.setdefault(name, {}).get(g)
+                if old is None or (name in minimum and v < old):
+                    pdata[name][g] = v
+    cells = {}
+    for p in pieces:
+        gid = p.point_data["GlobalPointIds"]
+        for i, b in enumerate(p.cells):
+            cells.setdefault(b.type, [])  # blocks in the order they first come
+            for r, c in enumerate(b.data.tolist()):
+                data = {n: p.cell_data[n][i][r] for n in cnames}
+                cells.setdefault(b.type, []).append(([int(gid[v]) for v in c], data))
+    for rows in cells.values():
+        rows.sort(key=lambda x: x[1]["GlobalCellIds"])
+    return points, pdata, cells
+
+
+def test_join_takes_shared_points_from_the_first_piece_and_cells_in_global_order():
+    rng = np.random.default_rng(4)
+    pieces = []
+    for k in range(4):
+        n = int(rng.integers(5, 30))
+        gid = rng.choice(40, n, replace=False)
+        blocks = [
+            ("triangle", rng.integers(0, n, (int(rng.integers(0, 9)), 3)).astype(np.int32)),
+            ("line", rng.integers(0, n, (int(rng.integers(1, 6)), 2))),
+        ]
+        sizes = [len(b[1]) for b in blocks]
+        pieces.append(
+            meshio.Mesh(
+                rng.random((n, 2 if k % 2 else 3)),  # shared points differ between pieces
+                blocks,
+                point_data={
+                    "GlobalPointIds": gid,
+                    "dist": rng.integers(0, 5, n),
+                    "v": rng.random((n, 2)),
+                },
+                cell_data={
+                    "GlobalCellIds": [rng.permutation(100)[:s] + 100 * k for s in sizes],
+                    "tag": [rng.integers(0, 3, s) for s in sizes],
+                },
+            )
+        )
+    m = partition.join(pieces, minimum=("dist",))
+    points, pdata, cells = reference_join(pieces, minimum=("dist",))
+    gids = sorted(points)
+    assert np.array_equal(m.point_data["GlobalPointIds"], gids)
+    assert np.array_equal(m.points, [points[g] for g in gids])
+    for name in ("dist", "v"):
+        assert np.array_equal(m.point_data[name], [pdata[name][g] for g in gids])
+    assert [b.type for b in m.cells] == list(cells)
+    for i, b in enumerate(m.cells):
+        rows = cells[b.type]
+        assert b.data.dtype == np.int64
+        assert np.array_equal(np.asarray(gids)[b.data], [r[0] for r in rows])
+        for name in ("GlobalCellIds", "tag"):
+            assert np.array_equal(m.cell_data[name][i], [r[1][name] for r in rows])
+
+
+def test_join_costs_little_more_than_its_result():
+    import tracemalloc
+
+    rng = np.random.default_rng(0)
+    n = 50_000
+    pieces = [
+        meshio.Mesh(
+            rng.random((n, 3)),
+            [("triangle", rng.integers(0, n, (2 * n, 3)))],
+            point_data={"GlobalPointIds": np.arange(n) + k * n // 2},  # half shared
+            cell_data={"GlobalCellIds": [rng.permutation(2 * n) + 2 * n * k]},
+        )
+        for k in range(2)
+    ]
+    tracemalloc.start()
+    m = partition.join(pieces)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    result = (
+        m.points.nbytes
+        + m.cells[0].data.nbytes
+        + sum(v.nbytes for v in m.point_data.values())
+        + m.cell_data["GlobalCellIds"][0].nbytes
+    )
+    assert peak < 1.6 * result  # concatenating the pieces' arrays first took 3.1 times
+
+
 def test_partition_is_balanced_and_keeps_lines_with_their_cells(tmp_path):
     m = meshio.read(SAMPLES / "two_materials.msh")
     pieces = partition.split(m, 4)
