@@ -66,6 +66,8 @@ def _writable(m: meshio.Mesh) -> bool:
         d = block.data
         if not isinstance(d, np.ndarray) or d.ndim != 2 or d.dtype.kind not in "iu":
             return False
+        if d.shape[1] != num_nodes_per_cell[block.type]:
+            return False
     arrays = list(m.point_data.values()) + [a for v in m.cell_data.values() for a in v]
     return all(
         isinstance(a, np.ndarray) and a.ndim in (1, 2) and a.dtype in VTK_TYPES for a in arrays

@@ -72,7 +72,8 @@ def test_what_it_writes_reads_back_as_meshio_reads_it(tmp_path):
 
 
 def test_vtk_reads_it(tmp_path):
-    vtk = pytest.importorskip("vtk")
+    import vtk  # the test extra's: ParaView's reader
+
     m = mixed_mesh(1)
     path = tmp_path / "a.vtu"
     rawvtu.write(path, m)
@@ -106,6 +107,7 @@ def test_what_it_leaves_to_meshio(tmp_path):
         Mesh(m.points, m.cells, point_data={"t": np.ones((len(m.points), 3, 3))}),
         Mesh(m.points, m.cells, cell_sets={"s": [np.array([0])] + [np.array([], int)] * 4}),
         Mesh(m.points, []),
+        Mesh(m.points, [("triangle", np.array([[0, 1, 2, 3]]))]),  # not a triangle's nodes
     ]:
         assert not rawvtu.write(path, other)
         assert not path.exists()
