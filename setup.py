@@ -1,5 +1,5 @@
 """The install's one compiled step: odtmesh's kernels built ahead of time (odtmesh._aot1 and
-odtmesh._aot2).
+odtmesh._aot2), and for an editable install the package's sources byte-compiled.
 
 Everything else is in pyproject.toml. ``build_ext`` runs ``python -m odtmesh._aot_build``
 (numba's AOT compiler, for this machine's CPU; the two modules side by side, about a minute
@@ -41,6 +41,20 @@ class BuildKernels(build_ext):
                   "numba compiles them on first use", file=sys.stderr)  # fmt: skip
         else:
             print(done.stdout.strip())
+        if getattr(self, "editable_mode", False) or self.inplace:
+            byte_compile_sources()
+
+
+def byte_compile_sources() -> None:
+    """Byte-compile the package's sources where an editable install runs them from (a
+    regular install is byte-compiled by pip). Python writes these files itself on
+    first import, except where PYTHONDONTWRITEBYTECODE is set (as on many CI machines
+    and containers): then every run compiled all of odtmesh again, about 0.15 s of a
+    0.45 s run on the sample. Python still checks each file against its source, so an
+    edited module is compiled again as usual."""
+    import compileall
+
+    compileall.compile_dir(str(ROOT / "odtmesh"), quiet=1)
 
 
 setup(
