@@ -648,6 +648,10 @@ def test_mpi_faults(tmp_path):
     (tmp_path / "p" / "p_1.vtu").write_bytes(b"<VTKFile")  # a corrupt piece
     r = odtmesh("smooth", str(index), "-o", str(out), ranks=2)
     assert r.returncode == 1 and "cannot be read" in _one_error_line(r)
+    whole = (tmp_path / "keep.vtu").read_bytes()
+    (tmp_path / "p" / "p_1.vtu").write_bytes(whole[: len(whole) * 2 // 3])  # cut short
+    r = odtmesh("smooth", str(index), "-o", str(out), ranks=2)
+    assert r.returncode == 1 and "cut short" in _one_error_line(r)
     bad = meshio.read(tmp_path / "keep.vtu")
     c = bad.cells[0].data
     c[0, 0] = c[0, 1]  # a degenerate cell: a data error on one rank only
