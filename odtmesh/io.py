@@ -30,7 +30,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from . import highorder, msh
+from . import highorder, msh, rawvtu
 from ._malloc import release_free_memory
 from .errors import MeshError, OutputError
 from .geometry import facet_keys
@@ -174,7 +174,24 @@ def _read_any(p: Path, file_format: str | None) -> tuple[meshio.Mesh, msh.MshFil
         g = msh.read(p)
         return _gmsh_to_meshio(g), g
     fmt = file_format or ("gmsh" if sniffed else None)
+    if (fmt or format_suffix(p).lower()) in ("vtu", ".vtu"):
+        m = read_raw_vtu(p)
+        if m is not None:
+            return m, None
     return _read_meshio(p, fmt), None
+
+
+def read_raw_vtu(p: Path) -> meshio.Mesh | None:
+    """A VTU file of raw appended arrays read array by array (``rawvtu``: the pieces
+    odtmesh writes, and ParaView's uncompressed files); None for other VTU files, which
+    meshio reads. Its reasons are one-line MeshErrors."""
+    _check_readable(p)
+    try:
+        return rawvtu.read(p)
+    except MeshError as exc:
+        raise MeshError(f"cannot read '{p}': {exc}") from None
+    except (OSError, ValueError) as exc:
+        raise MeshError(f"cannot read '{p}': {_one_line(exc)}") from None
 
 
 def _medit_sections(p: Path) -> dict[str, np.ndarray]:

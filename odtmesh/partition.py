@@ -496,7 +496,7 @@ def read_piece(path: Path, k: int, count: int) -> meshio.Mesh:
     what = f"piece {k + 1} of {count} ('{path}')"
     if not path.is_file():
         raise MeshError(f"{what} does not exist")
-    from .io import _read_meshio
+    from .io import _read_meshio, read_raw_vtu
 
     with open(path, "rb") as fh:
         head = fh.read(4096)
@@ -504,7 +504,7 @@ def read_piece(path: Path, k: int, count: int) -> meshio.Mesh:
         # a rank whose cells all went to others: meshio cannot read it back
         return meshio.Mesh(np.zeros((0, 3)), [], point_data={GLOBAL_POINT: np.zeros(0, np.int64)})
     try:
-        m = _read_raw(path)
+        m = read_raw_vtu(path)
         if m is None:
             m = _read_meshio(path, "vtu")
     except MeshError as exc:
@@ -518,16 +518,6 @@ def read_piece(path: Path, k: int, count: int) -> meshio.Mesh:
     ):
         raise MeshError(f"{what}: {GLOBAL_POINT} are not integers")
     return m
-
-
-def _read_raw(path: Path) -> meshio.Mesh | None:
-    """``rawvtu.read`` with its reasons as MeshErrors naming the file."""
-    try:
-        return rawvtu.read(path)
-    except MeshError as exc:
-        raise MeshError(f"cannot read '{path}': {exc}") from None
-    except (OSError, ValueError) as exc:
-        raise MeshError(f"cannot read '{path}': {' '.join(str(exc).split())}") from None
 
 
 def read_pvtu(index: Path) -> tuple[meshio.Mesh, dict]:

@@ -3,6 +3,8 @@ clear errors for cut or inconsistent files."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from meshio import Mesh
@@ -160,3 +162,29 @@ def test_pieces_are_written_raw_and_read_as_before(tmp_path):
         same(partition.read_piece(path, k, 2), meshio_read(path))
     whole, _ = partition.read_pvtu(index)
     assert sum(len(c.data) for c in whole.cells) == sum(len(c.data) for c in m.cells)
+
+
+def test_every_command_reads_a_raw_vtu_file(tmp_path):
+    from click.testing import CliRunner
+
+    import odtmesh
+    from odtmesh.cli import cli
+
+    sample = meshio_read(Path(__file__).parent.parent / "sample_meshes" / "square.vtu")
+    sample.point_data = {"t": np.arange(len(sample.points), dtype=np.float64)}
+    raw, b64 = tmp_path / "raw.vtu", tmp_path / "b64.vtu"
+    assert rawvtu.write(raw, sample)
+    meshio_vtu.write(b64, sample)
+    a, b = odtmesh.read(raw), odtmesh.read(b64)
+    assert np.array_equal(a.points, b.points) and np.array_equal(a.cells, b.cells)
+    out = tmp_path / "out.vtu"
+    r = CliRunner().invoke(cli, ["smooth", str(raw), "-n", "2", "-q", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert np.array_equal(meshio_read(out).point_data["t"], sample.point_data["t"])
+    data = raw.read_bytes()
+    raw.write_bytes(data[: len(data) - 100])
+    r = CliRunner().invoke(cli, ["smooth", str(raw), "-n", "2", "-o", str(out)])
+    assert r.exit_code == 1
+    assert r.output.strip().splitlines() == [
+        f"odtmesh: error: cannot read '{raw}': array 'types' is cut short"
+    ]
