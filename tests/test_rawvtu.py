@@ -188,3 +188,23 @@ def test_every_command_reads_a_raw_vtu_file(tmp_path):
     assert r.output.strip().splitlines() == [
         f"odtmesh: error: cannot read '{raw}': array 'types' is cut short"
     ]
+
+
+def test_vtk_written_raw_files_read_as_meshio_reads_them(tmp_path):
+    import vtk
+
+    src, out = tmp_path / "m.vtu", tmp_path / "vtk.vtu"
+    meshio_vtu.write(src, mixed_mesh(3))
+    reader = vtk.vtkXMLUnstructuredGridReader()
+    reader.SetFileName(str(src))
+    reader.Update()
+    writer = vtk.vtkXMLUnstructuredGridWriter()  # UInt32 block headers, VTK's own layout
+    writer.SetFileName(str(out))
+    writer.SetInputData(reader.GetOutput())
+    writer.SetDataModeToAppended()
+    writer.EncodeAppendedDataOff()
+    writer.SetCompressorTypeToNone()
+    writer.Write()
+    ours = rawvtu.read(out)
+    assert ours is not None
+    same(ours, meshio_read(out))
