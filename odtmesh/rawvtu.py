@@ -220,6 +220,7 @@ def read(path: Path) -> meshio.Mesh | None:
         if any(a.get("format") != "appended" or a.get("type") not in _NUMPY_TYPES for a in every):
             return None
         size = np.dtype(np.uint64 if root.get("header_type") == "UInt64" else np.uint32)
+        end = fh.seek(0, 2)  # no array may claim more bytes than the file has
 
         def data(a: ET.Element) -> np.ndarray:
             dtype = _NUMPY_TYPES[a.get("type")]
@@ -228,7 +229,7 @@ def read(path: Path) -> meshio.Mesh | None:
             except ValueError:
                 raise MeshError(f"array '{a.get('Name')}' has no offset") from None
             n = np.fromfile(fh, size, 1)
-            if len(n) != 1 or int(n[0]) % dtype.itemsize:
+            if len(n) != 1 or int(n[0]) % dtype.itemsize or fh.tell() + int(n[0]) > end:
                 raise MeshError(f"array '{a.get('Name')}' is cut short")
             count = int(n[0]) // dtype.itemsize
             out = np.fromfile(fh, dtype, count)

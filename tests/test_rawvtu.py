@@ -131,6 +131,11 @@ def test_cut_or_inconsistent_files_are_mesh_errors(tmp_path):
         cut.write_bytes(data[:size])
         with pytest.raises(MeshError, match="cut short"):
             rawvtu.read(cut)
+    start = data.index(b"_", data.index(b"<Appended")) + 1  # the first block's byte count
+    huge = data[:start] + np.uint64(1 << 60).tobytes() + data[start + 8 :]
+    cut.write_bytes(huge)
+    with pytest.raises(MeshError, match="cut short"):  # not a MemoryError
+        rawvtu.read(cut)
     bad = tmp_path / "bad.vtu"
     bad.write_bytes(data.replace(b'NumberOfPoints="60"', b'NumberOfPoints="61"'))
     with pytest.raises(MeshError, match="not 61"):
