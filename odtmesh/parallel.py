@@ -395,7 +395,6 @@ def _band_smooth(
     part: Part,
     band_parts: list,
     rest,
-    seeds_gid: np.ndarray,
     name: str,
     options: dict,
     floor: float | None,
@@ -425,8 +424,10 @@ def _band_smooth(
         new, res = _run(mesh, metric, pin, options, floor, _collect(records))
         info = res.info
         bgid = np.asarray(band.point_data[GLOBAL_POINT])
-        # a seed on the band's edge whose cells all came is on the mesh's boundary
-        stuck = bgid[np.isin(bgid, seeds_gid) & pin]
+        # the band's seeds that it could not move (their cells split between bands): an
+        # interface vertex of any rank (0 rings from its seeds there), not only of this
+        # one, since the bands near a junction of parts take the cells of other ranks
+        stuck = bgid[(np.asarray(band.point_data[_DIST]) == 0) & pin]
         for key in (_DIST, _FREE):
             new.point_data.pop(key, None)
         pieces.insert(0, new)
@@ -458,9 +459,7 @@ def band_stage(
     comm_s += time.perf_counter() - t0
     return collective(
         comm,
-        lambda: _band_smooth(
-            part, got, rest, seeds_gid, name, options, floor, material, comm_s, sent
-        ),
+        lambda: _band_smooth(part, got, rest, name, options, floor, material, comm_s, sent),
     )
 
 

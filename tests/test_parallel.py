@@ -537,6 +537,21 @@ def test_mpi_triangles_match_the_serial_run(tmp_path):
         )
 
 
+def test_mpi_an_interface_vertex_in_two_other_ranks_bands_still_moves(tmp_path):
+    """Near the junction of four parts, an interface vertex of two ranks can have its
+    cells taken by the bands of two other ranks: pinned in both, it must go on to the
+    junction stage although neither band's rank shares it (this mesh and partition have
+    one such vertex, which never moved before)."""
+    mesh = random_square(8000, seed=3)
+    ser, outs = _serial_and_parallel(tmp_path, mesh, [4])
+    pts0 = np.asarray(mesh.points)
+    moved_ser = np.any(np.asarray(ser.points)[:, :2] != pts0, axis=1)
+    m = outs[4][0]
+    _check_valid(mesh, m, 2)
+    moved = np.any(np.asarray(m.points)[:, :2] != pts0, axis=1)
+    assert np.flatnonzero(moved_ser & ~moved).tolist() == []
+
+
 def test_mpi_tetrahedra_match_the_serial_run(tmp_path):
     mesh = random_cube(1500)
     ser, outs = _serial_and_parallel(tmp_path, mesh, [3])
