@@ -424,10 +424,16 @@ def _band_smooth(
         new, res = _run(mesh, metric, pin, options, floor, _collect(records))
         info = res.info
         bgid = np.asarray(band.point_data[GLOBAL_POINT])
-        # the band's seeds that it could not move (their cells split between bands): an
+        # the band's seeds that it could not move: pinned (their cells split between
+        # bands), or free but held where they were by the angle guard all along (a
+        # neighbour it cannot move past may still move in the next stage). A seed is an
         # interface vertex of any rank (0 rings from its seeds there), not only of this
-        # one, since the bands near a junction of parts take the cells of other ranks
-        stuck = bgid[(np.asarray(band.point_data[_DIST]) == 0) & pin]
+        # one, since the bands near a junction of parts take the cells of other ranks.
+        d = mesh.dim
+        held = ~np.asarray(mesh.fixed) & np.all(
+            np.asarray(new.points)[:, :d] == np.asarray(band.points)[:, :d], axis=1
+        )
+        stuck = bgid[(np.asarray(band.point_data[_DIST]) == 0) & (pin | held)]
         for key in (_DIST, _FREE):
             new.point_data.pop(key, None)
         pieces.insert(0, new)

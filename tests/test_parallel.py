@@ -552,6 +552,50 @@ def test_mpi_an_interface_vertex_in_two_other_ranks_bands_still_moves(tmp_path):
     assert np.flatnonzero(moved_ser & ~moved).tolist() == []
 
 
+def test_a_band_hands_on_every_interface_vertex_it_did_not_move(monkeypatch):
+    """The seeds a band passes to the junction stage: every interface vertex in it (0
+    rings from the interfaces, whichever rank it came from) that is pinned there or,
+    free, stayed where it was (the angle guard held it); not a vertex of the mesh's
+    boundary, which never moves, nor one that moved."""
+    m = random_square(400)
+    n = len(m.points)
+    gid = np.arange(n, dtype=np.int64) * 3 + 1
+    rng = np.random.default_rng(8)
+    dist = rng.integers(0, 3, n)
+    free = (rng.random(n) < 0.8).astype(np.int8)
+    band = meshio.Mesh(
+        m.points,
+        m.cells,
+        point_data={
+            partition.GLOBAL_POINT: gid,
+            parallel._DIST: dist,
+            parallel._FREE: free,
+        },
+    )
+    moves = rng.random(n) < 0.5  # what the band's smoothing moves (of the free ones)
+
+    def fake_run(mesh, metric, pinned, options, floor, callback):
+        pts = np.array(band.points, dtype=np.float64)
+        go = moves & ~pinned & ~np.asarray(mesh.fixed)
+        pts[go, :2] += 1e-9
+        out = meshio.Mesh(pts, band.cells, point_data=dict(band.point_data))
+        return out, parallel.Result(mesh, [], "sweeps", {}, mesh)
+
+    monkeypatch.setattr(parallel, "_run", fake_run)
+    part = parallel.Part(partition.empty_like(band), {})
+    options = {"metric": "iso", "hessian_floor": parallel.HESSIAN_FLOOR, "lp": None}
+    _, stuck = parallel._band_smooth(
+        part, [band], None, "interfaces", options, None, None, 0.0, np.zeros(0, np.int64)
+    )
+    boundary = np.zeros(n, dtype=bool)
+    boundary[boundary_vertices(simplices(m))] = True
+    pinned = (dist > parallel.MOVING) | (free == 0)
+    held = ~boundary & ~pinned & ~moves
+    want = gid[(dist == 0) & (pinned | held)]
+    assert sorted(stuck.tolist()) == sorted(want.tolist())
+    assert len(want) > 10 and np.any((dist == 0) & held) and np.any((dist == 0) & pinned)
+
+
 def test_mpi_tetrahedra_match_the_serial_run(tmp_path):
     mesh = random_cube(1500)
     ser, outs = _serial_and_parallel(tmp_path, mesh, [3])
