@@ -12,8 +12,9 @@ each the serial smoother (``driver.smooth``, every option) on what a rank holds:
    which smooths that band with the vertices more than ``MOVING`` rings away, and every
    vertex some cell of which stayed elsewhere, pinned. The bands' cells stay there: the
    partition moved, and the old interfaces are inside a part.
-3. **Junctions.** The interface vertices stage 2 could not move (where bands of two
-   ranks met) and their rings go to rank 0, which smooths them the same way.
+3. **Junctions.** The interface vertices stage 2 could not move (pinned where bands of
+   two ranks met, or held by the angle guard) and their rings go to rank 0, which
+   smooths them the same way.
 
 A vertex the serial run moves is free in at least one stage. Stage 1 runs the sweeps
 the user asked for on the whole mesh; stages 2 and 3 run as many on their bands (a
