@@ -728,9 +728,8 @@ def _smooth_parallel(inp, out, log, options, console, quiet, no_timings, fix_tag
         for text in outcome.notes:
             console.print(f"odtmesh: warning: {out}: {text}", soft_wrap=True)
         if outcome.stuck:
-            console.print(f"odtmesh: note: {outcome.stuck} interface vertices could not "
-                          "move on any rank (pinned where parts meet, or held by the angle "
-                          "guard) and kept their place", soft_wrap=True)  # fmt: skip
+            console.print(f"odtmesh: note: {outcome.stuck} interface vertices could not be "
+                          "freed on any rank and kept their place", soft_wrap=True)  # fmt: skip
     if log is not None:
         meta = {"version": _version(), "command": " ".join(["odtmesh", *sys.argv[1:]]),
                 "ranks": comm.size}  # fmt: skip

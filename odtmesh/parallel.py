@@ -404,7 +404,8 @@ def _band_smooth(
     sent: np.ndarray,
 ):
     """Smooth this rank's band (the pieces sent to it) and keep it with the rest; the
-    Stage, and the seeds (global ids) that could not move in the band."""
+    Stage, and the seeds (global ids) that did not move in the band: those it pinned and
+    those it left free (see below)."""
     band_parts = [b for b in band_parts if b is not None]
     part.maybe_shared = np.unique(
         np.concatenate(
@@ -413,7 +414,7 @@ def _band_smooth(
     )
     rest_stats = _stats(rest, options, material) if rest is not None else _NOTHING
     records: list[SweepRecord] = []
-    stuck = np.zeros(0, dtype=np.int64)
+    pinned = held = np.zeros(0, dtype=np.int64)
     info: dict[str, Any] = {}
     pieces = [rest] if rest is not None else []
     if band_parts:
@@ -425,22 +426,23 @@ def _band_smooth(
         new, res = _run(mesh, metric, pin, options, floor, _collect(records))
         info = res.info
         bgid = np.asarray(band.point_data[GLOBAL_POINT])
-        # the band's seeds that it could not move: pinned (their cells split between
-        # bands), or free but held where they were by the angle guard all along (a
-        # neighbour it cannot move past may still move in the next stage). A seed is an
+        # the band's seeds that did not move: pinned (their cells split between bands),
+        # or free and still where they were (at their target, or held by the angle guard
+        # all along: with its neighbours free the next stage may move it). A seed is an
         # interface vertex of any rank (0 rings from its seeds there), not only of this
         # one, since the bands near a junction of parts take the cells of other ranks.
         d = mesh.dim
-        held = ~np.asarray(mesh.fixed) & np.all(
+        stayed = ~np.asarray(mesh.fixed) & np.all(
             np.asarray(new.points)[:, :d] == np.asarray(band.points)[:, :d], axis=1
         )
-        stuck = bgid[(np.asarray(band.point_data[_DIST]) == 0) & (pin | held)]
+        seed = np.asarray(band.point_data[_DIST]) == 0
+        pinned, held = bgid[seed & pin], bgid[seed & ~pin & stayed]
         for key in (_DIST, _FREE):
             new.point_data.pop(key, None)
         pieces.insert(0, new)
     if pieces:  # else every cell went to other ranks' bands: the part stays empty
         part.piece = partition.join(pieces) if len(pieces) > 1 else pieces[0]
-    return Stage(name, records, rest_stats, comm_s, info), stuck
+    return Stage(name, records, rest_stats, comm_s, info), pinned, held
 
 
 def band_stage(
@@ -679,14 +681,14 @@ def run(
     say(f"{inp}: parts smoothed ({time.perf_counter() - t0:.2f} s)")
     stuck_total = 0
     if p > 1:
-        st, stuck = band_stage(
+        st, pinned, held = band_stage(
             comm, part, seeds, iface_owner, "interfaces", options, floor, material
         )
         stages.append(st)
         say(f"{inp}: interfaces smoothed ({time.perf_counter() - t0:.2f} s)")
-        left = np.unique(np.concatenate(comm.allgather(stuck)))
+        left = np.unique(np.concatenate(comm.allgather(np.concatenate([pinned, held]))))
         if len(left):
-            st3, stuck3 = band_stage(
+            st3, pinned3, _ = band_stage(
                 comm,
                 part,
                 left,
@@ -697,7 +699,9 @@ def run(
                 material,
             )
             stages.append(st3)
-            stuck_total = len(np.unique(np.concatenate(comm.allgather(stuck3))))
+            # those still pinned; the free ones that stayed are at their targets, or
+            # the guard holds them
+            stuck_total = len(np.unique(np.concatenate(comm.allgather(pinned3))))
             say(f"{inp}: {len(left)} junction vertices smoothed ({time.perf_counter() - t0:.2f} s)")
     _owners(comm, part)
     notes = _write(comm, part, out, material)

@@ -584,16 +584,16 @@ def test_a_band_hands_on_every_interface_vertex_it_did_not_move(monkeypatch):
     monkeypatch.setattr(parallel, "_run", fake_run)
     part = parallel.Part(partition.empty_like(band), {})
     options = {"metric": "iso", "hessian_floor": parallel.HESSIAN_FLOOR, "lp": None}
-    _, stuck = parallel._band_smooth(
+    _, got_pinned, got_held = parallel._band_smooth(
         part, [band], None, "interfaces", options, None, None, 0.0, np.zeros(0, np.int64)
     )
     boundary = np.zeros(n, dtype=bool)
     boundary[boundary_vertices(simplices(m))] = True
     pinned = (dist > parallel.MOVING) | (free == 0)
     held = ~boundary & ~pinned & ~moves
-    want = gid[(dist == 0) & (pinned | held)]
-    assert sorted(stuck.tolist()) == sorted(want.tolist())
-    assert len(want) > 10 and np.any((dist == 0) & held) and np.any((dist == 0) & pinned)
+    assert sorted(got_pinned.tolist()) == sorted(gid[(dist == 0) & pinned].tolist())
+    assert sorted(got_held.tolist()) == sorted(gid[(dist == 0) & held].tolist())
+    assert np.sum((dist == 0) & held) > 5 and np.sum((dist == 0) & pinned) > 5
 
 
 def test_mpi_tetrahedra_match_the_serial_run(tmp_path):
