@@ -82,81 +82,52 @@ def write(path: Path, m: meshio.Mesh) -> bool:
     pts = np.asarray(m.points, dtype=np.float64)
     if pts.shape[1] < 3:
         pts = np.hstack([pts, np.zeros((len(pts), 3 - pts.shape[1]))])
-    idx = np.result_type(*[b.data.dtype for b in m.cells])
     ncells = sum(len(b.data) for b in m.cells)
-    # (name, dtype, components or None, byte count, writer of its bytes)
-    arrays: list[tuple[str, np.dtype, int | None, int, object]] = []
-
-    def add(name: str, a: np.ndarray, components: bool = True) -> None:
-        nc = a.shape[1] if (a.ndim == 2 and components) else None
-        arrays.append((name, a.dtype, nc, a.nbytes, lambda fh: _dump(fh, a)))
-
-    point_data = [(k, np.asarray(v)) for k, v in m.point_data.items()]
-    cell_data = [
-        (k, np.concatenate([np.asarray(x) for x in v]) if len(v) > 1 else np.asarray(v[0]))
-        for k, v in m.cell_data.items()
-    ]
-    for k, v in point_data + cell_data:
-        add(k, v)
-    add("Points", pts)
     blocks = []
     for b in m.cells:
         order = meshio_to_vtk_order(b.type)
         blocks.append(b.data if order is None else b.data[:, order])
-    conn_bytes = sum(b.size for b in blocks) * idx.itemsize
-
-    def connectivity(fh) -> None:
-        for b in blocks:
-            _dump(fh, b.astype(idx, copy=False))
-
-    def offsets(fh) -> None:
-        end = 0
-        for b in blocks:
-            _dump(fh, end + b.shape[1] * np.arange(1, len(b) + 1, dtype=np.int64))
-            end += b.size
-
-    def types(fh) -> None:
-        for b in m.cells:
-            _dump(fh, np.full(len(b.data), meshio_to_vtk_type[b.type], dtype=np.uint8))
-
-    arrays.append(("connectivity", idx, None, conn_bytes, connectivity))
-    arrays.append(("offsets", np.dtype(np.int64), None, 8 * ncells, offsets))
-    arrays.append(("types", np.dtype(np.uint8), None, ncells, types))
-
+    end = np.cumsum([0] + [b.size for b in blocks])
+    offsets = [end[k] + b.shape[1] * np.arange(1, len(b) + 1) for k, b in enumerate(blocks)]
+    types = [np.full(len(b.data), meshio_to_vtk_type[b.type], dtype=np.uint8) for b in m.cells]
+    # each array in the order of the header: (name, parts written one after another)
+    point_data = [(k, [np.asarray(v)]) for k, v in m.point_data.items()]
+    cell_data = [(k, [np.asarray(x) for x in v]) for k, v in m.cell_data.items()]
+    cells = [("connectivity", [b.ravel() for b in blocks]), ("offsets", offsets), ("types", types)]
+    arrays = point_data + cell_data + [("Points", [pts])] + cells
+    dtypes = [np.result_type(*parts) for _, parts in arrays]
+    sizes = [sum(a.size for a in parts) * t.itemsize for (_, parts), t in zip(arrays, dtypes)]
     at = 0
-    lines = {}
-    for name, dtype, nc, nbytes, _ in arrays:
-        comp = f' NumberOfComponents="{nc}"' if nc is not None else ""
-        lines[name] = (
+    lines = []
+    for (name, parts), dtype, nbytes in zip(arrays, dtypes, sizes):
+        comp = f' NumberOfComponents="{parts[0].shape[1]}"' if parts[0].ndim == 2 else ""
+        lines.append(
             f'        <DataArray type="{VTK_TYPES[dtype]}" Name="{xml_attr(name)}"{comp} '
             f'format="appended" offset="{at}"/>\n'
         )
         at += 8 + nbytes
-    npd = len(point_data)
-    ncd = len(cell_data)
-    names = [a[0] for a in arrays]
+    npd, ncd = len(point_data), len(cell_data)
     header = (
         '<?xml version="1.0"?>\n'
         '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" '
         'header_type="UInt64">\n'
         "  <UnstructuredGrid>\n"
         f'    <Piece NumberOfPoints="{len(pts)}" NumberOfCells="{ncells}">\n'
-        + ("      <PointData>\n" + "".join(lines[k] for k in names[:npd]) + "      </PointData>\n"
-           if npd else "")
-        + ("      <CellData>\n" + "".join(lines[k] for k in names[npd:npd + ncd])
-           + "      </CellData>\n" if ncd else "")
-        + "      <Points>\n" + lines["Points"] + "      </Points>\n"
-        "      <Cells>\n" + lines["connectivity"] + lines["offsets"] + lines["types"]
-        + "      </Cells>\n"
+        + ("      <PointData>\n" + "".join(lines[:npd]) + "      </PointData>\n" if npd else "")
+        + ("      <CellData>\n" + "".join(lines[npd:npd + ncd]) + "      </CellData>\n"
+           if ncd else "")
+        + "      <Points>\n" + lines[npd + ncd] + "      </Points>\n"
+        + "      <Cells>\n" + "".join(lines[npd + ncd + 1:]) + "      </Cells>\n"
         "    </Piece>\n"
         "  </UnstructuredGrid>\n"
         '  <AppendedData encoding="raw">\n   _'
     )  # fmt: skip
     with open(path, "wb") as fh:
         fh.write(header.encode())
-        for _, _, _, nbytes, dump in arrays:
+        for (_, parts), dtype, nbytes in zip(arrays, dtypes, sizes):
             fh.write(np.uint64(nbytes).tobytes())
-            dump(fh)
+            for a in parts:
+                _dump(fh, a.astype(dtype, copy=False))
         fh.write(b"\n  </AppendedData>\n</VTKFile>\n")
     return True
 

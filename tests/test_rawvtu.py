@@ -213,3 +213,16 @@ def test_vtk_written_raw_files_read_as_meshio_reads_them(tmp_path):
     ours = rawvtu.read(out)
     assert ours is not None
     same(ours, meshio_read(out))
+
+
+def test_point_and_cell_data_of_one_name(tmp_path):
+    m = Mesh(
+        np.random.default_rng(5).random((6, 2)),
+        [("triangle", np.array([[0, 1, 2], [2, 3, 4], [3, 4, 5]]))],
+        point_data={"tag": np.arange(6.0)},
+        cell_data={"tag": [np.array([7, 8, 9])]},
+    )
+    path = tmp_path / "a.vtu"
+    assert rawvtu.write(path, m)
+    same(rawvtu.read(path), meshio_read(path))
+    assert np.array_equal(rawvtu.read(path).cell_data["tag"][0], [7, 8, 9])
