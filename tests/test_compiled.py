@@ -322,7 +322,6 @@ def _cc_available() -> bool:
     return any(shutil.which(c) for c in ("cc", "gcc", "clang"))
 
 
-@pytest.mark.skipif(not _cc_available(), reason="no C compiler: nothing is built ahead of time")
 def test_the_install_byte_compiled_the_package():
     """An editable install leaves a .pyc beside every module, so that a run does not
     compile odtmesh's sources where Python may not write them (PYTHONDONTWRITEBYTECODE)."""
@@ -338,6 +337,7 @@ def test_the_install_byte_compiled_the_package():
     assert len(sources) > 30 and not missing, f"no byte code for {missing}"
 
 
+@pytest.mark.skipif(not _cc_available(), reason="no C compiler: nothing is built ahead of time")
 def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     """Where the install could compile (a C compiler), the module is there (and current,
     unless the sources were edited since), and the Quick start's command runs on it
