@@ -70,6 +70,129 @@ def incidence(cells, n):
 
 
 @njit(cache=True)
+def patch_incidence(ptr, inc_t, inc_k, cells, changed):
+    """``incidence`` after the cells ``changed`` (row indices, repeats allowed) were given
+    other vertices, the number of cells and the union of the changed cells' vertices
+    staying the same (2D edge flips): the arrays are updated in place and equal what a
+    rebuild gives. The stars of the changed cells' vertices are made afresh; the
+    entries of the vertices between them move by the change of the total degree before
+    them, each run of such vertices in one copy (runs that move left from the left,
+    runs that move right from the right: they never overlap one another's sources)."""
+    c = cells.shape[1]
+    n = ptr.shape[0] - 1
+    hit = np.zeros(cells.shape[0], dtype=np.bool_)
+    slot = np.full(n, -1, dtype=np.int64)  # an affected vertex's place in av
+    na = 0
+    for t in changed:
+        hit[t] = True
+        for k in range(c):
+            v = cells[t, k]
+            if slot[v] < 0:
+                slot[v] = 0
+                na += 1
+    av = np.empty(na, dtype=np.int64)
+    j = 0
+    for t in changed:
+        for k in range(c):
+            v = cells[t, k]
+            if slot[v] == 0:
+                av[j] = v
+                slot[v] = -2  # listed
+                j += 1
+    av.sort()
+    for j in range(na):
+        slot[av[j]] = j
+    rows = np.flatnonzero(hit)  # each changed cell once, in increasing order
+    # the changed cells' entries, grouped by vertex, each group by cell
+    gptr = np.zeros(na + 1, dtype=np.int64)
+    for t in rows:
+        for k in range(c):
+            gptr[slot[cells[t, k]] + 1] += 1
+    for j in range(na):
+        gptr[j + 1] += gptr[j]
+    fill = gptr[:-1].copy()
+    g_t = np.empty(gptr[na], dtype=np.int64)
+    g_k = np.empty(gptr[na], dtype=np.int64)
+    for t in rows:
+        for k in range(c):
+            j = slot[cells[t, k]]
+            g_t[fill[j]] = t
+            g_k[fill[j]] = k
+            fill[j] += 1
+    # each affected vertex's new star: its entries of unchanged cells merged with the group
+    size = gptr[na]
+    for j in range(na):
+        v = av[j]
+        for e in range(ptr[v], ptr[v + 1]):
+            if not hit[inc_t[e]]:
+                size += 1
+    b_t = np.empty(size, dtype=np.int64)
+    b_k = np.empty(size, dtype=np.int64)
+    bptr = np.zeros(na + 1, dtype=np.int64)
+    q = 0
+    for j in range(na):
+        v = av[j]
+        g = gptr[j]
+        for e in range(ptr[v], ptr[v + 1]):
+            t = inc_t[e]
+            if hit[t]:
+                continue
+            while g < gptr[j + 1] and g_t[g] < t:
+                b_t[q], b_k[q] = g_t[g], g_k[g]
+                q += 1
+                g += 1
+            b_t[q], b_k[q] = t, inc_k[e]
+            q += 1
+        while g < gptr[j + 1]:
+            b_t[q], b_k[q] = g_t[g], g_k[g]
+            q += 1
+            g += 1
+        bptr[j + 1] = q
+    # the runs of vertices between affected ones and their shifts
+    shift = np.zeros(na + 1, dtype=np.int64)  # shift[j + 1]: of the vertices after av[j]
+    for j in range(na):
+        v = av[j]
+        shift[j + 1] = shift[j] + (bptr[j + 1] - bptr[j]) - (ptr[v + 1] - ptr[v])
+    if shift[na] != 0:
+        raise AssertionError("patch_incidence: the number of entries changed")
+    for j in range(na):  # runs moving left, from the left
+        s = shift[j + 1]
+        if s < 0:
+            _move(inc_t, inc_k, ptr[av[j] + 1], ptr[av[j + 1]] if j + 1 < na else ptr[n], s)
+    for j in range(na - 1, -1, -1):  # runs moving right, from the right
+        s = shift[j + 1]
+        if s > 0:
+            _move(inc_t, inc_k, ptr[av[j] + 1], ptr[av[j + 1]] if j + 1 < na else ptr[n], s)
+    for j in range(na):  # the affected stars, and every start from the first on
+        v = av[j]
+        start = ptr[v] + shift[j]
+        for q in range(bptr[j], bptr[j + 1]):
+            inc_t[start + q - bptr[j]] = b_t[q]
+            inc_k[start + q - bptr[j]] = b_k[q]
+        ptr[v] = start
+        s = shift[j + 1]
+        if s != 0:
+            for w in range(v + 1, av[j + 1] if j + 1 < na else n):
+                ptr[w] += s
+
+
+@njit(cache=True)
+def _move(inc_t, inc_k, lo, hi, s):
+    """Entries lo .. hi-1 of both arrays moved by s places (the copy's direction safe for
+    an overlap with their old places)."""
+    if s < 0:
+        for e in range(lo, hi):
+            inc_t[e + s] = inc_t[e]
+        for e in range(lo, hi):
+            inc_k[e + s] = inc_k[e]
+    else:
+        for e in range(hi - 1, lo - 1, -1):
+            inc_t[e + s] = inc_t[e]
+        for e in range(hi - 1, lo - 1, -1):
+            inc_k[e + s] = inc_k[e]
+
+
+@njit(cache=True)
 def vertex_cells(cells, n):
     """Vertex -> cell incidence in CSR form (``incidence`` without the local indices, for
     passes that only walk the cells around a vertex): ptr (n+1,), inc_t."""

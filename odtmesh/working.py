@@ -44,6 +44,7 @@ from .topology import (
     facet_neighbours,
     greedy_colouring,
     incidence,
+    patch_incidence,
     patch_neighbours,
     repair_colouring,
     star_entries,
@@ -178,10 +179,12 @@ class WorkingMesh:
             self._star = Star(*incidence(self.cells, len(self.points)))
         return self._star
 
-    def _changed(self, pairs: np.ndarray | None = None) -> None:
-        """The topology changed: drop the incidence; ``pairs`` are the vertex pairs of new
-        edges, whose ends the colouring must keep apart."""
-        self._star = None
+    def _changed(self, pairs: np.ndarray | None = None, keep_star: bool = False) -> None:
+        """The topology changed: drop the incidence (unless ``keep_star``: the caller
+        brought it up to date); ``pairs`` are the vertex pairs of new edges, whose ends
+        the colouring must keep apart."""
+        if not keep_star:
+            self._star = None
         if pairs is not None and len(pairs):
             self.pending = np.concatenate([self.pending, np.asarray(pairs, dtype=np.int64)])
 
@@ -342,8 +345,14 @@ class WorkingMesh:
         ``floor_cos`` then one minus its floor). Returns the number of flips."""
         f = (hessians, values, convex)
         if self.cells.shape[1] == 3:
-            n, made = flips.lawson(self.points, (self.cells, self.nbr, self.cons), f, guard_h,
-                                   floor_cos, max_flips)  # fmt: skip
+            n, made, rows = flips.lawson(self.points, (self.cells, self.nbr, self.cons), f,
+                                         guard_h, floor_cos, max_flips)  # fmt: skip
+            if n and self._star is not None:
+                # an edge flip keeps the number of cells and its quadrilateral's vertices
+                st = self._star
+                patch_incidence(st.ptr, st.inc_t, st.inc_k, self.cells, rows.ravel())
+                self._changed(made, keep_star=True)
+                return int(n)
         else:
             arrays, m, n, made, _ = flips3d.flip(
                 self.points, self.capacity(), self.m, f, flips3d.ERROR, floor_cos, 0.0,

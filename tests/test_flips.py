@@ -36,7 +36,7 @@ def run(points, cells, metric, labels=None, constrained=None):
     c = np.array(m.cells, dtype=np.int64)
     nbr = np.array(m.neighbours, dtype=np.int64)
     cons = np.array(m.constrained_facets)
-    n, _ = flips.lawson(
+    n, _, _ = flips.lawson(
         np.array(m.points),
         (c, nbr, cons),
         (metric.hessian[None], np.zeros(0), np.zeros(0, dtype=bool)),

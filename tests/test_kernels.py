@@ -30,6 +30,63 @@ def test_incidence_is_exact():
         assert got == want
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_incidence_patched_after_flips_equals_a_rebuild(seed):
+    """After a Lawson pass on a moved mesh (cells in spatial or in random order), the
+    incidence patched in place at the flipped cells is the rebuilt one, entry for entry."""
+    rng = np.random.default_rng(seed)
+    pts, cells = paper_square(seed, per_side=12, interior=int(rng.integers(30, 900)))
+    if seed % 2:
+        cells = cells[rng.permutation(len(cells))]
+    m = odtmesh.Mesh(pts, cells)
+    moved = odtmesh.smooth(m, "odt1", sweeps=1 + seed % 3, swap=False).mesh.points
+    c = np.array(m.cells, dtype=np.int64)
+    ptr, inc_t, inc_k = topology.incidence(c, len(pts))
+    h = 2 * np.eye(2)[None]
+    n, made, rows = flips.lawson(
+        np.array(moved),
+        (c, np.array(m.neighbours, dtype=np.int64), np.array(m.constrained_facets)),
+        (h, np.zeros(0), np.zeros(0, dtype=bool)),
+        h,
+        1.0,
+        10**9,
+    )
+    assert n > 0 and rows.shape == (n, 2)
+    topology.patch_incidence(ptr, inc_t, inc_k, c, rows.ravel())
+    want = topology.incidence(c, len(pts))
+    for got, ref in zip((ptr, inc_t, inc_k), want):
+        np.testing.assert_array_equal(got, ref)
+
+
+@pytest.mark.parametrize("right", [False, True])
+def test_incidence_patch_moves_the_stars_between_far_apart_vertices(right):
+    """One flip whose vertices are numbered at both ends: every star between them moves
+    (two places left, or right)."""
+    # a strip of squares, each cut by the diagonal a-c of its (a, b, c, d)
+    k = 30
+    pts = np.array([[i, j] for i in range(k + 1) for j in (0, 1)], dtype=float)
+    cells = []
+    for i in range(k):
+        a, b, c, d = 2 * i, 2 * i + 2, 2 * i + 3, 2 * i + 1
+        cells += [[a, b, c], [a, c, d]]
+    cells = np.array(cells, dtype=np.int64)
+    # the flip of square 3's diagonal to b-d: a and c lose a cell, b and d gain one
+    a, b, c, d = 6, 8, 9, 7
+    first, last = (b, d), (a, c)
+    if right:
+        first, last = last, first
+    n = len(pts)
+    rest = [v for v in range(n) if v not in (a, b, c, d)]
+    new = np.empty(n, dtype=np.int64)
+    new[[*first, *rest, *last]] = np.arange(n)
+    cells = new[cells]
+    ptr, inc_t, inc_k = topology.incidence(cells, n)
+    cells[6], cells[7] = new[[a, b, d]], new[[b, c, d]]
+    topology.patch_incidence(ptr, inc_t, inc_k, cells, np.array([7, 6, 6]))
+    for got, ref in zip((ptr, inc_t, inc_k), topology.incidence(cells, n)):
+        np.testing.assert_array_equal(got, ref)
+
+
 def test_colouring_proper_and_repaired_after_flips():
     pts, cells = bad_triangulation(2)
     m = odtmesh.Mesh(pts, cells)
@@ -39,7 +96,7 @@ def test_colouring_proper_and_repaired_after_flips():
     col = topology.greedy_colouring(c, free, ptr, inc_t)
     assert proper(col, c, free)
     nbr = np.array(m.neighbours, dtype=np.int64)
-    n, made = flips.lawson(
+    n, made, _ = flips.lawson(
         np.array(m.points),
         (c, nbr, np.array(m.constrained_facets)),
         (2 * np.eye(2)[None], np.zeros(0), np.zeros(0, dtype=bool)),
