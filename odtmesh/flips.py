@@ -130,14 +130,57 @@ def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     return old - new, u, j, d
 
 
+#: ``_clearly_kept``'s margin, relative to the largest rounding of its determinant
+#: (about 1e-15): far above both roundings, far below any gain a flip is made for
+KEEP_MARGIN = 1e-8
+
+
+@njit(cache=True, inline="always")
+def _clearly_kept(points, cells, nbr, h00, h01, h11, t, k):
+    """Whether edge k of cell t is kept by the error test with a wide margin, for one
+    positive definite Hessian H: the pair's error decrease (``_gain``, Lemma 1) is
+    exactly D / 12, D the empty-circle determinant in the metric H,
+    D = q(c-d) (a-d)x(b-d) - q(a-d) (c-d)x(b-d) + q(b-d) (c-d)x(a-d) with q(y) = y^T H y
+    (Theorem 2: the error of a quadrilateral's split is the volume under the lifted
+    points). When D is below -KEEP_MARGIN times the sum of its terms' sizes, the rounded
+    decrease is negative too, so the flag is the one ``_gain`` would give."""
+    u = nbr[t, k]
+    c = cells[t, k]
+    a = cells[t, (k + 1) % 3]
+    b = cells[t, (k + 2) % 3]
+    j = 0
+    while nbr[u, j] != t:
+        j += 1
+    d = cells[u, j]
+    x0, x1 = points[d, 0], points[d, 1]
+    c0, c1 = points[c, 0] - x0, points[c, 1] - x1
+    a0, a1 = points[a, 0] - x0, points[a, 1] - x1
+    b0, b1 = points[b, 0] - x0, points[b, 1] - x1
+    qc = h00 * c0 * c0 + 2.0 * h01 * c0 * c1 + h11 * c1 * c1
+    qa = h00 * a0 * a0 + 2.0 * h01 * a0 * a1 + h11 * a1 * a1
+    qb = h00 * b0 * b0 + 2.0 * h01 * b0 * b1 + h11 * b1 * b1
+    xab = a0 * b1 - a1 * b0
+    xcb = c0 * b1 - c1 * b0
+    xca = c0 * a1 - c1 * a0
+    det = qc * xab - qa * xcb + qb * xca
+    size = qc * abs(xab) + qa * abs(xcb) + qb * abs(xca)
+    return det < -KEEP_MARGIN * size
+
+
 @kernel(size=1)
 def _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos):
-    """Interior edges (each once) whose flip lowers the error, flagged in parallel."""
+    """Interior edges (each once) whose flip lowers the error, flagged in parallel. For
+    one positive definite Hessian (no nodal values) most edges are settled by the
+    cheaper ``_clearly_kept`` first."""
     m = cells.shape[0]
     flag = np.zeros((m, 3), dtype=np.bool_)
+    h00, h01, h11 = h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
+    quick = fv.shape[0] == 0 and h.shape[0] == 1 and h00 > 0.0 and h00 * h11 - h01 * h01 > 0.0
     for t in prange(m):
         for k in range(3):
             if nbr[t, k] > t and not cons[t, k]:
+                if quick and _clearly_kept(points, cells, nbr, h00, h01, h11, t, k):
+                    continue
                 g, u, j, d = _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k)
                 flag[t, k] = g > 0.0
     return flag

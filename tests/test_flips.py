@@ -106,3 +106,36 @@ def test_cocircular_quads_do_not_cycle():
     _, cells = bad_triangulation(0, n=6)
     _, _, _, _, n = run(pts, cells, iso(2))
     assert n == 0
+
+
+@pytest.mark.parametrize(
+    "h",
+    [[[2.0, 0.0], [0.0, 2.0]], [[20.0, 3.0], [3.0, 2.0]], [[1e4, 0.0], [0.0, 1.0]]],
+    ids=["iso", "quad", "stretched"],
+)
+@pytest.mark.parametrize("grid", [False, True], ids=["random", "cocircular"])
+def test_candidate_flags_are_the_error_tests(h, grid):
+    """The parallel candidate pass (which settles most edges by the empty-circle
+    determinant first) flags exactly the edges whose flip ``_gain`` finds lowers the
+    error, on a random triangulation and on a grid of cocircular quads."""
+    if grid:
+        g = np.linspace(0, 1, 9)
+        x, y = np.meshgrid(g, g)
+        pts = np.c_[x.ravel(), y.ravel()]
+        cells = Delaunay(pts).simplices
+    else:
+        pts, cells = bad_triangulation(2, n=14)
+    m = odtmesh.Mesh(pts, cells)
+    c = np.array(m.cells, dtype=np.int64)
+    nbr = np.array(m.neighbours, dtype=np.int64)
+    cons = np.array(m.constrained_facets)
+    hh = np.array(h)[None]
+    args = (np.array(m.points), c, nbr, cons, hh, np.zeros(0), np.zeros(0, dtype=bool), hh, 1.0)
+    flag = flips._candidates(*args)
+    want = np.zeros_like(flag)
+    for t in range(len(c)):
+        for k in range(3):
+            if nbr[t, k] > t and not cons[t, k]:
+                want[t, k] = flips._gain(*args[:2], nbr, hh, *args[5:], t, k)[0] > 0.0
+    np.testing.assert_array_equal(flag, want)
+    assert grid or want.sum() > 10
