@@ -735,6 +735,7 @@ def _record(wm, metric, cycle, mets, split, collapsed, flips, moved, seconds, st
 def _output(mesh: Mesh, wm: WorkingMesh) -> Mesh:
     """The adapted mesh in the input's frame: surviving input vertices first (in their
     order), then the new ones; each cell with its input cell."""
+    wm.release()
     points, cells, origin, vorigin, new_id = wm.compact()
     facets = (new_id[wm.facets], wm.facet_origin) if wm.facets_edited else None
     return Mesh._trusted(mesh, points, cells, origin, facets, point_origin=vorigin)

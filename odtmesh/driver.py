@@ -205,6 +205,7 @@ def smooth(
             if callback is not None:
                 callback(rec)
     info = dict(run.info(sm), keep_topology=mesh.keep_topology)
+    wm.release()
     arrays, constrained = wm.arrays(), wm.constrained_out()
     del run, exts, wm  # the working arrays go before the output's copies are made
     out = Mesh._trusted(mesh, *arrays, constrained=constrained)

@@ -191,8 +191,8 @@ def lawson(points, mesh, f, gh, floor_cos, max_flips):
     kept by the angle guard (``gh``, ``floor_cos``; see ``_gain``). ``mesh`` = (cells,
     nbr, cons), worked on in place; ``f`` = (h, fv, convex) (``metrics.FlipData``).
 
-    Returns the number of flips, the new edges (F, 2) they made and the two cells (rows)
-    of each flip (F, 2).
+    Returns the number of flips, the new edges (F, 2) they made and which cells (rows)
+    they changed (M,) bool.
     """
     cells, nbr, cons = mesh
     h, fv, convex = f
@@ -222,7 +222,7 @@ def _lawson(points, mesh, f, gh, floor_cos, max_flips, flag):
                 st_k[top] = k
                 top += 1
     made = np.empty((max(top, 16), 2), dtype=np.int64)
-    slots = np.empty((max(top, 16), 2), dtype=np.int64)
+    changed = np.zeros(m, dtype=np.bool_)
     flips = np.int64(0)
     while top > 0 and flips < max_flips:
         top -= 1
@@ -257,7 +257,8 @@ def _lawson(points, mesh, f, gh, floor_cos, max_flips, flag):
             for s in range(3):
                 if nbr[n_tb, s] == t:
                     nbr[n_tb, s] = u
-        slots, _ = push_edge(slots, flips, t, u)
+        changed[t] = True
+        changed[u] = True
         made, flips = push_edge(made, flips, c, d)
         if top + 4 > st_t.shape[0]:
             st_t = grown_vector(st_t, 2 * st_t.shape[0], NONE)
@@ -268,4 +269,4 @@ def _lawson(points, mesh, f, gh, floor_cos, max_flips, flag):
         st_t[top + 2], st_k[top + 2] = u, 0
         st_t[top + 3], st_k[top + 3] = u, 2
         top += 4
-    return flips, made[:flips], slots[:flips]
+    return flips, made[:flips], changed

@@ -70,21 +70,20 @@ def incidence(cells, n):
 
 
 @njit(cache=True)
-def patch_incidence(ptr, inc_t, inc_k, cells, changed):
-    """``incidence`` after the cells ``changed`` (row indices, repeats allowed) were given
-    other vertices, the number of cells and the union of the changed cells' vertices
-    staying the same (2D edge flips): the arrays are updated in place and equal what a
-    rebuild gives. The stars of the changed cells' vertices are made afresh; the
-    entries of the vertices between them move by the change of the total degree before
-    them, each run of such vertices in one copy (runs that move left from the left,
-    runs that move right from the right: they never overlap one another's sources)."""
+def patch_incidence(ptr, inc_t, inc_k, cells, hit):
+    """``incidence`` after the cells where ``hit`` (M,) is true were given other
+    vertices, the number of cells and the union of the changed cells' vertices staying
+    the same (2D edge flips): the arrays are updated in place and equal what a rebuild
+    gives. The stars of the changed cells' vertices are made afresh; the entries of the
+    vertices between them move by the change of the total degree before them, each run
+    of such vertices in one copy (runs that move left from the left, runs that move
+    right from the right: they never overlap one another's sources)."""
     c = cells.shape[1]
     n = ptr.shape[0] - 1
-    hit = np.zeros(cells.shape[0], dtype=np.bool_)
+    rows = np.flatnonzero(hit)  # each changed cell once, in increasing order
     slot = np.full(n, -1, dtype=np.int64)  # an affected vertex's place in av
     na = 0
-    for t in changed:
-        hit[t] = True
+    for t in rows:
         for k in range(c):
             v = cells[t, k]
             if slot[v] < 0:
@@ -92,7 +91,7 @@ def patch_incidence(ptr, inc_t, inc_k, cells, changed):
                 na += 1
     av = np.empty(na, dtype=np.int64)
     j = 0
-    for t in changed:
+    for t in rows:
         for k in range(c):
             v = cells[t, k]
             if slot[v] == 0:
@@ -102,7 +101,6 @@ def patch_incidence(ptr, inc_t, inc_k, cells, changed):
     av.sort()
     for j in range(na):
         slot[av[j]] = j
-    rows = np.flatnonzero(hit)  # each changed cell once, in increasing order
     # the changed cells' entries, grouped by vertex, each group by cell
     gptr = np.zeros(na + 1, dtype=np.int64)
     for t in rows:

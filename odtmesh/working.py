@@ -53,6 +53,12 @@ from .topology import (
 #: a split or collapse must leave every changed cell at least this fraction of the mean
 #: volume of the cells it changes (so none is inverted or flattened)
 MIN_VOLUME_FRACTION = 0.01
+#: 2D flips patch the incidence (``topology.patch_incidence``) when they changed at most
+#: 1/PATCH_AT_MOST of the cells, else it is rebuilt: beyond that the patch's buffers near
+#: a new incidence's size (on top of the one it patches: a run's peak memory at 10^6
+#: vertices) and the patch is no faster than a rebuild (a run's first flip pass changes
+#: about a third of the cells, the later ones 1-6%)
+PATCH_AT_MOST = 32
 #: relative distance from the line (2D) or plane (3D) within which the constrained
 #: facets around a vertex count as one straight piece (a collapse may slide along it)
 FLAT = 1e-9
@@ -211,6 +217,11 @@ class WorkingMesh:
         return class_order(col)
 
     # -- back to the input's numbering -----------------------------------------------
+    def release(self) -> None:
+        """Let go of the incidence (rebuilt on demand): a run calls this before the
+        output's copies are made, the peak of its memory."""
+        self._star = None
+
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Points and cells in the input's numbering and cell order, and the input cell
         each cell comes from (None when the cells are still the input's, one for one).
@@ -345,12 +356,12 @@ class WorkingMesh:
         ``floor_cos`` then one minus its floor). Returns the number of flips."""
         f = (hessians, values, convex)
         if self.cells.shape[1] == 3:
-            n, made, rows = flips.lawson(self.points, (self.cells, self.nbr, self.cons), f,
+            n, made, changed = flips.lawson(self.points, (self.cells, self.nbr, self.cons), f,
                                          guard_h, floor_cos, max_flips)  # fmt: skip
-            if n and self._star is not None:
+            if n and self._star is not None and 2 * n * PATCH_AT_MOST <= len(self.cells):
                 # an edge flip keeps the number of cells and its quadrilateral's vertices
                 st = self._star
-                patch_incidence(st.ptr, st.inc_t, st.inc_k, self.cells, rows.ravel())
+                patch_incidence(st.ptr, st.inc_t, st.inc_k, self.cells, changed)
                 self._changed(made, keep_star=True)
                 return int(n)
         else:

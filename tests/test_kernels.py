@@ -43,7 +43,7 @@ def test_incidence_patched_after_flips_equals_a_rebuild(seed):
     c = np.array(m.cells, dtype=np.int64)
     ptr, inc_t, inc_k = topology.incidence(c, len(pts))
     h = 2 * np.eye(2)[None]
-    n, made, rows = flips.lawson(
+    n, made, changed = flips.lawson(
         np.array(moved),
         (c, np.array(m.neighbours, dtype=np.int64), np.array(m.constrained_facets)),
         (h, np.zeros(0), np.zeros(0, dtype=bool)),
@@ -51,8 +51,8 @@ def test_incidence_patched_after_flips_equals_a_rebuild(seed):
         1.0,
         10**9,
     )
-    assert n > 0 and rows.shape == (n, 2)
-    topology.patch_incidence(ptr, inc_t, inc_k, c, rows.ravel())
+    assert n > 0 and changed.shape == (len(c),) and 0 < changed.sum() <= 2 * n
+    topology.patch_incidence(ptr, inc_t, inc_k, c, changed)
     want = topology.incidence(c, len(pts))
     for got, ref in zip((ptr, inc_t, inc_k), want):
         np.testing.assert_array_equal(got, ref)
@@ -82,7 +82,7 @@ def test_incidence_patch_moves_the_stars_between_far_apart_vertices(right):
     cells = new[cells]
     ptr, inc_t, inc_k = topology.incidence(cells, n)
     cells[6], cells[7] = new[[a, b, d]], new[[b, c, d]]
-    topology.patch_incidence(ptr, inc_t, inc_k, cells, np.array([7, 6, 6]))
+    topology.patch_incidence(ptr, inc_t, inc_k, cells, np.isin(np.arange(len(cells)), [6, 7]))
     for got, ref in zip((ptr, inc_t, inc_k), topology.incidence(cells, n)):
         np.testing.assert_array_equal(got, ref)
 

@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from reference import signed_volumes
 
 import odtmesh
+from odtmesh import working
 from odtmesh.working import WorkingMesh
 
 
@@ -330,3 +331,29 @@ def test_tetrahedral_collapses_keep_the_worst_mean_ratio():
         else:
             unguarded = after
     assert unguarded < min(0.4, before)  # the guard is what keeps it
+
+
+def test_flips_patch_the_incidence_when_they_change_few_cells():
+    """A flip pass that changes few cells patches the incidence in place (kept, equal to
+    a rebuild); one that changes many lets it go, to be rebuilt when next asked for."""
+    wm = WorkingMesh(grid_mesh(2, 40, 3))
+    wm.star()
+    many = flip_pass(wm)
+    assert 2 * many * working.PATCH_AT_MOST > wm.m and wm._star is None
+    wm.check()
+    rng = np.random.default_rng(4)
+    inner = np.flatnonzero(~wm.fixed())
+    for v in rng.choice(inner, 3, replace=False):  # nudge three vertices: a few flips
+        nearest = np.sort(np.linalg.norm(wm.points - wm.points[v], axis=1))[1]
+        for _ in range(50):
+            trial = wm.points[v] + rng.normal(0, 0.4 * nearest, 2)
+            old = wm.points[v].copy()
+            wm.points[v] = trial
+            if signed_volumes(wm.points, wm.cells).min() > 0:
+                break
+            wm.points[v] = old
+    wm.star()
+    few = flip_pass(wm)
+    assert 0 < few and 2 * few * working.PATCH_AT_MOST <= wm.m
+    assert wm._star is not None
+    wm.check()  # the patched incidence is the rebuilt one
