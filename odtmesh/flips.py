@@ -79,6 +79,17 @@ def _nodal(p, fv, fmin, a, b, c):
 
 
 @njit(cache=True, inline="always")
+def _quad(cells, nbr, t, k):
+    """The quadrilateral of edge k of cell t = (c, a, b): (u, j, c, a, b, d), u the cell
+    across the edge and d its vertex j, opposite the edge."""
+    u = nbr[t, k]
+    j = 0
+    while nbr[u, j] != t:
+        j += 1
+    return u, j, cells[t, k], cells[t, (k + 1) % 3], cells[t, (k + 2) % 3], cells[u, j]
+
+
+@njit(cache=True, inline="always")
 def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d).
 
@@ -93,14 +104,7 @@ def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     vertices' Hessians): the sum of these over the mesh is the field metric's error, so
     for a field every flip lowers it and the pass ends.
     """
-    u = nbr[t, k]
-    c = cells[t, k]
-    a = cells[t, (k + 1) % 3]
-    b = cells[t, (k + 2) % 3]
-    j = 0
-    while nbr[u, j] != t:
-        j += 1
-    d = cells[u, j]
+    u, j, c, a, b, d = _quad(cells, nbr, t, k)
     old_area = _area(points, c, a, b) + _area(points, d, b, a)
     if (
         _area(points, c, a, d) <= MIN_AREA * old_area
@@ -144,14 +148,7 @@ def _clearly_kept(points, cells, nbr, h00, h01, h11, t, k):
     (Theorem 2: the error of a quadrilateral's split is the volume under the lifted
     points). When D is below -KEEP_MARGIN times the sum of its terms' sizes, the rounded
     decrease is negative too, so the flag is the one ``_gain`` would give."""
-    u = nbr[t, k]
-    c = cells[t, k]
-    a = cells[t, (k + 1) % 3]
-    b = cells[t, (k + 2) % 3]
-    j = 0
-    while nbr[u, j] != t:
-        j += 1
-    d = cells[u, j]
+    u, j, c, a, b, d = _quad(cells, nbr, t, k)
     x0, x1 = points[d, 0], points[d, 1]
     c0, c1 = points[c, 0] - x0, points[c, 1] - x1
     a0, a1 = points[a, 0] - x0, points[a, 1] - x1
