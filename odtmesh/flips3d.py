@@ -405,12 +405,103 @@ def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e, w2, f)
     return (kind, gain, new - old, u, w, a, b, c, d, e, w2, f)
 
 
+#: ``_clearly_kept``'s margin, relative to a bound of its determinants' rounding (about
+#: 1e-15 of the same bound): far above the rounding, and wider than in 2D for the 4-4
+#: flip, whose four vertices need be coplanar only to within MIN_VOLUME
+KEEP_MARGIN = 1e-6
+
+
+@njit(cache=True)
+def _quick(h, fv, crit):
+    """Whether ``_clearly_kept`` may settle faces: the error criterion with one positive
+    definite Hessian and no nodal values (``_mode`` is then NODAL_CENTRED everywhere)."""
+    if crit != ERROR or fv.shape[0] > 0 or h.shape[0] != 1:
+        return False
+    m2 = h[0, 0, 0] * h[0, 1, 1] - h[0, 0, 1] * h[0, 1, 0]
+    m3 = (
+        h[0, 0, 0] * (h[0, 1, 1] * h[0, 2, 2] - h[0, 1, 2] * h[0, 2, 1])
+        - h[0, 0, 1] * (h[0, 1, 0] * h[0, 2, 2] - h[0, 1, 2] * h[0, 2, 0])
+        + h[0, 0, 2] * (h[0, 1, 0] * h[0, 2, 1] - h[0, 1, 1] * h[0, 2, 0])
+    )
+    return h[0, 0, 0] > 0.0 and m2 > 0.0 and m3 > 0.0
+
+
+@njit(cache=True, inline="always")
+def _det3(u0, u1, u2, v0, v1, v2, w0, w1, w2):
+    """det[u, v, w] and the sum of its six terms' sizes."""
+    p = (u0 * v1 * w2, u1 * v2 * w0, u2 * v0 * w1, u2 * v1 * w0, u0 * v2 * w1, u1 * v0 * w2)
+    size = abs(p[0]) + abs(p[1]) + abs(p[2]) + abs(p[3]) + abs(p[4]) + abs(p[5])
+    return p[0] + p[1] + p[2] - p[3] - p[4] - p[5], size
+
+
+@njit(cache=True, inline="always")
+def _lifted(points, h, v, x0, x1, x2):
+    """y = x_v - x0 and q(y) = y^T H y, H = h[0]."""
+    y0 = points[v, 0] - x0
+    y1 = points[v, 1] - x1
+    y2 = points[v, 2] - x2
+    q = (
+        h[0, 0, 0] * y0 * y0
+        + h[0, 1, 1] * y1 * y1
+        + h[0, 2, 2] * y2 * y2
+        + 2.0 * (h[0, 0, 1] * y0 * y1 + h[0, 0, 2] * y0 * y2 + h[0, 1, 2] * y1 * y2)
+    )
+    return y0, y1, y2, q
+
+
+@njit(cache=True, inline="always")
+def _clearly_kept(points, cells, nbr, h, t, k):
+    """Whether face k of cell t is kept by the error test with a wide margin, for one
+    positive definite Hessian H (``_quick``), e being the neighbour's vertex across it.
+
+    Each flip ``evaluate`` may find there (2-3, 3-2, 4-4) retriangulates a region whose
+    vertices are those of t and e (and, for 4-4, one more, with four of them coplanar).
+    By Theorem 2 the error of a triangulation of a fixed region is, up to a constant,
+    the volume under its lifted points (x, f(x)), f = x^T H x / 2, and no flip of the
+    region lowers it exactly when the cells on both sides of the face are on the lower
+    hull: when f(e) is above the affine interpolant L of f on t's vertices, at e. With
+    y = x - x_e and q(y) = y^T H y, the rows (y_i, q(y_i)) of t's vertices have the
+    determinant D = 2 (L(x_e) - f(x_e)) W, W = det[y_i, 1] (six times t's signed volume,
+    up to sign; D W does not depend on the order of the rows). The face is kept when
+    D W < 0, and clearly kept when D and W are farther from zero than KEEP_MARGIN times
+    the sums of their terms' sizes: the decrease ``evaluate`` computes (the nodal values
+    in H, none negative) is then negative, rounding included.
+    """
+    u = nbr[t, k]
+    if u < 0:
+        return False
+    j = 0
+    while nbr[u, j] != t:
+        j += 1
+    e = cells[u, j]
+    x0, x1, x2 = points[e, 0], points[e, 1], points[e, 2]
+    a0, a1, a2, qa = _lifted(points, h, cells[t, 0], x0, x1, x2)
+    b0, b1, b2, qb = _lifted(points, h, cells[t, 1], x0, x1, x2)
+    c0, c1, c2, qc = _lifted(points, h, cells[t, 2], x0, x1, x2)
+    d0, d1, d2, qd = _lifted(points, h, cells[t, 3], x0, x1, x2)
+    # the expansion along the last column: minor i leaves out row i
+    ma, sa = _det3(b0, b1, b2, c0, c1, c2, d0, d1, d2)
+    mb, sb = _det3(a0, a1, a2, c0, c1, c2, d0, d1, d2)
+    mc, sc = _det3(a0, a1, a2, b0, b1, b2, d0, d1, d2)
+    md, sd = _det3(a0, a1, a2, b0, b1, b2, c0, c1, c2)
+    dsum = -qa * ma + qb * mb - qc * mc + qd * md
+    dsize = qa * sa + qb * sb + qc * sc + qd * sd
+    wsum = -ma + mb - mc + md
+    wsize = sa + sb + sc + sd
+    if abs(wsum) <= KEEP_MARGIN * wsize:
+        return False
+    return (dsum < -KEEP_MARGIN * dsize) if wsum > 0.0 else (dsum > KEEP_MARGIN * dsize)
+
+
 @kernel(size=1, fastmath=FAST)
 def _candidates(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, start):
     """Faces whose flip is wanted, flagged in parallel: every interior face once, or the
-    faces of the cells ``start`` (row j of the flags for cell start[j])."""
+    faces of the cells ``start`` (row j of the flags for cell start[j]). For the error
+    criterion in one positive definite Hessian most faces are settled by the cheaper
+    ``_clearly_kept`` first."""
     m = cells.shape[0] if start.shape[0] == 0 else start.shape[0]
     flag = np.zeros((m, 4), dtype=np.bool_)
+    quick = _quick(h, fv, crit)
     for j in prange(m):
         t = np.int64(j)
         if start.shape[0] > 0:
@@ -418,6 +509,8 @@ def _candidates(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, sta
         for k in range(4):
             u = nbr[t, k]
             if u >= 0 and (u > t or start.shape[0] > 0) and not cons[t, k]:
+                if quick and _clearly_kept(points, cells, nbr, h, t, k):
+                    continue
                 r = evaluate(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k)
                 flag[j, k] = r[0] > 0
     return flag
@@ -552,11 +645,12 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
     nflips = 0
     nmade = np.int64(0)
     derr_total = 0.0
+    quick = _quick(h, fv, crit)
     while top > 0 and nflips < max_flips:
         top -= 1
         t = st_t[top]
         k = st_k[top]
-        if not alive[t]:
+        if not alive[t] or (quick and _clearly_kept(points, cells, nbr, h, t, k)):
             continue
         kind, gain, derr, u, w, a, b, c, d, e, w2, f4 = evaluate(
             points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k

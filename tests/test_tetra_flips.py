@@ -474,3 +474,94 @@ def test_boundary_vertices_slide_in_their_planes_in_the_sliver_stage(seed):
         assert slide or not (on_face.any(axis=1) & moved).any()
         lows.append(dihedral_angles(wm.points, wm.cells).min())
     assert lows[1] > 3 * lows[0]
+
+
+def jittered(pts, cells, seed, scale):
+    """pts with each interior vertex moved at random where every cell stays positive
+    (the connectivity kept: most faces are no longer Delaunay)."""
+    m = odtmesh.Mesh(pts, cells)
+    rng = np.random.default_rng(seed)
+    p = pts.copy()
+    for i in np.flatnonzero(~np.asarray(m.fixed)):
+        for _ in range(10):
+            trial = p.copy()
+            trial[i] += rng.normal(0, scale, 3)
+            if simplex.signed_volumes(trial, np.asarray(m.cells)).min() > 0:
+                p = trial
+                break
+    return p
+
+
+def octahedron(height):
+    """The four cells around the edge pq of an octahedron, p, q, d, e coplanar (4-4)."""
+    pts = np.array([[0, 0, height], [0, 0, -height], [1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0],
+                    [0, -1.0, 0]])  # fmt: skip
+    return pts, np.array([[0, 1, 2, 3], [0, 1, 3, 4], [0, 1, 4, 5], [0, 1, 5, 2]])
+
+
+def meshes_for_the_candidate_test():
+    pts, cells = cube_mesh(5)
+    yield "random", jittered(pts, cells, 6, 0.03), cells
+    kp, kc = kuhn_cube(3)  # cospherical and coplanar vertex sets everywhere
+    yield "kuhn", kp, kc
+    yield "kuhn jittered", jittered(kp, kc, 7, 0.02), kc
+    for height in (1.5, 0.7):
+        op, oc = octahedron(height)
+        yield f"octahedron {height}", op, oc
+    for height in (0.4, 1.6):
+        yield f"bipyramid {height}", bipyramid(height), TWO if height < 1 else THREE
+
+
+@pytest.mark.parametrize(
+    "h",
+    [
+        2.0 * np.eye(3),
+        [[20.0, 3.0, 1.0], [3.0, 2.0, 0.5], [1.0, 0.5, 4.0]],
+        np.diag([1e4, 1.0, 1.0]),
+    ],  # fmt: skip
+    ids=["iso", "quad", "stretched"],
+)
+@pytest.mark.parametrize("floor", [0.0, 15.0], ids=["no guard", "guard"])
+def test_candidate_flags_are_the_error_tests(h, floor):
+    """The candidate pass (which settles most faces by the lifted determinant of
+    ``_clearly_kept`` first, in one positive definite Hessian) flags exactly the faces
+    whose flip ``evaluate`` finds lowers the error, on a jittered random mesh, on a
+    structured one with cospherical and coplanar vertex sets (4-4 configurations), and
+    on the smallest 2-3, 3-2 and 4-4 cases; most faces of a Delaunay mesh are settled
+    by the determinant."""
+    hh = np.ascontiguousarray(np.array(h, dtype=float)[None])
+    floor_cos = np.cos(np.radians(floor)) if floor else 1.0
+    flagged = 0
+    for name, pts, cells in meshes_for_the_candidate_test():
+        m = odtmesh.Mesh(pts, cells)
+        c = np.array(m.cells, dtype=np.int64)
+        nbr = np.array(m.neighbours, dtype=np.int64)
+        cons = np.array(m.constrained_facets)
+        p = np.array(m.points)
+        args = (p, c, nbr, cons, hh, np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, 3, 3)),
+                flips3d.ERROR, floor_cos)  # fmt: skip
+        flag = flips3d._candidates(*args, np.zeros(0, dtype=np.int64))
+        want = np.zeros_like(flag)
+        kept = 0
+        faces = 0
+        for t in range(len(c)):
+            for k in range(4):
+                if nbr[t, k] > t and not cons[t, k]:
+                    faces += 1
+                    want[t, k] = flips3d.evaluate(*args, t, k)[0] > 0
+                    if flips3d._clearly_kept(p, c, nbr, hh, t, k):
+                        kept += 1
+                        assert not want[t, k], name
+        np.testing.assert_array_equal(flag, want, err_msg=name)
+        flagged += want.sum()
+        if name == "random" and floor == 0.0:
+            assert want.sum() > 20
+            d = Delaunay(p).simplices  # its own Delaunay mesh: almost every face settled
+            dm = odtmesh.Mesh(p, d[np.abs(simplex.signed_volumes(p, d)) > 1e-12])
+            dn = np.array(dm.neighbours, dtype=np.int64)
+            dc = np.array(dm.cells, dtype=np.int64)
+            inner = [(t, k) for t in range(len(dc)) for k in range(4) if dn[t, k] > t]
+            quick = sum(flips3d._clearly_kept(p, dc, dn, hh, t, k) for t, k in inner)
+            if np.allclose(hh[0], 2.0 * np.eye(3)):
+                assert quick > 0.95 * len(inner)
+    assert flagged > 20
