@@ -57,7 +57,7 @@ MIN_VOLUME_FRACTION = 0.01
 #: 1/PATCH_AT_MOST of the cells, else it is rebuilt: beyond that the patch's buffers near
 #: a new incidence's size (on top of the one it patches: a run's peak memory at 10^6
 #: vertices) and the patch is no faster than a rebuild (a run's first flip pass changes
-#: about a third of the cells, the later ones 1-6%)
+#: about a third of the cells, the later ones 0.3-6%)
 PATCH_AT_MOST = 32
 #: relative distance from the line (2D) or plane (3D) within which the constrained
 #: facets around a vertex count as one straight piece (a collapse may slide along it)
