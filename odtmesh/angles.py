@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from .compiled import njit
-from .simplex import face_normal
+from .simplex import face_normal, tet_volume
 
 #: numba's floating-point relaxations for every compiled kernel: fused multiply-add,
 #: reciprocals and approximate functions, but no reassociation and no "no signed zeros",
@@ -146,6 +146,34 @@ def cos_range(p, a, b, c, d):
     hi = max(max(max(c1, c2), max(c3, c4)), max(c5, c6))
     lo = min(min(min(c1, c2), min(c3, c4)), min(c5, c6))
     return min(hi, 1.0), max(lo, -1.0)
+
+
+#: ``tet_clear_of``'s margins: relative, for the rounding of its own products, and
+#: absolute on a sine squared, far above the rounding of ``max_cos`` (about 1e-16 near 1)
+CLEAR_RTOL = 1e-12
+CLEAR_ATOL = 1e-12
+
+
+@njit(cache=True, inline="always")
+def tet_clear_of(p, a, b, c, d, lim):
+    """Whether the tetrahedron's smallest dihedral angle is surely at least arccos(lim)
+    (0 <= lim <= 1), i.e. ``max_cos`` at most lim, by a bound without roots: every
+    dihedral angle's sine is 3 |T| |e| / (2 A_1 A_2) (A_1, A_2 the areas of the faces at
+    the edge e), each A_i at most |e| L / 2 with L the longest edge, so every sine is at
+    least b = 6 |T| / L^3, and max_cos at most sqrt(1 - b^2). False means only that the
+    bound does not tell."""
+    l2 = 0.0
+    vs = (a, b, c, d)
+    for i in range(4):
+        for j in range(i + 1, 4):
+            x = vs[i]
+            y = vs[j]
+            e0 = p[x, 0] - p[y, 0]
+            e1 = p[x, 1] - p[y, 1]
+            e2 = p[x, 2] - p[y, 2]
+            l2 = max(l2, e0 * e0 + e1 * e1 + e2 * e2)
+    v6 = 6.0 * tet_volume(p, a, b, c, d)
+    return v6 * v6 * (1.0 - CLEAR_RTOL) > (1.0 - lim * lim + CLEAR_ATOL) * l2 * l2 * l2
 
 
 @njit(cache=True)

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from .angles import FAST, GUARD_TOL, max_cos, tri_exceeds_at, tri_max_cos
+from .angles import FAST, GUARD_TOL, max_cos, tet_clear_of, tri_exceeds_at, tri_max_cos
 from .compiled import kernel, njit, prange
 from .simplex import star_cell
 
@@ -239,7 +239,8 @@ GUARD_STEPS = (1.0, 0.5, 0.25, 0.125)
 def star_exceeds(i, points, cells, ptr, inc_t, h, y0, y1, y2, lim):
     """Whether, with vertex i at y, some cell of its star has ``cell_max_cos`` above
     ``lim``. Triangles: by ``angles.tri_exceeds_at`` (no roots, ``points`` only read);
-    tetrahedra: points[i] is set to y for the test and put back."""
+    tetrahedra: cells that ``angles.tet_clear_of`` clears are skipped, the others
+    measured by ``max_cos``, with points[i] set to y for the test and put back."""
     if cells.shape[1] == 3:
         for e in range(ptr[i], ptr[i + 1]):
             t = inc_t[e]
@@ -251,7 +252,10 @@ def star_exceeds(i, points, cells, ptr, inc_t, h, y0, y1, y2, lim):
     out = False
     for e in range(ptr[i], ptr[i + 1]):
         t = inc_t[e]
-        if max_cos(points, cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3]) > lim:
+        a, b, c, d = cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3]
+        if lim >= 0.0 and tet_clear_of(points, a, b, c, d, lim):
+            continue
+        if max_cos(points, a, b, c, d) > lim:
             out = True
             break
     points[i, 0], points[i, 1], points[i, 2] = x0, x1, x2

@@ -88,6 +88,30 @@ def test_tet_error_and_dihedral_kernels_against_formulas():
     assert np.allclose(angles.cos_range(reg, 0, 1, 2, 3), (1 / 3, 1 / 3), atol=1e-15)
 
 
+def test_the_guards_root_free_clearance_is_a_sound_bound():
+    """``angles.tet_clear_of``: every dihedral sine of a tetrahedron is at least
+    6 |T| / L^3 (L its longest edge). A regular one (sine bound 1/sqrt(2), angle bound 45
+    degrees, true angle 70.5) is cleared of a 40 degree floor but not of a 50 degree one;
+    on random and flat tetrahedra, whatever it clears has no angle below the floor."""
+    reg = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1.0]])
+    lims = np.cos(np.radians([40.0, 44.9, 45.1, 50.0]))
+    assert [angles.tet_clear_of(reg, 0, 1, 2, 3, lim) for lim in lims] == [True, True, False,
+                                                                            False]  # fmt: skip
+    flat = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.3, 0.3, 0.0]])
+    assert not angles.tet_clear_of(flat, 0, 1, 2, 3, 1.0)
+    rng = np.random.default_rng(5)
+    cleared = 0
+    for n in range(4000):
+        x = rng.random((4, 3))
+        if n % 2:  # near-flat: the fourth point close to the others' plane
+            x[3] = x[:3].mean(axis=0) + rng.normal(0, 10.0 ** rng.uniform(-6, -1), 3)
+        lim = float(np.cos(np.radians(rng.uniform(1e-4, 40.0))))
+        if angles.tet_clear_of(x, 0, 1, 2, 3, lim):
+            cleared += 1
+            assert angles.max_cos(x, 0, 1, 2, 3) <= lim
+    assert 150 < cleared < 3850
+
+
 TWO = np.array([[0, 1, 2, 3], [0, 2, 1, 4]])
 THREE = np.array([[0, 1, 4, 3], [1, 2, 4, 3], [2, 0, 4, 3]])
 
