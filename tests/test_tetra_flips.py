@@ -566,15 +566,11 @@ def test_candidate_flags_are_the_error_tests(h, floor):
                 flips3d.ERROR, floor_cos)  # fmt: skip
         flag = flips3d._candidates(*args, np.zeros(0, dtype=np.int64))
         want = np.zeros_like(flag)
-        kept = 0
-        faces = 0
         for t in range(len(c)):
             for k in range(4):
                 if nbr[t, k] > t and not cons[t, k]:
-                    faces += 1
                     want[t, k] = flips3d.evaluate(*args, t, k)[0] > 0
                     if flips3d._clearly_kept(p, c, nbr, hh, t, k):
-                        kept += 1
                         assert not want[t, k], name
         np.testing.assert_array_equal(flag, want, err_msg=name)
         flagged += want.sum()
