@@ -17,9 +17,9 @@ from .cli import COMMANDS, EXIT_CODES, handle_errors
 from .driver import smooth as run_smooth
 from .errors import MetricError, OdtmeshError
 from .expr import parse as parse_expr
-from .io import default_output, fix_tag_pins, output_format, read, verify, write
+from .io import default_output, fix_tag_pins, is_pvtu, output_format, read, verify, write
+from .launcher import under_launcher
 from .metrics import HESSIAN_FLOOR, parse_metric
-from .partition import is_pvtu
 from .report import LOG_COLUMNS, Reporter, log_kind, summary_table, write_log
 from .slivers import SLIVER_TOLERANCE
 from .smoothers import REGISTRY
@@ -701,10 +701,9 @@ def _note_compiling(console, smoother: str, cells: int) -> None:
 
 
 def parallel_requested(inp: Path, out: Path) -> bool:
-    """Whether ``smooth`` runs through ``odtmesh.parallel`` (mpiexec, or .pvtu files)."""
-    from .parallel import requested
-
-    return requested(inp, out)
+    """Whether ``smooth`` runs through ``odtmesh.parallel``: under an MPI launcher, or a
+    .pvtu input or output."""
+    return under_launcher() or is_pvtu(inp) or is_pvtu(out)
 
 
 def _smooth_parallel(inp, out, log, options, console, quiet, no_timings, fix_tags, material):
@@ -822,7 +821,7 @@ def partition(inp: Path, parts: int, output: Path | None, quiet: bool) -> None:
     from . import partition as pt
 
     out = output if output is not None else inp.with_name(Path(inp.name).stem + ".pvtu")
-    if not pt.is_pvtu(out):
+    if not is_pvtu(out):
         raise click.BadParameter(f"'{out}': the output is a .pvtu index", param_hint="'-o'")
     if out.exists() and inp.exists() and out.resolve() == inp.resolve():
         raise click.BadParameter(f"the output '{out}' would overwrite the input", param_hint="'-o'")
@@ -860,11 +859,9 @@ def merge(inp: Path, output: Path, quiet: bool) -> None:
     Example:
       odtmesh merge big.smoothed.pvtu -o big.smoothed.msh
     """
-    from . import partition as pt
-
-    if not pt.is_pvtu(inp):
+    if not is_pvtu(inp):
         raise click.BadParameter(f"'{inp}' is not a .pvtu index", param_hint="'INPUT'")
-    if pt.is_pvtu(output):
+    if is_pvtu(output):
         raise click.BadParameter("merge writes one mesh, not a .pvtu", param_hint="'-o'")
     try:
         output_format(output)

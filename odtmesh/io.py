@@ -110,6 +110,11 @@ def format_suffix(path: str | os.PathLike[str]) -> str:
     return p.suffix
 
 
+def is_pvtu(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` names a partitioned mesh (ParaView's .pvtu index of pieces)."""
+    return Path(path).suffix.lower() == ".pvtu"
+
+
 def default_output(path: Path, tag: str = "smoothed") -> Path:
     """``<stem>.<tag><suffix>`` beside ``path``, the suffix as ``format_suffix``."""
     sfx = format_suffix(path)
@@ -233,9 +238,9 @@ def read(
     whole mesh of its pieces. Raises MeshError with a one-line reason.
     """
     p = Path(path)
-    from .partition import is_pvtu, read_pvtu, without_bookkeeping
-
     if is_pvtu(p) and file_format is None:  # the pieces, joined
+        from .partition import read_pvtu, without_bookkeeping
+
         return from_meshio(without_bookkeeping(read_pvtu(p)[0]), p, None, material)
     m, g = _read_any(p, file_format)
     return from_meshio(m, p, g, material, share=True)

@@ -42,6 +42,7 @@ from . import compiled, io, partition, topology
 from .driver import Result, SweepRecord, floor_cos, smooth
 from .errors import MeshError, OdtmeshError
 from .geometry import angle_stats, reoriented
+from .launcher import under_launcher
 from .mesh import _readable
 from .metrics import HESSIAN_FLOOR, parse_metric
 from .partition import GLOBAL_POINT, OWNER
@@ -51,8 +52,6 @@ from .simplex import signed_volumes
 RINGS = 6
 #: the vertices of a band that move: within this many rings of an interface vertex
 MOVING = 3
-#: the environment variables an MPI launcher sets (MPICH/Hydra, Open MPI, PMIx, Slurm)
-LAUNCHER_VARIABLES = ("PMI_SIZE", "PMI_RANK", "OMPI_COMM_WORLD_SIZE", "PMIX_RANK")
 _DIST = "odtmesh:rings"
 _FREE = "odtmesh:free"
 NEVER = np.iinfo(np.int64).max
@@ -63,11 +62,6 @@ class Elsewhere(OdtmeshError):
 
     def __init__(self) -> None:
         super().__init__("")
-
-
-def under_launcher() -> bool:
-    """Whether this process was started by an MPI launcher (mpiexec, srun)."""
-    return any(v in os.environ for v in LAUNCHER_VARIABLES)
 
 
 class _Single:
@@ -190,7 +184,7 @@ def read(comm, path: Path, material: str | None) -> Part:
     """This rank's part: its pieces of a .pvtu (pieces k with k mod P = rank), or of a
     single file that rank 0 reads and partitions by METIS."""
     p, r = comm.size, comm.rank
-    if partition.is_pvtu(path):
+    if io.is_pvtu(path):
 
         def mine() -> Part:
             paths, field_data = partition.read_index(path)
@@ -741,7 +735,7 @@ def _write(comm, part: Part, out: Path, material: str | None) -> list[str]:
     """Write the pieces (a .pvtu: each rank its own, then rank 0 the index) or the
     joined mesh (rank 0); the notes of what the format could not hold."""
     p, r = comm.size, comm.rank
-    if partition.is_pvtu(out):
+    if io.is_pvtu(out):
         made = collective(comm, lambda: partition.PieceWriter(out, p) if r == 0 else None)
         tmp = comm.bcast(made.tmp if r == 0 else None, root=0)
         _TEMPORARY.append(tmp)
@@ -763,11 +757,3 @@ def _write(comm, part: Part, out: Path, material: str | None) -> list[str]:
         return io.write(mesh, out)
 
     return collective(comm, single)
-
-
-def requested(inp: Path, out: Path | None) -> bool:
-    """Whether a smoothing run goes through this module: under an MPI launcher, or a
-    .pvtu input or output."""
-    return (
-        under_launcher() or partition.is_pvtu(inp) or (out is not None and partition.is_pvtu(out))
-    )

@@ -527,7 +527,3 @@ def read_pvtu(index: Path) -> tuple[meshio.Mesh, dict]:
     m = join(pieces)
     m.field_data = field_data
     return m, field_data
-
-
-def is_pvtu(path: str | os.PathLike[str]) -> bool:
-    return Path(path).suffix.lower() == ".pvtu"

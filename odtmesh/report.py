@@ -11,16 +11,18 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from .driver import SweepRecord
 from .geometry import SMALL_ANGLE
 from .io import write_atomic
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 #: the log's columns, in order (see README "The log")
 LOG_COLUMNS = [
@@ -135,6 +137,15 @@ class Reporter:
 
     def __enter__(self) -> Reporter:
         if not self.quiet and self.console.is_terminal:
+            # imported here: a run that shows no bar (not a terminal, --quiet) skips it
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+            )
+
             self.progress = Progress(
                 TextColumn("[bold]{task.description}"),
                 BarColumn(),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import pytest
 from click.testing import CliRunner
 from conftest import SAMPLES, paper_square
 
+from odtmesh import launcher
 from odtmesh.cli import cli
 
 
@@ -86,6 +88,25 @@ def test_version_answers_before_the_heavy_imports():
     line, loaded = p.stdout.splitlines()
     assert line == invoke("--version").stdout.strip()
     assert loaded == "[]"
+
+
+def test_a_serial_run_imports_neither_the_mpi_driver_nor_a_progress_bar(square, tmp_path):
+    """A smoothing run of one file, not under mpiexec and not on a terminal, never imports
+    the parallel driver and its partitioned files, nor rich's progress bar (start-up)."""
+    code = (
+        "import sys; from odtmesh.__main__ import main\n"
+        "try: main(sys.argv[1:])\n"
+        "except SystemExit as e: assert not e.code\n"
+        "print(sorted(m for m in ('odtmesh.parallel', 'odtmesh.partition', 'rich.progress',"
+        " 'mpi4py') if m in sys.modules))"
+    )
+    out = tmp_path / "o.vtu"
+    args = ["smooth", str(square), "-o", str(out), "-n", "2"]
+    env = {k: v for k, v in os.environ.items() if k not in launcher.LAUNCHER_VARIABLES}
+    p = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
+                       check=True, env=env)  # fmt: skip
+    assert p.stdout.splitlines()[-1] == "[]"
+    assert out.exists()
 
 
 def test_console_script_runs(square, tmp_path):

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
-from odtmesh import parallel, partition
+from odtmesh import launcher, parallel, partition
 from odtmesh.driver import SweepRecord
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_meshes"
@@ -761,12 +761,12 @@ def test_mpi_ctrl_c_leaves_no_output(tmp_path):
 
 
 def test_launcher_detection(monkeypatch):
-    for v in parallel.LAUNCHER_VARIABLES:
+    for v in launcher.LAUNCHER_VARIABLES:
         monkeypatch.delenv(v, raising=False)
-    assert not parallel.under_launcher()
+    assert not launcher.under_launcher()
     assert isinstance(parallel.world(), parallel._Single)
     monkeypatch.setenv("PMI_SIZE", "2")
-    assert parallel.under_launcher()
+    assert launcher.under_launcher()
 
 
 def test_a_rank_with_one_core_runs_the_serial_builds(monkeypatch):
