@@ -338,7 +338,7 @@ def _opposite_local(cells, t, k, u):
 @njit(cache=True, inline="always")
 def _holds_facet(cells, t, k, s):
     """Whether cell s holds every vertex of the facet k of cell t (inlined by numba: a
-    call in the neighbour searches' inner loop costs a quarter of their time)."""
+    call in the region search's inner loop costs a quarter of its time)."""
     c = cells.shape[1]
     for j in range(c):
         if j == k:
@@ -367,20 +367,36 @@ def facet_neighbours(cells, n):
         for k in range(c):
             if nbr[t, k] >= 0:
                 continue
+            # the facet: v0 and the c - 2 others w1 (and w2 for a tetrahedron)
             v0 = cells[t, (k + 1) % c]
+            w1 = cells[t, (k + 2) % c]
+            w2 = cells[t, (k + 3) % c] if c == 4 else NONE
             found = 0
             other = NONE
-            for e in range(ptr[v0], ptr[v0 + 1]):
+            other_k = 0
+            # only the cells after t: one before it that held the facet would have
+            # matched it already, or, with a third holder, seen both and stopped here
+            # (the cells of a vertex are in increasing order)
+            for e in range(ptr[v0 + 1] - 1, ptr[v0] - 1, -1):
                 s = inc_t[e]
-                if s != t and _holds_facet(cells, t, k, s):
+                if s <= t:
+                    break
+                hits = 0  # the facet's vertices in s, counted without a branch each
+                for q in range(c):
+                    u = cells[s, q]
+                    hits += (u == w1) + (u == w2)
+                if hits == c - 2:
                     found += 1
                     other = s
+                    for q in range(c):  # the local index of the vertex of s off the facet
+                        u = cells[s, q]
+                        if u != v0 and u != w1 and u != w2:
+                            other_k = q
             if found > 1:
                 return nbr, t, k
             if found == 1:
                 nbr[t, k] = other
-                # the same facet seen from the other cell
-                nbr[other, _opposite_local(cells, t, k, other)] = t
+                nbr[other, other_k] = t  # the same facet seen from the other cell
     return nbr, -1, -1
 
 

@@ -1,11 +1,13 @@
-"""Kernel invariants: colourings are proper (also after flips), incidence is exact, the
-internal spatial renumbering is invisible, the angle statistics are the angles'."""
+"""Kernel invariants: colourings are proper (also after flips), incidence and facet
+neighbours are exact, the internal spatial renumbering is invisible, the angle
+statistics are the angles'."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import paper_square
+from conftest import facet_neighbours, paper_square
+from scipy.spatial import Delaunay
 from test_flips import bad_triangulation
 
 import odtmesh
@@ -28,6 +30,36 @@ def test_incidence_is_exact():
         got = sorted(zip(inc_t[ptr[v] : ptr[v + 1]].tolist(), inc_k[ptr[v] : ptr[v + 1]].tolist()))
         want = sorted((t, k) for t in range(len(cells)) for k in range(3) if cells[t, k] == v)
         assert got == want
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("seed", range(3))
+def test_facet_neighbours_equal_a_sort_of_the_facets(dim, seed):
+    """Against the sorted facet keys (conftest), on Delaunay meshes with the cells in
+    random order and each cell's vertices rotated: the search looks only at later cells
+    of a vertex's star, so the order is what it relies on."""
+    rng = np.random.default_rng(seed)
+    pts = rng.random((60 * dim, dim))
+    cells = Delaunay(pts).simplices[rng.permutation(len(Delaunay(pts).simplices))]
+    cells = np.ascontiguousarray(np.roll(cells, int(rng.integers(dim + 1)), axis=1), np.int64)
+    nbr, bt, bk = topology.facet_neighbours(cells, len(pts))
+    assert (bt, bk) == (-1, -1)
+    assert np.array_equal(nbr, facet_neighbours(cells, len(pts)))
+    assert (nbr >= 0).sum() > cells.size // 2  # interior facets matched, not all -1
+
+
+@pytest.mark.parametrize("order", [[0, 1, 2, 3, 4], [3, 0, 4, 1, 2], [2, 4, 3, 1, 0]])
+def test_a_facet_of_three_cells_is_found_wherever_its_cells_stand(order):
+    """A face held by three tetrahedra is reported at the first of them, whatever the
+    cells' order (the search looks only at later cells), a matched pair among them."""
+    cells = np.array(
+        [[0, 1, 2, 3], [0, 1, 2, 4], [5, 2, 1, 0], [6, 7, 8, 9], [3, 6, 7, 8]], dtype=np.int64
+    )[order]
+    nbr, bt, bk = topology.facet_neighbours(cells, 10)
+    assert sorted(np.delete(cells[bt], bk).tolist()) == [0, 1, 2]
+    assert bt == min(i for i, c in enumerate(cells.tolist()) if {0, 1, 2} <= set(c))
+    with pytest.raises(ValueError, match="non-manifold"):
+        facet_neighbours(cells, 10)
 
 
 @pytest.mark.parametrize("seed", range(6))
