@@ -202,10 +202,28 @@ def cells_max_cos(points, cells, h):
 @njit(cache=True, fastmath=FAST)
 def star_max_cos(i, points, cells, ptr, inc_t, h):
     """Cosine of the smallest angle (``cell_max_cos``) in the star of vertex i."""
+    return star_max_cos_below(i, points, cells, ptr, inc_t, h, 2.0, 0)[0]
+
+
+@njit(cache=True, fastmath=FAST)
+def star_max_cos_below(i, points, cells, ptr, inc_t, h, stop, first):
+    """``star_max_cos``, its cells measured from the star's ``first`` (0 .. size - 1) on,
+    round, and the star position of the cell that gave it; once it reaches ``stop`` the
+    rest of the star is not measured (the value is then only known to be >= stop)."""
+    lo = ptr[i]
+    n = ptr[i + 1] - lo
     worst = -1.0
-    for e in range(ptr[i], ptr[i + 1]):
-        worst = max(worst, cell_max_cos(points, cells, inc_t[e], h))
-    return worst
+    at = first
+    p = first
+    for _ in range(n):
+        c = cell_max_cos(points, cells, inc_t[lo + p], h)
+        if c > worst:
+            at = p
+        worst = max(worst, c)
+        if worst >= stop:
+            break
+        p = p + 1 if p + 1 < n else 0
+    return worst, at
 
 
 @kernel(size=5)

@@ -74,7 +74,9 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
         hi = ptr[i + 1]
         if hi == lo:
             continue
-        old_c = feasibility.star_max_cos(i, points, cells, ptr, inc_t, h)
+        # lead: the star position of the cell to measure first, the one that gave the
+        # smallest angle or stopped the last try (most tries fail there)
+        old_c, lead = feasibility.star_max_cos_below(i, points, cells, ptr, inc_t, h, 2.0, 0)
         old_e = _star_error(points, cells, inc_t, lo, hi, h, empty, mode)
         total = 0.0
         lmin = np.inf
@@ -117,7 +119,9 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
                     ok = False
                     break
             if ok:
-                c = feasibility.star_max_cos(i, points, cells, ptr, inc_t, h)
+                # a try whose star reaches the best so far is rejected: not measured whole
+                c, lead = feasibility.star_max_cos_below(i, points, cells, ptr, inc_t, h,
+                                                         best, lead)  # fmt: skip
                 if c < best:
                     de = _star_error(points, cells, inc_t, lo, hi, h, empty, mode) - old_e
                     if de <= 0.0 or spent + de <= budget:

@@ -148,6 +148,35 @@ def test_dihedral_angles_by_hand():
     assert np.allclose(a, [np.degrees(np.arccos(1 / np.sqrt(3)))] * 3 + [90] * 3, atol=1e-12)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_star_smallest_angle_from_any_cell_and_stopped_at_a_bound(seed):
+    """The star's smallest dihedral angle (its largest cosine) is the same whichever cell
+    is measured first, with the position of the cell that gave it; with a bound below it
+    the value returned reaches the bound, with one above it is the whole star's."""
+    from scipy.spatial import Delaunay
+
+    from odtmesh import feasibility, topology
+    from odtmesh.geometry import dihedral_angles
+
+    rng = np.random.default_rng(seed)
+    pts = rng.random((80, 3))
+    cells = np.ascontiguousarray(Delaunay(pts).simplices, dtype=np.int64)
+    ptr, inc_t, _ = topology.incidence(cells, len(pts))
+    h = np.eye(3)[None]
+    for i in range(0, len(pts), 7):
+        star = inc_t[ptr[i] : ptr[i + 1]]
+        worst = np.cos(np.radians(dihedral_angles(pts, cells[star]))).max(axis=1)
+        want = worst.max()
+        assert feasibility.star_max_cos(i, pts, cells, ptr, inc_t, h) == pytest.approx(want)
+        for first in range(len(star)):
+            c, at = feasibility.star_max_cos_below(i, pts, cells, ptr, inc_t, h, 2.0, first)
+            assert c == feasibility.star_max_cos(i, pts, cells, ptr, inc_t, h)
+            assert worst[at] == pytest.approx(want)
+            stop = float(np.median(worst))
+            c, at = feasibility.star_max_cos_below(i, pts, cells, ptr, inc_t, h, stop, first)
+            assert c >= stop and worst[at] == pytest.approx(c)
+
+
 def test_quality_and_plot_of_a_tetrahedral_mesh(tmp_path):
     import json
 
