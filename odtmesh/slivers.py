@@ -110,6 +110,12 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
             points[i, 0] = x0 + r * g0 / gn
             points[i, 1] = x1 + r * g1 / gn
             points[i, 2] = x2 + r * g2 / gn
+            # a try whose star reaches the best angle so far is rejected: the star is not
+            # measured whole (the angles first: most tries fail there, at the lead cell)
+            c, lead = feasibility.star_max_cos_below(i, points, cells, ptr, inc_t, h, best,
+                                                     lead)  # fmt: skip
+            if not c < best:
+                continue
             # every cell stays above the volume floor, or at least as big as it was
             ok = True
             for e in range(lo, hi):
@@ -119,15 +125,11 @@ def perturb(points, cells, ptr, inc_t, verts, h, budget, frac, dirs, radii):
                     ok = False
                     break
             if ok:
-                # a try whose star reaches the best so far is rejected: not measured whole
-                c, lead = feasibility.star_max_cos_below(i, points, cells, ptr, inc_t, h,
-                                                         best, lead)  # fmt: skip
-                if c < best:
-                    de = _star_error(points, cells, inc_t, lo, hi, h, empty, mode) - old_e
-                    if de <= 0.0 or spent + de <= budget:
-                        best = c
-                        best_de = de
-                        b0, b1, b2 = points[i, 0], points[i, 1], points[i, 2]
+                de = _star_error(points, cells, inc_t, lo, hi, h, empty, mode) - old_e
+                if de <= 0.0 or spent + de <= budget:
+                    best = c
+                    best_de = de
+                    b0, b1, b2 = points[i, 0], points[i, 1], points[i, 2]
         points[i, 0], points[i, 1], points[i, 2] = b0, b1, b2
         if best < old_c:
             spent += max(best_de, 0.0)
