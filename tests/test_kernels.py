@@ -40,7 +40,8 @@ def test_facet_neighbours_equal_a_sort_of_the_facets(dim, seed):
     of a vertex's star, so the order is what it relies on."""
     rng = np.random.default_rng(seed)
     pts = rng.random((60 * dim, dim))
-    cells = Delaunay(pts).simplices[rng.permutation(len(Delaunay(pts).simplices))]
+    cells = Delaunay(pts).simplices
+    cells = cells[rng.permutation(len(cells))]
     cells = np.ascontiguousarray(np.roll(cells, int(rng.integers(dim + 1)), axis=1), np.int64)
     nbr, bt, bk = topology.facet_neighbours(cells, len(pts))
     assert (bt, bk) == (-1, -1)
