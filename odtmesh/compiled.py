@@ -80,11 +80,14 @@ _FORWARD = frozenset({"_numba_type_", "targetoptions", "py_func"})
 
 def numba_module() -> Any:
     """numba, imported on first need; ``prange`` is then numba's in every odtmesh module
-    that took it from here."""
+    that took it from here; numba's inliner copies IR faster (``_inline_copy``)."""
     global _numba, prange
     if _numba is None:
         import numba
 
+        from odtmesh import _inline_copy
+
+        _inline_copy.install()
         _numba = numba
         prange = numba.prange
         for name, module in list(sys.modules.items()):

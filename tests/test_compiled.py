@@ -380,3 +380,67 @@ def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
         ma, mb = odtmesh.read(a), odtmesh.read(b)
         assert np.array_equal(ma.points, mb.points), a.name
         assert np.array_equal(ma.cells, mb.cells), a.name
+
+
+_INLINING = r"""
+import copy, hashlib, json, re, sys
+import numba
+import numpy as np
+from numba.core import ir
+from odtmesh import _inline_copy
+
+installed = _inline_copy.install() if sys.argv[1] == "shared" else False
+copies = [0]
+
+
+def counted(scope, memo):  # numba's Scope has no __deepcopy__: the default, counted
+    copies[0] += 1
+    new = object.__new__(type(scope))
+    memo[id(scope)] = new
+    new.__dict__.update(copy.deepcopy(scope.__dict__, memo))
+    return new
+
+
+ir.Scope.__deepcopy__ = counted
+
+
+@numba.njit(inline="always")
+def helper(a, i):
+    s = 0.0
+    for k in range(a.shape[0]):
+        if a[k] > i:
+            s += a[k] * 2.0
+        elif a[k] < -i:
+            s -= a[k]
+        else:
+            s += 1.0
+    return s if s > 0 else -s
+
+
+@numba.njit
+def caller(a):
+    return helper(a, 1.0) + helper(a, 2.0)
+
+
+value = caller(np.arange(-5.0, 5.0))
+asm = next(iter(caller.inspect_asm().values()))
+asm = re.sub(r"_ZN[0-9A-Za-z_$]+", "SYM", asm)
+asm = "\n".join(line for line in asm.splitlines() if "Environment" not in line)
+print(json.dumps([installed, copies[0], value, hashlib.sha1(asm.encode()).hexdigest()]))
+"""
+
+
+def test_the_inliner_copies_a_scope_once_per_copy_and_compiles_the_same_code():
+    """numba inlines a helper by copying its IR twice (a working copy and the one it
+    returns), block by block, each block copying the function's scope (and the scope's
+    parent) again: here 96 scope copies for two inlined calls. With odtmesh's shared memo
+    each IR copy copies them once: 2 calls x 2 copies x 2 scopes. The machine code is
+    the same (symbol names aside), and so is the result."""
+    import json
+
+    own = json.loads(_python("-c", _INLINING, "own"))
+    shared = json.loads(_python("-c", _INLINING, "shared"))
+    assert shared[0] is True and own[0] is False
+    assert shared[1] == 2 * 2 * 2 and own[1] >= 3 * shared[1]
+    assert shared[2] == own[2] == 35.0 + 31.0
+    assert shared[3] == own[3]
