@@ -250,7 +250,8 @@ _status = ""
 
 #: the ahead-of-time build's two extension modules, compiled side by side at install (one
 #: process each, about equal times): the tetrahedral kernels (flips, slivers, edge
-#: removal) and the CVT sweeps, which share few callees with the rest, and everything else
+#: removal), the CVT sweeps and the field: metrics' kernels (Hessian recovery, location),
+#: which share few callees with the rest, and everything else
 AOT_MODULES = ("_aot1", "_aot2")
 _SECOND = (
     "odtmesh.flips3d:",
@@ -259,6 +260,7 @@ _SECOND = (
     "odtmesh.stats:min_dihedral_cos",
     "odtmesh.smoothers.cvt:",
     "odtmesh.shells:",
+    "odtmesh.fields:",
 )
 
 

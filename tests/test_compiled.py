@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import meshio
 import numpy as np
 import pytest
 from conftest import SAMPLES, paper_square
@@ -380,6 +381,53 @@ def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
         ma, mb = odtmesh.read(a), odtmesh.read(b)
         assert np.array_equal(ma.points, mb.points), a.name
         assert np.array_equal(ma.cells, mb.cells), a.name
+
+
+@pytest.mark.skipif(not _cc_available(), reason="no C compiler: nothing is built ahead of time")
+def test_the_field_metrics_run_ahead_of_time(tmp_path):
+    """The field: metrics' first runs (f sampled at the vertices, its Hessians recovered;
+    MMG sizes from a .sol file; smooth, quality and adapt, triangles and tetrahedra)
+    import no numba: their kernels were built at install, not compiled on first use
+    (about 9 s for the recovery)."""
+    import json
+
+    status = compiled.aot_status()
+    if status == "stale":
+        pytest.skip("odtmesh._aot is older than the sources: pip install -e . rebuilds it")
+    assert status == "ok", f"odtmesh._aot {status}: the install did not build it"
+    rng = np.random.default_rng(4)
+    g = np.array([0.0, 1.0])
+    corners = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
+    pts3 = np.vstack([corners, rng.uniform(0.05, 0.95, (200, 3))])
+    meshes = [
+        meshio.read(SAMPLES / "square.vtu"),
+        meshio.Mesh(pts3, [("tetra", Delaunay(pts3).simplices)]),
+    ]
+    commands = []
+    for d, mesh in zip((2, 3), meshes):
+        x = mesh.points
+        mesh.point_data = {"f": np.sin(3 * x[:, 0]) * x[:, 1]}
+        sampled = tmp_path / f"f{d}.vtu"
+        meshio.write(sampled, mesh)
+        sol = tmp_path / f"sizes{d}.sol"
+        sizes = "\n".join(f"{0.1 + 0.1 * v:.6g}" for v in x[:, 0])
+        sol.write_text(f"MeshVersionFormatted 2\nDimension {d}\nSolAtVertices\n{len(x)}\n"
+                       f"1 1\n{sizes}\nEnd\n")  # fmt: skip
+        out = str(tmp_path / f"out{d}.vtu")
+        commands += [
+            ["smooth", str(sampled), "-n", "2", "--metric", "field:f", "-o", out, "-q"],
+            ["quality", str(sampled), "--metric", "field:f"],
+            ["adapt", str(sampled), "-N", str(2 * len(x)), "--metric", "field:f", "-o", out, "-q"],
+            ["smooth", str(sampled), "-n", "2", "--metric", f"field:{sol}", "-o", out, "-q"],
+        ]
+    code = (
+        "import json, sys; from odtmesh.cli import main\n"
+        "for args in json.loads(sys.argv[1]):\n"
+        "    try: main(args)\n"
+        "    except SystemExit as e: assert not e.code, args\n"
+        "print('numba' in sys.modules)"
+    )
+    assert _python("-c", code, json.dumps(commands), ODTMESH_AOT="1") == "False"
 
 
 _INLINING = r"""

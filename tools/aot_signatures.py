@@ -31,7 +31,7 @@ from odtmesh import compiled  # noqa: E402
 SAMPLE = str(ROOT / "sample_meshes" / "square.vtu")
 #: the commands whose calls are recorded: the sample with every smoother, metric kinds,
 #: the free boundary, quality, adaptation; two small tetrahedral cubes (below: smooth,
-#: quality, adapt)
+#: quality, adapt); the field: metrics, sampled f and MMG sizes (below, in 2D and 3D)
 RUNS_2D = [
     ["smooth", SAMPLE, "-s", s, "-n", "2"] for s in ("laplace", "cvt1", "cvt2", "odt1", "odt2")
 ] + [
@@ -64,6 +64,32 @@ def _cube_files(tmp: Path) -> list[str]:
     return [str(kuhn), str(rand)]
 
 
+def _field_runs(tmp: Path, mesh: str) -> list[list[str]]:
+    """Runs of the field: metrics on ``mesh``: f sampled at the vertices (its Hessians
+    recovered), MMG sizes from a .sol file; smooth, quality and adapt."""
+    import meshio
+    import numpy as np
+
+    m = meshio.read(mesh)
+    d = 3 if "tetra" in m.cells_dict else 2
+    x = m.points[:, :d]
+    m.point_data = {"f": np.exp(-(((x[:, 0] - 0.5) / 0.2) ** 2))}
+    sampled = tmp / f"field{d}.vtu"
+    meshio.write(sampled, m)
+    sol = tmp / f"sizes{d}.sol"
+    sizes = "\n".join(f"{0.1 + 0.1 * v:.6g}" for v in x[:, 0])
+    sol.write_text(f"MeshVersionFormatted 2\nDimension {d}\nSolAtVertices\n{len(x)}\n1 1\n"
+                   f"{sizes}\nEnd\n")  # fmt: skip
+    n = str(len(x) * 2)
+    return [
+        ["smooth", str(sampled), "-n", "2", "--metric", "field:f"],
+        ["quality", str(sampled), "--metric", "field:f"],
+        ["adapt", str(sampled), "-N", n, "--metric", "field:f"],
+        ["smooth", mesh, "-n", "2", "--metric", f"field:{sol}"],
+        ["adapt", mesh, "-N", n, "--metric", f"field:{sol}"],
+    ]
+
+
 def main() -> None:
     from numba import typeof
 
@@ -86,6 +112,7 @@ def main() -> None:
         cubes = _cube_files(tmp)
         runs = RUNS_2D + [cmd for c in cubes for cmd in (["smooth", c, "-n", "2"], ["quality", c])]
         runs.append(["adapt", cubes[0], "-N", "600"])
+        runs += _field_runs(tmp, SAMPLE) + _field_runs(tmp, cubes[0])
         for args in runs:
             out = ["-o", str(tmp / ("out" + Path(args[1]).suffix))] if args[0] != "quality" else []
             try:
