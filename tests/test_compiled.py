@@ -338,6 +338,15 @@ def test_the_install_byte_compiled_the_package():
     assert len(sources) > 30 and not missing, f"no byte code for {missing}"
 
 
+def _require_aot() -> None:
+    """Skip where the sources were edited since the install (a developer's checkout);
+    fail where the install did not build the ahead-of-time modules."""
+    status = compiled.aot_status()
+    if status == "stale":
+        pytest.skip("odtmesh._aot is older than the sources: pip install -e . rebuilds it")
+    assert status == "ok", f"odtmesh._aot {status}: the install did not build it"
+
+
 @pytest.mark.skipif(not _cc_available(), reason="no C compiler: nothing is built ahead of time")
 def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     """Where the install could compile (a C compiler), the module is there (and current,
@@ -346,10 +355,7 @@ def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     the same for a small tetrahedral mesh (flips and the sliver stage). An adaptation of
     the sample (splits, collapses, flips, sweeps) runs without numba too; its result
     against numba's builds is left out (16 s of compilation on a cold cache)."""
-    status = compiled.aot_status()
-    if status == "stale":  # sources edited since the install: a developer's checkout
-        pytest.skip("odtmesh._aot is older than the sources: pip install -e . rebuilds it")
-    assert status == "ok", f"odtmesh._aot {status}: the install did not build it"
+    _require_aot()
     rng = np.random.default_rng(3)
     g = np.array([0.0, 1.0])
     corners = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
@@ -391,18 +397,9 @@ def test_the_field_metrics_run_ahead_of_time(tmp_path):
     (about 9 s for the recovery)."""
     import json
 
-    status = compiled.aot_status()
-    if status == "stale":
-        pytest.skip("odtmesh._aot is older than the sources: pip install -e . rebuilds it")
-    assert status == "ok", f"odtmesh._aot {status}: the install did not build it"
-    rng = np.random.default_rng(4)
-    g = np.array([0.0, 1.0])
-    corners = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
-    pts3 = np.vstack([corners, rng.uniform(0.05, 0.95, (200, 3))])
-    meshes = [
-        meshio.read(SAMPLES / "square.vtu"),
-        meshio.Mesh(pts3, [("tetra", Delaunay(pts3).simplices)]),
-    ]
+    _require_aot()
+    pts3, cells3 = _small_mesh(3)
+    meshes = [meshio.read(SAMPLES / "square.vtu"), meshio.Mesh(pts3, [("tetra", cells3)])]
     commands = []
     for d, mesh in zip((2, 3), meshes):
         x = mesh.points
