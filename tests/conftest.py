@@ -33,6 +33,14 @@ def square():
     return paper_square(7)
 
 
+def write_sol(path, n, dim, kind, rows) -> None:
+    """An MMG metric file (ASCII .sol) of n solutions at the vertices: kind 1 (a size
+    per row) or 3 (a tensor per row, MMG's order)."""
+    body = "\n".join(" ".join(f"{v:.17g}" for v in np.atleast_1d(r)) for r in rows)
+    path.write_text(f"MeshVersionFormatted 2\nDimension {dim}\nSolAtVertices\n{n}\n1 {kind}\n"
+                    f"{body}\nEnd\n")  # fmt: skip
+
+
 def midpoint_error(points, cells, f):
     """||f - f_I||_L1 for convex quadratic f, by the edge-midpoint rule (exact for
     quadratics): integral of f_I - f over each triangle."""

@@ -13,7 +13,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 import pytest
-from conftest import SAMPLES, paper_square
+from conftest import SAMPLES, paper_square, write_sol
 from numba import prange
 from scipy.spatial import Delaunay
 
@@ -407,9 +407,7 @@ def test_the_field_metrics_run_ahead_of_time(tmp_path):
         sampled = tmp_path / f"f{d}.vtu"
         meshio.write(sampled, mesh)
         sol = tmp_path / f"sizes{d}.sol"
-        sizes = "\n".join(f"{0.1 + 0.1 * v:.6g}" for v in x[:, 0])
-        sol.write_text(f"MeshVersionFormatted 2\nDimension {d}\nSolAtVertices\n{len(x)}\n"
-                       f"1 1\n{sizes}\nEnd\n")  # fmt: skip
+        write_sol(sol, len(x), d, 1, 0.1 + 0.1 * x[:, 0])
         out = str(tmp_path / f"out{d}.vtu")
         commands += [
             ["smooth", str(sampled), "-n", "2", "--metric", "field:f", "-o", out, "-q"],

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from battery import gmsh_partitioned, gmsh_square, gmsh_two_materials, scipy_meshes
 from click.testing import CliRunner
+from conftest import write_sol
 
 import odtmesh
 from odtmesh import msh
@@ -187,27 +188,21 @@ def test_cell_ids_are_not_materials_and_material_names_one(tmp_path):
     assert res.records[1].moved == int((~np.asarray(res.input.fixed)).sum()) > 0
 
 
-def _sol(path, n, dim, kind, rows):
-    body = "\n".join(" ".join(f"{v:.17g}" for v in np.atleast_1d(r)) for r in rows)
-    path.write_text(f"MeshVersionFormatted 2\nDimension {dim}\nSolAtVertices\n{n}\n1 {kind}\n"
-                    f"{body}\nEnd\n")  # fmt: skip
-
-
 def test_mmg_sol_sizes_and_tensors(tmp_path):
     from odtmesh.io import read_sol
 
     h = np.array([0.5, 0.25])
-    _sol(tmp_path / "s.sol", 2, 2, 1, h)
+    write_sol(tmp_path / "s.sol", 2, 2, 1, h)
     assert np.allclose(read_sol(tmp_path / "s.sol", 2, 2), [np.eye(2) * 4, np.eye(2) * 16])
     # MMG's 3D order: m11 m12 m13 m22 m23 m33
-    _sol(tmp_path / "t.sol", 1, 3, 3, [[1, 2, 3, 4, 5, 6]])
+    write_sol(tmp_path / "t.sol", 1, 3, 3, [[1, 2, 3, 4, 5, 6]])
     assert np.array_equal(read_sol(tmp_path / "t.sol", 1, 3)[0], [[1, 2, 3], [2, 4, 5], [3, 5, 6]])
     with pytest.raises(odtmesh.MeshError, match="holds 2 values for a mesh of 3"):
         read_sol(tmp_path / "s.sol", 3, 2)
     # through the CLI: a constant tensor is exactly quad:, sizes h give h^-2 I
     p = _mesh_with(tmp_path, {})
     n = len(meshio.read(p).points)
-    _sol(tmp_path / "m.sol", n, 2, 3, np.tile([20.0, 0.0, 2.0], (n, 1)))
+    write_sol(tmp_path / "m.sol", n, 2, 3, np.tile([20.0, 0.0, 2.0], (n, 1)))
     a, b = tmp_path / "a.vtu", tmp_path / "b.vtu"
     assert smooth(p, "-o", a, "--metric", "field:" + str(tmp_path / "m.sol"), "-q").exit_code == 0
     assert smooth(p, "-o", b, "--metric", "quad:20,0,2", "-q").exit_code == 0
