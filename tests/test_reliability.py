@@ -134,8 +134,8 @@ def test_interrupt_while_starting_is_one_line(tmp_path):
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", "import odtmesh.__main__"], check=True)
     delay = time.perf_counter() - t0 + 0.05
-    handled = early = 0
-    while handled < 2 and early < 10:
+    handled = early = late = 0
+    while handled < 2 and early < 10 and late < 10:
         p = subprocess.Popen(
             [sys.executable, "-m", "odtmesh", "smooth", str(src), "-o", str(tmp_path / "o.vtu")],
             stdout=subprocess.PIPE,
@@ -150,6 +150,10 @@ def test_interrupt_while_starting_is_one_line(tmp_path):
         if "Traceback" in err and not re.search(r'__main__\.py", line \d+, in main\b', err):
             early += 1  # came before odtmesh's main(): not ours to handle
             delay += 0.05
+            continue
+        if "sweep 0/" in err:  # came after start-up, in the sweeps: not the case here
+            late += 1
+            delay = max(delay - 0.1, 0.0)
             continue
         assert p.returncode in (130, -signal.SIGINT), err
         assert err.strip() == "odtmesh: interrupted", err
