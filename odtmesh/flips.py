@@ -22,7 +22,7 @@ import numpy as np
 from .angles import GUARD_TOL, tri_min_sin
 from .compiled import kernel, njit, prange
 from .simplex import lemma1
-from .topology import NONE, grown, grown_vector
+from .topology import NONE, after, grown, grown_vector
 
 #: relative decrease of the pair's error a flip must achieve (cocircular quads never cycle)
 RTOL = 1e-12
@@ -231,12 +231,12 @@ def _lawson(points, mesh, f, gh, floor_cos, max_flips, flag):
         if not g > 0.0:
             continue
         c = cells[t, k]
-        k1 = (k + 1) % 3
-        k2 = (k + 2) % 3
+        k1 = after(k, 1, 3)
+        k2 = after(k, 2, 3)
         a = cells[t, k1]
         b = cells[t, k2]
-        j1 = (j + 1) % 3
-        j2 = (j + 2) % 3
+        j1 = after(j, 1, 3)
+        j2 = after(j, 2, 3)
         # t: (c, a, b) -> (c, a, d); u: (d, b, a) -> (d, b, c)
         n_tb, n_ta, n_ua, n_ub = nbr[t, k1], nbr[t, k2], nbr[u, j1], nbr[u, j2]
         c_tb, c_ta, c_ua, c_ub = cons[t, k1], cons[t, k2], cons[u, j1], cons[u, j2]

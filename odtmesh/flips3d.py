@@ -38,7 +38,7 @@ from .compiled import kernel, njit, prange
 from .flips import push_edge
 from .refine import tet_mean_ratio
 from .simplex import lemma1, tet_volume
-from .topology import NONE, grown, grown_vector
+from .topology import NONE, after4, grown, grown_vector
 
 #: relative decrease of the region's error a flip must achieve
 RTOL = 1e-12
@@ -185,9 +185,9 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k):
     if u < 0 or cons[t, k]:
         return none
     d = cells[t, k]
-    a = cells[t, (k + 1) % 4]
-    b = cells[t, (k + 2) % 4]
-    c = cells[t, (k + 3) % 4]
+    a = cells[t, after4(k, 1)]
+    b = cells[t, after4(k, 2)]
+    c = cells[t, after4(k, 3)]
     if tet_volume(points, a, b, c, d) < 0.0:
         a, b = b, a
     e = NONE
@@ -524,9 +524,9 @@ def _link(cells, nbr, cons, new, nn, ov, on, oc, no, old, nold):
     for i in range(nn):
         s = new[i]
         for j in range(4):
-            x = cells[s, (j + 1) % 4]
-            y = cells[s, (j + 2) % 4]
-            z = cells[s, (j + 3) % 4]
+            x = cells[s, after4(j, 1)]
+            y = cells[s, after4(j, 2)]
+            z = cells[s, after4(j, 3)]
             found = False
             for f in range(no):
                 hit = 0
@@ -574,9 +574,9 @@ def _outer(cells, nbr, cons, old, nold, ov, on, oc):
                     inner = True
             if inner:
                 continue
-            ov[no, 0] = cells[t, (k + 1) % 4]
-            ov[no, 1] = cells[t, (k + 2) % 4]
-            ov[no, 2] = cells[t, (k + 3) % 4]
+            ov[no, 0] = cells[t, after4(k, 1)]
+            ov[no, 1] = cells[t, after4(k, 2)]
+            ov[no, 2] = cells[t, after4(k, 3)]
             on[no] = n
             oc[no] = cons[t, k]
             no += 1

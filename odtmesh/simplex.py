@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .compiled import kernel, njit, prange
-from .topology import _opposite_local
+from .topology import _opposite_local, after, after4
 
 #: local vertex 0, as a numpy integer (a plain 0 would compile the callee once more)
 ZERO = np.int64(0)
@@ -75,8 +75,8 @@ def _facet_side(points, cells, t, k, x0, x1, x2):
     normal over d of the facet opposite local vertex k, in the facet's stored order."""
     d = points.shape[1]
     if d == 2:
-        a = cells[t, (k + 1) % 3]
-        b = cells[t, (k + 2) % 3]
+        a = cells[t, after(k, 1, 3)]
+        b = cells[t, after(k, 2, 3)]
         ax = points[a, 0]
         ay = points[a, 1]
         g0 = -(points[b, 1] - ay) * 0.5
@@ -84,8 +84,8 @@ def _facet_side(points, cells, t, k, x0, x1, x2):
         g2 = 0.0
         side = g0 * (x0 - ax) + g1 * (x1 - ay)
     else:
-        p = cells[t, (k + 1) % 4]
-        n0, n1, n2 = face_normal(points, p, cells[t, (k + 2) % 4], cells[t, (k + 3) % 4])
+        p = cells[t, after4(k, 1)]
+        n0, n1, n2 = face_normal(points, p, cells[t, after4(k, 2)], cells[t, after4(k, 3)])
         g0 = n0 / 6.0
         g1 = n1 / 6.0
         g2 = n2 / 6.0

@@ -15,6 +15,24 @@ from .compiled import njit
 NONE = np.int64(-1)
 
 
+@njit(cache=True, inline="always")
+def after(k, j, c):
+    """(k + j) % c, the local index j places after k in a cell of c vertices, for
+    0 <= k < c and 0 <= j < c: a compare instead of the floor division that numba
+    compiles a signed % to, in the loops that take the facet opposite a star's vertex
+    (a 2D odt1 sweep 2%, laplace 6% fewer instructions; where c is only known at run
+    time, or the loop over k is unrolled, % compiles as well or better and is kept).
+    The same integers, so the same cells and results."""
+    s = k + j
+    return s - c if s >= c else s
+
+
+@njit(cache=True, inline="always")
+def after4(k, j):
+    """``after`` in a tetrahedron: (k + j) % 4 as a mask, for 0 <= k, j < 4."""
+    return (k + j) & 3
+
+
 @njit(cache=True)
 def grown(a, rows, fill):
     """A copy of the 2D array ``a`` with ``rows`` rows: its own rows, then rows of

@@ -23,6 +23,16 @@ def proper(col, cells, free):
     return bool(np.all((col >= 0) == free))
 
 
+def test_the_local_index_j_after_k_is_k_plus_j_modulo_the_cell_size():
+    # the kernels' replacement for numba's signed %, which must pick the same vertices
+    for c in (2, 3, 4):
+        for k in range(c):
+            for j in range(c):
+                assert topology.after.py_func(k, j, c) == (k + j) % c
+                if c == 4:
+                    assert topology.after4.py_func(k, j) == (k + j) % 4
+
+
 def test_incidence_is_exact():
     pts, cells = paper_square(1, per_side=8, interior=40)
     ptr, inc_t, inc_k = topology.incidence(cells.astype(np.int64), len(pts))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ..angles import FAST
 from ..compiled import kernel, njit
+from ..topology import after
 from .sweep import run_classes
 
 
@@ -18,8 +19,8 @@ def laplace_target(i, points, star, moves):
         for e in range(ptr[i], ptr[i + 1]):
             t = inc_t[e]
             k = inc_k[e]
-            a = cells[t, (k + 1) % 3]
-            b = cells[t, (k + 2) % 3]
+            a = cells[t, after(k, 1, 3)]
+            b = cells[t, after(k, 2, 3)]
             s0 += points[a, 0] + points[b, 0]
             s1 += points[a, 1] + points[b, 1]
         k2 = 2 * (ptr[i + 1] - ptr[i])
