@@ -26,8 +26,10 @@ def hidx(h, i):
 
 
 @njit(cache=True, fastmath=FAST, inline="always")
-def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides, total):
-    """The new position of vertex i: its target t, or the best feasible point towards it.
+def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides, total, gh,
+             floor_cos):  # fmt: skip
+    """The new position of vertex i: its target t, or the best feasible point towards it,
+    and whether the angle guard is already settled (below).
 
     Feasible: no cell of the star falls below ``frac`` of the star's mean cell volume (so
     none is inverted or flattened). An infeasible target is replaced by an approximation
@@ -41,6 +43,13 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
 
     Inlined into each sweep (the walk along the segment is most of a move's cost after
     the target); the slides, needed only where the target is infeasible, are a call.
+
+    Triangles with the guard on (``floor_cos`` < 1, metric ``gh``): the walk also takes
+    the guard's first test (``angle_guard``'s whole step, ``star_exceeds`` at y = x +
+    1 (t - x) against the floor) in the same loop over the star, on the chance that t is
+    feasible, as it mostly is. When it is and the test holds, y is returned with
+    ``settled`` True, which is what ``angle_guard`` would return: the same test on the
+    same cells; otherwise ``settled`` is False and the caller runs the guard.
     """
     x0 = points[i, 0]
     x1 = points[i, 1]
@@ -49,7 +58,12 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
     d1 = t1 - x1
     d2 = t2 - x2
     if not (math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)):
-        return x0, x1, x2
+        return x0, x1, x2, False
+    # the guard's first point if the whole step is feasible (angle_guard's y at s = 1)
+    early = floor_cos < 1.0 and cells.shape[1] == 3
+    y0 = x0 + 1.0 * ((x0 + d0) - x0)
+    y1 = x1 + 1.0 * ((x1 + d1) - x1)
+    clear = early
     if total < 0.0:
         total = 0.0
         for e in range(ptr[i], ptr[i + 1]):
@@ -59,20 +73,28 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
     s = 1.0
     act = -1
     for e in range(ptr[i], ptr[i + 1]):
-        vol, g0, g1, g2 = star_cell(points, cells, inc_t[e], inc_k[e], x0, x1, x2)
+        t = inc_t[e]
+        vol, g0, g1, g2 = star_cell(points, cells, t, inc_k[e], x0, x1, x2)
         rate = g0 * d0 + g1 * d1 + g2 * d2
         if rate < 0.0:
             lim = max((vol - floor) / -rate, 0.0)
             if lim < s:
                 s = lim
                 act = e
+                clear = False
+        if clear and tri_exceeds_at(points, gh, cells[t, 0], cells[t, 1], cells[t, 2], i, y0,
+                                    y1, floor_cos):  # fmt: skip
+            clear = False
+    if clear:
+        return y0, y1, 0.0, True
     p0 = x0 + s * d0
     p1 = x1 + s * d1
     p2 = x2 + s * d2
     if act < 0 or slides <= 0:
-        return p0, p1, p2
-    return _slide(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, floor, slides, act,
-                  p0, p1, p2)  # fmt: skip
+        return p0, p1, p2, False
+    p0, p1, p2 = _slide(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, floor, slides,
+                        act, p0, p1, p2)  # fmt: skip
+    return p0, p1, p2, False
 
 
 @njit(cache=True, fastmath=FAST)

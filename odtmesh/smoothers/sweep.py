@@ -51,10 +51,11 @@ def run_classes(target, in_metric, points, star, moves, rules, c0, c1, order, cl
                 m = h[hi] if in_metric else eye
                 t0, t1, t2 = on_surface(i, points, t0, t1, t2, ckind[i], cdir, metric, m)
                 nslides = 0  # the slides could leave the plane
-            p0, p1, p2 = feasible(
-                i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, metric, frac, nslides, total
-            )
-            if floor_cos < 1.0:
+            p0, p1, p2, settled = feasible(
+                i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, metric, frac, nslides, total,
+                gh, floor_cos,
+            )  # fmt: skip
+            if floor_cos < 1.0 and not settled:
                 p0, p1, p2 = angle_guard(i, points, cells, ptr, inc_t, gh, p0, p1, p2, floor_cos)
             if not apply:
                 out[j - class_ptr[c0], 0] = p0
