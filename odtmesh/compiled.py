@@ -147,6 +147,19 @@ class Compiled:
         return (fn or self.dispatcher)(*args)
 
 
+#: the name suffix of a kernel's parallel build (``Kernel.parallel``)
+PARALLEL_SUFFIX = "__parallel"
+
+
+def into_serial_builds(expr: Any, caller_ir: Any, callee_ir: Any) -> bool:
+    """numba's ``inline=`` cost model (the call, the caller's and the callee's IR) for a
+    helper that numba inlines into a kernel's serial build and calls from its parallel
+    build. Called, a helper with many array arguments costs each call a struct of every
+    array pushed on the stack and their reference counts; inlined into the parallel
+    build, the prange body that numba outlines for its threads got slower instead."""
+    return not caller_ir.func_id.func_qualname.endswith(PARALLEL_SUFFIX)
+
+
 class Kernel(Compiled):
     """A compiled function in two builds, chosen per call by the rows of its sizing
     argument ``size`` (see the module's text). ``serial`` and ``parallel`` are numba's builds."""
@@ -167,7 +180,7 @@ class Kernel(Compiled):
             # a copy under its own name, so that the two builds have their own cache files
             twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
                                       fn.__closure__)  # fmt: skip
-            twin.__qualname__ = fn.__qualname__ + "__parallel"
+            twin.__qualname__ = fn.__qualname__ + PARALLEL_SUFFIX
             twin.__doc__ = fn.__doc__
             self._parallel = numba_module().njit(parallel=True, **self.options)(twin)
         return self._parallel

@@ -110,6 +110,22 @@ def _smoothed(dim: int):
     return odtmesh.smooth(mesh, smoother="odt1", sweeps=3)
 
 
+def test_the_odt_target_is_inlined_into_the_serial_build_only():
+    """The cost model that odt_target gives numba: inline it where the caller is a
+    kernel's serial build, call it from the parallel build (named by Kernel.parallel)."""
+    from types import SimpleNamespace
+
+    from odtmesh.smoothers.odt import odt_sweep, odt_target
+
+    def ir_of(fn):
+        return SimpleNamespace(func_id=SimpleNamespace(func_qualname=fn.__qualname__))
+
+    model = odt_target.targetoptions["inline"]
+    assert model is compiled.into_serial_builds
+    assert model(None, ir_of(odt_sweep.py_func), None)
+    assert not model(None, ir_of(odt_sweep.parallel.py_func), None)  # no compilation
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_serial_and_parallel_smoothing_agree(monkeypatch, dim):
     """Every kernel of a smoothing run (sweeps, flip candidates, statistics) in its

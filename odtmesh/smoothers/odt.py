@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from ..angles import FAST
-from ..compiled import kernel, njit
+from ..compiled import into_serial_builds, kernel, njit
 from ..feasibility import hidx
 from ..simplex import star_cell
 from .sweep import run_classes
 
 
-@njit(cache=True, fastmath=FAST)
+@njit(cache=True, fastmath=FAST, inline=into_serial_builds)
 def odt_target(i, points, star, moves):
     """Eq. (16) with the factor 1/2 (docs/paper.md, correction 4): for f(x) = x^T H x / 2,
     x* = x_i - H^{-1} / |Omega_i| * sum_tau grad|tau| sum_{k != i} f(x_k - x_i).
