@@ -60,10 +60,9 @@ def feasible(i, points, cells, ptr, inc_t, inc_k, t0, t1, t2, hinv, frac, slides
     if not (math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)):
         return x0, x1, x2, False
     # the guard's first point if the whole step is feasible (angle_guard's y at s = 1)
-    early = floor_cos < 1.0 and cells.shape[1] == 3
+    clear = floor_cos < 1.0 and cells.shape[1] == 3  # until a cell clips or fails
     y0 = x0 + 1.0 * ((x0 + d0) - x0)
     y1 = x1 + 1.0 * ((x1 + d1) - x1)
-    clear = early
     if total < 0.0:
         total = 0.0
         for e in range(ptr[i], ptr[i + 1]):
