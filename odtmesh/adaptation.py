@@ -285,7 +285,7 @@ def adapt(
         raise OdtmeshError(f"p must be a number >= 1, got {p!r}")
     if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
         raise OdtmeshError(f"cycles must be a whole number >= 1, got {cycles!r}")
-    if mesh.keep_topology:
+    if mesh.keep_topology and _high_order(mesh) is None:
         raise OdtmeshError(f"adaptation changes the cells, which this mesh cannot: "
                            f"{mesh.keep_topology}")  # fmt: skip
     sm = get(smoother)
@@ -298,6 +298,7 @@ def adapt(
 
     t_start = time.perf_counter()
     dim = mesh.dim
+    mesh = _skeleton(mesh)
     wm = WorkingMesh(mesh)
     fixed = int((~wm.removable() & (np.bincount(wm.cells.ravel(), minlength=len(wm.points)) > 0))
                 .sum())  # fmt: skip
@@ -732,10 +733,39 @@ def _record(wm, metric, cycle, mets, split, collapsed, flips, moved, seconds, st
     )  # fmt: skip
 
 
+def _high_order(mesh: Mesh):
+    """The higher-order nodes of the mesh's source (``odtmesh.highorder``), or None:
+    adaptation changes the first-order skeleton, and the writer gives each new cell
+    nodes of its source cell's order."""
+    return getattr(mesh.source, "high_order", None)
+
+
+def _skeleton(mesh: Mesh) -> Mesh:
+    """A higher-order mesh without its cells' other nodes (the first-order skeleton
+    adaptation works on; ``point_origin`` keeps the source's numbering), else ``mesh``."""
+    ho = _high_order(mesh)
+    if ho is None:
+        return mesh
+    keep = np.ones(len(mesh.points), dtype=bool)
+    keep[ho.nodes[ho.used]] = False
+    keep[np.asarray(mesh.cells).ravel()] = True
+    idx = np.flatnonzero(keep)
+    new = np.full(len(mesh.points), -1, dtype=np.int64)
+    new[idx] = np.arange(len(idx))
+    cons = lines = None
+    if mesh.constrained is not None:
+        cons = (new[np.asarray(mesh.constrained)], np.arange(len(mesh.constrained)))
+    if mesh.line_elements is not None:
+        lines = (new[np.asarray(mesh.line_elements)], np.arange(len(mesh.line_elements)))
+    return Mesh._trusted(mesh, np.asarray(mesh.points)[idx], new[np.asarray(mesh.cells)],
+                         constrained=cons, point_origin=idx, lines=lines)  # fmt: skip
+
+
 def _output(mesh: Mesh, wm: WorkingMesh) -> Mesh:
     """The adapted mesh in the input's frame: surviving input vertices first (in their
     order), then the new ones; each cell with its input cell."""
     wm.release()
     points, cells, origin, vorigin, new_id = wm.compact()
     facets = (new_id[wm.facets], wm.facet_origin) if wm.facets_edited else None
-    return Mesh._trusted(mesh, points, cells, origin, facets, point_origin=vorigin)
+    lines = (new_id[wm.lines], wm.line_origin) if wm.lines_edited else None
+    return Mesh._trusted(mesh, points, cells, origin, facets, point_origin=vorigin, lines=lines)

@@ -41,7 +41,7 @@ from .topology import facet_neighbours
 #: cell types odtmesh smooths, by dimension
 SIMPLEX = {2: "triangle", 3: "tetra"}
 #: formats whose points must have three coordinates
-NEEDS_3D_POINTS = {"gmsh", "gmsh22", "vtu", "vtk", "xdmf", "med", "exodus", "su2", "tetgen"}
+NEEDS_3D_POINTS = {"gmsh", "gmsh22", "vtu", "vtk", "xdmf", "med", "exodus", "tetgen"}
 #: cell data whose name contains one of these words (case-insensitively) names materials,
 #: regions or subdomains, as in the files of common tools (gmsh:physical and
 #: gmsh:geometrical, medit:ref, CellEntityIds, MaterialIds, region attributes, ...)
@@ -79,7 +79,12 @@ class Source:
     extra_columns: np.ndarray | None
     #: the gmsh file as read (a .msh input), written back by ``odtmesh.msh``
     gmsh: msh.MshFile | None = None
-    #: (K, 2): for each row of Mesh.constrained as read, its line block and row there
+    #: (K, 2): for each row of Mesh.constrained as read, the element block and row it
+    #: was read from (2D lines, 3D boundary and interface triangles); (-1, -1) for a
+    #: constrained facet that is no element (a required cell's, a high-order cell's)
+    facet_rows: np.ndarray | None = None
+    #: (L, 2): for each row of Mesh.line_elements (a tetrahedral mesh's line elements),
+    #: its block and row
     line_rows: np.ndarray | None = None
     #: (M,) bool: the cell was stored with negative orientation (written back so)
     reversed: np.ndarray | None = None
@@ -108,6 +113,12 @@ def format_suffix(path: str | os.PathLike[str]) -> str:
         if cand in meshio.extension_to_filetypes:
             return "".join(p.suffixes[k:])
     return p.suffix
+
+
+def _is_ansys(src: Source) -> bool:
+    """Whether the source was an ANSYS (Fluent) ``.msh``: a ``.msh`` that is no gmsh file."""
+    p = src.path
+    return src.gmsh is None and p.suffix.lower() == ".msh" and p.is_file() and msh.sniff(p) is None
 
 
 def is_pvtu(path: str | os.PathLike[str]) -> bool:
@@ -151,6 +162,7 @@ def _read_meshio(p: Path, file_format: str | None = None) -> meshio.Mesh:
             warnings.simplefilter("ignore")  # meshio's readers warn as they guess
             m = meshio.read(p, file_format=file_format)
         release_free_memory()  # the readers' pieces of the file's text
+        _integer_cells(m)
         return m
     except ModuleNotFoundError as exc:
         raise MeshError(f"cannot read '{p}': {_missing_module(exc, 'this format')}") from None
@@ -159,6 +171,17 @@ def _read_meshio(p: Path, file_format: str | None = None) -> meshio.Mesh:
         said_text = " ".join(said.getvalue().split()).removeprefix("Error: ")[:300]
         reason = reason or said_text or "not a valid mesh file"
         raise MeshError(f"cannot read '{p}': {reason}") from None
+
+
+def _integer_cells(m: meshio.Mesh) -> None:
+    """Give every cell block of ``m`` integer connectivity: meshio reads VTK's unsigned
+    arrays (UInt64, as pygmsh and gmsh's API write them) as floats, which its writers
+    would then store as Float64 connectivity."""
+    for b in m.cells:
+        if isinstance(b.data, np.ndarray) and not np.issubdtype(b.data.dtype, np.integer):
+            ints = _integer_array(b.data)
+            if ints is not None:
+                b.data = ints
 
 
 def _check_readable(p: Path) -> None:
@@ -273,8 +296,14 @@ def from_meshio(
     where = f"'{path}'" if path is not None else "the mesh"
     pts, cells, labels, pinned, cons, src = _extract(m, path, gmsh, material)
     keep = "higher-order cells keep their connectivity" if src.high_order is not None else None
+    lines = None
+    if src.line_rows is not None:
+        lr = src.line_rows
+        lines = np.concatenate([_integer_array(m.cells[i].data)[lr[lr[:, 0] == i, 1]]
+                                for i in np.unique(lr[:, 0])])  # fmt: skip
     try:
-        mesh = Mesh(pts, cells, labels, pinned, cons, src, keep_topology=keep)
+        mesh = Mesh(pts, cells, labels, pinned, cons, src, keep_topology=keep,
+                    line_elements=lines)  # fmt: skip
     except MeshError as exc:
         raise MeshError(f"{where}: {exc}") from None
     if share:
@@ -359,7 +388,7 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: msh.MshFile | None, materi
         pts = pts[:, :2]
     labels, materials, notes = _labels(m, blocks, len(cells), material, where)
     pinned = np.zeros(len(pts), dtype=bool)
-    constrained, line_rows = [], []
+    constrained, facet_rows, lines, line_rows = [], [], [], []
     for i, b in enumerate(m.cells):
         if i in blocks:
             continue
@@ -372,15 +401,20 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: msh.MshFile | None, materi
         fam = 1 if b.type.startswith("line") else _family(b.type)
         if fam == 1 and d == 2:
             constrained.append(data[:, :2])  # their vertices are curve vertices
-            line_rows.append(np.c_[np.full(len(valid), i), valid])
+            facet_rows.append(np.c_[np.full(len(valid), i), valid])
         elif fam == 2 and d == 3:
             # surface triangles that are faces of the tetrahedra are constrained faces
             # (never flipped, like the boundary and interfaces); the others pin theirs
             face = _are_faces(data[:, :3], cells)
             constrained.append(data[face, :3])
+            facet_rows.append(np.c_[np.full(int(face.sum()), i), valid[face]])
             pinned[data[~face].ravel()] = True
         else:
             pinned[data.ravel()] = True
+            if fam == 1 and d == 3 and b.type == "line":
+                # curves of a tetrahedral mesh: split with their edge by adaptation
+                lines.append(data)
+                line_rows.append(np.c_[np.full(len(valid), i), valid])
     medit = _medit_sections(path) if path is not None else {}
     for name in MEDIT_KEPT["vertex"]:  # MMG's corners and required vertices stay
         ids = medit.get(name, np.zeros(0, np.int64)) - 1
@@ -400,6 +434,9 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: msh.MshFile | None, materi
                 f"{int(ho.curved.sum())} curved cells are kept as they are (their vertices fixed)",
             )
     cons = np.concatenate(constrained) if constrained else None
+    rows_read = np.concatenate(facet_rows).astype(np.int64) if facet_rows else None
+    if rows_read is not None and cons is not None and len(rows_read) < len(cons):
+        rows_read = np.vstack([rows_read, np.full((len(cons) - len(rows_read), 2), -1)])
     vol = signed_volumes(pts, cells) if len(pts) and pts.shape[1] == d else np.zeros(0)
     src = Source(
         path=path or Path("mesh"),
@@ -408,6 +445,7 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: msh.MshFile | None, materi
         offsets=offsets,
         extra_columns=extra,
         gmsh=gmsh,
+        facet_rows=rows_read,
         line_rows=np.concatenate(line_rows).astype(np.int64) if line_rows else None,
         reversed=vol < 0 if np.any(vol < 0) else None,
         high_order=ho,
@@ -552,12 +590,12 @@ def output_format(path: str | os.PathLike[str], source: Source | None = None) ->
     """The format name for an output path: its suffix decides, ``.msh`` is gmsh.
 
     A ``.msh`` output keeps the input's gmsh version (2.2 or 4.1, ASCII or binary) when
-    the input was a gmsh file, and is gmsh 4.1 otherwise (meshio alone would write
-    ANSYS's .msh).
+    the input was a gmsh file, is ANSYS (Fluent) when the input was an ANSYS ``.msh``,
+    and is gmsh 4.1 otherwise.
     """
     p = Path(path)
     if p.suffix.lower() == ".msh":
-        return "gmsh"
+        return "ansys" if source is not None and _is_ansys(source) else "gmsh"
     fmts = _formats(p)
     if not fmts:
         raise OutputError(
@@ -582,14 +620,18 @@ def _to_meshio(mesh: Mesh, fmt: str | None) -> tuple[meshio.Mesh, dict[int, np.n
         kw: dict = {}
     else:
         m = src.meshio_mesh
-        if src.high_order is not None:
+        rebuilt = None
+        if src.high_order is not None and mesh.point_origin is not None:
+            rebuilt = _high_order_nodes(mesh, src)
+            pts = rebuilt.points
+        elif src.high_order is not None:
             pts = highorder.place(src.high_order, pts, np.asarray(mesh.cells))
-        new_points = _NewPoints(mesh, src) if mesh.point_origin is not None else None
+        new_points = _NewPoints(mesh, src, rebuilt) if mesh.point_origin is not None else None
         extra = src.extra_columns
         if extra is not None and new_points is not None:
             extra = new_points.data(extra)
         out_pts = pts if extra is None else np.hstack([pts, extra])
-        cells, rows = _blocks(mesh, src)
+        cells, rows = _blocks(mesh, src, new_points, rebuilt)
         if new_points is not None:
             cells = [b if i in rows else new_points.block(b) for i, b in enumerate(cells)]
         cell_data = {  # as arrays (meshio's netgen reader gives lists)
@@ -615,10 +657,16 @@ def _to_meshio(mesh: Mesh, fmt: str | None) -> tuple[meshio.Mesh, dict[int, np.n
         kw = {
             "point_data": point_data,
             "cell_data": cell_data,
-            "field_data": {k: _field_value(v) for k, v in m.field_data.items()},
+            "field_data": {
+                k: _field_value(v)
+                for k, v in m.field_data.items()
+                if fmt == "med" or not k.startswith("med:")
+            },  # fmt: skip
             "point_sets": point_sets,
             "cell_sets": cell_sets,
         }
+    if fmt == "su2" and mesh.dim == 2:  # SU2 knows a 2D mesh by NDIME= 2 alone
+        out_pts = out_pts[:, :2]
     if fmt in NEEDS_3D_POINTS and out_pts.shape[1] == 2:
         out_pts = np.hstack([out_pts, np.zeros((len(out_pts), 1))])
     return meshio.Mesh(out_pts, cells, **kw), rows
@@ -626,23 +674,29 @@ def _to_meshio(mesh: Mesh, fmt: str | None) -> tuple[meshio.Mesh, dict[int, np.n
 
 class _NewPoints:
     """Point-indexed data of the source for a mesh whose vertices adaptation changed
-    (``Mesh.point_origin``): a kept point keeps its values, a new one gets the linear
-    interpolation of the source's at its position (integer data: the value of the
-    nearest vertex of the source cell it lies in); other cell blocks and point sets are
-    renumbered."""
+    (``Mesh.point_origin``): floating-point data take the linear interpolation of the
+    source's at every point that is new or moved (a kept point that did not move keeps
+    its values exactly); integer data (tags, ids) stay with kept points, and a new point
+    takes the value of the nearest vertex of the source cell it lies in. Other cell
+    blocks and point sets are renumbered."""
 
-    def __init__(self, mesh: Mesh, src: Source) -> None:
+    def __init__(self, mesh: Mesh, src: Source, rebuilt: highorder.Rebuilt | None = None) -> None:
         from .fields import locate
 
-        po = np.asarray(mesh.point_origin)
+        po = np.asarray(mesh.point_origin if rebuilt is None else rebuilt.point_origin)
+        points = np.asarray(mesh.points if rebuilt is None else rebuilt.points)
         self.origin = po
         self.new = np.flatnonzero(po < 0)
         n_in = len(src.meshio_mesh.points)
         self.renumber = np.full(n_in, -1, dtype=np.int64)
         kept = np.flatnonzero(po >= 0)
         self.renumber[po[kept]] = kept
+        pts_src = np.asarray(src.meshio_mesh.points)[po[kept], : mesh.dim]
+        moved = kept[np.any(points[kept] != pts_src, axis=1)]
+        #: the points whose floating-point data are interpolated: new ones first
+        self.at = np.concatenate([self.new, moved])
         self.cells_in, self.lam = None, None
-        if len(self.new):
+        if len(self.at):
             pts_in = np.asarray(src.meshio_mesh.points)[:, : mesh.dim]
             cells_in = np.concatenate([np.asarray(src.meshio_mesh.cells[i].data)
                                        for i in src.blocks])[:, : mesh.dim + 1]  # fmt: skip
@@ -651,10 +705,12 @@ class _NewPoints:
             origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
             first = np.zeros(len(po), dtype=np.int64)
             cells = np.asarray(mesh.cells)
+            if rebuilt is not None:  # the other nodes of higher-order cells
+                first[rebuilt.nodes.ravel()] = np.repeat(origin, rebuilt.nodes.shape[1])
             first[cells.ravel()] = np.repeat(origin, cells.shape[1])
-            hint = first[self.new].copy()
+            hint = first[self.at].copy()
             nbr, _, _ = facet_neighbours(cells_in, len(pts_in))
-            query = np.ascontiguousarray(np.asarray(mesh.points)[self.new], dtype=np.float64)
+            query = np.ascontiguousarray(points[self.at], dtype=np.float64)
             self.lam = locate(np.ascontiguousarray(pts_in, dtype=np.float64), cells_in, nbr,
                               query, hint)  # fmt: skip
             self.cells_in = cells_in[hint]
@@ -664,21 +720,29 @@ class _NewPoints:
         out = np.empty((len(self.origin), *values.shape[1:]), dtype=values.dtype)
         kept = self.origin >= 0
         out[kept] = values[self.origin[kept]]
-        if len(self.new):
+        if len(self.at):
             if np.issubdtype(values.dtype, np.floating) or np.issubdtype(
                 values.dtype, np.complexfloating
             ):
-                out[self.new] = np.einsum("qk,qk...->q...", self.lam, values[self.cells_in])
-            else:
-                near = self.cells_in[np.arange(len(self.new)), np.argmax(self.lam, axis=1)]
+                out[self.at] = np.einsum("qk,qk...->q...", self.lam, values[self.cells_in])
+            elif len(self.new):
+                k = len(self.new)
+                near = self.cells_in[np.arange(k), np.argmax(self.lam[:k], axis=1)]
                 out[self.new] = values[near]
         return out
 
     def block(self, b: meshio.CellBlock) -> meshio.CellBlock:
-        data = self.renumber[np.asarray(b.data)]
-        if (data < 0).any():  # pinned vertices are never removed: a bug if this happens
-            raise OutputError(f"a {b.type} cell lost one of its vertices")
-        return meshio.CellBlock(b.type, data.astype(np.asarray(b.data).dtype))
+        data = self.renumbered(np.asarray(b.data), b.type)
+        dtype = np.asarray(b.data).dtype
+        return meshio.CellBlock(b.type, data.astype(dtype if np.issubdtype(dtype, np.integer)
+                                                    else np.int64))  # fmt: skip
+
+    def renumbered(self, data: np.ndarray, kind: str) -> np.ndarray:
+        """Element rows ``data`` of the source in the output's numbering."""
+        out = self.renumber[_integer_array(data)]
+        if (out < 0).any():  # pinned vertices are never removed: a bug if this happens
+            raise OutputError(f"a {kind} cell lost one of its vertices")
+        return out
 
     def point_set(self, idx) -> np.ndarray:
         idx = np.asarray(idx)
@@ -696,32 +760,78 @@ def _field_value(v):
     return v
 
 
-def _blocks(mesh: Mesh, src: Source) -> tuple[list, dict[int, np.ndarray]]:
-    """The output's cell blocks, and for each simplex block the source row of each of its
-    cells: a cell goes to the block of the source cell it comes from (``Mesh.origin``),
-    in the orientation that cell was stored in. Line blocks are rebuilt the same way
-    from ``Mesh.constrained`` when boundary transitions changed them
-    (``Mesh.constrained_origin``)."""
-    m = src.meshio_mesh
+def _stored_cells(mesh: Mesh, src: Source) -> np.ndarray:
+    """The mesh's cells in the orientation their source cells were stored in."""
     origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
     out_cells = np.asarray(mesh.cells)
     if src.reversed is not None:
         out_cells = out_cells.copy()
         flip = src.reversed[origin]
         out_cells[flip, :2] = out_cells[flip, 1::-1]
-    lines = mesh.constrained_origin is not None and src.line_rows is not None
-    line_blocks = set(src.line_rows[:, 0].tolist()) if lines else set()
+    return out_cells
+
+
+def _source_cells(src: Source, d: int) -> np.ndarray:
+    """The source's simplices' vertices (its Mesh.cells before any change), as stored."""
+    m = src.meshio_mesh
+    return np.concatenate([_integer_array(m.cells[i].data) for i in src.blocks])[:, : d + 1]
+
+
+def _high_order_nodes(mesh: Mesh, src: Source) -> highorder.Rebuilt:
+    """The higher-order nodes of an adapted mesh of a higher-order source."""
+    origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
+    d = mesh.dim
+    src_points = np.asarray(src.meshio_mesh.points, dtype=np.float64)[:, :d]
+    return highorder.rebuild(src.high_order, src_points, _source_cells(src, d),
+                             np.asarray(mesh.points), _stored_cells(mesh, src), origin,
+                             np.asarray(mesh.point_origin))  # fmt: skip
+
+
+def _blocks(
+    mesh: Mesh, src: Source, new_points: _NewPoints | None,
+    rebuilt: highorder.Rebuilt | None = None,
+) -> tuple[list, dict[int, np.ndarray]]:  # fmt: skip
+    """The output's cell blocks, and for each changed block the source row of each of its
+    cells: a cell goes to the block of the source cell it comes from (``Mesh.origin``),
+    in the orientation that cell was stored in. Element blocks that an operation edited
+    (boundary transitions, splits and collapses) are rebuilt the same way: line and face
+    elements from ``Mesh.constrained`` and ``Mesh.constrained_origin``, the line elements
+    of a tetrahedral mesh from ``Mesh.line_elements``; the rows of such a block that were
+    no constrained facet stay as they were (renumbered by ``new_points``)."""
+    m = src.meshio_mesh
+    origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
+    out_cells = _stored_cells(mesh, src)
+    edited = {}  # block -> (element rows read, current elements, their source rows)
+    for read, now, now_rows in (
+        (src.facet_rows, mesh.constrained, mesh.constrained_origin),
+        (src.line_rows, mesh.line_elements, mesh.line_elements_origin),
+    ):
+        if read is None or now_rows is None:
+            continue
+        lr = read[np.asarray(now_rows)]
+        for i in np.unique(read[:, 0][read[:, 0] >= 0]).tolist():
+            sel = np.flatnonzero(lr[:, 0] == i)
+            edited[i] = (read[read[:, 0] == i, 1], np.asarray(now)[sel], lr[sel, 1])
     cells, rows = [], {}
     for i, b in enumerate(m.cells):
         dtype = np.asarray(b.data).dtype
         dtype = dtype if np.issubdtype(dtype, np.integer) else np.int64
-        if i in line_blocks:
-            # boundary transitions edited the line blocks: the current constrained edges
-            lr = src.line_rows[np.asarray(mesh.constrained_origin)]
-            sel = np.flatnonzero(lr[:, 0] == i)
-            rows[i] = lr[sel, 1]
-            data = np.asarray(mesh.constrained)[sel].astype(dtype)
-            cells.append(meshio.CellBlock(b.type, data))
+        if i in edited:
+            read_rows, data, r = edited[i]
+            data = np.asarray(data).reshape(len(r), -1)
+            width = np.asarray(b.data).shape[1]
+            if rebuilt is not None and width > data.shape[1]:  # line3, triangle6...
+                data = np.c_[data, _element_nodes(rebuilt, src, i, data)]
+            other = np.setdiff1d(np.arange(len(b.data)), read_rows)
+            if len(other):  # rows of the block that were never facets: as they were
+                keep = _integer_array(b.data)[other]
+                if new_points is not None:
+                    keep = new_points.renumbered(keep, b.type)
+                data = np.vstack([data, keep])
+                r = np.concatenate([r, other])
+            order = np.argsort(r, kind="stable")
+            rows[i] = r[order]
+            cells.append(meshio.CellBlock(b.type, data[order].astype(dtype)))
             continue
         if i not in src.blocks:
             cells.append(b)
@@ -731,10 +841,29 @@ def _blocks(mesh: Mesh, src: Source) -> tuple[list, dict[int, np.ndarray]]:
         rows[i] = origin[sel] - lo
         # every cell in this block (one block of simplices): no copy of the connectivity
         data = out_cells if len(sel) == len(out_cells) else out_cells[sel]
-        if src.high_order is not None:  # connectivity kept: the stored rows as they were
+        if rebuilt is not None:  # adapted: the new cells' own nodes
+            w = np.asarray(b.data).shape[1] - mesh.dim - 1
+            data = np.c_[out_cells[sel], rebuilt.nodes[sel, :w]]
+        elif src.high_order is not None:  # connectivity kept: the stored rows as they were
             data = np.asarray(b.data)[rows[i]]
         cells.append(meshio.CellBlock(b.type, np.asarray(data).astype(dtype, copy=False)))
     return cells, rows
+
+
+def _element_nodes(rebuilt: highorder.Rebuilt, src: Source, block: int,
+                   vertices: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The other nodes of rebuilt higher-order line or face elements (``vertices`` (R, c)
+    in the output's numbering): the cells' nodes at the element type's lattice points,
+    read off the source block's first element."""
+    b = src.meshio_mesh.cells[block]
+    first = _integer_array(b.data)[0]
+    c = vertices.shape[1]
+    alpha, order = highorder.element_lattice(np.asarray(src.meshio_mesh.points, float)[first], c)
+    out = np.stack([rebuilt.find(vertices, np.broadcast_to(a, vertices.shape), order)
+                    for a in alpha], axis=1)  # fmt: skip
+    if (out < 0).any():
+        raise OutputError(f"a {b.type} element of the adapted mesh has no cell with its nodes")
+    return out
 
 
 def _remap_set(idx: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -769,6 +898,11 @@ def verify(mesh: Mesh, path: str | os.PathLike[str]) -> list[str]:
     if len(back.points) != len(m.points) and mesh.point_origin is None:
         notes.append(f"it holds {len(back.points)} points, the input {len(m.points)}")
     simplex = {m.cells[i].type for i in src.blocks}
+    if mesh.point_origin is not None:  # adapted: the element blocks it edits change too
+        for read, now in ((src.facet_rows, mesh.constrained_origin),
+                          (src.line_rows, mesh.line_elements_origin)):  # fmt: skip
+            if read is not None and now is not None:
+                simplex |= {m.cells[i].type for i in set(read[:, 0].tolist()) if i >= 0}
     count_in: dict[str, int] = {}
     for b in m.cells:
         if b.type not in simplex:
@@ -814,18 +948,23 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
     m, rows = _to_meshio(mesh, fmt)
     notes: list[str] = []
     if fmt == "gmsh":
-        if src is not None and src.gmsh is not None and mesh.point_origin is None:
-            g, blocks = src.gmsh, _gmsh_blocks(src.gmsh, m, rows)
+        if src is not None and src.gmsh is not None:
+            # the input's version, encoding, physical names and entities
+            renodes = mesh.point_origin is not None
+            g = msh.with_new_nodes(src.gmsh, len(m.points)) if renodes else src.gmsh
+            blocks = _gmsh_blocks(g, m, rows, renodes)
+            fresh = _gmsh_data(src.gmsh, g, m, blocks)
         else:
             try:
                 g = _gmsh_from_meshio(m)
             except MeshError as exc:
                 raise OutputError(f"cannot write '{p}': {exc}") from None
-            blocks = g.blocks
+            blocks, fresh = g.blocks, {}
         dropped: list[str] = []
 
         def writer(tmp: Path) -> None:
-            dropped.extend(msh.write(tmp, g, np.asarray(m.points, dtype=float), blocks))
+            points = np.asarray(m.points, dtype=float)
+            dropped.extend(msh.write(tmp, g, points, blocks, fresh))
 
         write_atomic(p, writer)
         if dropped:
@@ -917,19 +1056,47 @@ def _su2_cells(m: meshio.Mesh) -> meshio.Mesh:
     return m
 
 
-def _gmsh_blocks(g: msh.MshFile, m: meshio.Mesh, rows: dict[int, np.ndarray]) -> list[msh.Block]:
+def _gmsh_data(
+    read: msh.MshFile, g: msh.MshFile, m: meshio.Mesh, blocks: list[msh.Block]
+) -> dict[tuple[str, str], msh.DataSection]:
+    """The input's $NodeData and $ElementData fields at the output's nodes and elements
+    (from ``m``'s point and cell data: interpolated at new points, by parent for new
+    cells), for ``msh.write`` to put in place of sections that no longer fit."""
+    out = {}
+    for ds in msh.data_sections(read):
+        if ds.kind == "NodeData" and ds.name in m.point_data:
+            tags, values = g.node_tags, np.asarray(m.point_data[ds.name], dtype=float)
+        elif ds.kind == "ElementData" and ds.name in m.cell_data:
+            tags = np.concatenate([b.tags for b in blocks])
+            values = np.concatenate([np.asarray(v, dtype=float) for v in m.cell_data[ds.name]])
+        else:
+            continue
+        values = values.reshape(len(tags), -1)
+        has = ~np.isnan(values).all(axis=1)  # where the input's field had no value
+        out[(ds.kind, ds.name)] = msh.DataSection(ds.kind, ds.name, tags[has], values[has],
+                                                  ds.step, ds.time)  # fmt: skip
+    return out
+
+
+def _gmsh_blocks(
+    g: msh.MshFile, m: meshio.Mesh, rows: dict[int, np.ndarray], renodes: bool = False
+) -> list[msh.Block]:
     """The gmsh file's element blocks with the output's connectivity: element tags kept
     for cells that stay (the first cell made from an input cell keeps its tag), new ones
-    (above the file's largest) for added cells."""
+    (above the file's largest) for added cells; with ``renodes`` (adaptation made new
+    nodes) every block takes its nodes from ``m`` and the elements are numbered 1..M in
+    file order, as gmsh numbers a new mesh."""
     out = []
     top = max((int(b.tags.max()) for b in g.blocks if len(b.tags)), default=0)
     for i, (b, cb) in enumerate(zip(g.blocks, m.cells)):
-        if i not in rows:
-            out.append(b)
-            continue
         data = np.asarray(cb.data)
         name = msh.TYPES[b.gtype][0]
         nodes = data[:, msh.TO_GMSH[name]] if name in msh.TO_GMSH else data
+        if i not in rows:
+            if renodes:
+                b = msh.Block(b.dim, b.entity, b.gtype, b.tags, nodes.astype(np.int64), b.extra)
+            out.append(b)
+            continue
         r = rows[i]
         first = np.zeros(len(r), dtype=bool)
         first[np.unique(r, return_index=True)[1]] = True
@@ -939,6 +1106,10 @@ def _gmsh_blocks(g: msh.MshFile, m: meshio.Mesh, rows: dict[int, np.ndarray]) ->
         top += len(new)
         extra = None if b.extra is None else b.extra[r]
         out.append(msh.Block(b.dim, b.entity, b.gtype, tags, nodes.astype(np.int64), extra))
+    if renodes:
+        start = np.cumsum([0] + [len(b.tags) for b in out])
+        out = [msh.Block(b.dim, b.entity, b.gtype, np.arange(start[i] + 1, start[i + 1] + 1),
+                         b.nodes, b.extra) for i, b in enumerate(out)]  # fmt: skip
     return out
 
 
@@ -1100,7 +1271,28 @@ def _gmsh_to_meshio(g: msh.MshFile) -> meshio.Mesh:
     cell_data = {"gmsh:physical": phys, "gmsh:geometrical": geo}
     if any(len(p) and p.any() for p in part):
         cell_data["gmsh:partition"] = part
-    return meshio.Mesh(g.points, cells, cell_data=cell_data, field_data=msh.physical_names(g))
+    point_data = {}
+    for ds in msh.data_sections(g):
+        if ds.kind == "NodeData":
+            point_data[ds.name] = _by_tag(g.node_tags, ds)
+        else:
+            tags = np.concatenate([b.tags for b in g.blocks])
+            values = _by_tag(tags, ds)
+            cuts = np.cumsum([len(b.tags) for b in g.blocks])[:-1]
+            cell_data.setdefault(ds.name, np.split(values, cuts))
+    return meshio.Mesh(g.points, cells, point_data=point_data, cell_data=cell_data,
+                       field_data=msh.physical_names(g))  # fmt: skip
+
+
+def _by_tag(tags: np.ndarray, ds: msh.DataSection) -> np.ndarray:
+    """A data section's values for each of ``tags`` (NaN where it has none), (n,) for
+    one component, else (n, c)."""
+    order = np.argsort(tags, kind="stable")
+    pos = np.minimum(np.searchsorted(tags[order], ds.tags), len(tags) - 1)
+    ok = tags[order][pos] == ds.tags
+    out = np.full((len(tags), ds.values.shape[1]), np.nan)
+    out[order[pos[ok]]] = ds.values[ok]
+    return out[:, 0] if out.shape[1] == 1 else out
 
 
 def _gmsh_from_meshio(m: meshio.Mesh) -> msh.MshFile:

@@ -61,6 +61,9 @@ class Mesh:
     ``keep_topology``: a reason why smoothing must not flip (None: it may).
     ``point_origin`` (N,), when adaptation changed the vertices: the source point each
     point is (-1 for a new one, whose point data ``odtmesh.write`` interpolates).
+    ``line_elements`` (L, 2), for tetrahedra: the line elements (curves) of the source,
+    whose vertices are pinned; adaptation splits them with their edge, and
+    ``line_elements_origin`` (L,) is then the source's row of each.
     """
 
     points: np.ndarray
@@ -75,6 +78,8 @@ class Mesh:
     #: cells, whose other nodes sit on the edges), or None
     keep_topology: str | None = field(default=None, repr=False)
     point_origin: np.ndarray | None = field(default=None, repr=False)
+    line_elements: np.ndarray | None = field(default=None, repr=False)
+    line_elements_origin: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
@@ -122,7 +127,7 @@ class Mesh:
             )
         cells = reoriented(cells, vol)  # a copy only where some cell is reversed
         del vol
-        for name in ("labels", "pinned", "constrained", "origin"):
+        for name in ("labels", "pinned", "constrained", "origin", "line_elements"):
             v = getattr(self, name)
             if v is not None:
                 object.__setattr__(self, name, _frozen(v))
@@ -145,16 +150,18 @@ class Mesh:
         origin: np.ndarray | None = None,
         constrained: tuple[np.ndarray, np.ndarray] | None = None,
         point_origin: np.ndarray | None = None,
+        lines: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> Mesh:
         """A mesh like ``template`` with new arrays known to be valid (no checks).
 
         ``origin``: the template's cell each new cell comes from (None: one for one).
         ``constrained``: new constrained edges and the template's row each comes from.
         ``point_origin``: the template's point each point is, -1 for new points (None:
-        the template's points, one for one)."""
+        the template's points, one for one). ``lines``: new line elements and the
+        template's row each comes from."""
         m = object.__new__(cls)
         for name in ("pinned", "constrained", "source", "constrained_origin", "keep_topology",
-                     "point_origin"):  # fmt: skip
+                     "point_origin", "line_elements", "line_elements_origin"):  # fmt: skip
             object.__setattr__(m, name, getattr(template, name))
         if point_origin is not None:
             po = np.asarray(point_origin, dtype=np.int64)
@@ -164,12 +171,14 @@ class Mesh:
                 pin = np.asarray(template.pinned)[np.maximum(point_origin, 0)] & (point_origin >= 0)
                 object.__setattr__(m, "pinned", _frozen(pin))
             object.__setattr__(m, "point_origin", _frozen(po))
-        if constrained is not None:
-            edges, rows = constrained
-            if template.constrained_origin is not None:
-                rows = np.asarray(template.constrained_origin)[rows]
-            object.__setattr__(m, "constrained", _frozen(edges))
-            object.__setattr__(m, "constrained_origin", _frozen(rows))
+        for name, given in (("constrained", constrained), ("line_elements", lines)):
+            if given is not None:  # new elements, the template's row each comes from
+                edges, rows = given
+                before = getattr(template, name + "_origin")
+                if before is not None:
+                    rows = np.asarray(before)[rows]
+                object.__setattr__(m, name, _frozen(edges))
+                object.__setattr__(m, name + "_origin", _frozen(rows))
         labels = template.labels
         if origin is not None:
             origin = np.asarray(origin)

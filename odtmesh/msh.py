@@ -127,6 +127,25 @@ class MshFile:
     #: (dim, entity) -> physical tags, from $Entities / $PartitionedEntities (4.1)
     physicals: dict[tuple[int, int], list[int]] = field(default_factory=dict)
     partitioned: bool = False
+    #: the nodes are no longer the file's (``with_new_nodes``)
+    new_nodes: bool = False
+
+
+#: sections that name nodes, which no longer fit once the nodes are new
+NODE_SECTIONS = ("NodeData", "ElementNodeData", "Periodic", "GhostElements")
+
+
+def with_new_nodes(msh: MshFile, n: int) -> MshFile:
+    """``msh`` for ``n`` new nodes (adaptation made them): tags 1..n, in 4.1 one node
+    block on the first entity of the highest dimension; every other section kept (the
+    physical names, entities, partitions), those that name nodes left out when written."""
+    top = max((b.dim for b in msh.blocks), default=0)
+    entity = next((b.entity for b in msh.blocks if b.dim == top), 1)
+    return MshFile(
+        msh.version, msh.binary, np.full((n, 3), np.nan), np.arange(1, n + 1, dtype=np.int64),
+        [(top, entity, 0, n, None)], msh.blocks, msh.sections, msh.physicals, msh.partitioned,
+        new_nodes=True,
+    )  # fmt: skip
 
 
 def sniff(path: Path) -> tuple[str, bool] | None:
@@ -439,12 +458,105 @@ def physical_names(msh: MshFile) -> dict[str, np.ndarray]:
     return out
 
 
+@dataclass
+class DataSection:
+    """One $NodeData or $ElementData section: a field's values at nodes or elements."""
+
+    kind: str  # "NodeData" or "ElementData"
+    name: str
+    #: (n,) node or element tags, (n, c) values
+    tags: np.ndarray
+    values: np.ndarray
+    step: int = 0
+    time: float = 0.0
+
+
+def _data_section(kind: str, body: bytes, binary: bool) -> DataSection:
+    """Parse a data section (gmsh's manual: string, real and integer tags as text lines,
+    then per entry a tag and its values; binary: an int32 tag and float64 values)."""
+    pos = 0
+
+    def line() -> str:
+        nonlocal pos
+        eol = body.index(b"\n", pos)
+        text = body[pos:eol].decode(errors="replace").strip()
+        pos = eol + 1
+        return text
+
+    groups = []
+    for _ in range(3):
+        k = int(line())
+        groups.append([line() for _ in range(k)])
+    strings, reals, ints = groups
+    name = strings[0].strip('"') if strings else ""
+    # meshio's writer under numpy 2 stores the time as "np.float64(0.0)"
+    time = float(reals[0].removeprefix("np.float64(").rstrip(")")) if reals else 0.0
+    if len(ints) < 3:
+        raise ValueError(f"${kind} has {len(ints)} integer tags, not 3 or more")
+    step, comp, n = (int(x) for x in ints[:3])
+    if binary:
+        rec = np.frombuffer(body, dtype=np.dtype([("t", "<i4"), ("v", "<f8", comp)]),
+                            count=n, offset=pos)  # fmt: skip
+        tags, values = rec["t"].astype(np.int64), rec["v"].reshape(n, comp).astype(np.float64)
+    else:
+        text = body[pos:].replace(b"np.float64(", b"").replace(b")", b"")  # meshio's, as above
+        a = np.array(text.split()[: n * (comp + 1)], dtype=np.float64)
+        a = a.reshape(n, comp + 1)
+        tags, values = a[:, 0].astype(np.int64), a[:, 1:]
+    return DataSection(kind, name, tags, values, step, time)
+
+
+def data_sections(msh: MshFile) -> list[DataSection]:
+    """The file's $NodeData and $ElementData fields, the last time step of each name
+    (a section that cannot be parsed is left out: it stays in the file as it is)."""
+    last: dict[tuple[str, str], DataSection] = {}
+    for name, body in msh.sections:
+        if name in ("NodeData", "ElementData") and body is not None:
+            try:
+                ds = _data_section(name, body, msh.binary)
+            except (ValueError, IndexError):
+                continue
+            last[(name, ds.name)] = ds
+    return list(last.values())
+
+
+def _data_key(name: str, body: bytes | None, binary: bool) -> tuple[str, str] | None:
+    """(kind, field name) of a data section, None for any other or unparsable one."""
+    if name not in ("NodeData", "ElementData") or body is None:
+        return None
+    try:
+        return name, _data_section(name, body, binary).name
+    except (ValueError, IndexError):
+        return None
+
+
+def data_body(ds: DataSection, binary: bool) -> bytes:
+    """The body of a data section for ``ds`` (one string tag, its name; one real tag,
+    the time; three integer tags: step, components, count)."""
+    n, comp = ds.values.shape
+    head = f'1\n"{ds.name}"\n1\n{ds.time!r}\n3\n{ds.step}\n{comp}\n{n}\n'.encode()
+    if binary:
+        rec = np.empty(n, dtype=np.dtype([("t", "<i4"), ("v", "<f8", comp)]))
+        rec["t"] = ds.tags
+        rec["v"] = ds.values.reshape(n, comp)
+        return head + rec.tobytes() + b"\n"
+    return head + _ascii_rows(np.c_[ds.tags, ds.values], int_cols=1)
+
+
 # --------------------------------------------------------------------------- writing
 
 
-def write(path, msh: MshFile, points: np.ndarray, blocks: list[Block]) -> list[str]:
+def write(
+    path, msh: MshFile, points: np.ndarray, blocks: list[Block],
+    fresh: dict[tuple[str, str], DataSection] | None = None,
+) -> list[str]:  # fmt: skip
     """Write ``msh`` with new ``points`` (N, 3) and element ``blocks`` (in gmsh's node
-    order). Returns the names of sections left out (see ``_data_sections``)."""
+    order). Sections that name elements or nodes which are no longer the file's are
+    left out, except a data section whose (kind, name) ``fresh`` holds (its values at
+    the new nodes or elements), written in place of the field's last time step. Returns
+    the names of the sections left out."""
+    fresh = fresh or {}
+    last = {(ds.kind, ds.name): ds for ds in data_sections(msh)}
     out = _io.BytesIO()
     w = out.write
     b = msh.binary
@@ -459,9 +571,14 @@ def write(path, msh: MshFile, points: np.ndarray, blocks: list[Block]) -> list[s
             body = _nodes41(msh, points) if msh.version == "4.1" else _nodes22(msh, points)
         elif name == "Elements":
             body = _elements41(msh, blocks) if msh.version == "4.1" else _elements22(msh, blocks)
-        elif renumbered and name in ("ElementData", "ElementNodeData", "GhostElements"):
-            dropped.append(name)
-            continue
+        elif (renumbered and name in ("ElementData", "ElementNodeData", "GhostElements")) or (
+            msh.new_nodes and name in NODE_SECTIONS
+        ):
+            key = _data_key(name, body, msh.binary)
+            if key not in fresh or _data_section(name, body, msh.binary).step != last[key].step:
+                dropped.append(name)
+                continue
+            body = data_body(fresh[key], msh.binary)
         w(f"${name}\n".encode())
         w(body)
         if not body.endswith(b"\n"):
@@ -583,7 +700,7 @@ def entities_body(msh: MshFile, ents: dict[tuple[int, int, int], int]) -> bytes:
         ph = f"1 {phys}" if phys else "0"
         if dim == 0:
             x = p[0]
-            per_dim[0].append(f"{tag} {x[0]!r} {x[1]!r} {x[2]!r} {ph}")
+            per_dim[0].append(f"{tag} {float(x[0])!r} {float(x[1])!r} {float(x[2])!r} {ph}")
         else:
             lo, hi = p.min(axis=0), p.max(axis=0)
             box = " ".join(repr(float(v)) for v in (*lo, *hi))

@@ -135,6 +135,14 @@ class WorkingMesh:
         )  # fmt: skip
         self.facet_origin = np.arange(len(self.facets))
         self.facets_edited = False
+        #: tetrahedra: the line elements (curves, their vertices pinned) and their rows
+        self.lines = (
+            inv[np.asarray(mesh.line_elements, dtype=np.int64)]
+            if mesh.line_elements is not None and len(mesh.line_elements)
+            else np.zeros((0, 2), dtype=np.int64)
+        )  # fmt: skip
+        self.line_origin = np.arange(len(self.lines))
+        self.lines_edited = False
         #: vertices that may move (set by the driver: the free ones and the sliders)
         self.moving = np.zeros(n, dtype=bool)
         self.col = np.full(n, -1, dtype=np.int64)
@@ -506,19 +514,33 @@ class WorkingMesh:
         self._cells[m:grown] = half_b
         self._origin[m:grown] = origin
         self.m = grown
-        if len(self.facets):
-            fh = self._edge_hits(self.facets, n, skey, order).max(axis=1)
-            ft = np.flatnonzero(fh >= 0)
-            if len(ft):
-                fe = fh[ft]
-                rows = self.facets[ft]
-                self.facets[ft] = np.where(rows == b[fe, None], new[fe, None], rows)
-                extra = np.where(rows == a[fe, None], new[fe, None], rows)
-                self.facets = np.vstack([self.facets, extra])
-                self.facet_origin = np.concatenate([self.facet_origin, self.facet_origin[ft]])
-                self.facets_edited = True
+        for name in ("facets", "lines"):
+            self._split_elements(name, n, skey, order, a, b, new)
         self._patch(region)
         return new
+
+    def _split_elements(self, name: str, n: int, skey, order, a, b, new) -> None:
+        """``split_edges`` for the elements ``name`` ("facets" or "lines"): each one on a
+        split edge ab becomes two, a..new (its row) and new..b (appended, its origin),
+        in its stored orientation. A new vertex on a line element is pinned, as the
+        line's vertices are."""
+        rows_all = getattr(self, name)
+        if not len(rows_all):
+            return
+        fh = self._edge_hits(rows_all, n, skey, order).max(axis=1)
+        ft = np.flatnonzero(fh >= 0)
+        if not len(ft):
+            return
+        fe = fh[ft]
+        rows = rows_all[ft]
+        rows_all[ft] = np.where(rows == b[fe, None], new[fe, None], rows)
+        extra = np.where(rows == a[fe, None], new[fe, None], rows)
+        origin = getattr(self, name[:-1] + "_origin")
+        setattr(self, name, np.vstack([rows_all, extra]))
+        setattr(self, name[:-1] + "_origin", np.concatenate([origin, origin[ft]]))
+        setattr(self, name + "_edited", True)
+        if name == "lines":
+            self.pinned[new[fe]] = True
 
     def collapse_edges(
         self, candidates: np.ndarray, metric: np.ndarray, lmax: float, floor_shape: float = 0.0
@@ -548,8 +570,10 @@ class WorkingMesh:
         # the cells that held a removed vertex (its star before) and their neighbours
         held = st.inc_t[star_entries(st.ptr, gone)[1]]
         region = np.concatenate([held, self.nbr[held].ravel()])
-        if len(self.facets):
-            f = self.facets
+        for name in ("facets", "lines"):
+            f = getattr(self, name)
+            if not len(f):
+                continue
             on_edge = np.zeros(len(f), dtype=bool)
             for j in range(f.shape[1]):
                 to = into[f[:, j]]
@@ -557,8 +581,10 @@ class WorkingMesh:
             moved = (into[f] >= 0).any(axis=1)
             if moved.any():
                 f = np.where(into[f] >= 0, into[f], f)
-                self.facets, self.facet_origin = f[~on_edge], self.facet_origin[~on_edge]
-                self.facets_edited = True
+                origin = getattr(self, name[:-1] + "_origin")
+                setattr(self, name, f[~on_edge])
+                setattr(self, name[:-1] + "_origin", origin[~on_edge])
+                setattr(self, name + "_edited", True)
         m, renumber = drop_cells(self._cells, self._nbr, self._cons, self._origin, self.m, dead)
         self.m = int(m)
         self.alive[gone] = False
@@ -585,8 +611,7 @@ class WorkingMesh:
         for name in ("points", "vertex_origin", "alive", "pinned", "moving", "col"):
             setattr(self, name, getattr(self, name)[keep])
         self._cells[: self.m] = new[self.cells]
-        if len(self.facets):
-            self.facets = new[self.facets]
+        self.facets, self.lines = new[self.facets], new[self.lines]
         self.pending = np.zeros((0, 2), dtype=np.int64)
         self._star = None
 
@@ -603,8 +628,7 @@ class WorkingMesh:
         self._nbr[:m] = nbr
         self._cons[:m] = self.cons[cperm]
         self._set_cells(cells, self.origin[cperm])
-        if len(self.facets):
-            self.facets = inv[self.facets]
+        self.facets, self.lines = inv[self.facets], inv[self.lines]
         self.pending = inv[self.pending]
         self._star = None
         return perm
@@ -647,6 +671,10 @@ class WorkingMesh:
             for k in range(c):
                 keys |= set(facet_keys(np.delete(cells, k, axis=1)).tolist())
             _require(set(facet_keys(self.facets).tolist()) <= keys, "an element is no facet")
+        if len(self.lines):
+            edges, _ = self.edges()
+            _require(set(facet_keys(self.lines).tolist()) <= set(facet_keys(edges).tolist()),
+                     "a line element is no edge")  # fmt: skip
 
 
 def _local_pairs(c: int) -> tuple[np.ndarray, np.ndarray]:

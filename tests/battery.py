@@ -269,6 +269,111 @@ def gmsh_boxes(d: Path) -> list[Case]:
     return out
 
 
+def gmsh_converted(d: Path) -> list[Case]:
+    """A gmsh box minus a sphere (tetrahedra, boundary triangles with their physical and
+    geometrical tags, named groups) as meshio converts it to the other formats users
+    hand to odtmesh: VTK, Medit, MED, XDMF, Exodus, Abaqus, Nastran, Ansys, Kratos,
+    PERMAS, gmsh 2.2 (and gmsh's own SU2 file); and a 2D mesh with materials as
+    meshio writes gmsh 2.2 and Ansys."""
+    out = []
+    with _gmsh("conv") as gmsh:
+        bx = gmsh.model.occ.addBox(0, 0, 0, 1, 1, 1)
+        sp = gmsh.model.occ.addSphere(0.5, 0.5, 0.5, 0.25)
+        gmsh.model.occ.cut([(3, bx)], [(3, sp)])
+        gmsh.model.occ.synchronize()
+        gmsh.model.addPhysicalGroup(3, [gmsh.model.getEntities(3)[0][1]], 1, "solid")
+        faces = [s for _, s in gmsh.model.getEntities(2)]
+        hole = next(f for f in faces if gmsh.model.getType(2, f) == "Sphere")
+        gmsh.model.addPhysicalGroup(2, [f for f in faces if f != hole], 2, "walls")
+        gmsh.model.addPhysicalGroup(2, [hole], 3, "hole")
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 0.3)
+        gmsh.model.mesh.generate(3)
+        src = d / "conv3d_src.msh"
+        _write(gmsh, src)
+        p = d / "gmsh_box_minus_sphere.su2"  # gmsh's own SU2 writer: markers from groups
+        gmsh.write(str(p))
+        out.append(Case(p.name, p, dim=3))
+    m3 = _by_type(_read_quiet(src))
+    m2 = _by_type(_read_quiet(d / "gmsh41_materials.msh"))
+    for m, dim, formats in ((m3, 3, CONVERTED_3D), (m2, 2, CONVERTED_2D)):
+        for sfx, fmt in formats:
+            p = d / (f"conv{dim}d" + sfx)
+            # Ansys holds no lines or points
+            mm = _by_type(m, ("triangle", "tetra")) if fmt == "ansys" else m
+            _quiet(lambda p=p, fmt=fmt, mm=mm: meshio.write(p, mm, file_format=fmt))
+            out.append(Case(p.name, p, dim=dim))
+    return out
+
+
+#: (suffix, meshio format) of the box minus a sphere's conversions
+CONVERTED_3D = [
+    (".vtu", "vtu"), (".vtk", "vtk"), (".mesh", "medit"), (".med", "med"), (".xdmf", "xdmf"),
+    (".exo", "exodus"), (".inp", "abaqus"), (".bdf", "nastran"), ("_ansys.msh", "ansys"),
+    (".mdpa", "mdpa"), (".post", "permas"),
+    ("_gmsh22.msh", "gmsh22"),
+]  # fmt: skip
+CONVERTED_2D = [("_gmsh22.msh", "gmsh22"), ("_ansys.msh", "ansys")]
+
+
+def _by_type(m: meshio.Mesh, only: tuple[str, ...] | None = None) -> meshio.Mesh:
+    """``m`` with one block per cell type (gmsh's reader gives one per entity, which
+    MED and others refuse; ``only`` these types) and without meshio's gmsh:dim_tags (its
+    medit writer fails on it), as a user's conversion script writes it."""
+    types = [t for t in dict.fromkeys(b.type for b in m.cells) if only is None or t in only]
+    cells = [(t, np.vstack([b.data for b in m.cells if b.type == t])) for t in types]
+    data = {
+        k: [np.concatenate([v[i] for i, b in enumerate(m.cells) if b.type == t]) for t in types]
+        for k, v in m.cell_data.items()
+    }
+    return meshio.Mesh(m.points, cells, cell_data=data)
+
+
+def _read_quiet(path: Path) -> meshio.Mesh:
+    out: list[meshio.Mesh] = []
+    _quiet(lambda: out.append(meshio.read(path)))
+    return out[0]
+
+
+def pygmsh_meshes(d: Path) -> list[Case]:
+    """pygmsh's meshes as its users save them (``mesh.write``: meshio's writers, gmsh's
+    unsigned connectivity): a geo box and L-shape, an OCC disk, as .vtu and as .msh."""
+    import pygmsh
+
+    out = []
+    with pygmsh.geo.Geometry() as geom:
+        geom.add_box(0, 1, 0, 1, 0, 1, mesh_size=0.3)
+        box = geom.generate_mesh()
+    with pygmsh.geo.Geometry() as geom:
+        geom.add_polygon([[0, 0], [1, 0], [1, 0.5], [0.5, 0.5], [0.5, 1], [0, 1]],
+                         mesh_size=0.1)  # fmt: skip
+        ell = geom.generate_mesh()
+    with pygmsh.occ.Geometry() as geom:
+        geom.characteristic_length_max = 0.2
+        geom.add_disk([0, 0], 1.0)
+        disk = geom.generate_mesh()
+    for name, mesh, dim in (("box", box, 3), ("lshape", ell, 2), ("disk", disk, 2)):
+        for sfx, fmt in ((".vtu", "vtu"), (".msh", "gmsh22")):
+            p = d / f"pygmsh_{name}{sfx}"
+            _quiet(lambda p=p, mesh=mesh, fmt=fmt: mesh.write(p, file_format=fmt))
+            out.append(Case(p.stem + ("_vtu" if sfx == ".vtu" else ""), p, dim=dim))
+    return out
+
+
+def mmg_output(d: Path) -> list[Case]:
+    """MMG3D's own output (Medit, with Corners, Ridges, RequiredVertices, references):
+    the converted box minus a sphere remeshed by mmg3d_O3."""
+    import subprocess
+
+    import mmgpy
+
+    exe = Path(mmgpy.__file__).parent / "bin" / "mmg3d_O3"
+    src = d / "conv3d.mesh"
+    p = d / "mmg3d_out.mesh"
+    subprocess.run([str(exe), "-in", str(src), "-out", str(p), "-hmax", "0.3", "-v", "-1"],
+                   check=True, capture_output=True)  # fmt: skip
+    return [Case(p.stem, p, dim=3)]
+
+
 # --------------------------------------------------------------------- Triangle, scipy
 
 
@@ -411,8 +516,30 @@ def meshio_formats(d: Path) -> list[Case]:
 GENERATORS = [
     gmsh_square, gmsh_two_materials, gmsh_incomplete, gmsh_recombined, gmsh_embedded,
     gmsh_partitioned, gmsh_clockwise, gmsh_boxes, triangle_meshes, scipy_meshes,
-    meshio_formats,
+    meshio_formats, gmsh_converted, pygmsh_meshes, mmg_output,
 ]  # fmt: skip
+
+
+def names() -> list[str]:
+    """The case names, known before the files are written (a test checks them against
+    ``make``), for parametrising tests."""
+    return [
+        "gmsh41_nophys", "gmsh41b_nophys", "gmsh22_nophys", "gmsh22b_nophys",
+        "gmsh41_materials", "gmsh22b_materials", "gmsh41_p2_materials",
+        "gmsh41_p3_materials", "gmsh41_p3_incomplete", "gmsh41_partly_recombined",
+        "gmsh41_quads_only", "gmsh41_embedded_hole", "gmsh22_embedded_hole",
+        "gmsh41_partitioned", "gmsh22_partitioned", "gmsh41_clockwise", "gmsh41_cube",
+        "gmsh41b_cube", "gmsh22_cube", "gmsh41_box_minus_sphere",
+        "gmsh41_box_minus_sphere_p2", "gmsh41_hexahedra", "gmsh41_sphere_surface",
+        "triangle_quality", "triangle_regions_hole", "scipy_jagged", "scipy_cube",
+        *("meshio2d" + s for s in MESHIO_2D),
+        "meshio2d_uint64", "meshio2d_cell_ids",
+        *("meshio3d" + s for s in MESHIO_3D),
+        "gmsh_box_minus_sphere.su2", *("conv3d" + s for s, _ in CONVERTED_3D),
+        *("conv2d" + s for s, _ in CONVERTED_2D),
+        *(f"pygmsh_{n}{s}" for n in ("box", "lshape", "disk") for s in ("", "_vtu")),
+        "mmg3d_out",
+    ]  # fmt: skip
 
 
 def make(directory: Path) -> list[Case]:

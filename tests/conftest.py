@@ -28,6 +28,14 @@ def paper_square(seed: int, per_side: int = 20, interior: int = 361):
     return pts, Delaunay(pts).simplices
 
 
+@pytest.fixture(scope="session")
+def battery_cases(tmp_path_factory):
+    """The file battery (tests/battery.py), written once per session: name -> Case."""
+    from battery import make
+
+    return {c.name: c for c in make(tmp_path_factory.mktemp("battery"))}
+
+
 @pytest.fixture
 def square():
     return paper_square(7)

@@ -337,8 +337,11 @@ def test_point_and_cell_data_follow(tmp_path):
     new, kept = po < 0, po >= 0
     assert new.sum() > 500 and np.all(np.diff(np.flatnonzero(kept)) == 1)
     u = back.point_data["u"]
-    assert np.allclose(u[new], 2 * p[new, 0] + 3 * p[new, 1], atol=1e-12)  # interpolated
-    assert np.array_equal(u[kept], (2 * pts[:, 0] + 3 * pts[:, 1])[po[kept]])  # kept
+    # floating-point data interpolated at every new or moved point: a linear field exact
+    assert np.allclose(u, 2 * p[:, 0] + 3 * p[:, 1], atol=1e-12)
+    still = kept & np.all(p[:, :2] == pts[np.maximum(po, 0), :2], axis=1)
+    assert still.sum() > 50  # the boundary's, the corners'
+    assert np.array_equal(u[still], (2 * pts[:, 0] + 3 * pts[:, 1])[po[still]])  # as stored
     ids = back.point_data["id"]
     assert np.array_equal(ids[kept], po[kept])
     assert np.isin(ids[new], np.arange(len(pts))).all()  # integer data: a source vertex's

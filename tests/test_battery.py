@@ -12,15 +12,19 @@ files give one `odtmesh: error:` line naming what they hold.
 
 from __future__ import annotations
 
-import contextlib
-import io
-import warnings
-
-import meshio
 import numpy as np
 import pytest
-from battery import MESHIO_2D, MESHIO_3D, make
+from battery import names
 from click.testing import CliRunner
+from readback import (
+    MESHIO_CANNOT_READ,
+    assert_refused,
+    counts,
+    gmsh_open,
+    is_gmsh,
+    read_meshio,
+    vtk_read,
+)
 from reference import signed_volumes
 
 import odtmesh
@@ -30,58 +34,17 @@ from odtmesh.io import read_raw
 from odtmesh.metrics import iso
 
 
-@pytest.fixture(scope="module")
-def cases(tmp_path_factory):
-    return {c.name: c for c in make(tmp_path_factory.mktemp("battery"))}
-
-
-def _names():
-    """The case names, known before the files are written (checked against ``make``)."""
-    return [
-        "gmsh41_nophys", "gmsh41b_nophys", "gmsh22_nophys", "gmsh22b_nophys",
-        "gmsh41_materials", "gmsh22b_materials", "gmsh41_p2_materials",
-        "gmsh41_p3_materials", "gmsh41_p3_incomplete", "gmsh41_partly_recombined",
-        "gmsh41_quads_only", "gmsh41_embedded_hole", "gmsh22_embedded_hole",
-        "gmsh41_partitioned", "gmsh22_partitioned", "gmsh41_clockwise", "gmsh41_cube",
-        "gmsh41b_cube", "gmsh22_cube", "gmsh41_box_minus_sphere",
-        "gmsh41_box_minus_sphere_p2", "gmsh41_hexahedra", "gmsh41_sphere_surface",
-        "triangle_quality", "triangle_regions_hole", "scipy_jagged", "scipy_cube",
-        *("meshio2d" + s for s in MESHIO_2D),
-        "meshio2d_uint64", "meshio2d_cell_ids",
-        *("meshio3d" + s for s in MESHIO_3D),
-    ]  # fmt: skip
+@pytest.fixture
+def cases(battery_cases):
+    return battery_cases
 
 
 def test_the_names_are_the_battery(cases):
-    assert sorted(cases) == sorted(_names())
-
-
-def _meshio(path):
-    with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
-        warnings.simplefilter("ignore")
-        return meshio.read(path)
-
-
-def _counts(m) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for b in m.cells:
-        out[b.type] = out.get(b.type, 0) + len(b.data)
-    return out
+    assert sorted(cases) == sorted(names())
 
 
 def _gmsh_counts(path) -> dict[int, int]:
-    import gmsh
-
-    gmsh.initialize(["-noenv"], readConfigFiles=False)
-    try:
-        gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.open(str(path))
-        return {
-            int(t): len(gmsh.model.mesh.getElementsByType(t)[0])
-            for t in gmsh.model.mesh.getElementTypes()
-        }
-    finally:
-        gmsh.finalize()
+    return gmsh_open(path)[0]
 
 
 def _quality(path):
@@ -91,32 +54,26 @@ def _quality(path):
     return iso(mesh.dim).error(pts, cells), lo, mesh
 
 
-#: inputs meshio 5.3 itself cannot read (partitioned 4.1, gmsh's triangle9)
-MESHIO_CANNOT_READ = {"gmsh41_partitioned", "gmsh41_p3_incomplete"}
 MODES = {"defaults": [], "free-boundary": ["--free-boundary"]}
 SIMPLEX_PREFIX = ("triangle", "tetra")
 
 
 @pytest.mark.parametrize("mode", list(MODES))
-@pytest.mark.parametrize("name", _names())
+@pytest.mark.parametrize("name", names())
 def test_battery_file(cases, tmp_path, name, mode):
     case = cases[name]
     sfx = case.path.name[len(case.path.name.split(".")[0]) :]
     out = tmp_path / ("out" + sfx)
     r = CliRunner().invoke(cli, ["smooth", str(case.path), "-o", str(out), *MODES[mode]])
     if case.refuse:
-        assert r.exit_code == 1
-        lines = r.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("odtmesh: error:"), r.stderr
-        assert case.refuse in lines[0]
-        assert not out.exists()
+        assert_refused(r, case.refuse, out)
         return
     assert r.exit_code == 0, r.stderr
     # read back as the user's tools read it
     if name not in MESHIO_CANNOT_READ:
-        a, b = _meshio(case.path), _meshio(out)
+        a, b = read_meshio(case.path), read_meshio(out)
         assert len(b.points) == len(a.points)
-        ca, cb = _counts(a), _counts(b)
+        ca, cb = counts(a), counts(b)
         for t, n in ca.items():
             if t.startswith(SIMPLEX_PREFIX) and cb.get(t) != n:
                 assert "->" in r.stderr and "note" in r.stderr, (t, n, cb.get(t))
@@ -124,7 +81,9 @@ def test_battery_file(cases, tmp_path, name, mode):
                 assert cb.get(t) == n, (t, n, cb.get(t))
         assert set(b.point_data) == set(a.point_data)
         assert set(b.cell_data) == set(a.cell_data)
-    if out.suffix == ".msh":
+    if out.suffix == ".msh":  # gmsh stays gmsh, ANSYS stays ANSYS
+        assert is_gmsh(out) == is_gmsh(case.path)
+    if is_gmsh(out):
         ga, gb = _gmsh_counts(case.path), _gmsh_counts(out)
         assert set(ga) == set(gb)
         for t, n in ga.items():
@@ -147,8 +106,9 @@ def test_battery_file(cases, tmp_path, name, mode):
 #: inputs also written to another format (-o out.vtu): every gmsh file, and the formats
 #: whose data meshio hands over in other shapes (netgen's lists, SU2, Medit)
 def _cross_format():
-    return [n for n in _names() if n.startswith("gmsh") or n in
-            ("meshio2d.vol", "meshio2d.vol.gz", "meshio3d.su2", "meshio2d.mesh")]  # fmt: skip
+    return [n for n in names() if n.startswith(("gmsh", "pygmsh", "conv")) or n in
+            ("meshio2d.vol", "meshio2d.vol.gz", "meshio3d.su2", "meshio2d.mesh",
+             "meshio2d.med", "meshio3d.med", "meshio2d_uint64")]  # fmt: skip
 
 
 #: cubic triangles meshio's VTU writer has no VTK type for
@@ -163,18 +123,17 @@ def test_battery_file_to_vtu(cases, tmp_path, name):
     out = tmp_path / "out.vtu"
     r = CliRunner().invoke(cli, ["smooth", str(case.path), "-o", str(out), "-q"])
     if case.refuse or name in VTU_CANNOT_HOLD:
-        assert r.exit_code == 1
-        lines = r.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("odtmesh: error:"), r.stderr
-        if not case.refuse:
-            assert f"cannot hold {VTU_CANNOT_HOLD[name]} cells" in lines[0]
-        assert not out.exists()
+        words = None if case.refuse else f"cannot hold {VTU_CANNOT_HOLD[name]} cells"
+        assert_refused(r, words, out)
         return
     assert r.exit_code == 0, r.stderr
-    b = _meshio(out)
+    b = read_meshio(out)
     src = odtmesh.read(case.path).source.meshio_mesh
     assert len(b.points) == len(src.points)
-    ca, cb = _counts(src), _counts(b)
+    n_points, n_cells, connectivity = vtk_read(out)  # as ParaView reads it
+    assert (n_points, n_cells) == (len(b.points), sum(counts(b).values()))
+    assert connectivity.startswith(("Int", "UInt")), connectivity
+    ca, cb = counts(src), counts(b)
     for t, n in ca.items():
         if not (t.startswith(SIMPLEX_PREFIX) and case.dim == 3):
             assert cb.get(t) == n, (t, n, cb.get(t))
@@ -186,6 +145,28 @@ def test_battery_file_to_vtu(cases, tmp_path, name):
     assert e_out <= e_in * (1 + 1e-9) and lo_out >= lo_in - 1e-9
 
 
+@pytest.mark.parametrize(
+    "name",
+    [n for n in _cross_format() if "_p2" not in n and "_p3" not in n]
+    + ["meshio2d.vtu", "meshio3d.vtu", "triangle_regions_hole"],
+)
+def test_battery_file_to_su2(cases, tmp_path, name):
+    """Smoothed into SU2: meshio reads it back with its points and simplices (a 2D mesh
+    as NDIME= 2: in 3D its triangles would be boundary markers)."""
+    case = cases[name]
+    out = tmp_path / "out.su2"  # the moves alone: the cells as they were
+    r = CliRunner().invoke(cli, ["smooth", str(case.path), "--no-swap", "-o", str(out), "-q"])
+    if case.refuse:
+        assert_refused(r, None, out)
+        return
+    assert r.exit_code == 0, r.stderr
+    src = odtmesh.read(case.path)
+    b = read_meshio(out)
+    assert len(b.points) == len(src.points)
+    kind = SIMPLEX_PREFIX[src.dim - 2]
+    assert sum(len(c.data) for c in b.cells if c.type.startswith(kind)) == len(src.cells)
+
+
 def _check_high_order(src, out):
     """Straight cells' nodes at their lattice positions of the moved cell (1e-12);
     curved cells' nodes and vertices unchanged; connectivity unchanged."""
@@ -193,7 +174,7 @@ def _check_high_order(src, out):
 
     if src.stem in MESHIO_CANNOT_READ:
         return
-    a, b = _meshio(src), _meshio(out)
+    a, b = read_meshio(src), read_meshio(out)
     moved = False
     d = 3 if any(c.type.startswith("tetra") for c in a.cells) else 2
     for ba, bb in zip(a.cells, b.cells):

@@ -136,3 +136,71 @@ def test_curved_cell_found_and_kept():
     assert np.allclose(out[7], (moved[1] + moved[3]) / 2)
     assert np.allclose(out[8], (moved[3] + moved[2]) / 2)
     assert np.array_equal(out[[4, 5, 6]], pts[[4, 5, 6]])  # the curved cell's nodes
+
+
+def test_lagrange_basis_is_nodal_and_reproduces_quadratics():
+    """The closed-form basis against its definition: N_a at node b is delta_ab (P2 and
+    P3 triangles, P2 tetrahedron), the N_a sum to one, and sum_a q(x_a) N_a = q for a
+    polynomial q of the order (checked at random points, independently of the nodes'
+    order)."""
+    rng = np.random.default_rng(0)
+    for d, p in ((2, 2), (2, 3), (3, 2)):
+        alpha = np.array([a for a in np.ndindex(*(p + 1,) * (d + 1)) if sum(a) == p])
+        nodes = alpha / p  # barycentric coordinates of the nodes
+        n = len(alpha)
+        at_nodes = highorder.lagrange(np.broadcast_to(alpha, (n, n, d + 1)), nodes, p)
+        assert np.allclose(at_nodes, np.eye(n), atol=1e-13)
+        lam = rng.dirichlet(np.ones(d + 1), 50)
+        basis = highorder.lagrange(np.broadcast_to(alpha, (50, n, d + 1)), lam, p)
+        assert np.allclose(basis.sum(axis=1), 1.0)
+
+        def q(b, p=p):
+            return b[..., 0] ** p + 2.0 * b[..., 1] * b[..., -1] ** (p - 1)
+
+        assert np.allclose(basis @ q(nodes), q(lam), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["gmsh41_p2_materials", "gmsh41_p3_materials"])
+def test_adapted_high_order_stays_on_the_curve(battery_cases, tmp_path, name):
+    """A gmsh disk-in-square of order 2 and 3 (the interface a circle of radius 0.25,
+    gmsh's nodes on it) adapted to about five times its vertices: the output of the
+    same order, every node of the interface's line elements within the order's
+    interpolation error of the circle (the straight chords of the new edges would be
+    off by ~1e-3), gmsh reading it with no element below a scaled Jacobian of 0.5."""
+    import gmsh
+
+    case = battery_cases[name]
+    out = tmp_path / "out.msh"
+    r = CliRunner().invoke(cli, ["adapt", str(case.path), "--metric", "iso", "-N", "1000",
+                                 "-o", str(out), "-q"])  # fmt: skip
+    assert r.exit_code == 0, r.stderr
+    with contextlib.redirect_stdout(io.StringIO()):
+        a, b = meshio.read(case.path), meshio.read(out)
+    assert {c.type for c in b.cells} == {c.type for c in a.cells}
+    lines = np.concatenate([c.data for c in b.cells if c.type.startswith("line")])
+    x = b.points[np.unique(lines), :2]
+    r_off = np.abs(np.linalg.norm(x - 0.5, axis=1) - 0.25)
+    on = r_off < 0.01  # the interface (the outer square's lines are far from it)
+    assert on.sum() > 3 * sum(len(c.data) for c in a.cells if c.type.startswith("line"))
+    assert r_off[on].max() < 5e-5
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(out))
+        for t in gmsh.model.mesh.getElementTypes():
+            if gmsh.model.mesh.getElementProperties(t)[1] == 2:
+                tags, _ = gmsh.model.mesh.getElementsByType(t)
+                assert gmsh.model.mesh.getElementQualities(tags, "minSJ").min() > 0.5
+    finally:
+        gmsh.finalize()
+
+
+def test_adapted_p2_solves_as_accurately_per_node(battery_cases, tmp_path):
+    """The P2 solution on the adapted P2 disk-in-square (scikit-fem reads it): its L2
+    error below the input's, with more nodes (the mesh is finer)."""
+    case = battery_cases["gmsh41_p2_materials"]
+    out = tmp_path / "out.msh"
+    r = CliRunner().invoke(cli, ["adapt", str(case.path), "--metric", "iso", "-N", "800",
+                                 "-o", str(out), "-q"])  # fmt: skip
+    assert r.exit_code == 0, r.stderr
+    assert p2_error(out, 2) < 0.5 * p2_error(case.path, 2)

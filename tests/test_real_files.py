@@ -325,3 +325,86 @@ def test_medit_corners_and_required_vertices_kept(tmp_path):
 
     assert {k: v.tolist() for k, v in _medit_sections(out).items()} == {
         "Corners": [1, 2], "RequiredVertices": req_v.tolist()}  # fmt: skip
+
+
+def _gmsh_with_views(path, binary: bool, version: float):
+    """A gmsh square with a node field u = x + 2y and an element field material (7 on
+    the left half, 9 on the right), written by gmsh itself: the mesh, then its views
+    appended ($NodeData, $ElementData)."""
+    import gmsh
+
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("views")
+        gmsh.model.occ.addRectangle(0, 0, 0, 1, 1)
+        gmsh.model.occ.synchronize()
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 0.15)
+        gmsh.model.mesh.generate(2)
+        gmsh.option.setNumber("Mesh.MshFileVersion", version)
+        gmsh.option.setNumber("Mesh.Binary", int(binary))
+        gmsh.option.setNumber("PostProcessing.SaveMesh", 0)
+        gmsh.write(str(path))
+        tags, x, _ = gmsh.model.mesh.getNodes()
+        x = x.reshape(-1, 3)
+        u = gmsh.view.add("u")
+        gmsh.view.addModelData(u, 0, "views", "NodeData", tags, (x[:, 0] + 2 * x[:, 1])[:, None])
+        etypes, etags, enodes = gmsh.model.mesh.getElements(2)
+        et = etags[0]
+        order = np.argsort(tags)
+        cen = x[order[np.searchsorted(tags[order], enodes[0])].reshape(-1, 3)].mean(axis=1)
+        mat = gmsh.view.add("material")
+        gmsh.view.addModelData(mat, 0, "views", "ElementData", et,
+                               np.where(cen[:, 0] < 0.5, 7.0, 9.0)[:, None])  # fmt: skip
+        gmsh.view.write(u, str(path), append=True)
+        gmsh.view.write(mat, str(path), append=True)
+    finally:
+        gmsh.finalize()
+
+
+@pytest.mark.parametrize(("binary", "version"), [(False, 4.1), (True, 4.1), (False, 2.2),
+                                                  (True, 2.2)])  # fmt: skip
+def test_gmsh_node_and_element_data_reach_every_output(tmp_path, binary, version):
+    """gmsh's $NodeData and $ElementData: as point and cell data in a .vtu (their
+    values at their nodes and elements); through adapt, a .msh whose fields gmsh reads
+    at the new nodes (u exact: it is linear) and elements (each its parent's value)."""
+    import gmsh
+
+    src = tmp_path / "views.msh"
+    _gmsh_with_views(src, binary, version)
+    vtu = tmp_path / "out.vtu"
+    r = CliRunner().invoke(cli, ["smooth", str(src), "-n", "0", "-o", str(vtu), "-q"])
+    assert r.exit_code == 0, r.stderr
+    m = meshio.read(vtu)
+    assert np.allclose(m.point_data["u"], m.points[:, 0] + 2 * m.points[:, 1], atol=1e-12)
+    tri = [i for i, b in enumerate(m.cells) if b.type == "triangle"]
+    for i in tri:
+        cen = m.points[m.cells[i].data].mean(axis=1)
+        assert np.array_equal(m.cell_data["material"][i], np.where(cen[:, 0] < 0.5, 7.0, 9.0))
+    out = tmp_path / "adapted.msh"
+    r = CliRunner().invoke(cli, ["adapt", str(src), "--metric", "iso", "-N", "300", "-o",
+                                 str(out), "-q"])  # fmt: skip
+    assert r.exit_code == 0, r.stderr
+    assert "left out" not in r.stderr
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(out))
+        views = {gmsh.view.getName(v) if hasattr(gmsh.view, "getName") else
+                 gmsh.option.getString(f"View[{gmsh.view.getIndex(v)}].Name"): v
+                 for v in gmsh.view.getTags()}  # fmt: skip
+        assert set(views) == {"u", "material"}
+        kind, tags, data, _, _ = gmsh.view.getModelData(views["u"], 0)
+        assert kind == "NodeData"
+        ntags, x, _ = gmsh.model.mesh.getNodes()
+        assert len(tags) == len(ntags) > 250
+        order = np.argsort(ntags)
+        x = x.reshape(-1, 3)[order[np.searchsorted(ntags[order], tags)]]
+        assert np.allclose(np.concatenate(data), x[:, 0] + 2 * x[:, 1], atol=1e-12)
+        kind, etags, edata, _, _ = gmsh.view.getModelData(views["material"], 0)
+        assert kind == "ElementData"
+        assert set(np.unique(np.concatenate(edata))) == {7.0, 9.0}
+        types, all_tags, _ = gmsh.model.mesh.getElements(2)
+        assert sorted(etags) == sorted(all_tags[0])  # every triangle, none else
+    finally:
+        gmsh.finalize()
