@@ -390,11 +390,6 @@ def adapt(
         if on_target and (n_split + n_coll <= QUIET * n_now or stalled):
             stop = "converged"
             break
-    if stop == "cycles":
-        if error is not None:
-            detail = f"error {records[-1].error:.4g} (target {error:.4g})"
-        else:
-            detail = f"{records[-1].vertices} vertices (target {vertices})"
     if stop != "callback":
         t0 = time.perf_counter()
         slivers = extensions.SliverStage() if dim == 3 else None
@@ -432,6 +427,16 @@ def adapt(
                                time.perf_counter() - t0, "final", err))  # fmt: skip
         if callback is not None:
             callback(records[-1])
+    last = records[-1]  # after the closing stage, whose clean-up may remove vertices
+    if stop == "cycles":
+        if error is not None:
+            detail = f"error {last.error:.4g} (target {error:.4g})"
+        else:
+            detail = f"{last.vertices} vertices (target {vertices})"
+    elif stop == "converged" and error is None and abs(last.vertices - goal) > (
+        COUNT_TOLERANCE * goal
+    ):
+        detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
     out = _output(mesh, wm)
     info = {
         "smoother": sm.name,
@@ -744,7 +749,7 @@ def _skeleton(mesh: Mesh) -> Mesh:
     """A higher-order mesh without its cells' other nodes (the first-order skeleton
     adaptation works on; ``point_origin`` keeps the source's numbering), else ``mesh``."""
     ho = _high_order(mesh)
-    if ho is None:
+    if ho is None or mesh.point_origin is not None:  # an adapted mesh is its skeleton
         return mesh
     keep = np.ones(len(mesh.points), dtype=bool)
     keep[ho.nodes[ho.used]] = False

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .simplex import signed_volumes
+
 #: a node further than this fraction of its cell's size from its lattice point makes the
 #: cell curved
 CURVED_TOLERANCE = 1e-8
@@ -67,10 +69,9 @@ def analyse(points: np.ndarray, cells: np.ndarray, extra: np.ndarray, used: np.n
     """``cells`` (M, d+1) vertices, ``extra`` (M, k) other nodes (``used`` marks real
     ones), ``order`` (M,) each cell's order; ``points`` (N, d)."""
     x = points[cells]  # (M, d+1, d)
-    a = (x[:, 1:] - x[:, :1]).transpose(0, 2, 1)  # (M, d, d): columns x_j - x_0
-    y = points[np.where(used, extra, cells[:, :1])] - x[:, :1]  # (M, k, d)
-    lam_rest = np.linalg.solve(a[:, None], y[..., None])[..., 0]  # (M, k, d)
-    lam = np.concatenate([1 - lam_rest.sum(axis=2, keepdims=True), lam_rest], axis=2)
+    m, k = extra.shape
+    y = points[np.where(used, extra, cells[:, :1])]  # (M, k, d)
+    lam = _bary(y.reshape(m * k, -1), np.repeat(x, k, axis=0)).reshape(m, k, -1)
     p = order[:, None, None].astype(np.float64)
     snapped = np.round(lam * p) / p
     snapped[~used] = 0.0
@@ -219,7 +220,7 @@ def rebuild(
                                pts[new_v], pts[new_v])  # fmt: skip
         trial = pts.copy()
         trial[new_v] = target
-        flipped = np.sign(_volumes(trial, cells)) != np.sign(_volumes(pts, cells))
+        flipped = np.sign(signed_volumes(trial, cells)) != np.sign(signed_volumes(pts, cells))
         bad = np.zeros(len(pts), dtype=bool)
         bad[cells[flipped].ravel()] = True
         moved = new_v[good & ~bad[new_v]]
@@ -289,11 +290,6 @@ def _node_keys(vertex_ids: np.ndarray, alphas: np.ndarray, orders: np.ndarray) -
 def _complete_count(p, d: int):
     """Nodes of the complete order-p Lagrange simplex of dimension d."""
     return (p + 1) * (p + 2) // 2 if d == 2 else (p + 1) * (p + 2) * (p + 3) // 6
-
-
-def _volumes(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    x = points[cells]
-    return np.linalg.det(x[:, 1:] - x[:, :1])
 
 
 def _on_map(ho: HighOrder, src_points, src_cells, which, parents, x, fallback):

@@ -299,7 +299,7 @@ def from_meshio(
     lines = None
     if src.line_rows is not None:
         lr = src.line_rows
-        lines = np.concatenate([_integer_array(m.cells[i].data)[lr[lr[:, 0] == i, 1]]
+        lines = np.concatenate([_integer_array(m.cells[i].data)[lr[lr[:, 0] == i, 1], :2]
                                 for i in np.unique(lr[:, 0])])  # fmt: skip
     try:
         mesh = Mesh(pts, cells, labels, pinned, cons, src, keep_topology=keep,
@@ -386,9 +386,12 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: msh.MshFile | None, materi
             )
         extra = pts[:, 2:].copy()
         pts = pts[:, :2]
-    labels, materials, notes = _labels(m, blocks, len(cells), material, where)
+    # gmsh's data sections are fields (a solution, an indicator), never materials unless
+    # named by --material
+    fields = {ds.name for ds in msh.data_sections(gmsh)} if gmsh is not None else set()
+    labels, materials, notes = _labels(m, blocks, len(cells), material, where, fields)
     pinned = np.zeros(len(pts), dtype=bool)
-    constrained, facet_rows, lines, line_rows = [], [], [], []
+    constrained, facet_rows, line_rows = [], [], []
     for i, b in enumerate(m.cells):
         if i in blocks:
             continue
@@ -411,9 +414,9 @@ def _extract(m: meshio.Mesh, path: Path | None, gmsh: msh.MshFile | None, materi
             pinned[data[~face].ravel()] = True
         else:
             pinned[data.ravel()] = True
-            if fam == 1 and d == 3 and b.type == "line":
-                # curves of a tetrahedral mesh: split with their edge by adaptation
-                lines.append(data)
+            if fam == 1 and d == 3:
+                # curves of a tetrahedral mesh (any order): split with their edge by
+                # adaptation, their other nodes made anew
                 line_rows.append(np.c_[np.full(len(valid), i), valid])
     medit = _medit_sections(path) if path is not None else {}
     for name in MEDIT_KEPT["vertex"]:  # MMG's corners and required vertices stay
@@ -539,9 +542,11 @@ def read_raw(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _labels(
-    m: meshio.Mesh, blocks: tuple[int, ...], ncells: int, material: str | None, where: str
-) -> tuple[np.ndarray, tuple[str, ...], tuple[str, ...]]:
-    """Material labels (0..L-1 per cell), the cell data names they come from, and notes."""
+    m: meshio.Mesh, blocks: tuple[int, ...], ncells: int, material: str | None, where: str,
+    fields: set[str] = frozenset(),  # type: ignore[assignment]
+) -> tuple[np.ndarray, tuple[str, ...], tuple[str, ...]]:  # fmt: skip
+    """Material labels (0..L-1 per cell), the cell data names they come from, and notes;
+    cell data named in ``fields`` are no materials unless ``material`` names them."""
     notes: tuple[str, ...] = ()
     if material is not None:
         if material not in m.cell_data:
@@ -550,7 +555,7 @@ def _labels(
                             f"is: {have})")  # fmt: skip
         names = [material]
     else:
-        names = [k for k in m.cell_data if is_material_name(k)]
+        names = [k for k in m.cell_data if is_material_name(k) and k not in fields]
     cols, used = [], []
     for name in names:
         arrays = m.cell_data[name]
@@ -953,6 +958,7 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
             renodes = mesh.point_origin is not None
             g = msh.with_new_nodes(src.gmsh, len(m.points)) if renodes else src.gmsh
             blocks = _gmsh_blocks(g, m, rows, renodes)
+            msh.place_nodes(g, blocks)
             fresh = _gmsh_data(src.gmsh, g, m, blocks)
         else:
             try:
@@ -969,7 +975,7 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
         write_atomic(p, writer)
         if dropped:
             notes.append(f"the gmsh sections {', '.join(dropped)} no longer fit the changed "
-                         "elements and were left out")  # fmt: skip
+                         "nodes or elements and were left out")  # fmt: skip
         return notes
     if fmt == "su2":
         m = _su2_cells(m)

@@ -129,6 +129,10 @@ class MshFile:
     partitioned: bool = False
     #: the nodes are no longer the file's (``with_new_nodes``)
     new_nodes: bool = False
+    #: ``data_sections`` once parsed
+    fields: list[DataSection] | None = field(default=None, repr=False)
+    #: 4.1 with new nodes: the points in the order of $Nodes (``place_nodes``)
+    node_order: np.ndarray | None = field(default=None, repr=False)
 
 
 #: sections that name nodes, which no longer fit once the nodes are new
@@ -144,8 +148,34 @@ def with_new_nodes(msh: MshFile, n: int) -> MshFile:
     return MshFile(
         msh.version, msh.binary, np.full((n, 3), np.nan), np.arange(1, n + 1, dtype=np.int64),
         [(top, entity, 0, n, None)], msh.blocks, msh.sections, msh.physicals, msh.partitioned,
-        new_nodes=True,
+        new_nodes=True, fields=data_sections(msh),
     )  # fmt: skip
+
+
+def place_nodes(msh: MshFile, blocks: list[Block]) -> None:
+    """Put each new node of a 4.1 file on the entity of lowest dimension whose elements
+    hold it (a surface's nodes on the surface, a curve's on the curve, as gmsh does), so
+    ``getNodes(dim, tag)`` finds them; nodes in no element go on the first entity of the
+    highest dimension. Sets ``node_blocks`` and ``node_order``."""
+    if msh.version != "4.1" or not msh.new_nodes:
+        return
+    n = len(msh.node_tags)
+    top, first = msh.node_blocks[0][:2] if msh.node_blocks else (3, 1)
+    dim = np.full(n, 4, dtype=np.int64)
+    ent = np.full(n, first, dtype=np.int64)
+    for b in sorted(blocks, key=lambda b: b.dim):
+        nodes = np.unique(b.nodes)
+        nodes = nodes[dim[nodes] > b.dim]
+        dim[nodes], ent[nodes] = b.dim, b.entity
+    dim[dim == 4] = top
+    order = np.lexsort((np.arange(n), ent, dim))
+    key = np.c_[dim[order], ent[order]]
+    cut = np.flatnonzero(np.any(key[1:] != key[:-1], axis=1)) + 1
+    starts = np.r_[0, cut]
+    counts = np.diff(np.r_[starts, n])
+    msh.node_blocks = [(int(key[s, 0]), int(key[s, 1]), 0, int(k), None)
+                       for s, k in zip(starts, counts)]  # fmt: skip
+    msh.node_order = order
 
 
 def sniff(path: Path) -> tuple[str, bool] | None:
@@ -509,23 +539,23 @@ def _data_section(kind: str, body: bytes, binary: bool) -> DataSection:
 def data_sections(msh: MshFile) -> list[DataSection]:
     """The file's $NodeData and $ElementData fields, the last time step of each name
     (a section that cannot be parsed is left out: it stays in the file as it is)."""
+    if msh.fields is not None:
+        return msh.fields
     last: dict[tuple[str, str], DataSection] = {}
     for name, body in msh.sections:
-        if name in ("NodeData", "ElementData") and body is not None:
-            try:
-                ds = _data_section(name, body, msh.binary)
-            except (ValueError, IndexError):
-                continue
+        ds = _parsed(name, body, msh.binary)
+        if ds is not None:
             last[(name, ds.name)] = ds
-    return list(last.values())
+    msh.fields = list(last.values())
+    return msh.fields
 
 
-def _data_key(name: str, body: bytes | None, binary: bool) -> tuple[str, str] | None:
-    """(kind, field name) of a data section, None for any other or unparsable one."""
+def _parsed(name: str, body: bytes | None, binary: bool) -> DataSection | None:
+    """A data section parsed, None for any other section or one that cannot be."""
     if name not in ("NodeData", "ElementData") or body is None:
         return None
     try:
-        return name, _data_section(name, body, binary).name
+        return _data_section(name, body, binary)
     except (ValueError, IndexError):
         return None
 
@@ -574,8 +604,9 @@ def write(
         elif (renumbered and name in ("ElementData", "ElementNodeData", "GhostElements")) or (
             msh.new_nodes and name in NODE_SECTIONS
         ):
-            key = _data_key(name, body, msh.binary)
-            if key not in fresh or _data_section(name, body, msh.binary).step != last[key].step:
+            ds = _parsed(name, body, msh.binary)
+            key = None if ds is None else (ds.kind, ds.name)
+            if ds is None or key not in fresh or ds.step != last[key].step:
                 dropped.append(name)
                 continue
             body = data_body(fresh[key], msh.binary)
@@ -607,6 +638,8 @@ def _nodes22(msh: MshFile, points: np.ndarray) -> bytes:
 
 def _nodes41(msh: MshFile, points: np.ndarray) -> bytes:
     tags = msh.node_tags
+    if msh.node_order is not None:
+        tags, points = tags[msh.node_order], points[msh.node_order]
     n = len(tags)
     out = _io.BytesIO()
     head = [len(msh.node_blocks), n, int(tags.min()) if n else 0, int(tags.max()) if n else 0]

@@ -425,18 +425,47 @@ class WorkingMesh:
         )  # fmt: skip
         if n:
             self.adopt(arrays, int(m), made)
+        else:
+            self._guard_lines(False)
         return int(n)
 
     def _adopt(self, arrays: tuple[np.ndarray, ...], m: int) -> None:
         """Take the (possibly reallocated) cell arrays a compiled operation returned."""
         self._cells, self._nbr, self._cons, self._origin = arrays
         self.m = m
+        self._guard_lines(False)
 
     def capacity(self) -> tuple[np.ndarray, ...]:
         """(cells, nbr, cons, origin) with their spare rows, for compiled operations that
-        add cells (``flips3d.flip``, ``odtmesh.slivers``); their results come back by
-        ``adopt``."""
+        add cells (``flips3d.flip``, ``shells``, ``odtmesh.slivers``); their results come
+        back by ``adopt``. While such an operation runs, the facets around a line
+        element's edge count as constrained, so no flip removes the edge."""
+        self._guard_lines(True)
         return (self._cells, self._nbr, self._cons, self._origin)
+
+    def _guard_lines(self, on: bool) -> None:
+        """Mark (``on``) every facet holding a line element's edge constrained, or give
+        the cells holding one their own constraints back."""
+        if not len(self.lines) or self.dim != 3:
+            return
+        n = len(self.points)
+        keys = np.unique(np.minimum(self.lines[:, 0], self.lines[:, 1]) * n
+                         + np.maximum(self.lines[:, 0], self.lines[:, 1]))  # fmt: skip
+        i, j = _local_pairs(4)
+        c = self.cells
+        k = np.minimum(c[:, i], c[:, j]) * n + np.maximum(c[:, i], c[:, j])  # (M, 6)
+        pos = np.minimum(np.searchsorted(keys, k), len(keys) - 1)
+        hit = keys[pos] == k
+        rows = np.flatnonzero(hit.any(axis=1))
+        if not on:
+            if len(rows):
+                self._cons[rows] = constrained_facets(self.cells, self.nbr, self.labels,
+                                                      self.facets, rows=rows)  # fmt: skip
+            return
+        for e in range(6):  # the two facets holding local edge (i, j) omit the others
+            others = [v for v in range(4) if v not in (i[e], j[e])]
+            at = np.flatnonzero(hit[:, e])
+            self._cons[at[:, None], others] = True
 
     def adopt(self, arrays: tuple[np.ndarray, ...], m: int, made: np.ndarray) -> None:
         """The cell arrays after a compiled operation, and the new edges it made (none

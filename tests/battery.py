@@ -219,7 +219,9 @@ def gmsh_clockwise(d: Path) -> list[Case]:
 
 def gmsh_boxes(d: Path) -> list[Case]:
     """Tetrahedra: a cube without physical groups (4.1 ASCII/binary, 2.2); a box minus a
-    sphere with two physical volumes... and its second-order version (tetra10)."""
+    sphere with two physical volumes... and its second-order version (tetra10); a cube
+    with a curve embedded in it, second order without physical groups (line3 on every
+    curve) and first order with a physical volume and curve."""
     out = []
     with _gmsh("cube") as gmsh:
         gmsh.model.occ.addBox(0, 0, 0, 1, 1, 1)
@@ -247,6 +249,25 @@ def gmsh_boxes(d: Path) -> list[Case]:
         p = d / "gmsh41_box_minus_sphere_p2.msh"
         _write(gmsh, p)
         out.append(Case(p.stem, p, dim=3, high_order=True))
+    with _gmsh("wire") as gmsh:  # a curve embedded in a volume; and gmsh's default P2
+        gmsh.model.occ.addBox(0, 0, 0, 1, 1, 1)
+        a = gmsh.model.occ.addPoint(0.2, 0.5, 0.5)
+        b = gmsh.model.occ.addPoint(0.8, 0.5, 0.5)
+        wire = gmsh.model.occ.addLine(a, b)
+        gmsh.model.occ.synchronize()
+        gmsh.model.mesh.embed(1, [wire], 3, 1)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 0.3)
+        gmsh.model.mesh.generate(3)
+        gmsh.model.mesh.setOrder(2)
+        p = d / "gmsh41_cube_wire_p2_nophys.msh"
+        _write(gmsh, p)
+        out.append(Case(p.stem, p, dim=3, high_order=True))
+        gmsh.model.mesh.setOrder(1)
+        gmsh.model.addPhysicalGroup(3, [1], 1, "solid")
+        gmsh.model.addPhysicalGroup(1, [wire], 2, "wire")
+        p = d / "gmsh41_cube_wire.msh"
+        _write(gmsh, p)
+        out.append(Case(p.stem, p, dim=3))
     with _gmsh("hex") as gmsh:
         gmsh.model.occ.addBox(0, 0, 0, 1, 1, 1)
         gmsh.model.occ.synchronize()
@@ -530,7 +551,8 @@ def names() -> list[str]:
         "gmsh41_quads_only", "gmsh41_embedded_hole", "gmsh22_embedded_hole",
         "gmsh41_partitioned", "gmsh22_partitioned", "gmsh41_clockwise", "gmsh41_cube",
         "gmsh41b_cube", "gmsh22_cube", "gmsh41_box_minus_sphere",
-        "gmsh41_box_minus_sphere_p2", "gmsh41_hexahedra", "gmsh41_sphere_surface",
+        "gmsh41_box_minus_sphere_p2", "gmsh41_cube_wire_p2_nophys", "gmsh41_cube_wire",
+        "gmsh41_hexahedra", "gmsh41_sphere_surface",
         "triangle_quality", "triangle_regions_hole", "scipy_jagged", "scipy_cube",
         *("meshio2d" + s for s in MESHIO_2D),
         "meshio2d_uint64", "meshio2d_cell_ids",

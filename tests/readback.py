@@ -138,9 +138,13 @@ def signed_measure(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", np.cross(u, v), w) / 6
 
 
-def faces_of(cells: np.ndarray) -> set[tuple[int, ...]]:
-    """The facets of simplices, as sorted vertex tuples."""
+def faces_of(cells: np.ndarray, size: int | None = None) -> set[tuple[int, ...]]:
+    """The sub-simplices of ``size`` vertices (default: the facets) of simplices, as
+    sorted vertex tuples."""
+    from itertools import combinations
+
     c = np.asarray(cells, dtype=np.int64)
     k = c.shape[1]
-    f = np.sort(np.concatenate([np.delete(c, j, axis=1) for j in range(k)]), axis=1)
-    return set(map(tuple, f.tolist()))
+    size = k - 1 if size is None else size
+    f = np.concatenate([c[:, list(s)] for s in combinations(range(k), size)])
+    return set(map(tuple, np.sort(f, axis=1).tolist()))

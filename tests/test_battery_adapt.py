@@ -5,12 +5,13 @@ then read back as users' tools read it and compared with its input (tests/readba
 Checked for each: exit status 0 and no internal error, or a one-line refusal naming what
 is out of scope and no output; the output reads back with meshio (and opens in gmsh,
 with the input's physical groups and names, for .msh) with the input's cell types, cell
-data, point data and cell sets, integer connectivity, and about twice the vertices
-(iso; more than the input's for the layer); linear point data interpolated exactly at
-the new and the moved vertices; the boundary and interface
-elements (lines in 2D, triangles in 3D) are edges or faces of the adapted cells and
-cover what the input's covered, length for length and area for area, for every value of
-every tag; every simplex keeps its block's stored orientation.
+data, point data and cell sets, integer connectivity, twice the vertices within the
+promised tolerance when the run converged (else the summary names the count and the
+target); linear point data interpolated exactly at the new and the moved vertices; the
+boundary and interface elements (lines, and triangles in 3D) are edges or faces of the
+adapted cells and cover what the input's covered, length for length and area for area,
+for every value of every tag; every simplex keeps its block's stored orientation;
+higher-order files no more inverted elements than their input.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from readback import (
     signed_measure,
 )
 
+from odtmesh.adaptation import COUNT_TOLERANCE
 from odtmesh.cli import cli
 
 METRICS = {
@@ -79,7 +81,7 @@ def test_battery_adapt(cases, tmp_path, monkeypatch, name, metric):
     else:
         n_in = _vertices(a) if a is not None else gmsh_vertices(case.path)
     args = ["adapt", str(case.path), "--metric", METRICS[metric], "-N", str(2 * n_in),
-            "-o", str(out), "-q"]  # fmt: skip
+            "-o", str(out)]  # fmt: skip
     r = CliRunner().invoke(cli, args)
     assert "internal error" not in r.stderr, r.stderr
     if case.refuse:
@@ -103,12 +105,14 @@ def test_battery_adapt(cases, tmp_path, monkeypatch, name, metric):
     assert set(b.cell_sets) == set(a.cell_sets)
     for blk in b.cells:
         assert np.issubdtype(np.asarray(blk.data).dtype, np.integer), blk.type
-    # the count itself is test_adapt's (to COUNT_TOLERANCE on meshes made for it); on
-    # these small files the isotropic count lands near its target, the layer's above it
+    # the count: within COUNT_TOLERANCE when the summary says it converged, else the
+    # summary says it stopped after the cycles, with the count and the target
     n_out = _vertices(b)
-    if metric == "iso":
-        assert abs(n_out - 2 * n_in) <= 0.12 * 2 * n_in, (n_in, n_out)
+    said = " ".join(r.stderr.split())
+    if "stopped: converged" in said and "after the closing stage" not in said:
+        assert abs(n_out - 2 * n_in) <= COUNT_TOLERANCE * 2 * n_in, (n_in, n_out)
     else:
+        assert f"{n_out} vertices" in said and f"(target {2 * n_in})" in said, said[-300:]
         assert n_out > 1.5 * n_in, (n_in, n_out)
     _check_point_data(a, b)
     _check_boundary(a, b)
@@ -174,20 +178,14 @@ def _check_point_data(a, b) -> None:
 
 
 def _check_boundary(a, b) -> None:
-    """Boundary and interface elements: facets of the cells, the same measure per tag
-    (first-order elements: a higher-order one follows its curve as it is refined)."""
+    """Boundary and interface elements (lines and, in 3D, triangles): facets or edges of
+    the cells, the same measure per tag (first-order elements: a higher-order one
+    follows its curve as it is refined)."""
     kind = _simplex_type(a)
     d = SIMPLEX[kind]
-    facet = "triangle" if kind == "tetra" else "line"
 
     def corners(m, t, c):
         return [blk.data[:, :c] for blk in m.cells if blk.type.startswith(t)]
-
-    cells = np.concatenate(corners(b, kind, d + 1))
-    faces = faces_of(cells)
-    fa, fb = corners(a, facet, d), corners(b, facet, d)
-    if not fa:
-        return
 
     # an element that is no facet of the simplices (beside quadrangles) stays as it was
     def others(m, blocks, simplex_faces):
@@ -196,13 +194,20 @@ def _check_boundary(a, b) -> None:
         return sorted(tuple(np.round(np.sort(m.points[r], axis=0), 12).ravel()) for r in e[off])
 
     cells_a = np.concatenate(corners(a, kind, d + 1))
-    assert others(b, fb, faces) == others(a, fa, faces_of(cells_a)), "an element is no facet"
-    if _high_order(a):
-        return
-    ma, mb = element_measure_by_tag(a, facet), element_measure_by_tag(b, facet)
-    assert set(ma) == set(mb)
-    for key, v in ma.items():
-        assert abs(mb[key] - v) <= 1e-12 * max(1.0, ma[("", 0)]), (key, v, mb[key])
+    cells_b = np.concatenate(corners(b, kind, d + 1))
+    kinds = [("triangle", 3), ("line", 2)] if kind == "tetra" else [("line", 2)]
+    for facet, c in kinds:
+        fa, fb = corners(a, facet, c), corners(b, facet, c)
+        if not fa:
+            continue
+        faces_a, faces_b = faces_of(cells_a, c), faces_of(cells_b, c)
+        assert others(b, fb, faces_b) == others(a, fa, faces_a), f"a {facet} is no facet"
+        if _high_order(a):
+            continue
+        ma, mb = element_measure_by_tag(a, facet), element_measure_by_tag(b, facet)
+        assert set(ma) == set(mb)
+        for key, v in ma.items():
+            assert abs(mb[key] - v) <= 1e-12 * max(1.0, ma[("", 0)]), (facet, key, v, mb[key])
 
 
 def _check_orientation(a, b) -> None:
