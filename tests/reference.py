@@ -150,3 +150,23 @@ def smooth(points, cells, fixed, smoother, h, sweeps, swap=True):
             cells, _ = lawson(pts, cells, boundary, h)
         errs.append(error(pts, cells, h))
     return pts, cells, errs
+
+
+def l1_error(points, cells, f, k: int = 12) -> float:
+    """||f - f_I||_L1 of a function f (vectorised over (..., 2) points) on triangles, by
+    the centroid rule on the k^2 congruent sub-triangles of each (exact in the limit,
+    independent of odtmesh's quadratures)."""
+    x = np.asarray(points, dtype=float)[np.asarray(cells)][:, :, :2]
+    lam = []
+    for i in range(k):
+        for j in range(k - i):
+            lam.append(((i + 1 / 3) / k, (j + 1 / 3) / k))
+            if i + j < k - 1:
+                lam.append(((i + 2 / 3) / k, (j + 2 / 3) / k))
+    lam = np.array(lam)
+    bary = np.c_[1 - lam.sum(axis=1), lam]
+    q = np.einsum("qk,mkd->mqd", bary, x)
+    fi = np.einsum("qk,mk->mq", bary, f(x))
+    u, v = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
+    area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    return float((np.abs(fi - f(q)).mean(axis=1) * area).sum())

@@ -18,7 +18,7 @@ from scipy.spatial import Delaunay
 from test_working import grid_mesh
 
 import odtmesh
-from odtmesh.adaptation import CLEAN_ANGLE, _clean, _Target, adapt
+from odtmesh.adaptation import CLEAN_ANGLE, COUNT_TOLERANCE, _clean, _Target, adapt
 from odtmesh.cli import cli
 from odtmesh.geometry import triangle_angles
 from odtmesh.metrics import parse_metric
@@ -61,7 +61,7 @@ def test_isotropic_adaptation_lands_on_the_count_with_good_angles(tmp_path):
     mesh = odtmesh.read(SQUARE)
     res = adapt(mesh, "iso", vertices=2500)
     pts, cells = np.asarray(res.mesh.points), np.asarray(res.mesh.cells)
-    assert abs(len(pts) - 2500) <= 0.02 * 2500
+    assert abs(len(pts) - 2500) <= COUNT_TOLERANCE * 2500
     vol = signed_volumes(pts, cells)
     assert vol.min() > 0 and vol.sum() == pytest.approx(1.0, abs=1e-12)
     assert triangle_angles(pts, cells).min() >= 30.0
@@ -89,7 +89,7 @@ def test_an_anisotropic_layer_gets_its_vertices_in_the_layer():
     spec = "expr:exp(-((x-0.5)/0.02)^2) + 0.5*(x^2+y^2)"
     res = adapt(mesh, spec, vertices=1000)
     pts = np.asarray(res.mesh.points)
-    assert abs(len(pts) - 1000) <= 0.02 * 1000
+    assert abs(len(pts) - 1000) <= COUNT_TOLERANCE * 1000
     assert signed_volumes(pts, np.asarray(res.mesh.cells)).min() > 0
     near = np.abs(pts[:, 0] - 0.5) < 0.05  # a tenth of the square's width
     assert near.mean() > 0.3
@@ -123,7 +123,7 @@ def test_tetrahedra_are_adapted_within_the_cube():
     flat = odtmesh.Mesh(mesh.points, mesh.cells)  # one material
     res = adapt(flat, "iso", vertices=400, sweeps=1)
     pts, cells = np.asarray(res.mesh.points), np.asarray(res.mesh.cells)
-    assert abs(len(pts) - 400) <= 0.03 * 400
+    assert abs(len(pts) - 400) <= COUNT_TOLERANCE * 400
     vol = signed_volumes(pts, cells)
     assert vol.min() > 0 and vol.sum() == pytest.approx(1.0, abs=1e-12)
     assert ((pts >= -1e-15) & (pts <= 1 + 1e-15)).all()
@@ -139,7 +139,7 @@ def test_a_tetrahedral_layer_lands_on_the_count_without_running_away():
     res = adapt(flat, spec, vertices=800, sweeps=1, callback=seen.append)
     assert max(r.vertices for r in seen) <= 2 * 800
     pts, cells = np.asarray(res.mesh.points), np.asarray(res.mesh.cells)
-    assert abs(len(pts) - 800) <= 0.03 * 800
+    assert abs(len(pts) - 800) <= COUNT_TOLERANCE * 800
     vol = signed_volumes(pts, cells)
     assert vol.min() > 0 and vol.sum() == pytest.approx(1.0, abs=1e-12)
     # the layer, a fifth of the cube's width, holds twice its share of the vertices
@@ -274,7 +274,7 @@ def test_materials_interfaces_and_tags_are_kept(tmp_path):
     assert r.exit_code == 0, r.stderr
     assert src.read_bytes() == before
     a, b = odtmesh.read(src), odtmesh.read(out)
-    assert abs(len(b.points) - 2500) <= 0.02 * 2500
+    assert abs(len(b.points) - 2500) <= COUNT_TOLERANCE * 2500
     for lab in np.unique(a.labels):
         va = signed_volumes(a.points, a.cells)[a.labels == lab].sum()
         vb = signed_volumes(b.points, b.cells)[b.labels == lab].sum()
@@ -296,7 +296,7 @@ def test_materials_interfaces_and_tags_are_kept(tmp_path):
     # the physical curves were split with their tags: more lines, the same two tags
     assert len(lines(m_out, 20)) > len(lines(m_in, 20))
     assert len(lines(m_out, 10)) > len(lines(m_in, 10))
-    gmsh = pytest.importorskip("gmsh")
+    import gmsh
     gmsh.initialize()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
@@ -346,8 +346,17 @@ def test_point_and_cell_data_follow(tmp_path):
     assert np.array_equal(ids[kept], po[kept])
     assert np.isin(ids[new], np.arange(len(pts))).all()  # integer data: a source vertex's
     # region: cells keep their parent's (a label): the interface x = 0.5 is not straight
-    # in the input, but every cell lies on its material's side of the input's interface
-    assert set(np.unique(back.cell_data["region"][0])) == {1, 2}
+    # in the input, but every cell lies on its material's side of the input's interface:
+    # its centroid in an input cell of its region (located by matplotlib's trifinder)
+    from matplotlib.tri import Triangulation
+
+    region = back.cell_data["region"][0]
+    assert set(np.unique(region)) == {1, 2}
+    cen_out = p[back.cells_dict["triangle"]][:, :, :2].mean(axis=1)
+    finder = Triangulation(pts[:, 0], pts[:, 1], tri).get_trifinder()
+    inside = finder(cen_out[:, 0], cen_out[:, 1])
+    assert (inside >= 0).all()
+    assert np.array_equal(np.where(cen[:, 0] < 0.5, 1, 2)[inside], region)
     rows = list(csv.DictReader((tmp_path / "log.csv").read_text().splitlines()))
     assert rows[0]["cycle"] == "0" and rows[0]["stage"] == "input"
     assert rows[-1]["stage"] == "final" and int(rows[-1]["vertices"]) == len(p)

@@ -94,6 +94,14 @@ def test_battery_file(cases, tmp_path, name, mode):
     e_out, lo_out, m_out = _quality(out)
     assert e_out <= e_in * (1 + 1e-9)
     assert lo_out >= lo_in - 1e-9
+    # and it did its job: vertices moved and the error fell (a smoother that returns
+    # its input fails here)
+    pa, pb = np.asarray(m_in.points), np.asarray(m_out.points)
+    assert np.abs(pb - pa).max() > 1e-6 * np.ptp(pa, axis=0).max()
+    assert e_out < e_in * (1 - 1e-6)
+    if name not in MESHIO_CANNOT_READ:  # data at the vertices is kept as it was
+        for k, v in a.point_data.items():
+            assert np.array_equal(np.asarray(b.point_data[k]), np.asarray(v)), k
     # the stored orientation of each 2D cell is kept
     if case.dim == 2 and len(m_out.cells) == len(m_in.cells):
         pa, ta = read_raw(case.path)

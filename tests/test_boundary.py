@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import reference
 from click.testing import CliRunner
-from conftest import SAMPLES, paper_square
+from conftest import SAMPLES, midpoint_error, paper_square
 
 import odtmesh
-from odtmesh.boundary import curves, feature_edges
+from odtmesh.boundary import AREA_TOLERANCE, curves, feature_edges
 from odtmesh.cli import cli
 
 
@@ -63,27 +63,39 @@ def test_square_anisotropic_free_boundary():
     assert vertical(np.asarray(kept.mesh.points), boundary_vertices(m)) == before
 
 
-def test_transitions_by_hand():
-    """A boundary vertex whose closed star has its ODT point inside moves in; the domain
-    stays the same polygon; an interior vertex next to the boundary whose best place is
-    on it joins it. Checked against the star error computed here."""
-    from odtmesh.transitions import _lemma1, _odt_point
+def test_transition_odt_point_minimises_the_star_error():
+    """The point a transition moves a vertex to (``_odt_point``, eq. (16) on a closed
+    fan) against an independent value: the minimiser, by scipy, of the fan's
+    interpolation error of f = (y - x)^T h (y - x) / 2 computed here by the edge-midpoint
+    rule (exact for quadratics), and the fan's area by the shoelace formula."""
+    from scipy.optimize import minimize
+
+    from odtmesh.transitions import _odt_point
 
     h = np.diag([20.0, 2.0])
-    # the closed fan of a vertex x at the origin: its ODT point is the exact minimiser
     rng = np.random.default_rng(0)
     ang = np.sort(rng.uniform(0, 2 * np.pi, 7))
     ring = np.c_[np.cos(ang), np.sin(ang)] * rng.uniform(0.8, 1.2, (7, 1))
     p, q = ring, np.roll(ring, -1, axis=0)
     x = np.array([0.05, -0.02])
+
+    def f(z):
+        d = z - x
+        return 0.5 * np.einsum("...i,ij,...j->...", d, h, d)
+
+    def fan_error(y):
+        pts = np.vstack([y, ring])
+        cells = np.c_[np.zeros(7, int), np.arange(1, 8), np.roll(np.arange(1, 8), -1)]
+        return midpoint_error(pts, cells, f).sum()
+
+    best = minimize(fan_error, x, method="Nelder-Mead",
+                    options={"xatol": 1e-12, "fatol": 1e-16, "maxiter": 4000}).x  # fmt: skip
     y, area, _ = _odt_point(x, p, q, h)
-
-    def star_error(z):
-        return _lemma1(z, p, q, h)[1].sum()
-
-    g = np.array([(star_error(y + e) - star_error(y - e)) / 2e-6 for e in np.eye(2) * 1e-6])
-    assert np.abs(g).max() < 1e-8
-    assert abs(area - _lemma1(y, p, q, h)[0].sum()) < 1e-14
+    assert np.linalg.norm(y - best) < 1e-7
+    shoelace = 0.5 * np.sum(
+        ring[:, 0] * np.roll(ring[:, 1], -1) - np.roll(ring[:, 0], -1) * ring[:, 1]
+    )
+    assert area == pytest.approx(shoelace, rel=1e-13)
 
 
 def test_two_materials_stay_on_their_polylines(tmp_path):
@@ -109,8 +121,8 @@ def test_two_materials_stay_on_their_polylines(tmp_path):
                 tot += 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]).sum()
         return tot
 
-    for tag in (1, 2):
-        assert abs(area(b, tag) / area(a, tag) - 1) < 0.005
+    for tag in (1, 2):  # the promised bound
+        assert abs(area(b, tag) / area(a, tag) - 1) <= AREA_TOLERANCE
     # every output triangle has the tag of the input material its centroid lies in
     ta = np.concatenate([blk.data for blk in a.cells if blk.type == "triangle"])
     pa = np.concatenate(

@@ -73,7 +73,8 @@ def test_gmsh41_two_materials_keeps_tags_and_edges(two, tmp_path):
 
 
 def test_gmsh_output_opens_in_gmsh(two, tmp_path):
-    gmsh = pytest.importorskip("gmsh")
+    import gmsh
+
     out = tmp_path / "out.msh"
     smooth_cli(two, "-o", out)
     gmsh.initialize()
@@ -107,7 +108,8 @@ def test_vtu_to_msh_is_gmsh_not_ansys(tmp_path):
     out = tmp_path / "sq.msh"
     smooth_cli(SAMPLES / "square.vtu", "-o", out)
     assert out.read_text().startswith("$MeshFormat\n4.1")
-    gmsh = pytest.importorskip("gmsh")
+    import gmsh
+
     gmsh.initialize()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
@@ -140,7 +142,30 @@ def test_point_data_cell_data_sets_extra_points_and_blocks_survive(tmp_path):
     assert [c.type for c in b.cells] == ["line", "triangle", "vertex"]
     assert np.array_equal(b.cells[0].data, lines) and np.array_equal(b.cells[2].data, [[3]])
     assert np.array_equal(b.cell_data["q"][1], m.cell_data["q"][1])
+    assert np.array_equal(b.cell_data["q"][0], [1.0, 2.0]) and b.cell_data["q"][2] == [7.0]
+    assert np.array_equal(b.point_data["vec"], np.ones((n + 1, 3)))  # a vector field
+    # meshio's VTU holds a cell set as cell data (-1 off the set): kept as it was read
+    a = meshio.read(src)
+    for got, want in zip(b.cell_data["left"], a.cell_data["left"]):
+        assert np.array_equal(got, want)
     assert not np.array_equal(b.points[:n, :2], pts)
+
+
+def test_cell_and_point_sets_survive_where_the_format_holds_them(tmp_path):
+    """Abaqus holds element and node sets (ELSET, NSET): both come back as they were,
+    and the points of the triangles moved."""
+    pts, cells = paper_square(2, per_side=8, interior=40)
+    m = meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)],
+                    cell_sets={"left": [np.flatnonzero(pts[cells].mean(axis=1)[:, 0] < 0.5)]},
+                    point_sets={"corner": np.array([0, 1])})  # fmt: skip
+    src = tmp_path / "in.inp"
+    meshio.write(src, m)
+    out = tmp_path / "out.inp"
+    smooth_cli(src, "-o", out)
+    a, b = meshio.read(src), meshio.read(out)
+    assert np.array_equal(b.cell_sets["left"][0], a.cell_sets["left"][0])
+    assert np.array_equal(b.point_sets["corner"], a.point_sets["corner"])
+    assert not np.allclose(b.points, a.points)
 
 
 def test_cell_data_follows_cells_through_flips(tmp_path):

@@ -3,6 +3,7 @@ clear errors for cut or inconsistent files."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -186,6 +187,26 @@ def test_every_command_reads_a_raw_vtu_file(tmp_path):
     r = CliRunner().invoke(cli, ["smooth", str(raw), "-n", "2", "-q", "-o", str(out)])
     assert r.exit_code == 0, r.output
     assert np.array_equal(meshio_read(out).point_data["t"], sample.point_data["t"])
+    # and the other commands, each on what it read
+    r = CliRunner().invoke(cli, ["quality", str(raw), "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["vertices"] == len(sample.points)
+    adapted = tmp_path / "adapted.vtu"
+    r = CliRunner().invoke(cli, ["adapt", str(raw), "--metric", "iso", "-N", "600", "-q",
+                                 "-o", str(adapted)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert abs(len(meshio_read(adapted).points) - 600) <= 0.015 * 600
+    index = tmp_path / "parts.pvtu"
+    r = CliRunner().invoke(cli, ["partition", str(raw), "-n", "2", "-q", "-o", str(index)])
+    assert r.exit_code == 0, r.output
+    whole, _ = partition.read_pvtu(index)
+    assert len(whole.points) == len(sample.points)
+    png = tmp_path / "m.png"
+    r = CliRunner().invoke(cli, ["plot", str(raw), "-o", str(png)])
+    assert r.exit_code == 0, r.output
+    from matplotlib.image import imread
+
+    assert imread(png).shape[0] > 100  # a picture, read back
     data = raw.read_bytes()
     raw.write_bytes(data[: len(data) - 100])
     r = CliRunner().invoke(cli, ["smooth", str(raw), "-n", "2", "-o", str(out)])

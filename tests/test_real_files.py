@@ -4,12 +4,14 @@ files, and the angle guard measured in the metric of f."""
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 
 import meshio
 import numpy as np
 import pytest
+import reference
 from battery import gmsh_partitioned, gmsh_square, gmsh_two_materials, scipy_meshes
 from click.testing import CliRunner
 from conftest import write_sol
@@ -207,8 +209,12 @@ def test_mmg_sol_sizes_and_tensors(tmp_path):
     assert smooth(p, "-o", a, "--metric", "field:" + str(tmp_path / "m.sol"), "-q").exit_code == 0
     assert smooth(p, "-o", b, "--metric", "quad:20,0,2", "-q").exit_code == 0
     assert np.array_equal(meshio.read(a).points, meshio.read(b).points)
-    r = CliRunner().invoke(cli, ["quality", str(p), "--metric", "field:" + str(tmp_path / "m.sol")])
+    r = CliRunner().invoke(cli, ["quality", str(p), "--metric", "field:" + str(tmp_path / "m.sol"),
+                                 "--json"])  # fmt: skip
     assert r.exit_code == 0, r.stderr
+    q = CliRunner().invoke(cli, ["quality", str(p), "--metric", "quad:20,0,2", "--json"])
+    got, want = json.loads(r.stdout)["error"], json.loads(q.stdout)["error"]
+    assert got["1"] == pytest.approx(want["1"], rel=1e-12)
 
 
 def test_quality_with_a_field_metric_uses_p1_by_default(tmp_path):
@@ -218,7 +224,11 @@ def test_quality_with_a_field_metric_uses_p1_by_default(tmp_path):
     meshio.write(p, m)
     r = CliRunner().invoke(cli, ["quality", str(p), "--metric", "field:f", "--json"])
     assert r.exit_code == 0, r.stderr
-    assert '"1"' in r.stdout
+    report = json.loads(r.stdout)
+    assert set(report["error"]) == {"1"}  # p = 1 only: the recovered f is piecewise linear
+    # f is quadratic: its recovered Hessian diag(2, 6) is exact, and so is Lemma 1's error
+    want = reference.error(m.points[:, :2], m.cells_dict["triangle"], np.diag([2.0, 6.0]))
+    assert report["error"]["1"] == pytest.approx(want, rel=1e-9)
 
 
 def test_tri_max_cos_is_the_angle_in_the_metric():
@@ -329,8 +339,8 @@ def test_medit_corners_and_required_vertices_kept(tmp_path):
 
 def _gmsh_with_views(path, binary: bool, version: float):
     """A gmsh square with a node field u = x + 2y and an element field material (7 on
-    the left half, 9 on the right), written by gmsh itself: the mesh, then its views
-    appended ($NodeData, $ElementData)."""
+    the left half, 9 on the right), written by gmsh itself: the mesh (also copied to
+    <stem>_plain.msh), then its views appended ($NodeData, $ElementData)."""
     import gmsh
 
     gmsh.initialize(["-noenv"], readConfigFiles=False)
@@ -345,6 +355,7 @@ def _gmsh_with_views(path, binary: bool, version: float):
         gmsh.option.setNumber("Mesh.Binary", int(binary))
         gmsh.option.setNumber("PostProcessing.SaveMesh", 0)
         gmsh.write(str(path))
+        shutil.copy(path, path.with_name(path.stem + "_plain.msh"))  # the mesh alone
         tags, x, _ = gmsh.model.mesh.getNodes()
         x = x.reshape(-1, 3)
         u = gmsh.view.add("u")
@@ -408,3 +419,22 @@ def test_gmsh_node_and_element_data_reach_every_output(tmp_path, binary, version
         assert sorted(etags) == sorted(all_tags[0])  # every triangle, none else
     finally:
         gmsh.finalize()
+
+
+def test_gmsh_element_data_is_no_material(tmp_path):
+    """An $ElementData field (here named "material", with integer values) is a field,
+    not a material labelling: the file smooths exactly as the mesh without it; named by
+    --material it is one (its interface x = 0.5 then stays)."""
+    src = tmp_path / "views.msh"
+    _gmsh_with_views(src, False, 4.1)
+    plain = tmp_path / "views_plain.msh"
+    outs = {}
+    for name, path, extra in (("with", src, []), ("plain", plain, []),
+                              ("material", src, ["--material", "material"])):  # fmt: skip
+        out = tmp_path / f"{name}.msh"
+        r = CliRunner().invoke(cli, ["smooth", str(path), "-o", str(out), "-q", *extra])
+        assert r.exit_code == 0, r.stderr
+        outs[name] = odtmesh.read(out)
+    assert np.array_equal(np.asarray(outs["with"].points), np.asarray(outs["plain"].points))
+    assert not np.array_equal(np.asarray(outs["material"].points),
+                              np.asarray(outs["plain"].points))  # fmt: skip

@@ -79,7 +79,13 @@ def test_an_unregistered_name_is_a_usage_error(tmp_path):
     assert r.exit_code == 2 and "pairmean" in r.output
 
 
-def test_odt2_minimises_the_known_f_and_equals_odt1_for_a_quadratic():
+def test_odt2_equals_odt1_for_a_quadratic_and_differs_for_a_known_f():
+    """For a quadratic f the two steps are one (Theorem 2); for a known f odt2 takes its
+    own step, and both lower the true L1 error (by an independent quadrature) to under a
+    third of the input's. (Over two sweeps odt2 is not always lower than odt1: each of
+    its moves minimises the error of one star, not of the mesh.)"""
+    from reference import l1_error
+
     mesh = odtmesh.read(SAMPLES / "square.vtu")
     quad = "quad:20,0,2"
     a = odtmesh.smooth(mesh, "odt1", metric=quad, sweeps=2)
@@ -91,3 +97,12 @@ def test_odt2_minimises_the_known_f_and_equals_odt1_for_a_quadratic():
     e = odtmesh.smooth(mesh, "odt2", metric=expr, sweeps=2, line_search=True)
     assert not np.array_equal(c.mesh.points, d.mesh.points)
     assert np.array_equal(d.mesh.points, e.mesh.points)
+
+    def f(x):
+        return np.exp(-(((np.hypot(x[..., 0] - 0.5, x[..., 1] - 0.5) - 0.3) / 0.1) ** 2))
+
+    e0 = l1_error(mesh.points, mesh.cells, f)
+    for r in (c, d):
+        e1 = l1_error(r.mesh.points, r.mesh.cells, f)
+        assert e1 < e0 / 3
+        assert r.records[-1].error == pytest.approx(e1, rel=2e-3)  # the tool's own figure

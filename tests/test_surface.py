@@ -93,13 +93,11 @@ def test_gmsh_box_with_surface_triangles(tmp_path):
     """A gmsh volume mesh with a physical surface: --free-boundary moves the surface
     vertices within the box's faces and along its edges; the triangles stay the same
     faces of the tetrahedra."""
+    import gmsh
     import meshio
-    import pytest
     from click.testing import CliRunner
 
     from odtmesh.cli import cli
-
-    gmsh = pytest.importorskip("gmsh")
     path = tmp_path / "box.msh"
     gmsh.initialize(["-v", "0"])
     try:
