@@ -337,9 +337,10 @@ def adapt(
         # edges within it make up the difference (what kappa measures below is the count
         # before them: the scale then makes the next cycle's count of itself)
         forced = 0
-        if error is None and records[-1].in_band >= KAPPA_BAND:
+        short = error is None or records[-1].error > error  # an error target not yet met
+        if short and records[-1].in_band >= KAPPA_BAND:
             n_alive = int(wm.alive.sum())
-            off = goal - n_alive
+            off = int(round(goal)) - n_alive
             if abs(off) > COUNT_TOLERANCE / 2 * goal:
                 if off > 0:
                     h, fd, more, flips = _split_passes(
@@ -382,6 +383,8 @@ def adapt(
             kappa = measured
         if error is not None:
             goal = _count_for_error(n_now, err, error, dim)
+            if err > error:  # aim past the target, or a mesh near it stalls above it
+                goal *= 1.0 + COUNT_TOLERANCE
             on_target = err <= error
         else:
             on_target = abs(n_now - goal) <= COUNT_TOLERANCE * goal
@@ -433,8 +436,10 @@ def adapt(
             detail = f"error {last.error:.4g} (target {error:.4g})"
         else:
             detail = f"{last.vertices} vertices (target {vertices})"
-    elif stop == "converged" and error is None and abs(last.vertices - goal) > (
-        COUNT_TOLERANCE * goal
+    elif (
+        stop == "converged"
+        and error is None
+        and abs(last.vertices - goal) > (COUNT_TOLERANCE * goal)
     ):
         detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
     out = _output(mesh, wm)

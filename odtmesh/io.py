@@ -1125,7 +1125,8 @@ def write_atomic(path: Path, writer, text: str | None = None) -> None:
     at ``path`` last)."""
     parent = path.parent if str(path.parent) else Path(".")
     try:
-        tmpdir = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
+        # a short name of its own: the output's name may be as long as the system allows
+        tmpdir = Path(tempfile.mkdtemp(prefix=f".{path.name[:24]}.", suffix=".tmp", dir=parent))
     except OSError as exc:
         raise OutputError(f"cannot write '{path}': {exc.strerror or _one_line(exc)}") from None
     tmp = tmpdir / path.name
@@ -1336,15 +1337,18 @@ def _gmsh_from_meshio(m: meshio.Mesh) -> msh.MshFile:
     next_tag = {d: 1 + max([t for (dd, _, _), t in ents.items() if dd == d], default=0)
                 for d in range(4)}  # fmt: skip
     tag = 1
+    row_tags = []  # each block's element tags, row by row
     for i, (gtype, dim, uniq, inv) in enumerate(per_block):
         name = m.cells[i].type
         data = np.asarray(m.cells[i].data)
+        row_tags.append(np.zeros(len(data), dtype=np.int64))
         for j, (g, p) in enumerate(uniq):
             key = (dim, int(g), int(p))
             if key not in ents:
                 ents[key] = next_tag[dim]
                 next_tag[dim] += 1
             rows = np.flatnonzero(inv == j)
+            row_tags[i][rows] = np.arange(tag, tag + len(rows))
             nodes = data[rows]
             nodes = nodes[:, msh.TO_GMSH[name]] if name in msh.TO_GMSH else nodes
             out.blocks.append(
@@ -1364,7 +1368,28 @@ def _gmsh_from_meshio(m: meshio.Mesh) -> msh.MshFile:
         out.sections.append(("PhysicalNames", ("\n".join(lines) + "\n").encode()))
     out.sections.append(("Entities", msh.entities_body(out, ents)))
     out.sections += [("Nodes", None), ("Elements", None)]
+    # the other point and cell data as gmsh fields ($NodeData, $ElementData)
+    fields = [("NodeData", k, out.node_tags, np.asarray(v)) for k, v in m.point_data.items()
+              if not k.startswith("gmsh:")]  # fmt: skip
+    tags = np.concatenate(row_tags) if row_tags else np.zeros(0, np.int64)
+    for k, parts in m.cell_data.items():
+        if not k.startswith("gmsh:") and all(isinstance(a, np.ndarray) for a in parts):
+            fields.append(("ElementData", k, tags, _concatenated(parts)))
+    for kind, k, at, values in fields:
+        if values is None or values.dtype.kind not in "biuf" or len(values) != len(at):
+            continue
+        values = values.reshape(len(at), -1).astype(np.float64)
+        if values.shape[1] <= 9:  # gmsh's components: a scalar, a vector, a tensor
+            ds = msh.DataSection(kind, k, at, values)
+            out.sections.append((kind, msh.data_body(ds, out.binary)))
     return out
+
+
+def _concatenated(parts: list[np.ndarray]) -> np.ndarray | None:
+    """One cell data array over every block, None if the blocks' shapes differ."""
+    if len({a.shape[1:] for a in parts}) > 1:
+        return None
+    return np.concatenate(parts) if parts else None
 
 
 def _cell_ints(m, name: str, i: int, n: int) -> np.ndarray | None:

@@ -28,7 +28,9 @@ def _pyplot():
 
 
 def read_log(path: Path) -> list[dict]:
-    """Rows of an odtmesh log (.csv or .jsonl)."""
+    """Rows of an odtmesh log (.csv or .jsonl) of ``smooth`` (one per sweep) or ``adapt``
+    (one per cycle, then the closing stage's under the last cycle's number): each row's
+    ``step``, what the step is (``kind``: "sweep" or "cycle") and its ``error``."""
     try:
         text = Path(path).read_text()
     except OSError as exc:
@@ -38,7 +40,8 @@ def read_log(path: Path) -> list[dict]:
             rows = [json.loads(line) for line in text.splitlines() if line.strip()]
         else:
             rows = list(csv.DictReader(text.splitlines()))
-        return [{"sweep": int(r["sweep"]), "error": float(r["error"])} for r in rows]
+        kind = "cycle" if rows and "cycle" in rows[0] else "sweep"
+        return [{"step": int(r[kind]), "kind": kind, "error": float(r["error"])} for r in rows]
     except (ValueError, KeyError, TypeError) as exc:
         raise OdtmeshError(f"'{path}' is not an odtmesh log: {exc}") from None
 
@@ -130,9 +133,10 @@ def plot(
         ax = fig.add_subplot(1, ncol, 2)
         for name, rows in logs:
             ax.semilogy(
-                [r["sweep"] for r in rows], [r["error"] for r in rows], "o-", ms=3, label=name
+                [r["step"] for r in rows], [r["error"] for r in rows], "o-", ms=3, label=name
             )
-        ax.set_xlabel("sweep")
+        kinds = sorted({r["kind"] for _, rows in logs for r in rows})
+        ax.set_xlabel(" / ".join(kinds))
         ax.set_ylabel("interpolation error Q(T, f, 1)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
