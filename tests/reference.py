@@ -170,3 +170,30 @@ def l1_error(points, cells, f, k: int = 12) -> float:
     u, v = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
     area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
     return float((np.abs(fi - f(q)).mean(axis=1) * area).sum())
+
+
+def abs_hessian(h, floor, lp=None):
+    """The metric of a Hessian as docs/paper.md and ``--hessian-floor``/``--lp`` state it,
+    written out: |H| (absolute eigenvalues), each eigenvalue raised to at least ``floor``
+    times the largest, then, for the L^p norm, H_p = det(|H|)^(-1/(2p+n)) |H| (eq. 3).
+    ``h``: (M, n, n)."""
+    h = np.asarray(h, dtype=float)
+    n = h.shape[-1]
+    w, v = np.linalg.eigh(0.5 * (h + np.swapaxes(h, -1, -2)))
+    a = np.abs(w)
+    a = np.maximum(a, floor * a.max(axis=-1, keepdims=True))
+    if lp is not None:
+        a = a * np.prod(a, axis=-1, keepdims=True) ** (-1.0 / (2 * lp + n))
+    return np.einsum("mij,mj,mkj->mik", v, a, v)
+
+
+def metric_odt_point(points, star_cells, h):
+    """The ODT point of an interior vertex for f = x^T h x / 2 (h constant): the
+    area-weighted mean of its triangles' circumcentres computed in the coordinates where
+    h is the identity (docs/paper.md, "Circumcentres"), mapped back."""
+    pts = np.asarray(points, dtype=float)
+    lower = np.linalg.cholesky(h)  # h = L L^T: |e|_h = |e @ L|
+    q = pts @ lower
+    areas = np.array([abs(area(*pts[t])) for t in star_cells])
+    cc = np.array([circumcentre(*q[t]) for t in star_cells])
+    return np.linalg.solve(lower.T, (cc * areas[:, None]).sum(0) / areas.sum())

@@ -297,6 +297,7 @@ def test_materials_interfaces_and_tags_are_kept(tmp_path):
     assert len(lines(m_out, 20)) > len(lines(m_in, 20))
     assert len(lines(m_out, 10)) > len(lines(m_in, 10))
     import gmsh
+
     gmsh.initialize()
     try:
         gmsh.option.setNumber("General.Terminal", 0)

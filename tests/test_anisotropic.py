@@ -15,6 +15,7 @@ from conftest import is_delaunay, paper_square
 import odtmesh
 from odtmesh import metrics
 from odtmesh.cli import cli
+from odtmesh.driver import LINE_SEARCH_STEPS
 from odtmesh.expr import Function, parse
 from odtmesh.fields import Background, recover_hessians
 from odtmesh.quality import interpolation_errors
@@ -232,39 +233,25 @@ def fine_errors(mesh, f):
     return [e1, math.sqrt(e2)]
 
 
-def reference_odt2(pts, cells, fixed, f, sweeps, floor=1e-3):
-    """Sequential ODT II with patch-averaged |H| (evaluated at centroids, area weights)."""
-    from reference import area, boundary_edges, circumcentre, stars
-    from reference import lawson as ref_lawson
+def layer_values(x, w):
+    """LAYER with width w, written out: g(r) + r^2 / 2, g(r) = exp(-((r - 0.5) / w)^2),
+    r = |x - (-0.1, -0.1)|."""
+    u, v = x[..., 0] + 0.1, x[..., 1] + 0.1
+    r = np.sqrt(u * u + v * v)
+    return np.exp(-(((r - 0.5) / w) ** 2)) + 0.5 * r * r
 
-    pts = pts.astype(float).copy()
-    cells = np.array(cells)
-    boundary = boundary_edges(cells)
-    for _ in range(sweeps):
-        star = stars(cells, len(pts))
-        for i in range(len(pts)):
-            if fixed[i]:
-                continue
-            tris = cells[star[i]]
-            areas = np.array([area(*pts[t]) for t in tris])
-            hs = metrics.usable(f.hessians(np.array([pts[t].mean(axis=0) for t in tris])), floor)
-            h = (hs * areas[:, None, None]).sum(0) / areas.sum()
-            lt = np.linalg.cholesky(h).T
-            q = pts @ lt.T
-            cc = np.array([circumcentre(*q[t]) for t in tris])
-            target = np.linalg.solve(lt, (cc * areas[:, None]).sum(0) / areas.sum())
-            x = pts[i].copy()
-            step = 1.0
-            for _ in range(40):
-                pts[i] = x + step * (target - x)
-                if all(area(*pts[t]) > 0.1 * areas.mean() for t in tris):
-                    break
-                step *= 0.5
-            else:
-                pts[i] = x
-        hv = metrics.usable(f.hessians(pts), floor)
-        cells, _ = ref_lawson(pts, cells, boundary, hv)
-    return pts, cells
+
+def layer_hessians(x, w):
+    """LAYER's Hessian by hand (not by odtmesh.expr): for a radial g(r),
+    H = g''(r) n n^T + g'(r) / r (I - n n^T), n = (x - c) / r; plus I for r^2 / 2."""
+    u, v = x[:, 0] + 0.1, x[:, 1] + 0.1
+    r = np.sqrt(u * u + v * v)
+    e = (r - 0.5) / w
+    g = np.exp(-(e**2))
+    g1, g2 = -2 * e / w * g, (4 * e**2 - 2) / w**2 * g
+    n = np.stack([u / r, v / r], axis=1)
+    nn = n[:, :, None] * n[:, None, :]
+    return g2[:, None, None] * nn + (g1 / r)[:, None, None] * (np.eye(2) - nn) + np.eye(2)
 
 
 def test_odt2_layer_beats_isotropic_and_matches_reference():
@@ -282,16 +269,90 @@ def test_odt2_layer_beats_isotropic_and_matches_reference():
     assert np.array_equal(np.asarray(ls.points), np.asarray(two.points))
 
 
+def vertex_at(points, i, x):
+    """A copy of the points with vertex i at x."""
+    p = np.array(points, dtype=float)
+    p[i] = x
+    return p
+
+
+def smallest_share(points, star, signed):
+    """The smallest triangle of a star, in the orientation of the input (its signed
+    areas ``signed``), over the input's mean area."""
+    now = np.array([reference.area(*points[t]) for t in star]) * np.sign(signed)
+    return float(now.min() / np.abs(signed).mean())
+
+
+TIE = 0.02
+
+
 def test_odt2_reference_small():
-    # the sequential reference is slow in Python: a smaller layer case
+    """One sweep of odt2 on the layer against an independent per-vertex computation.
+
+    The free vertices are an independent set (no two share a triangle; the others are
+    pinned) and there are no flips, so each vertex's move depends on its own star only
+    and the sweep order does not matter: the reference can be exact. For each vertex,
+    by hand: LAYER's Hessian (layer_hessians, not odtmesh.expr) at the triangles'
+    centroids, |H| floored at 1e-3 of its largest eigenvalue (the default
+    --hessian-floor), area-averaged over the star (the patch average of
+    odtmesh.metrics); the ODT point of that metric by circumcentres (not by eq. 16, as
+    odtmesh computes it); then the line search of eq. (19): the fraction of the step
+    with the smallest error of the star, by the independent rule reference.l1_error."""
+    w = 0.1
     pts, cells = paper_square(31, per_side=12, interior=300)
-    layer = LAYER.format(w=0.1)
-    m = odtmesh.Mesh(pts, cells)
-    f = Function(layer, 2)
-    got = fine_errors(odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=5).mesh, f)
-    rp, rc = reference_odt2(pts, m.cells, m.fixed, f, 5)
-    ref = fine_errors(odtmesh.Mesh(rp, rc), f)
-    assert abs(got[0] / ref[0] - 1) < 0.15 and abs(got[1] / ref[1] - 1) < 0.15
+    free = ~np.asarray(odtmesh.Mesh(pts, cells).fixed)
+    chosen = np.zeros(len(pts), dtype=bool)
+    blocked = np.zeros(len(pts), dtype=bool)
+    for i in np.flatnonzero(free):  # a greedy maximal independent set
+        if not blocked[i]:
+            chosen[i] = True
+            blocked[np.unique(cells[np.any(cells == i, axis=1)])] = True
+    m = odtmesh.Mesh(pts, cells, pinned=~chosen)
+    r = odtmesh.smooth(m, "odt2", "expr:" + LAYER.format(w=w), sweeps=1, swap=False, guard=False)
+    out = np.asarray(r.mesh.points)
+    assert np.array_equal(r.mesh.cells, m.cells)
+    assert np.array_equal(out[~chosen], pts[~chosen])
+    f = lambda x: layer_values(x, w)  # noqa: E731
+    exact = clear = 0
+    before = after = picked = optimal = 0.0
+    for i in np.flatnonzero(chosen):
+        star = cells[np.any(cells == i, axis=1)]
+        signed = np.array([reference.area(*pts[t]) for t in star])
+        hs = reference.abs_hessian(layer_hessians(pts[star].mean(axis=1), w), 1e-3)
+        h = (hs * np.abs(signed)[:, None, None]).sum(0) / np.abs(signed).sum()
+        target = reference.metric_odt_point(pts, star, h)
+        cands = [pts[i] + s * (target - pts[i]) for s in LINE_SEARCH_STEPS]
+        errs = np.array([reference.l1_error(vertex_at(pts, i, y), star, f, k=32) for y in cands])
+        e_out = reference.l1_error(out, star, f, k=32)
+        before, after = before + errs[0], after + e_out
+        # odtmesh compares the candidates by a coarser rule (LINE_SEARCH_RULE: Dunavant's
+        # on 4 subtriangles): on these stars its ratios err[s] / min err differ from
+        # reference.l1_error's by up to 1.1% (those of k = 32 from k = 128 by 4e-4), so
+        # a candidate is "as good" within TIE = 2%. The error never rises (s = 0 is one).
+        assert e_out <= errs[0] * (1 + TIE), i
+        if smallest_share(vertex_at(pts, i, target), star, signed) < 0.02:
+            # the ODT point leaves (or nearly leaves) the star's kernel: odtmesh limits the
+            # move by its own feasibility rule, every triangle kept above 1% of the mean
+            assert smallest_share(out, star, signed) >= 0.01 * (1 - 1e-9), i
+            continue
+        exact += 1
+        dist = [np.abs(out[i] - y).max() for y in cands]
+        k = int(np.argmin(dist))
+        # on the segment to the ODT point: eq. (16) in odtmesh and the circumcentres here
+        # are two formulas for the same point, equal up to rounding
+        assert dist[k] < 1e-12, i
+        best = int(np.argmin(errs))
+        if np.sort(errs)[1] > errs[best] * (1 + TIE):  # a clear choice: the same fraction
+            assert k == best, (i, k, best, errs)
+            clear += 1
+        else:  # a near tie: either is right within the rules' disagreement
+            assert errs[k] <= errs[best] * (1 + TIE), (i, errs)
+        picked, optimal = picked + errs[k], optimal + errs[best]
+    assert exact >= 60 and clear >= 25  # of the 81 stars
+    # over the stars checked exactly, the fractions odtmesh chose are the best ones but
+    # for rounding (today all the same; near ties could cost a fraction of TIE each)
+    assert picked <= optimal * (1 + 1e-3)
+    assert after < 0.9 * before
 
 
 def test_scalar_field_of_the_layer(tmp_path):
@@ -362,31 +423,85 @@ def test_field_refusals(tmp_path):
 
 
 def test_cli_expr_and_options(tmp_path):
-    from conftest import SAMPLES
+    """--hessian-floor, --lp and --line-search, each by its effect on the lone free
+    vertex of a star (one sweep, no flips, no guard: the formula alone), against the
+    metric written out (reference.abs_hessian: |H| floored, H_p = det(|H|)^(-1/(2p+n)) |H|)
+    of f = exp(3x) + y^2 (Hessian diag(9 exp(3x), 2) by hand, at the triangles'
+    centroids, area-averaged over the star), and its ODT point by circumcentres."""
+    rng = np.random.default_rng(3)
+    ang = 2 * np.pi * np.arange(7) / 7 + rng.uniform(-0.3, 0.3, 7)
+    ring = np.c_[0.6 * np.cos(ang), 0.4 * np.sin(ang)] + rng.normal(0, 0.03, (7, 2))
+    x0 = np.array([0.12, -0.07])
+    pts = np.vstack([x0, ring])
+    cells = np.array([[0, 1 + k, 1 + (k + 1) % 7] for k in range(7)])
+    src, out = tmp_path / "star.vtu", tmp_path / "o.vtu"
+    meshio.write(src, meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)]))
+    f = lambda x: np.exp(3 * x[..., 0]) + x[..., 1] ** 2  # noqa: E731
+    cen = pts[cells].mean(axis=1)
+    hess = np.zeros((len(cells), 2, 2))
+    hess[:, 0, 0], hess[:, 1, 1] = 9 * np.exp(3 * cen[:, 0]), 2.0
+    areas = np.array([abs(reference.area(*pts[t])) for t in cells])
 
-    out = tmp_path / "o.vtu"
-    r = CliRunner().invoke(
-        cli,
-        [
-            "smooth",
-            str(SAMPLES / "square.vtu"),
-            "-o",
-            str(out),
-            "-s",
-            "odt2",
-            "-n",
-            "3",
-            "--metric",
-            "expr:" + LAYER.format(w=0.1),
-            "--lp",
-            "2",
-            "--hessian-floor",
-            "0.01",
-            "--line-search",
-        ],
-    )
-    assert r.exit_code == 0, r.stderr
-    assert "quadrature" in r.stderr
-    for bad in (["--lp", "0.5"], ["--hessian-floor", "1"], ["--line-search"]):
-        r = CliRunner().invoke(cli, ["smooth", str(SAMPLES / "square.vtu"), "-o", str(out), *bad])
-        assert r.exit_code in (1, 2)
+    def want(floor=1e-3, lp=None):  # 1e-3: the documented default --hessian-floor
+        h = reference.abs_hessian(hess, floor, lp)
+        h = (h * areas[:, None, None]).sum(0) / areas.sum()
+        return reference.metric_odt_point(pts, cells, h)
+
+    def got(*args):
+        if out.exists():
+            out.unlink()
+        base = ["smooth", str(src), "-o", str(out), "-q", "-n", "1", "--no-swap", "--no-guard"]
+        r = CliRunner().invoke(cli, [*base, "--metric", "expr:exp(3*x)+y^2", *args])
+        assert r.exit_code == 0, r.stderr
+        p = meshio.read(out).points[:, :2]
+        assert np.array_equal(p[1:], pts[1:])
+        return p[0]
+
+    plain = got()
+    assert np.abs(plain - want()).max() < 1e-12
+    cases = [(["--hessian-floor", "0.3"], {"floor": 0.3}), (["--lp", "2"], {"lp": 2.0}),
+             (["--lp", "1", "--hessian-floor", "0.5"], {"floor": 0.5, "lp": 1.0})]  # fmt: skip
+    for args, kw in cases:
+        x = got(*args)
+        # the option's own formula, and a different point from the default's
+        assert np.abs(x - want(**kw)).max() < 1e-12, args
+        assert np.abs(x - plain).max() > 1e-3, args
+    # the line search: odt2 (with or without --line-search: the same) takes, of the
+    # fractions of the step to that ODT point, the one with the smallest error of the
+    # star (by reference.l1_error): here 3/4, below the input's and odt1's whole step's
+    line = got("-s", "odt2", "--line-search")
+    assert np.array_equal(line, got("-s", "odt2"))
+    errs = []
+    for s in LINE_SEARCH_STEPS:
+        p = pts.copy()
+        p[0] = x0 + s * (plain - x0)
+        errs.append(reference.l1_error(p, cells, f, k=32))
+    best = int(np.argmin(errs))
+    # the smallest error is clear of the next (0.67% relative; f is smooth and convex,
+    # the rule's error is 1e-3 relative and nearly the same at every fraction): any
+    # accurate rule picks this fraction
+    assert LINE_SEARCH_STEPS[best] == 0.75 and sorted(errs)[1] > errs[best] * (1 + 3e-3)
+    assert np.abs(line - (x0 + 0.75 * (plain - x0))).max() < 1e-12
+    assert errs[best] < min(errs[0], errs[-1])
+    # refused: out of range is a usage error (exit 2, click's message); --line-search
+    # without odt2 and an expr: metric is a data error (exit 1, one line); no output
+    out.unlink()
+    for bad, msg in (
+        (["--lp", "0.5"], "Error: Invalid value for '--lp': 0.5 is not in the range x>=1."),
+        (["--lp", "abc"], "Error: Invalid value for '--lp': 'abc' is not a valid float range."),
+        (["--hessian-floor", "1"],
+         "Error: Invalid value for '--hessian-floor': 1.0 is not in the range 0<=x<1."),
+        (["--hessian-floor", "-0.1"],
+         "Error: Invalid value for '--hessian-floor': -0.1 is not in the range 0<=x<1."),
+    ):  # fmt: skip
+        r = CliRunner().invoke(cli, ["smooth", str(src), "-o", str(out), *bad])
+        lines = r.stderr.splitlines()
+        assert r.exit_code == 2 and lines[0].startswith("Usage: ") and lines[-1] == msg, r.stderr
+        assert not out.exists()
+    for bad in (["--line-search"], ["--line-search", "-s", "odt2"],
+                ["--line-search", "--metric", "expr:exp(3*x)+y^2"]):  # fmt: skip
+        r = CliRunner().invoke(cli, ["smooth", str(src), "-o", str(out), *bad])
+        assert r.exit_code == 1 and r.stderr == (
+            "odtmesh: error: the line search needs -s odt2 and an expr: metric (a known f)\n"
+        ), r.stderr
+        assert not out.exists()

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import csv
+import errno
 import hashlib
 import json
 import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import meshio
 import numpy as np
@@ -16,6 +18,7 @@ import pytest
 from click.testing import CliRunner
 from conftest import SAMPLES, paper_square
 
+import odtmesh
 from odtmesh import launcher
 from odtmesh.cli import cli
 
@@ -63,12 +66,75 @@ def test_log_rows(square, tmp_path, suffix):
     assert int(rows[0]["moved"]) == 0 and int(rows[1]["moved"]) > 0
 
 
-def test_output_format_follows_suffix(square, tmp_path):
-    for suffix in (".vtk", ".msh", ".mesh", ".obj", ".off"):
-        out = tmp_path / f"o{suffix}"
-        r = invoke("smooth", square, "-o", out, "-q", "-n", "1")
-        assert r.exit_code == 0, r.stderr
-        assert len(meshio.read(out).points) == 437
+@pytest.fixture
+def square_with_data(tmp_path):
+    """The sample square with a point field u = x + 2y and a (float, so no material)
+    cell field w = row + 0.5."""
+    m = meshio.read(SAMPLES / "square.vtu")
+    tri = m.cells_dict["triangle"]
+    src = tmp_path / "data.vtu"
+    meshio.write(src, meshio.Mesh(m.points, [("triangle", tri)],
+                                  point_data={"u": m.points[:, 0] + 2 * m.points[:, 1]},
+                                  cell_data={"w": [np.arange(len(tri)) + 0.5]}))  # fmt: skip
+    return src
+
+
+def _areas(points, tri):
+    x = points[tri]
+    return 0.5 * ((x[:, 1, 0] - x[:, 0, 0]) * (x[:, 2, 1] - x[:, 0, 1])
+                  - (x[:, 1, 1] - x[:, 0, 1]) * (x[:, 2, 0] - x[:, 0, 0]))  # fmt: skip
+
+
+# which formats hold point and cell data (meshio's writers; .msh: odtmesh's own, below)
+HOLDS_DATA = {".vtk": True, ".msh": True, ".mesh": False, ".obj": False, ".off": False}
+
+
+@pytest.mark.parametrize("suffix", list(HOLDS_DATA))
+def test_output_format_follows_suffix(square_with_data, tmp_path, suffix):
+    """Each suffix's output, read back by meshio, is the library's smoothing result
+    (odtmesh.smooth with the same options): the same points (2D, z = 0), the same
+    triangles, the boundary as it was; the input's point and cell data where the format
+    holds them, and a warning naming them where it does not."""
+    src = square_with_data
+    a = meshio.read(src)
+    ref = odtmesh.smooth(odtmesh.read(src), sweeps=1)
+    out = tmp_path / f"o{suffix}"
+    r = invoke("smooth", src, "-o", out, "-n", "1")
+    assert r.exit_code == 0, r.stderr
+    b = meshio.read(out)
+    assert b.points.shape == (437, 3) and np.all(b.points[:, 2] == 0)
+    assert np.array_equal(b.points[:, :2], np.asarray(ref.mesh.points))
+    assert [c.type for c in b.cells] == ["triangle"]
+    assert np.array_equal(b.cells[0].data, np.asarray(ref.mesh.cells))
+    # independent of the library: the square's boundary did not move, the rest did, and
+    # the triangles tile the unit square, none inverted
+    on_boundary = np.any((a.points[:, :2] == 0) | (a.points[:, :2] == 1), axis=1)
+    assert np.array_equal(b.points[on_boundary], a.points[on_boundary])
+    assert np.any(b.points[~on_boundary] != a.points[~on_boundary], axis=1).sum() > 300
+    areas = _areas(b.points, b.cells[0].data)
+    assert areas.min() > 0 and areas.sum() == pytest.approx(1.0, rel=1e-12)
+    if HOLDS_DATA[suffix]:
+        assert np.array_equal(b.point_data["u"], a.point_data["u"])
+        # 2D flips keep the cells' rows: each row keeps its own value
+        assert len(b.cell_data["w"]) == 1
+        assert np.array_equal(b.cell_data["w"][0], a.cell_data["w"][0])
+        assert "warning" not in r.stderr
+    elif HOLDS_DATA[suffix] is False:
+        assert "u" not in b.point_data and "w" not in b.cell_data
+        assert (f"odtmesh: warning: {out}: the format cannot hold the point data u; "
+                "cell data w: left out") in r.stderr  # fmt: skip
+
+
+def test_msh_from_another_format_keeps_point_and_cell_data(square_with_data, tmp_path):
+    """gmsh's format holds point and cell data ($NodeData, $ElementData; odtmesh reads
+    and writes them for a gmsh input): a .vtu's fields reach a .msh output too."""
+    out = tmp_path / "o.msh"
+    r = invoke("smooth", square_with_data, "-o", out, "-n", "1")
+    assert r.exit_code == 0, r.stderr
+    a, b = meshio.read(square_with_data), meshio.read(out)
+    assert "warning" not in r.stderr
+    assert np.array_equal(b.point_data["u"], a.point_data["u"])
+    assert np.array_equal(np.concatenate(b.cell_data["w"]), a.cell_data["w"][0])
 
 
 def test_help_lists_smoothers_and_exit_codes():
@@ -239,21 +305,70 @@ def test_output_cannot_overwrite_input(square):
     assert r.exit_code == 2 and "overwrite" in r.stderr
 
 
-def test_unwritable_output(square, tmp_path):
-    r = invoke("smooth", square, "-o", tmp_path / "no" / "such" / "dir.vtu")
-    assert r.exit_code == 1 and r.stderr.startswith("odtmesh: error: cannot write")
+def _files(folder):
+    """Every entry under ``folder`` (hidden ones too): relative path -> bytes (None for
+    a directory)."""
+    return {str(f.relative_to(folder)): None if f.is_dir() else f.read_bytes()
+            for f in sorted(folder.rglob("*"))}  # fmt: skip
+
+
+def test_unwritable_output(square, tmp_path, monkeypatch):
+    """An output that cannot be written is a data error: exit 1 and one line naming the
+    path, the input untouched, and nothing left behind (no partial file, no temporary
+    file or directory); an existing file at the output path keeps its bytes. Root
+    passes permission checks (these tests may run as root), so the failures checked for
+    everyone are ones root meets too: a missing directory, a parent that is a regular
+    file, a disk that fills half way through the write; a read-only directory refuses
+    only where permissions apply (as root the whole mesh is written there instead)."""
+
+    def refused(out, reason):
+        before = _files(tmp_path)
+        r = invoke("smooth", square, "-o", out, "-q")
+        assert r.exit_code == 1, r.stderr
+        assert r.stdout == ""
+        assert r.stderr.splitlines() == [f"odtmesh: error: cannot write '{out}': {reason}"]
+        assert _files(tmp_path) == before  # the input and everything else as they were
+
+    refused(tmp_path / "no" / "such" / "dir.vtu",
+            f"directory '{tmp_path / 'no' / 'such'}' does not exist")  # fmt: skip
+    (tmp_path / "plain").write_text("a regular file\n")
+    refused(tmp_path / "plain" / "o.vtu", f"directory '{tmp_path / 'plain'}' does not exist")
+    # a full disk half way through the writer: the previous output stays whole
+    old = tmp_path / "o.vtu"
+    old.write_bytes(b"the previous output\n")
+
+    def half_then_full(path, *args, **kwargs):
+        Path(path).write_bytes(b"<?xml version")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    with monkeypatch.context() as m:
+        m.setattr(meshio, "write", half_then_full)
+        refused(old, os.strerror(errno.ENOSPC))
+    assert old.read_bytes() == b"the previous output\n"
+
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)
     try:
-        r = invoke("smooth", square, "-o", ro / "o.vtu")
-        if r.exit_code == 0:  # running as root: permissions do not stop us
-            assert (ro / "o.vtu").exists()
-        else:
-            assert r.exit_code == 1 and r.stderr.startswith("odtmesh: error: cannot write")
-            assert list(ro.iterdir()) == []
+        if os.geteuid() != 0:
+            refused(ro / "o.vtu", "Permission denied")
+        else:  # root writes anyway: the whole mesh, under its own name alone
+            r = invoke("smooth", square, "-o", ro / "o.vtu", "-q")
+            assert r.exit_code == 0, r.stderr
+            assert sorted(f.name for f in ro.iterdir()) == ["o.vtu"]
+            ref = odtmesh.smooth(odtmesh.read(square))
+            assert np.array_equal(meshio.read(ro / "o.vtu").points[:, :2],
+                                  np.asarray(ref.mesh.points))  # fmt: skip
     finally:
         ro.chmod(0o700)
+
+
+def test_an_output_name_near_the_length_limit_is_written(square, tmp_path):
+    """A file name of 250 characters is a valid name (NAME_MAX is 255; meshio writes it)."""
+    out = tmp_path / ("a" * 246 + ".vtu")
+    r = invoke("smooth", square, "-o", out, "-q")
+    assert r.exit_code == 0, r.stderr
+    assert len(meshio.read(out).points) == 437
 
 
 def test_metric_dimension_mismatch_is_a_data_error(square):

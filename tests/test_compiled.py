@@ -19,6 +19,7 @@ from scipy.spatial import Delaunay
 
 import odtmesh
 from odtmesh import compiled, stats
+from odtmesh.adaptation import COUNT_TOLERANCE
 from odtmesh.compiled import kernel
 
 
@@ -398,7 +399,24 @@ def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
         args = [str(x) for (cmd, p), out in zip(which, outs) for x in (cmd, p, out)]
         runs[aot] = (_python("-c", code, *args, ODTMESH_AOT=aot), outs)
     assert runs["1"][0] == "False" and runs["0"][0] == "True"
-    assert odtmesh.read(runs["1"][1][2]).points.shape[0] > 1000  # adapted
+    # adapted: -N 1500 within the adapter's count tolerance, a conforming triangulation
+    # of the unit square (no cell inverted, the area kept, Euler's T = 2V - B - 2)
+    adapted = meshio.read(runs["1"][1][2])
+    pts, tri = adapted.points[:, :2], adapted.cells_dict["triangle"]
+    assert [c.type for c in adapted.cells] == ["triangle"]
+    assert abs(len(pts) - 1500) <= COUNT_TOLERANCE * 1500
+    x = pts[tri]
+    area = 0.5 * ((x[:, 1, 0] - x[:, 0, 0]) * (x[:, 2, 1] - x[:, 0, 1])
+                  - (x[:, 1, 1] - x[:, 0, 1]) * (x[:, 2, 0] - x[:, 0, 0]))  # fmt: skip
+    assert area.min() > 0 and area.sum() == pytest.approx(1.0, rel=1e-12)
+    edges, uses = np.unique(np.sort(tri[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1),
+                            axis=0, return_counts=True)  # fmt: skip
+    assert set(uses.tolist()) == {1, 2}
+    outer = np.unique(edges[uses == 1])
+    assert len(tri) == 2 * len(pts) - (uses == 1).sum() - 2
+    assert np.all(np.any((pts[outer] == 0) | (pts[outer] == 1), axis=1))
+    for corner in ([0, 0], [1, 0], [0, 1], [1, 1]):
+        assert np.all(pts == corner, axis=1).sum() == 1
     for a, b in zip(runs["1"][1][:2], runs["0"][1], strict=True):
         ma, mb = odtmesh.read(a), odtmesh.read(b)
         assert np.array_equal(ma.points, mb.points), a.name

@@ -6,15 +6,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import reference
-from conftest import is_delaunay, paper_square
+from conftest import is_delaunay, midpoint_error, paper_square
 
 import odtmesh
-from odtmesh.quality import theorem2_error
 
 
 def _error_independent(points, cells):
-    # Theorem 2 with the exact integral of |x|^2 over the unit square (2/3)
-    return theorem2_error(points, cells, (points**2).sum(axis=1), 2 / 3)
+    """Q(T, |x|^2, 1) twice, by hand: Theorem 2 (docs/paper.md, eq. 6),
+    1/(n+1) sum_tau |tau| sum_{k in tau} f(x_k) - integral of f over the unit square
+    (2/3), and the edge-midpoint rule (exact for quadratics, conftest.midpoint_error);
+    the two agree to rounding, and the first is returned."""
+    x = points[cells]
+    u, v = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
+    area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    theorem2 = float((area * (x**2).sum(axis=(1, 2))).sum() / 3 - 2 / 3)
+    midpoint = float(midpoint_error(points, cells, lambda y: (y**2).sum(axis=-1)).sum())
+    assert abs(theorem2 - midpoint) < 1e-12
+    return theorem2
 
 
 @pytest.fixture(scope="module")

@@ -90,8 +90,43 @@ def test_gmsh_output_opens_in_gmsh(two, tmp_path):
     assert n_tri == sum(len(c.data) for c in meshio.read(two).cells if c.type == "triangle")
 
 
+def _gmsh_groups(path):
+    """What gmsh itself reads in ``path``: (dim, tag) -> (name, {element type: count})
+    for every physical group."""
+    import gmsh
+
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(path))
+        groups = {}
+        for dim, tag in gmsh.model.getPhysicalGroups():
+            counts: dict[int, int] = {}
+            for entity in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
+                types, tags, _ = gmsh.model.mesh.getElements(dim, int(entity))
+                for t, tt in zip(types, tags):
+                    counts[int(t)] = counts.get(int(t), 0) + len(tt)
+            groups[(dim, tag)] = (gmsh.model.getPhysicalName(dim, tag), counts)
+        return groups
+    finally:
+        gmsh.finalize()
+
+
 def test_gmsh22_and_binary_are_kept(tmp_path):
+    """gmsh 2.2 ASCII and 4.1 binary inputs give outputs in their own format whose
+    blocks, element counts and physical tags (per cell) are the input's, which gmsh opens
+    with the input's physical groups (names and element counts), and whose disc
+    triangles (tag 2) still lie in the disc."""
     m = meshio.read(SAMPLES / "two_materials.msh")
+    # the sample's groups, from meshio's reading of it: gmsh types 1 (line), 2 (triangle)
+    want = {(1, 10): ("boundary", {1: 52}), (1, 20): ("interface", {1: 24}),
+            (2, 1): ("outer", {2: 308}), (2, 2): ("disc", {2: 122})}  # fmt: skip
+    for (dim, tag), (name, counts) in want.items():
+        assert m.field_data[name].tolist() == [tag, dim]
+        gtype, n = next(iter(counts.items()))
+        kind = {1: "line", 2: "triangle"}[gtype]
+        assert n == sum(int((p == tag).sum()) for c, p in
+                        zip(m.cells, m.cell_data["gmsh:physical"]) if c.type == kind)  # fmt: skip
     for fmt, binary, head in (
         ("gmsh22", False, b"$MeshFormat\n2.2 0 8"),
         ("gmsh", True, b"$MeshFormat\n4.1 1 8"),
@@ -101,7 +136,24 @@ def test_gmsh22_and_binary_are_kept(tmp_path):
         out = tmp_path / f"out_{fmt}_{binary}.msh"
         smooth_cli(src, "-o", out)
         assert out.read_bytes().startswith(head)
-        assert len(meshio.read(out).points) == len(m.points)
+        a, b = meshio.read(src), meshio.read(out)
+        assert len(b.points) == len(m.points)
+        assert [(c.type, len(c.data)) for c in b.cells] == [(c.type, len(c.data)) for c in a.cells]
+        for pa, pb in zip(a.cell_data["gmsh:physical"], b.cell_data["gmsh:physical"],
+                          strict=True):  # fmt: skip
+            assert np.array_equal(pa, pb)
+        for ca, cb in zip(a.cells, b.cells):
+            if ca.type == "line":  # the boundary and the interface as they were
+                assert np.array_equal(ca.data, cb.data)
+                assert np.array_equal(b.points[ca.data], a.points[ca.data])
+        moved = np.any(a.points != b.points, axis=1)
+        assert moved.sum() > 50
+        for c, tags in zip(b.cells, b.cell_data["gmsh:physical"]):
+            if c.type == "triangle":
+                r = np.linalg.norm(b.points[c.data, :2].mean(axis=1) - 0.5, axis=1)
+                assert np.all((r < 0.3) == (tags == 2))
+        assert _gmsh_groups(src) == want
+        assert _gmsh_groups(out) == want
 
 
 def test_vtu_to_msh_is_gmsh_not_ansys(tmp_path):
@@ -233,21 +285,38 @@ def test_api_roundtrip_from_arrays(tmp_path):
     assert np.allclose(back.points, res.mesh.points) and np.array_equal(back.cells, res.mesh.cells)
 
 
-def test_msh_output_leaves_out_data_meshio_cannot_write(tmp_path):
+def test_msh_output_from_another_format_keeps_its_data_as_gmsh_fields(tmp_path):
+    """A .vtu's point data (a scalar and a vector) and cell data reach a .msh output as
+    $NodeData/$ElementData, gmsh reading them as views with the same values; a tensor
+    of more than 9 components cannot be a gmsh field and is named as left out."""
+    import gmsh
+
     pts, cells = paper_square(2, per_side=6, interior=20)
     src = tmp_path / "in.vtu"
+    n = len(pts)
     meshio.write(
         src,
         meshio.Mesh(
             np.c_[pts, 0 * pts[:, 0]],
             [("triangle", cells)],
-            point_data={"T": np.arange(len(pts), dtype=float)},
+            point_data={"T": np.arange(n, dtype=float), "V": np.c_[pts, np.ones(n)],
+                        "big": np.zeros((n, 12))},
+            cell_data={"k": [np.arange(len(cells)) % 3]},
         ),
-    )
+    )  # fmt: skip
     out = tmp_path / "o.msh"
     r = CliRunner().invoke(cli, ["smooth", str(src), "-o", str(out), "-n", "1"])
     assert r.exit_code == 0, r.stderr
     warn = [ln for ln in r.stderr.splitlines() if ln.startswith("odtmesh: warning:")]
-    assert len(warn) == 1 and "point data T" in warn[0], r.stderr
+    assert len(warn) == 1 and "point data big" in warn[0] and " T" not in warn[0], r.stderr
     b = meshio.read(out)
-    assert len(b.points) == len(pts) and "T" not in b.point_data
+    assert np.array_equal(b.point_data["T"], np.arange(n, dtype=float))
+    assert np.array_equal(b.point_data["V"], np.c_[pts, np.ones(n)])
+    assert np.array_equal(np.concatenate(b.cell_data["k"]), np.arange(len(cells)) % 3)
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(out))
+        assert len(gmsh.view.getTags()) == 3  # T, V, k
+    finally:
+        gmsh.finalize()

@@ -195,6 +195,7 @@ def test_partition_merge_round_trip(tmp_path, name, parts, cli):
 
 def test_pvtu_read_by_vtk_and_by_meshio_per_piece(tmp_path):
     import vtk
+
     m = random_square(500)
     pieces = partition.split(m, 3)
     index = tmp_path / "sq.pvtu"
@@ -612,6 +613,7 @@ def test_mpi_tetrahedra_match_the_serial_run(tmp_path):
 
 def test_mpi_two_materials_keep_interfaces_and_tags(tmp_path):
     import gmsh
+
     src = tmp_path / "two.msh"
     shutil.copy(SAMPLES / "two_materials.msh", src)
     out = tmp_path / "two.smoothed.msh"

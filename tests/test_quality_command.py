@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import SAMPLES, paper_square
+from scipy.optimize import minimize
 
 from odtmesh.cli import cli
 from odtmesh.expr import Function
@@ -76,13 +77,45 @@ def test_layer_errors_within_one_percent_of_fine_quadrature(tmp_path):
     for p in (1, 2):
         ref = fine_reference(pts, cells, fn.values, p)
         assert abs(rep["error"][str(p)] / ref - 1) < 0.01, p
+
+    # inf: the true max of |f - f_I|, by hand (f written out, not odtmesh.expr): 3000
+    # random points per cell, then a local maximisation (scipy, barycentric coordinates)
+    # from the best point of each of the 20 best cells
+    def f(x):
+        r = np.sqrt((x[..., 0] + 0.1) ** 2 + (x[..., 1] + 0.1) ** 2)
+        return np.exp(-(((r - 0.5) / 0.05) ** 2)) + 0.5 * r * r
+
     rng = np.random.default_rng(1)
-    lam = rng.dirichlet([1, 1, 1], (len(cells), 3000))  # 3000 random points per cell
+    lam = rng.dirichlet([1, 1, 1], (len(cells), 3000))
     tri = pts[cells]
-    at = np.einsum("mqk,mkd->mqd", lam, tri).reshape(-1, 2)
-    interp = np.einsum("mqk,mk->mq", lam, fn.values(pts)[cells]).ravel()
-    best = np.max(np.abs(interp - fn.values(at)))
-    assert rep["error"]["inf"] >= 0.97 * best
+    err = np.abs(np.einsum("mqk,mk->mq", lam, f(tri)) - f(np.einsum("mqk,mkd->mqd", lam, tri)))
+    top, where = err.max(), int(err.max(axis=1).argmax())
+
+    def minus_error(st, x):  # at barycentric (1 - s - t, s, t) of the triangle x
+        b = np.array([1 - st[0] - st[1], st[0], st[1]])
+        return -abs(b @ f(x) - f(b @ x))
+
+    inside = [{"type": "ineq", "fun": lambda st: 1 - st[0] - st[1]}]
+    for c in np.argsort(-err.max(axis=1))[:20]:
+        start = lam[c, err[c].argmax(), 1:]
+        res = minimize(minus_error, start, (tri[c],), "SLSQP", bounds=[(0, 1)] * 2,
+                       constraints=inside)  # fmt: skip
+        if -res.fun > top:
+            top, where = -res.fun, int(c)
+    # odtmesh takes the max over the order-24 lattice of each cell (as error_method says):
+    # never above the true max, and below it by at most what the lattice misses. The max
+    # point x* lies in the cell `where` (longest edge L): if inside it, where the error
+    # is stationary, within L / (24 sqrt 3) of a lattice point (the covering radius of
+    # the 24^2 subtriangles); if on an edge, along which it is stationary, within L / 48
+    # of one. So the lattice misses at most ||Hessian of f|| (L / (24 sqrt 3))^2 / 2, with
+    # ||Hessian of f|| <= 2 / w^2 + 1: |g''| <= 2 / w^2 for the layer g (w = 0.05), its
+    # g' / r far smaller on the unit square (r > 0.14), and 1 for the r^2 / 2 part.
+    assert "order-24" in rep["error_method"]["inf"]
+    x = tri[where]
+    longest = max(np.linalg.norm(x[i] - x[j]) for i, j in ((0, 1), (1, 2), (2, 0)))
+    missed = (2 / 0.05**2 + 1) * (longest / (24 * np.sqrt(3))) ** 2 / 2
+    assert top - missed <= rep["error"]["inf"] <= top * (1 + 1e-12)
+    assert missed < 0.01 * top  # the bound is tight
 
 
 def test_angles_counts_and_inverted_exact(tmp_path):

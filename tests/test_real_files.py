@@ -100,36 +100,81 @@ def test_gmsh_output_from_another_format_opens_in_gmsh(tmp_path):
     assert n == len(meshio.read(src).cells_dict["triangle"])
 
 
+def _entries(folder):
+    return {f.name for f in folder.iterdir()}
+
+
+def _smoothed_as(ref, back, dim):
+    """``back`` (a mesh read back by meshio) holds ``ref``'s points and simplices: the
+    same rows, each simplex the same vertices (triangles in the same order; a
+    tetrahedron in the orientation its source cell was stored in, so compared as a set)."""
+    kind = {2: "triangle", 3: "tetra"}[dim]
+    assert [c.type for c in back.cells] == [kind]
+    assert np.array_equal(back.points[:, :dim], np.asarray(ref.mesh.points))
+    assert np.all(back.points[:, dim:] == 0)
+    got, want = back.cells[0].data, np.asarray(ref.mesh.cells)
+    if dim == 3:
+        got, want = np.sort(got, axis=1), np.sort(want, axis=1)
+    assert np.array_equal(got, want)
+
+
 def test_compound_suffix_default_name_and_multi_file_formats(tmp_path):
+    """Each format's output holds what odtmesh.smooth makes of the same file (points,
+    triangles; the hull did not move) and the input's data it can hold; a compound
+    suffix gives <stem>.smoothed.<suffixes>; XDMF writes its .xdmf and the .h5 it names;
+    each run writes its output files and nothing else."""
     from scipy.spatial import Delaunay
 
     pts = np.random.default_rng(0).random((40, 2))
     tri = Delaunay(pts).simplices
+    hull = np.unique(Delaunay(pts).convex_hull)
     m = meshio.Mesh(np.c_[pts, 0 * pts[:, 0]], [("triangle", tri)],
                     point_data={"u": pts[:, 0]})  # fmt: skip
-    for name in ("a.vol.gz", "a.dato.gz"):
-        meshio.write(tmp_path / name, m)
-        r = smooth(tmp_path / name, "-q")
+
+    def run(src, *args, written):
+        ref = odtmesh.smooth(odtmesh.read(src))
+        assert np.array_equal(np.asarray(ref.mesh.points)[hull], pts[hull])
+        assert np.any(np.asarray(ref.mesh.points) != pts, axis=1).sum() > 10
+        before = _entries(tmp_path)
+        r = smooth(src, *args, "-q")
         assert r.exit_code == 0, r.stderr
-        stem = name.split(".")[0]
-        assert (tmp_path / f"{stem}.smoothed.{name.split('.', 1)[1]}").exists()
+        assert _entries(tmp_path) - before == set(written)
+        assert before <= _entries(tmp_path)
+        return ref
+
+    for name, data in (("a.vol.gz", "netgen:index"), ("a.dato.gz", None)):
+        meshio.write(tmp_path / name, m)
+        stem, rest = name.split(".", 1)
+        out = tmp_path / f"{stem}.smoothed.{rest}"
+        ref = run(tmp_path / name, written=[out.name])
+        a, b = meshio.read(tmp_path / name), meshio.read(out)
+        _smoothed_as(ref, b, 2)
+        assert sorted(b.cell_data) == sorted(a.cell_data) == ([data] if data else [])
+        for name_ in b.cell_data:
+            assert np.array_equal(b.cell_data[name_][0], a.cell_data[name_][0])
     # XDMF and its HDF5 file: the .xdmf names the .h5 beside it, not a temporary one
     meshio.write(tmp_path / "a.xdmf", m)
-    r = smooth(tmp_path / "a.xdmf", "-o", tmp_path / "b.xdmf", "-q")
-    assert r.exit_code == 0, r.stderr
+    ref = run(tmp_path / "a.xdmf", "-o", tmp_path / "b.xdmf", written=["b.xdmf", "b.h5"])
     text = (tmp_path / "b.xdmf").read_text()
     assert "b.h5" in text and ".tmp" not in text
     shutil.move(tmp_path / "b.xdmf", tmp_path / "moved.xdmf")  # the .h5 is found by name
-    assert len(meshio.read(tmp_path / "moved.xdmf").points) == 40
-    # Medit binary reads back; no temporary file is left anywhere
+    b = meshio.read(tmp_path / "moved.xdmf")
+    _smoothed_as(ref, b, 2)
+    assert np.array_equal(b.point_data["u"], pts[:, 0])
+    # Medit binary: the points, triangles and Medit references
     meshio.write(tmp_path / "a.meshb", m)
-    r = smooth(tmp_path / "a.meshb", "-o", tmp_path / "b.meshb", "-q")
-    assert r.exit_code == 0, r.stderr
-    assert len(meshio.read(tmp_path / "b.meshb").points) == 40
+    ref = run(tmp_path / "a.meshb", "-o", tmp_path / "b.meshb", written=["b.meshb"])
+    a, b = meshio.read(tmp_path / "a.meshb"), meshio.read(tmp_path / "b.meshb")
+    _smoothed_as(ref, b, 2)
+    assert np.array_equal(b.point_data["medit:ref"], a.point_data["medit:ref"])
+    assert np.array_equal(b.cell_data["medit:ref"][0], a.cell_data["medit:ref"][0])
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
 def test_tetgen_pair_written_together(tmp_path):
+    """A TetGen input (a.node with a.ele) gives the pair a.smoothed.node and
+    a.smoothed.ele, and nothing else: together they hold odtmesh.smooth's tetrahedra
+    (the cube's corners where they were, the unit volume filled)."""
     from scipy.spatial import Delaunay
 
     rng = np.random.default_rng(1)
@@ -137,10 +182,18 @@ def test_tetgen_pair_written_together(tmp_path):
     pts = np.r_[corners, rng.uniform(0.1, 0.9, (30, 3))]
     cells = Delaunay(pts).simplices
     meshio.write(tmp_path / "a.node", meshio.Mesh(pts, [("tetra", cells)]))
+    assert _entries(tmp_path) == {"a.node", "a.ele"}
+    ref = odtmesh.smooth(odtmesh.read(tmp_path / "a.node"))
     r = smooth(tmp_path / "a.node", "-q")
     assert r.exit_code == 0, r.stderr
-    assert (tmp_path / "a.smoothed.node").exists() and (tmp_path / "a.smoothed.ele").exists()
-    assert len(meshio.read(tmp_path / "a.smoothed.node").points) == len(pts)
+    assert _entries(tmp_path) == {"a.node", "a.ele", "a.smoothed.node", "a.smoothed.ele"}
+    b = meshio.read(tmp_path / "a.smoothed.node")  # reads a.smoothed.ele beside it
+    _smoothed_as(ref, b, 3)
+    assert np.array_equal(b.points[:8], corners)
+    assert np.any(b.points[8:] != pts[8:], axis=1).sum() > 20
+    x = b.points[b.cells[0].data]
+    vol = np.einsum("ij,ij->i", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), x[:, 3] - x[:, 0])
+    assert np.abs(vol).min() > 0 and np.abs(vol).sum() / 6 == pytest.approx(1.0, rel=1e-12)
 
 
 def test_missing_hdf5_names_the_extra(tmp_path, monkeypatch):

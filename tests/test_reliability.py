@@ -5,12 +5,12 @@ from __future__ import annotations
 import csv
 import json
 import os
-import re
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -124,43 +124,61 @@ def test_signal_while_click_parses_is_ours_not_clicks(monkeypatch, capsys, sig, 
     assert capsys.readouterr().err.strip() == f"odtmesh: {_signals.EXIT[sig][1]}"
 
 
-def test_interrupt_while_starting_is_one_line(tmp_path):
-    """A Ctrl-C at once, while the command's modules load: one line, status 130."""
+#: a child that runs odtmesh's entry point as the console script does, and sends itself
+#: SIG the moment the module MODULE starts to load (written to MARKER first): a signal
+#: while the command's modules load, at a point that does not depend on timing
+SIGNAL_ON_IMPORT = """
+import importlib.abc, os, signal, sys
+module, sig, marker = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+
+class Hook(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == module:
+            sys.meta_path.remove(self)
+            open(marker, "w").close()
+            os.kill(os.getpid(), sig)
+        return None
+
+sys.meta_path.insert(0, Hook())
+from odtmesh.__main__ import main
+main(sys.argv[4:])
+"""
+
+
+@pytest.mark.parametrize(
+    ("module", "sig"),
+    [
+        ("click", signal.SIGINT),  # odtmesh.cli, after the handlers are in
+        ("odtmesh.commands", signal.SIGINT),  # click chose the command
+        ("numpy", signal.SIGINT),
+        ("meshio", signal.SIGTERM),
+        ("odtmesh.driver", signal.SIGINT),
+    ],
+)
+def test_interrupt_while_starting_is_one_line(tmp_path, module, sig):
+    """A Ctrl-C (or SIGTERM) while the command's modules load: one line, the signal's
+    status, no output and the input untouched. The signal is sent from inside the child
+    when it starts importing MODULE, so it surely comes while it starts (the run, a
+    million sweeps, cannot have ended before)."""
     src = tmp_path / "s.vtu"
     shutil.copy(SAMPLES / "square.vtu", src)
-    # a signal before the interpreter runs odtmesh's entry point (site-packages and the
-    # package's __init__ still loading) is Python's own affair: aim just after the time
-    # the interpreter takes to get there, and aim later when a busy machine was slower
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import odtmesh.__main__"], check=True)
-    delay = time.perf_counter() - t0 + 0.05
-    handled = early = late = 0
-    while handled < 2 and early < 10 and late < 10:
-        p = subprocess.Popen(
-            [sys.executable, "-m", "odtmesh", "smooth", str(src), "-o", str(tmp_path / "o.vtu")],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        time.sleep(delay)
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-        if p.returncode == 0:  # finished before the signal came (a very fast machine)
-            break
-        if "Traceback" in err and not re.search(r'__main__\.py", line \d+, in main\b', err):
-            early += 1  # came before odtmesh's main(): not ours to handle
-            delay += 0.05
-            continue
-        if "sweep 0/" in err:  # came after start-up, in the sweeps: not the case here
-            late += 1
-            delay = max(delay - 0.1, 0.0)
-            continue
-        assert p.returncode in (130, -signal.SIGINT), err
-        assert err.strip() == "odtmesh: interrupted", err
-        handled += 1
-        delay += 0.15
-    assert handled or p.returncode == 0, f"every signal came before odtmesh started: {err}"
-    assert sorted(x.name for x in tmp_path.iterdir()) in (["s.vtu"], ["o.vtu", "s.vtu"])
+    data = src.read_bytes()
+    marker = tmp_path / "fired"
+    out = tmp_path / "o.vtu"
+    child = [sys.executable, "-c", SIGNAL_ON_IMPORT, module, str(int(sig)), str(marker)]
+    p = subprocess.run(
+        [*child, "smooth", str(src), "-o", str(out), "-n", "1000000"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert marker.exists(), f"{module} was imported before odtmesh's main(): {p.stderr}"
+    code, word = {signal.SIGINT: (130, "interrupted"), signal.SIGTERM: (143, "terminated")}[sig]
+    assert p.returncode == code, p.stderr
+    assert p.stderr == f"odtmesh: {word}\n", p.stderr
+    assert p.stdout == ""
+    assert src.read_bytes() == data
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["fired", "s.vtu"]
 
 
 def test_same_command_same_bytes_and_log_records_version(tmp_path):
@@ -188,23 +206,47 @@ def test_same_command_same_bytes_and_log_records_version(tmp_path):
     [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")],
 )
 def test_interrupt_keeps_old_output_and_leaves_no_temp(tmp_path, sig, code, word):
+    """The signal is sent once the first sweep has been reported (the run is in its
+    sweeps, which a million of cannot end first): the old output stays, no temporary
+    file is left, the input is untouched."""
     src = tmp_path / "s.vtu"
     shutil.copy(SAMPLES / "square.vtu", src)
+    data = src.read_bytes()
     out = tmp_path / "o.vtu"
     out.write_text("old output")
-    p = subprocess.Popen(
+    lines: list[str] = []
+    started = threading.Event()
+    with subprocess.Popen(
         [sys.executable, "-m", "odtmesh", "smooth", str(src), "-o", str(out), "-n", "1000000"],
-        stdout=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
-    )
-    time.sleep(2.5)
-    p.send_signal(sig)
-    _, err = p.communicate(timeout=30)
-    assert p.returncode == code
+    ) as p:
+
+        def read_stderr():  # all of it, so that the child never blocks on a full pipe
+            for line in p.stderr:
+                lines.append(line)
+                if "sweep 1/1000000" in line:
+                    started.set()
+
+        reader = threading.Thread(target=read_stderr, daemon=True)
+        reader.start()
+        try:
+            assert started.wait(120), "".join(lines)
+            assert p.poll() is None  # still sweeping
+            p.send_signal(sig)
+            p.wait(timeout=60)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+            reader.join(timeout=30)
+    err = "".join(lines)
+    assert p.returncode == code, err[-2000:]
     assert err.strip().splitlines()[-1] == f"odtmesh: {word}"
     assert "Traceback" not in err
     assert out.read_text() == "old output"
+    assert src.read_bytes() == data
     assert sorted(x.name for x in tmp_path.iterdir()) == ["o.vtu", "s.vtu"]
 
 
@@ -225,24 +267,27 @@ def test_interrupt_during_write_removes_temp(tmp_path, monkeypatch):
 # -- fuzzing: random valid and invalid meshes and specs -----------------------------
 
 
+#: the damages that make a mesh invalid (the others: "none", "flip", "shuffle" keep it
+#: valid: a cell's orientation is its own, the cells' order is free)
+INVALID = ("nan", "index", "repeat", "dup")
+
+
 @st.composite
 def meshes(draw):
-    """Random point sets triangulated (valid), then sometimes damaged (invalid)."""
+    """Random point sets triangulated (valid), then sometimes damaged (invalid): the
+    points, the cells and the damage's name."""
     n = draw(st.integers(4, 40))
     seed = draw(st.integers(0, 2**31 - 1))
     rng = np.random.default_rng(seed)
     pts = rng.uniform(-1, 1, (n, 2)) * draw(st.sampled_from([1e-3, 1.0, 1e4]))
     from scipy.spatial import Delaunay
 
-    try:
-        cells = Delaunay(pts).simplices.copy()
-    except Exception:  # Qhull refuses flat sets: a plain invalid mesh then
-        cells = np.array([[0, 1, 2]])
-    damage = draw(st.sampled_from(["none", "flip", "nan", "index", "repeat", "dup", "shuffle"]))
-    if damage == "flip" and len(cells):
+    cells = Delaunay(pts).simplices.copy()  # random points are never all collinear
+    damage = draw(st.sampled_from(["none", "flip", *INVALID, "shuffle"]))
+    if damage == "flip":
         cells[: len(cells) // 2] = cells[: len(cells) // 2, ::-1]
-    elif damage == "nan":
-        pts[draw(st.integers(0, n - 1))] = np.nan
+    elif damage == "nan":  # a point that a cell uses (an unused one may be anything)
+        pts[cells[draw(st.integers(0, len(cells) - 1)), 0]] = np.nan
     elif damage == "index":
         cells[0, 0] = n + draw(st.integers(0, 10**9))
     elif damage == "repeat":
@@ -252,24 +297,56 @@ def meshes(draw):
         cells = np.vstack([cells, [[len(pts) - 1, cells[0, 1], cells[0, 2]]]])
     elif damage == "shuffle":
         cells = cells[rng.permutation(len(cells))]
-    return pts, cells
+    return pts, cells, damage
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def one_error_line(stderr: str) -> None:
+    """What exit status 1 prints: one line ``odtmesh: error: ...``, no traceback."""
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("odtmesh: error: "), stderr
+    assert "Traceback" not in stderr
+
+
+def usage_error(stderr: str) -> None:
+    """What exit status 2 prints: click's usage message (documented in odtmesh.cli: "2 a
+    usage error (click's message)"), with exactly one ``Error:`` line, no traceback."""
+    lines = stderr.strip().splitlines()
+    assert lines[0].startswith(("Usage: odtmesh smooth", "Error: ")), stderr
+    assert sum(line.startswith("Error: ") for line in lines) == 1, stderr
+    assert lines[-1].startswith("Error: "), stderr
+    assert "Traceback" not in stderr and "odtmesh: error:" not in stderr
+
+
+@settings(
+    max_examples=60,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(
     meshes(),
     st.sampled_from(["laplace", "cvt1", "cvt2", "odt1"]),
     st.sampled_from(["iso", "quad:5,1,1"]),
 )
-def test_fuzz_library_entry_points(mesh, smoother, metric):
-    pts, cells = mesh
+def test_fuzz_library_entry_points(tmp_path, mesh, smoother, metric):
+    pts, cells, damage = mesh
     before = (pts.copy(), cells.copy())
-    try:
-        m = odtmesh.Mesh(pts, cells)
-    except odtmesh.MeshError:
-        return
-    finally:
+    if damage in INVALID:
+        # refused by the library with a one-line MeshError, and by the command line with
+        # one "odtmesh: error:" line and status 1, nothing written
+        with pytest.raises(odtmesh.MeshError) as info:
+            odtmesh.Mesh(pts, cells)
+        assert str(info.value) and "\n" not in str(info.value)
         assert np.array_equal(pts, before[0], equal_nan=True) and np.array_equal(cells, before[1])
+        d = Path(tempfile.mkdtemp(dir=tmp_path))
+        src = d / "in.vtu"
+        meshio.write(src, meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)]))
+        r = CliRunner().invoke(cli, ["smooth", str(src), "-o", str(d / "out.vtu"), "-n", "1"])
+        assert r.exit_code == 1, r.output
+        one_error_line(r.stderr)
+        assert sorted(x.name for x in d.iterdir()) == ["in.vtu"]
+        return
+    m = odtmesh.Mesh(pts, cells)  # a valid mesh is accepted
+    assert np.array_equal(pts, before[0]) and np.array_equal(cells, before[1])
     r = odtmesh.smooth(m, smoother, metric, sweeps=3)
     assert np.all(r.mesh.volumes > 0)
     assert np.array_equal(r.mesh.points[m.fixed], m.points[m.fixed])
@@ -307,7 +384,7 @@ def test_fuzz_library_entry_points(mesh, smoother, metric):
     ),
 )
 def test_fuzz_cli(tmp_path, mesh, extra):
-    pts, cells = mesh
+    pts, cells, damage = mesh
     d = Path(tempfile.mkdtemp(dir=tmp_path))
     src = d / "in.vtu"
     meshio.write(src, meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)]))
@@ -315,24 +392,31 @@ def test_fuzz_cli(tmp_path, mesh, extra):
     cwd = os.getcwd()
     os.chdir(d)
     try:
-        r = CliRunner().invoke(cli, ["smooth", str(src), "-o", str(d / "out.vtu"), *extra])
+        args = ["smooth", str(src), "-o", str(d / "out.vtu"), *extra]
+        r = CliRunner().invoke(cli, args, prog_name="odtmesh")
     finally:
         os.chdir(cwd)
-    assert r.exit_code in (0, 1, 2), r.stderr
     assert r.exception is None or isinstance(r.exception, SystemExit), r.exception
+    assert r.exit_code in (0, 1, 2), r.stderr
     assert "Traceback" not in r.stderr
     if r.exit_code == 1:
-        lines = r.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("odtmesh: error: "), r.stderr
+        one_error_line(r.stderr)
+    elif r.exit_code == 2:
+        usage_error(r.stderr)
+    elif damage in INVALID:
+        pytest.fail(f"an invalid mesh ({damage}) was smoothed: {r.stderr}")
     assert src.read_bytes() == data
     assert not (d / "PWNED").exists()
     names = {p.name for p in d.iterdir()}
     assert not any(n.endswith(".tmp") for n in names)
     if r.exit_code == 0:
+        assert "out.vtu" in names
         out = odtmesh.read(d / "out.vtu")
         assert np.all(out.volumes > 0)
+        assert np.array_equal(np.asarray(out.cells).shape, np.asarray(cells).shape)
     else:
         assert "out.vtu" not in names
+        assert "l.csv" not in names
 
 
 @st.composite
@@ -346,13 +430,20 @@ def tet_meshes(draw):
     pts = rng.uniform(0, 1, (n, 3))
     if draw(st.booleans()):
         pts = np.unique(np.round(pts * 3) / 3, axis=0)
-    if len(pts) < 5:
-        pts = np.vstack([pts, np.eye(3), np.zeros((1, 3)), np.ones((1, 3))])
-        pts = np.unique(pts, axis=0)
-    cells = Delaunay(pts).simplices
-    x = pts[cells]
-    vol = np.einsum("ij,ij->i", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), x[:, 3] - x[:, 0])
-    cells = cells[np.abs(vol) > 1e-9]
+    more = np.vstack([np.eye(3), np.zeros((1, 3)), np.ones((1, 3))])  # not coplanar
+    if len(pts) < 5 or np.linalg.matrix_rank(pts[1:] - pts[0]) < 3:  # Qhull needs 3D
+        pts = np.unique(np.vstack([pts, more]), axis=0)
+
+    def solid(pts):
+        cells = Delaunay(pts).simplices
+        x = pts[cells]
+        e = x[:, 1:] - x[:, :1]
+        return cells[np.abs(np.einsum("ij,ij->i", np.cross(e[:, 0], e[:, 1]), e[:, 2])) > 1e-9]
+
+    cells = solid(pts)
+    if not len(cells):  # every cell flat: the corners make some solid ones
+        pts = np.unique(np.vstack([pts, more]), axis=0)
+        cells = solid(pts)
     labels = (pts[cells].mean(axis=1)[:, 0] > draw(st.floats(0.2, 1.2))).astype(np.int64)
     return pts, cells, labels
 
@@ -369,8 +460,7 @@ def test_fuzz_tetrahedra(mesh, smoother, metric, free_boundary):
     valid mesh of the same volume per material, fixed vertices put, the minimum dihedral
     angle never below the input's, odt1's sweeps never raising the error."""
     pts, cells, labels = mesh
-    if len(cells) == 0:
-        return
+    assert len(cells)  # the strategy always makes a solid mesh (an empty one: below)
     m = odtmesh.Mesh(pts, cells, labels=labels)
     r = odtmesh.smooth(m, smoother, metric, sweeps=3, free_boundary=free_boundary)
     out = odtmesh.Mesh(r.mesh.points, r.mesh.cells, labels=r.mesh.labels)
@@ -383,6 +473,23 @@ def test_fuzz_tetrahedra(mesh, smoother, metric, free_boundary):
     if smoother == "odt1" and metric != "expr:exp(x)+y**2+z**4":
         e = [x.error for x in r.records if x.stage != "slivers"]
         assert all(b <= a * (1 + 1e-12) + 1e-300 for a, b in zip(e, e[1:]))
+
+
+@pytest.mark.parametrize("kind", ["triangle", "tetra"])
+def test_a_mesh_without_cells_is_refused(tmp_path, kind):
+    """What the fuzzers' strategies never make: points and no triangle or tetrahedron.
+    The library raises MeshError; the command says so in one line, status 1."""
+    dim = 2 if kind == "triangle" else 3
+    pts = np.random.default_rng(0).uniform(0, 1, (10, 3))
+    with pytest.raises(odtmesh.MeshError, match="no cells"):
+        odtmesh.Mesh(pts[:, :dim], np.zeros((0, dim + 1), dtype=np.int64))
+    src = tmp_path / "empty.vtu"
+    meshio.write(src, meshio.Mesh(pts, [(kind, np.zeros((0, dim + 1), dtype=np.int64))]))
+    for cmd in (["smooth"], ["adapt", "-N", "20"]):
+        r = CliRunner().invoke(cli, [*cmd, str(src), "-o", str(tmp_path / "o.vtu")])
+        assert r.exit_code == 1, r.output
+        one_error_line(r.stderr)
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["empty.vtu"]
 
 
 @st.composite

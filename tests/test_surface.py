@@ -98,6 +98,7 @@ def test_gmsh_box_with_surface_triangles(tmp_path):
     from click.testing import CliRunner
 
     from odtmesh.cli import cli
+
     path = tmp_path / "box.msh"
     gmsh.initialize(["-v", "0"])
     try:

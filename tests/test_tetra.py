@@ -10,6 +10,8 @@ import meshio
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from matplotlib import colormaps
+from matplotlib.image import imread
 
 import odtmesh
 from odtmesh.cli import cli
@@ -119,25 +121,75 @@ def test_tetra_file_roundtrip_keeps_surface(tmp_path):
     assert "min dihedral angle" in r.stderr and "sliver stage" in r.stderr
     assert "cells with" in r.stderr and "2-3, 3-2 and 4-4" in r.stderr
     r = CliRunner().invoke(
-        cli,
-        ["smooth", str(path), "-o", str(tmp_path / "x.vtu"), "--no-swap", "--metric", "expr:x**2"],
-    )
-    assert r.exit_code == 0, r.stderr  # a 3D expression (x, y, z)
-    r = CliRunner().invoke(
         cli, ["smooth", str(path), "-o", str(tmp_path / "x.vtu"), "--metric", "quad:1,0,1"]
     )
     assert r.exit_code == 1 and "6 numbers" in r.stderr and "H33" in r.stderr
     rho = tmp_path / "rho.vtu"
     meshio.write(rho, meshio.Mesh(pts, [("tetra", cells)], point_data={"rho": np.ones(len(pts))}))
-    args = ["-o", str(tmp_path / "x.vtu"), "--no-swap", "-s", "cvt2", "--density", "field:rho"]
-    r = CliRunner().invoke(cli, ["smooth", str(rho), *args])
-    assert r.exit_code == 0, r.stderr  # a density field on a tetrahedral mesh
     r = CliRunner().invoke(
         cli, ["smooth", str(rho), "-o", str(tmp_path / "y.vtu"), "--free-boundary"]
     )
     # --free-boundary: the octahedron's vertices are all corners, they stay
     assert r.exit_code == 0, r.stderr
     assert np.array_equal(meshio.read(tmp_path / "y.vtu").points[1:], pts[1:])
+
+
+def theorem2_sum(points, cells, f):
+    """Theorem 2 (eq. 6) without its integral: (1/4) sum |tau| sum_{k in tau} f(x_k). For
+    a convex f this is Q(T, f, 1) + the integral of f over the domain, which moving an
+    interior vertex does not change: differences of it are differences of the error."""
+    return sum(tet_volume(points[t]) * f(points[t]).sum() for t in cells) / 4
+
+
+def test_3d_expression_metric_and_density_field_move_the_vertex(tmp_path):
+    """A skewed octahedral star, one sweep, no flips, no guard (each formula alone):
+    a 3D expr: metric and a --density field move the lone vertex where their formulas
+    put it, computed here independently."""
+    rng = np.random.default_rng(3)
+    ring = RING * [1.3, 0.8, 1.1] + rng.normal(0, 0.15, RING.shape)
+    pts, cells = star(ring, X0)
+    src, out = tmp_path / "star.vtu", tmp_path / "o.vtu"
+    rho = 2.0 + pts[:, 0]  # a density rising with x
+    meshio.write(src, meshio.Mesh(pts, [("tetra", cells)], point_data={"rho": rho}))
+
+    def vertex(*args):
+        base = ["smooth", str(src), "-o", str(out), "-q", "-n", "1", "--no-swap", "--no-guard"]
+        r = CliRunner().invoke(cli, [*base, *args])
+        assert r.exit_code == 0, r.stderr
+        p = meshio.read(out).points
+        assert np.array_equal(p[1:], pts[1:])
+        return p[0]
+
+    # a constant Hessian in x, y and z: the same as its quad: spec, at the exact minimiser
+    # of the star's error (Lemma 1 by brute force), away from the isotropic one
+    h = np.array([[2, 0, 0], [0, 2, 1], [0, 1, 6.0]])
+    x = vertex("--metric", "expr:x**2+y**2+3*z**2+y*z")
+    assert rel(x, vertex("--metric", "quad:2,0,2,0,1,6")) < 1e-12
+    assert rel(x, brute_odt(ring, X0, h)) < 1e-8
+    assert np.linalg.norm(x - brute_odt(ring, X0, 2 * np.eye(3))) > 5e-3
+    err = lambda p: sum(lemma1(p[t], h) for t in cells)  # noqa: E731
+    assert err(np.vstack([x, ring])) < err(pts)
+    # a varying one: the ODT point of the cells' Hessians by hand, diag(exp(x), exp(y),
+    # exp(z)) at the centroids, area-averaged over the star (odtmesh.metrics; the floor
+    # 1e-3 of the largest eigenvalue does not bind); the error falls (f is convex)
+    x = vertex("--metric", "expr:exp(x)+exp(y)+exp(z)")
+    vols = np.array([tet_volume(pts[t]) for t in cells])
+    cents = pts[cells].mean(axis=1)
+    havg = sum(v * np.diag(np.exp(c)) for v, c in zip(vols, cents)) / vols.sum()
+    assert rel(x, brute_odt(ring, X0, havg)) < 1e-8
+    f = lambda y: np.exp(y).sum(axis=-1)  # noqa: E731
+    assert theorem2_sum(np.vstack([x, ring]), cells, f) < theorem2_sum(pts, cells, f) - 1e-3
+    # cvt2 with a density field: eq. (13), x* = sum rho_tau |tau| c_tau / sum rho_tau |tau|
+    # with rho_tau the mean of rho at the cell's vertices; rho is linear, so the same as
+    # the expr: density (taken at the centroid); and the vertex goes to higher density
+    # (larger x) than cvt1's volume-weighted mean of the centroids
+    x = vertex("-s", "cvt2", "--density", "field:rho")
+    wts = vols * rho[cells].mean(axis=1)
+    assert rel(x, (cents * wts[:, None]).sum(0) / wts.sum()) < 1e-12
+    assert rel(x, vertex("-s", "cvt2", "--density", "expr:2+x")) < 1e-12
+    cvt1 = vertex("-s", "cvt1")
+    assert rel(cvt1, (cents * vols[:, None]).sum(0) / vols.sum()) < 1e-12
+    assert x[0] > cvt1[0] + 0.05
 
 
 def test_dihedral_angles_by_hand():
@@ -216,10 +268,43 @@ def test_quality_and_plot_of_a_tetrahedral_mesh(tmp_path):
     assert abs(tetra_shape(right, one)[0][0] - (np.sqrt(3) - 1)) < 1e-12
     r = CliRunner().invoke(cli, ["quality", str(path), "-p", "2"])
     assert r.exit_code == 1 and "-p 1" in r.stderr
-    png = tmp_path / "t.png"
-    r = CliRunner().invoke(cli, ["plot", str(path), "-o", str(png)])
-    assert r.exit_code == 0, r.stderr
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    # the picture: the boundary faces, each in the viridis colour of its cell's radius
+    # ratio 3r/R (r = 3V / surface, R from the circumcentre: computed here); a face
+    # covers thousands of pixels, the colour bar's colours a few rows each
+    def dominant_colours(pts, cells, name):
+        path = tmp_path / f"{name}.vtu"
+        meshio.write(path, meshio.Mesh(pts, [("tetra", cells)]))
+        png = tmp_path / f"{name}.png"
+        r = CliRunner().invoke(cli, ["plot", str(path), "-o", str(png)])
+        assert r.exit_code == 0, r.stderr
+        img = imread(png)
+        assert img.shape == (600, 660, 4)  # 5.5 x 5 inches at 120 dpi, RGBA
+        rgb = np.round(img[:, :, :3] * 255).astype(int).reshape(-1, 3)
+        colours, counts = np.unique(rgb, axis=0, return_counts=True)
+        grey = np.ptp(colours, axis=1) <= 2  # background, panes, grid, edges, text
+        return colours[~grey & (counts > 0.005 * len(rgb))]
+
+    def radius_ratios(pts, cells):
+        out = []
+        for t in cells:
+            x = pts[t]
+            faces = [np.delete(x, k, axis=0) for k in range(4)]
+            surface = sum(np.linalg.norm(np.cross(f[1] - f[0], f[2] - f[0])) / 2 for f in faces)
+            centre = np.linalg.solve(2 * (x[1:] - x[0]), (x[1:] ** 2).sum(1) - (x[0] ** 2).sum())
+            out.append(3 * (3 * tet_volume(x) / surface) / np.linalg.norm(centre - x[0]))
+        return np.array(out)
+
+    viridis = lambda v: np.round(np.asarray(colormaps["viridis"](v))[..., :3] * 255)  # noqa: E731
+    want = viridis(radius_ratios(pts, cells))
+    got = dominant_colours(pts, cells, "stretched")
+    # each dominant colour is a cell's, and the stretched star shows cells of different
+    # ratios
+    assert len(got) >= 2 and all(np.abs(want - g).max(axis=1).min() <= 1 for g in got)
+    # the regular star: eight congruent cells with three unit legs at right angles,
+    # 3r/R = sqrt(3) - 1: a single colour, that one
+    got = dominant_colours(*star(RING, np.zeros(3)), "regular")
+    assert len(got) == 1 and np.abs(got[0] - viridis(np.sqrt(3) - 1)).max() <= 1
 
 
 def test_bad_tetrahedral_input(tmp_path):

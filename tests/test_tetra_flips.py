@@ -294,6 +294,7 @@ def test_cell_data_and_materials_follow_the_flips(tmp_path):
 
 def test_gmsh_tetra_with_physical_volumes_and_surfaces(tmp_path):
     import gmsh
+
     path = tmp_path / "box.msh"
     gmsh.initialize(["-v", "0"])
     try:
