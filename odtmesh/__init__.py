@@ -10,6 +10,12 @@ neighbour".
     result = odtmesh.smooth(mesh, smoother="odt1", metric="iso", sweeps=10)
     odtmesh.write(result.mesh, "out.msh")
     adapted = odtmesh.adapt(mesh, metric="iso", vertices=10000)  # refine and coarsen
+
+In a solver's loop: ``metric = odtmesh.metrics.from_values(mesh, u)`` (u at the
+vertices: its Hessian recovered), ``res = odtmesh.adapt(mesh, metric, vertices=N)``,
+then ``res.transfer(u)`` and ``res.transfer_cells(q)`` carry vertex and cell fields
+over (``res.locate()``, ``res.cell_parents``, ``res.vertex_parents``: where each new
+vertex and cell comes from).
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the names below are loaded on first use (a light `import odtmesh`)
-    from . import geometry, metrics, smoothers
+    from . import geometry, metrics, smoothers, transfer
     from .adaptation import AdaptResult, CycleRecord, adapt
     from .driver import Result, SweepRecord, smooth
     from .errors import MeshError, MetricError, OdtmeshError, OutputError
@@ -29,6 +35,7 @@ _WHERE = {
     "geometry": None,
     "metrics": None,
     "smoothers": None,
+    "transfer": None,
     "AdaptResult": "adaptation",
     "CycleRecord": "adaptation",
     "adapt": "adaptation",
@@ -88,5 +95,6 @@ __all__ = [
     "read",
     "smooth",
     "smoothers",
+    "transfer",
     "write",
 ]

@@ -245,6 +245,40 @@ class AdaptResult:
     info: dict[str, Any] = field(default_factory=dict)
     input: Mesh | None = None
 
+    @property
+    def cell_parents(self) -> np.ndarray:
+        """(M,) the input cell each adapted cell comes from (its labels, cell data)."""
+        m = self.mesh
+        return np.arange(len(m.cells)) if m.origin is None else np.asarray(m.origin)
+
+    @property
+    def vertex_parents(self) -> np.ndarray:
+        """(N,) the input vertex each adapted vertex is, -1 for a new one."""
+        m = self.mesh
+        return np.arange(len(m.points)) if m.point_origin is None else np.asarray(m.point_origin)
+
+    def locate(self):
+        """Where every adapted vertex lies in the input: ``odtmesh.transfer.Located``
+        (the input cell holding it, its barycentric coordinates there)."""
+        from .transfer import locate
+
+        return locate(self.input.points, self.input.cells, self.mesh.points, self.mesh.cells,
+                      self.cell_parents, np.arange(len(self.mesh.points)))  # fmt: skip
+
+    def transfer(self, values: np.ndarray) -> np.ndarray:
+        """Vertex values of the input (N_in, ...) at the adapted vertices: exact at input
+        vertices that did not move, linear interpolation at new and moved ones (integer
+        values: a new vertex takes its nearest input vertex's)."""
+        from .transfer import PointTransfer
+
+        t = PointTransfer(self.input.points, self.input.cells, self.mesh.points,
+                          self.mesh.cells, self.cell_parents, self.vertex_parents)  # fmt: skip
+        return t.values(values)
+
+    def transfer_cells(self, values: np.ndarray) -> np.ndarray:
+        """Cell values of the input (M_in, ...) on the adapted cells: each its parent's."""
+        return np.asarray(values)[self.cell_parents]
+
 
 def adapt(
     mesh: Mesh,
@@ -298,7 +332,7 @@ def adapt(
 
     t_start = time.perf_counter()
     dim = mesh.dim
-    mesh = _skeleton(mesh)
+    given, mesh = mesh, _skeleton(mesh)
     wm = WorkingMesh(mesh)
     fixed = int((~wm.removable() & (np.bincount(wm.cells.ravel(), minlength=len(wm.points)) > 0))
                 .sum())  # fmt: skip
@@ -454,7 +488,7 @@ def adapt(
         "fixed_vertices": fixed,
         "seconds": time.perf_counter() - t_start,
     }
-    return AdaptResult(out, records, stop, detail, info, mesh)
+    return AdaptResult(out, records, stop, detail, info, given)
 
 
 def _smoothing(

@@ -36,7 +36,6 @@ from .errors import MeshError, OutputError
 from .geometry import facet_keys
 from .mesh import Mesh
 from .simplex import signed_volumes
-from .topology import facet_neighbours
 
 #: cell types odtmesh smooths, by dimension
 SIMPLEX = {2: "triangle", 3: "tetra"}
@@ -686,55 +685,22 @@ class _NewPoints:
     blocks and point sets are renumbered."""
 
     def __init__(self, mesh: Mesh, src: Source, rebuilt: highorder.Rebuilt | None = None) -> None:
-        from .fields import locate
+        from .transfer import PointTransfer
 
         po = np.asarray(mesh.point_origin if rebuilt is None else rebuilt.point_origin)
         points = np.asarray(mesh.points if rebuilt is None else rebuilt.points)
         self.origin = po
-        self.new = np.flatnonzero(po < 0)
-        n_in = len(src.meshio_mesh.points)
-        self.renumber = np.full(n_in, -1, dtype=np.int64)
+        self.renumber = np.full(len(src.meshio_mesh.points), -1, dtype=np.int64)
         kept = np.flatnonzero(po >= 0)
         self.renumber[po[kept]] = kept
-        pts_src = np.asarray(src.meshio_mesh.points)[po[kept], : mesh.dim]
-        moved = kept[np.any(points[kept] != pts_src, axis=1)]
-        #: the points whose floating-point data are interpolated: new ones first
-        self.at = np.concatenate([self.new, moved])
-        self.cells_in, self.lam = None, None
-        if len(self.at):
-            pts_in = np.asarray(src.meshio_mesh.points)[:, : mesh.dim]
-            cells_in = np.concatenate([np.asarray(src.meshio_mesh.cells[i].data)
-                                       for i in src.blocks])[:, : mesh.dim + 1]  # fmt: skip
-            cells_in = cells_in.astype(np.int64)
-            # start each walk in the source cell of a cell holding the new point
-            origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
-            first = np.zeros(len(po), dtype=np.int64)
-            cells = np.asarray(mesh.cells)
-            if rebuilt is not None:  # the other nodes of higher-order cells
-                first[rebuilt.nodes.ravel()] = np.repeat(origin, rebuilt.nodes.shape[1])
-            first[cells.ravel()] = np.repeat(origin, cells.shape[1])
-            hint = first[self.at].copy()
-            nbr, _, _ = facet_neighbours(cells_in, len(pts_in))
-            query = np.ascontiguousarray(points[self.at], dtype=np.float64)
-            self.lam = locate(np.ascontiguousarray(pts_in, dtype=np.float64), cells_in, nbr,
-                              query, hint)  # fmt: skip
-            self.cells_in = cells_in[hint]
+        origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
+        self.transfer = PointTransfer(
+            src.meshio_mesh.points, _source_cells(src, mesh.dim), points, np.asarray(mesh.cells),
+            origin, po, None if rebuilt is None else rebuilt.nodes,
+        )  # fmt: skip
 
     def data(self, values: np.ndarray) -> np.ndarray:
-        values = np.asarray(values)
-        out = np.empty((len(self.origin), *values.shape[1:]), dtype=values.dtype)
-        kept = self.origin >= 0
-        out[kept] = values[self.origin[kept]]
-        if len(self.at):
-            if np.issubdtype(values.dtype, np.floating) or np.issubdtype(
-                values.dtype, np.complexfloating
-            ):
-                out[self.at] = np.einsum("qk,qk...->q...", self.lam, values[self.cells_in])
-            elif len(self.new):
-                k = len(self.new)
-                near = self.cells_in[np.arange(k), np.argmax(self.lam[:k], axis=1)]
-                out[self.new] = values[near]
-        return out
+        return self.transfer.values(values)
 
     def block(self, b: meshio.CellBlock) -> meshio.CellBlock:
         data = self.renumbered(np.asarray(b.data), b.type)

@@ -313,8 +313,20 @@ def _check_finite(values: np.ndarray, hessians: np.ndarray, spec: str) -> None:
         raise MetricError(f"{spec}: f or its Hessian is not finite at vertex {i}")
 
 
+def from_values(
+    mesh, values: np.ndarray, hessian_floor: float = HESSIAN_FLOOR, lp: float | None = None
+) -> Metric:
+    """The metric of a discrete field on ``mesh``, as ``--metric field:NAME`` makes it:
+    ``values`` (N,) of f at the vertices (a solution: its Hessian recovered by least
+    squares on each vertex's patch), or (N, d, d) tensors (or their N x 3 / N x 6
+    components in MMG's order) taken as |H| directly; |H| floored at ``hessian_floor``
+    of its largest eigenvalue and, with ``lp``, scaled to the L^p-optimal metric
+    (``usable``). Pass it to ``odtmesh.adapt(mesh, metric)``."""
+    return _tensor_field(mesh, np.asarray(values, dtype=float), "the values", mesh.dim,
+                         hessian_floor, lp)  # fmt: skip
+
+
 def _field(mesh, name: str, spec: str, dim: int, floor: float, lp: float | None):
-    from .fields import Background, recover_hessians
     from .io import point_data
 
     if not name:
@@ -333,6 +345,14 @@ def _field(mesh, name: str, spec: str, dim: int, floor: float, lp: float | None)
             have = ", ".join(sorted(data)) or "none"
             raise MetricError(f"{spec}: the mesh has no point data {name!r} (it has: {have})")
         a = np.asarray(data[name], dtype=float)
+    return _tensor_field(mesh, a, spec, dim, floor, lp)
+
+
+def _tensor_field(mesh, a: np.ndarray, spec: str, dim: int, floor: float, lp: float | None):
+    """The metric of values or tensors ``a`` per vertex of ``mesh`` (``from_values``)."""
+    from .fields import Background, recover_hessians
+
+    n = len(mesh.points)
     used = np.bincount(np.asarray(mesh.cells).ravel(), minlength=n) > 0
     if a.shape[0] != n:
         raise MetricError(f"{spec}: {a.shape[0]} values for {n} points")

@@ -33,6 +33,8 @@ from odtmesh.geometry import angle_stats
 from odtmesh.io import read_raw
 from odtmesh.metrics import iso
 
+pytestmark = pytest.mark.slow  # pytest -m "not slow" leaves these out
+
 
 @pytest.fixture
 def cases(battery_cases):
@@ -175,30 +177,72 @@ def test_battery_file_to_su2(cases, tmp_path, name):
     assert sum(len(c.data) for c in b.cells if c.type.startswith(kind)) == len(src.cells)
 
 
+def _high_order_blocks(path) -> tuple[np.ndarray, list[tuple[str, np.ndarray]]]:
+    """Node coordinates and each element block's nodes, as gmsh itself reads a .msh
+    (gmsh's node order), or as meshio reads another file."""
+    if not is_gmsh(path):
+        m = read_meshio(path)
+        return np.asarray(m.points), [(c.type, np.asarray(c.data)) for c in m.cells]
+    import gmsh
+
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(path))
+        tags, x, _ = gmsh.model.mesh.getNodes()
+        pts = np.zeros((int(tags.max()) + 1, 3))
+        pts[tags.astype(np.int64)] = x.reshape(-1, 3)
+        blocks = []
+        for t in gmsh.model.mesh.getElementTypes():
+            name, _, _, n, _, _ = gmsh.model.mesh.getElementProperties(t)
+            _, nodes = gmsh.model.mesh.getElementsByType(t)
+            blocks.append((name, nodes.astype(np.int64).reshape(-1, n)))
+        return pts, blocks
+    finally:
+        gmsh.finalize()
+
+
+def _order(nodes: int, d: int) -> int:
+    """The order of a Lagrange simplex by its node count (complete, or gmsh's incomplete
+    triangles of 3p nodes)."""
+    for p in range(1, 6):
+        complete = (p + 1) * (p + 2) // 2 if d == 2 else (p + 1) * (p + 2) * (p + 3) // 6
+        if nodes in (complete, 3 * p if d == 2 and p >= 3 else -1):
+            return p
+    raise AssertionError(f"no Lagrange simplex of {nodes} nodes")
+
+
 def _check_high_order(src, out):
     """Straight cells' nodes at their lattice positions of the moved cell (1e-12);
-    curved cells' nodes and vertices unchanged; connectivity unchanged."""
-    from odtmesh import highorder
-
-    if src.stem in MESHIO_CANNOT_READ:
-        return
-    a, b = read_meshio(src), read_meshio(out)
+    curved cells' nodes and vertices unchanged; connectivity unchanged. The lattice is
+    read off the input here (each node's barycentric coordinates in its straight cell,
+    rounded to the order's lattice, the type's most common table); a cell is straight
+    when all its nodes sit at their lattice points (1e-8 of its size)."""
+    pa, blocks_a = _high_order_blocks(src)
+    pb, blocks_b = _high_order_blocks(out)
+    d = 3 if any(n.lower().startswith("tetra") for n, _ in blocks_a) else 2
+    pa, pb = pa[:, :d], pb[:, :d]
     moved = False
-    d = 3 if any(c.type.startswith("tetra") for c in a.cells) else 2
-    for ba, bb in zip(a.cells, b.cells):
-        assert ba.type == bb.type and np.array_equal(ba.data, bb.data)
-        if not ba.type.startswith(SIMPLEX_PREFIX[d - 2]) or ba.data.shape[1] == d + 1:
+    for (name, c), (name_b, cb) in zip(blocks_a, blocks_b):
+        assert name == name_b and np.array_equal(c, cb)
+        if c.shape[1] <= d + 1 or not name.lower().startswith("tetra" if d == 3 else "tri"):
             continue
-        pa, pb = a.points[:, :d], b.points[:, :d]
-        c = np.asarray(ba.data)
-        order = np.full(len(c), highorder.order_of(c.shape[1], d))
-        used = np.ones((len(c), c.shape[1] - d - 1), dtype=bool)
-        ho = highorder.analyse(pa, c[:, : d + 1], c[:, d + 1 :], used, order)
-        straight = ~ho.curved
-        if not straight.any():
-            continue
-        want = np.einsum("mkj,mjd->mkd", ho.bary[straight], pb[c[straight, : d + 1]])
+        x = pa[c[:, : d + 1]]
+        e = (x[:, 1:] - x[:, :1]).transpose(0, 2, 1)  # columns x_j - x_0
+        y = pa[c[:, d + 1 :]] - x[:, :1]
+        rest = np.linalg.solve(e[:, None], y[..., None])[..., 0]
+        lam = np.concatenate([1 - rest.sum(axis=2, keepdims=True), rest], axis=2)
+        p = _order(c.shape[1], d)
+        snapped = np.round(lam * p) / p
+        tables, count = np.unique(snapped.reshape(len(c), -1), axis=0, return_counts=True)
+        table = tables[np.argmax(count)].reshape(snapped.shape[1:])
+        size = np.ptp(x, axis=1).max(axis=1)
+        dev = np.linalg.norm(pa[c[:, d + 1 :]] - np.einsum("kj,mjd->mkd", table, x), axis=2)
+        curved = dev.max(axis=1) > 1e-8 * size
+        straight = ~curved
+        assert straight.any()
+        want = np.einsum("kj,mjd->mkd", table, pb[c[straight, : d + 1]])
         assert np.abs(pb[c[straight, d + 1 :]] - want).max() < 1e-12
-        assert np.array_equal(pb[c[ho.curved]], pa[c[ho.curved]])
+        assert np.array_equal(pb[c[curved]], pa[c[curved]])
         moved |= bool(np.any(pb[c[straight]] != pa[c[straight]]))
     assert moved, "the case is real: some straight cells moved"

@@ -35,6 +35,8 @@ from readback import (
 from odtmesh.adaptation import COUNT_TOLERANCE
 from odtmesh.cli import cli
 
+pytestmark = pytest.mark.slow  # pytest -m "not slow" leaves these out
+
 METRICS = {
     "iso": "iso",
     # a layer across the domain: refines along x = 0.4 in 2D and 3D alike

@@ -320,3 +320,33 @@ def test_msh_output_from_another_format_keeps_its_data_as_gmsh_fields(tmp_path):
         assert len(gmsh.view.getTags()) == 3  # T, V, k
     finally:
         gmsh.finalize()
+
+
+def test_cell_sets_follow_the_cells_through_adaptation(tmp_path):
+    """An Abaqus element set through ``adapt`` (cells split, collapsed, flipped): the set
+    holds the output cells that come from its cells, which are, but for flips across
+    the set's edge (it is no material, so they are free), the cells whose centroid lies
+    in a cell of the input's set (located by matplotlib's trifinder, independently)."""
+    from matplotlib.tri import Triangulation
+
+    pts, cells = paper_square(2, per_side=8, interior=40)
+    left = np.flatnonzero(pts[cells].mean(axis=1)[:, 0] < 0.5)
+    m = meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)],
+                    cell_sets={"left": [left]})  # fmt: skip
+    src = tmp_path / "in.inp"
+    meshio.write(src, m)
+    out = tmp_path / "out.inp"
+    r = CliRunner().invoke(cli, ["adapt", str(src), "--metric", "iso", "-N", "300", "-q",
+                                 "-o", str(out)])  # fmt: skip
+    assert r.exit_code == 0, r.stderr
+    b = meshio.read(out)
+    tri = b.cells_dict["triangle"]
+    assert len(tri) > 2 * len(cells)
+    cen = b.points[tri][:, :, :2].mean(axis=1)
+    parent = Triangulation(pts[:, 0], pts[:, 1], cells).get_trifinder()(cen[:, 0], cen[:, 1])
+    assert (parent >= 0).all()
+    in_set = np.isin(parent, left)
+    got = np.zeros(len(tri), dtype=bool)
+    got[b.cell_sets["left"][0]] = True
+    assert np.mean(got == in_set) > 0.97  # the cells along the set's edge may differ
+    assert abs(got.sum() - in_set.sum()) <= 0.03 * len(tri)

@@ -18,6 +18,8 @@ from scipy.spatial import Delaunay
 from odtmesh import launcher, parallel, partition
 from odtmesh.driver import SweepRecord
 
+pytestmark = pytest.mark.slow  # pytest -m "not slow" leaves these out
+
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_meshes"
 MPIEXEC = str(Path(sys.executable).with_name("mpiexec"))
 
