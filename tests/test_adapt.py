@@ -446,3 +446,22 @@ def test_the_first_run_note_looks_at_the_target_size(monkeypatch, tmp_path):
         assert r.exit_code == 0, r.output
         assert ("compiling the kernels" in r.output) == noted
         assert asked[-1] == ("odt1", 2 * n)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"vertices": True}, "vertex count must be a whole number"),
+        ({"vertices": 2.5}, "vertex count must be a whole number"),
+        ({"vertices": 0}, "vertex count must be positive"),
+        ({"vertices": 100, "error": 1e-3}, "exactly one target"),
+        ({"error": -1.0}, "error target must be a positive number"),
+        ({"vertices": 100, "p": 0.5}, "p must be a number >= 1"),
+        ({"vertices": 100, "cycles": True}, "cycles must be a whole number"),
+    ],
+)
+def test_bad_targets_are_refused_by_name(kwargs, words):
+    """The library's own checks of its arguments (a bool is no count)."""
+    mesh = odtmesh.read(SQUARE)
+    with pytest.raises(odtmesh.OdtmeshError, match=words):
+        adapt(mesh, "iso", **kwargs)
