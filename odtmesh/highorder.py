@@ -125,10 +125,6 @@ class Rebuilt:
     point_origin: np.ndarray
     #: (M, k) each cell's other nodes
     nodes: np.ndarray
-    #: new vertices of cells of curved parents left off the parent's map (a cell would
-    #: have turned over), and the count of nodes put on curved maps
-    unmoved: int
-    curved_nodes: int
     #: (U, 9) the key of each other node (``_node_keys``), sorted; point = skeleton + row
     keys: np.ndarray
     skeleton: int
@@ -209,7 +205,6 @@ def rebuild(
     po = np.asarray(point_origin, dtype=np.int64)
     mapped = ho.curved[origin] & (used.sum(axis=1) + d + 1 == _complete_count(order, d))
     # -- new vertices of curved cells onto the map, unless a cell turns over
-    unmoved = 0
     new_v = np.unique(cells[mapped][po[cells[mapped]] < 0])
     if len(new_v):
         at = np.full(len(pts), -1, dtype=np.int64)
@@ -224,7 +219,6 @@ def rebuild(
         bad = np.zeros(len(pts), dtype=bool)
         bad[cells[flipped].ravel()] = True
         moved = new_v[good & ~bad[new_v]]
-        unmoved = len(new_v) - len(moved)
         pts[moved] = trial[moved]
     # -- one node per key; each from a cell of a curved source where one holds it
     rows = used.ravel()
@@ -265,12 +259,12 @@ def rebuild(
     at = np.full(len(uniq), -1, dtype=np.int64)
     at[sel] = np.arange(len(sel))
     cand = mapped[cell_of] & (at[inv] >= 0)  # every mapped cell holding such a node
-    pos[sel], good = _on_map(ho, src_points, src_cells, at[inv][cand], origin[cell_of[cand]],
-                             before, pos[sel])  # fmt: skip
+    pos[sel], _ = _on_map(ho, src_points, src_cells, at[inv][cand], origin[cell_of[cand]],
+                          before, pos[sel])  # fmt: skip
     nodes = np.zeros((m, k), dtype=np.int64)
     nodes[used] = len(pts) + inv
-    return Rebuilt(np.vstack([pts, pos]), np.concatenate([po, node_origin]), nodes, unmoved,
-                   int(good.sum()), uniq, len(pts))  # fmt: skip
+    return Rebuilt(np.vstack([pts, pos]), np.concatenate([po, node_origin]), nodes, uniq,
+                   len(pts))  # fmt: skip
 
 
 def _node_keys(vertex_ids: np.ndarray, alphas: np.ndarray, orders: np.ndarray) -> np.ndarray:

@@ -66,7 +66,7 @@ def test_isotropic_adaptation_lands_on_the_count_with_good_angles(tmp_path):
     assert vol.min() > 0 and vol.sum() == pytest.approx(1.0, abs=1e-12)
     assert triangle_angles(pts, cells).min() >= 30.0
     assert boundary_ok(pts, cells)
-    assert res.stop_reason == "converged"
+    assert res.stop_reason == "converged" and res.stop_detail == ""  # on the count
     rec = res.records
     assert rec[0].stage == "input" and rec[0].vertices == 437
     assert rec[-1].stage == "final" and rec[-1].vertices == len(pts)
@@ -465,3 +465,15 @@ def test_bad_targets_are_refused_by_name(kwargs, words):
     mesh = odtmesh.read(SQUARE)
     with pytest.raises(odtmesh.OdtmeshError, match=words):
         adapt(mesh, "iso", **kwargs)
+
+
+def test_cycles_bounds_the_cycles_exactly():
+    """``cycles=K`` on a target the mesh cannot reach in K cycles: exactly K cycle
+    records between the input's and the closing stage's, and the summary names the
+    final count and the target."""
+    mesh = odtmesh.read(SQUARE)
+    res = adapt(mesh, "expr:exp(-((x-0.5)/0.01)^2)", vertices=3000, cycles=2)
+    assert res.stop_reason == "cycles"
+    assert [r.stage for r in res.records] == ["input", "cycle", "cycle", "final"]
+    assert [r.cycle for r in res.records] == [0, 1, 2, 2]
+    assert res.stop_detail == f"{len(res.mesh.points)} vertices (target 3000)"
