@@ -245,17 +245,11 @@ class AdaptResult:
     info: dict[str, Any] = field(default_factory=dict)
     input: Mesh | None = None
 
-    @property
-    def cell_parents(self) -> np.ndarray:
-        """(M,) the input cell each adapted cell comes from (its labels, cell data)."""
-        m = self.mesh
-        return np.arange(len(m.cells)) if m.origin is None else np.asarray(m.origin)
-
-    @property
-    def vertex_parents(self) -> np.ndarray:
-        """(N,) the input vertex each adapted vertex is, -1 for a new one."""
-        m = self.mesh
-        return np.arange(len(m.points)) if m.point_origin is None else np.asarray(m.point_origin)
+    #: (M,) the cell of ``input`` each adapted cell comes from (its labels, cell data;
+    #: ``mesh.origin`` goes on back to the file that was read)
+    cell_parents: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    #: (N,) the vertex of ``input`` each adapted vertex is, -1 for a new one
+    vertex_parents: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     def locate(self):
         """Where every adapted vertex lies in the input: ``odtmesh.transfer.Located``
@@ -476,7 +470,11 @@ def adapt(
         and abs(last.vertices - goal) > (COUNT_TOLERANCE * goal)
     ):
         detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
-    out = _output(mesh, wm)
+    out, cell_parents, vertex_parents = _output(mesh, wm)
+    if mesh is not given:  # the skeleton's vertices are some of the given mesh's
+        skeleton = np.asarray(mesh.point_origin)
+        vertex_parents = np.where(vertex_parents >= 0, skeleton[np.maximum(vertex_parents, 0)],
+                                  -1)  # fmt: skip
     info = {
         "smoother": sm.name,
         "equation": sm.equation,
@@ -488,7 +486,7 @@ def adapt(
         "fixed_vertices": fixed,
         "seconds": time.perf_counter() - t_start,
     }
-    return AdaptResult(out, records, stop, detail, info, given)
+    return AdaptResult(out, records, stop, detail, info, given, cell_parents, vertex_parents)
 
 
 def _smoothing(
@@ -805,11 +803,13 @@ def _skeleton(mesh: Mesh) -> Mesh:
                          constrained=cons, point_origin=idx, lines=lines)  # fmt: skip
 
 
-def _output(mesh: Mesh, wm: WorkingMesh) -> Mesh:
+def _output(mesh: Mesh, wm: WorkingMesh) -> tuple[Mesh, np.ndarray, np.ndarray]:
     """The adapted mesh in the input's frame: surviving input vertices first (in their
-    order), then the new ones; each cell with its input cell."""
+    order), then the new ones; each cell with its input cell. Also each cell's and each
+    vertex's parent in ``mesh`` (the mesh's own origins go on back to the file)."""
     wm.release()
     points, cells, origin, vorigin, new_id = wm.compact()
     facets = (new_id[wm.facets], wm.facet_origin) if wm.facets_edited else None
     lines = (new_id[wm.lines], wm.line_origin) if wm.lines_edited else None
-    return Mesh._trusted(mesh, points, cells, origin, facets, point_origin=vorigin, lines=lines)
+    out = Mesh._trusted(mesh, points, cells, origin, facets, point_origin=vorigin, lines=lines)
+    return out, np.asarray(origin, dtype=np.int64), np.asarray(vorigin, dtype=np.int64)

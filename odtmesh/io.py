@@ -1273,11 +1273,17 @@ def _gmsh_from_meshio(m: meshio.Mesh) -> msh.MshFile:
 
     Entities: one per (dimension, gmsh:geometrical or cell block, gmsh:physical), with its
     physical tag, numbered by its gmsh:geometrical tag where that names one physical
-    group; ``$PhysicalNames`` from field data of the form name -> [tag, dim]."""
+    group; without gmsh:physical, the first integer cell data named like materials
+    (``is_material_name``: medit:ref, material, ...) give the physical tags, so a material
+    labelling reaches gmsh as physical groups; ``$PhysicalNames`` from field data of the
+    form name -> [tag, dim]."""
     pts = np.asarray(m.points, dtype=np.float64)
     if pts.shape[1] == 2:
         pts = np.c_[pts, np.zeros(len(pts))]
     out = msh.MshFile("4.1", False, pts, np.arange(1, len(pts) + 1), [], [])
+    # the physical groups: gmsh:physical, else the materials (medit:ref, material, ...)
+    physical = next((k for k in ("gmsh:physical", *m.cell_data) if k in m.cell_data
+                     and (k == "gmsh:physical" or is_material_name(k))), None)  # fmt: skip
     per_block = []
     for i, cb in enumerate(m.cells):
         name = cb.type
@@ -1285,7 +1291,7 @@ def _gmsh_from_meshio(m: meshio.Mesh) -> msh.MshFile:
             raise MeshError(f"gmsh's format cannot hold {name} cells")
         gtype = msh.GMSH_TYPE[name]
         n = len(cb.data)
-        phys = _cell_ints(m, "gmsh:physical", i, n)
+        phys = _cell_ints(m, physical, i, n) if physical else None
         geo = _cell_ints(m, "gmsh:geometrical", i, n)
         keys = np.c_[geo if geo is not None else np.full(n, -1 - i), phys if phys is not None
                      else np.zeros(n, np.int64)]  # fmt: skip

@@ -16,6 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: at most this many points lost by both walks are searched for among all source cells
+SEARCH_AT_MOST = 32
+
 
 @dataclass(frozen=True)
 class Located:
@@ -59,7 +62,52 @@ def locate(
     nbr, _, _ = facet_neighbours(src_cells, len(src_points))
     query = np.ascontiguousarray(np.asarray(points)[which], dtype=np.float64)
     lam = walk(src_points, src_cells, nbr, query, hint)
+    # a walk across a non-convex source (a hole) can stop at its boundary: walk those
+    # again from a cell of the nearest source vertex, and search the few left outright
+    lost = np.flatnonzero(_outside(src_points, src_cells, hint, query))
+    if len(lost):
+        from scipy.spatial import cKDTree
+
+        cell_of_vertex = np.zeros(len(src_points), dtype=np.int64)
+        cell_of_vertex[src_cells.ravel()] = np.repeat(np.arange(len(src_cells)),
+                                                      src_cells.shape[1])  # fmt: skip
+        near = cKDTree(src_points).query(query[lost])[1]
+        again = cell_of_vertex[near]
+        lam[lost] = walk(src_points, src_cells, nbr, query[lost], again)
+        hint[lost] = again
+        still = lost[_outside(src_points, src_cells, again, query[lost])]
+        # a few may remain; more are points outside the source (the nodes of a curved
+        # boundary beyond its straight cells), which keep their clipped coordinates
+        for i in still if len(still) <= SEARCH_AT_MOST else ():
+            t = _search(src_points, src_cells, query[i])
+            if t >= 0:
+                hint[i] = t
+                lam[i] = _bary(src_points[src_cells[t]], query[i])
     return Located(which, hint, lam)
+
+
+def _bary(x: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates of q in the simplex x (d+1, d)."""
+    rest = np.linalg.solve((x[1:] - x[0]).T, q - x[0])
+    return np.r_[1 - rest.sum(), rest]
+
+
+def _outside(src_points, src_cells, cells, query, tol: float = 1e-9) -> np.ndarray:
+    """Whether each query lies outside its cell (a barycentric coordinate below -tol)."""
+    x = src_points[src_cells[cells]]  # (Q, d+1, d)
+    rest = np.linalg.solve((x[:, 1:] - x[:, :1]).transpose(0, 2, 1),
+                           (query - x[:, 0])[..., None])[..., 0]  # fmt: skip
+    lam = np.c_[1 - rest.sum(axis=1), rest]
+    return lam.min(axis=1) < -tol
+
+
+def _search(src_points, src_cells, q, tol: float = 1e-9) -> int:
+    """The source cell holding q by testing every cell, -1 if none (q outside)."""
+    x = src_points[src_cells]
+    rest = np.linalg.solve((x[:, 1:] - x[:, :1]).transpose(0, 2, 1), (q - x[:, 0])[..., None])
+    lam = np.c_[1 - rest[..., 0].sum(axis=1), rest[..., 0]]
+    inside = np.flatnonzero(lam.min(axis=1) >= -tol)
+    return int(inside[0]) if len(inside) else -1
 
 
 def interpolate(values: np.ndarray, src_cells: np.ndarray, at: Located) -> np.ndarray:

@@ -350,3 +350,33 @@ def test_cell_sets_follow_the_cells_through_adaptation(tmp_path):
     got[b.cell_sets["left"][0]] = True
     assert np.mean(got == in_set) > 0.97  # the cells along the set's edge may differ
     assert abs(got.sum() - in_set.sum()) <= 0.03 * len(tri)
+
+
+def test_materials_reach_a_msh_from_another_format_as_physical_groups(tmp_path):
+    """A .vtu whose cells carry a "material" (no gmsh tags) written as .msh: the
+    materials become gmsh physical groups (gmsh lists them), so reading the .msh back
+    gives the same two materials, cell for cell."""
+    import gmsh
+
+    pts, cells = paper_square(2, per_side=8, interior=40)
+    mat = np.where(pts[cells].mean(axis=1)[:, 0] < 0.5, 3, 7)
+    src = tmp_path / "in.vtu"
+    meshio.write(src, meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells)],
+                                  cell_data={"material": [mat]}))  # fmt: skip
+    out = tmp_path / "out.msh"
+    smooth_cli(src, "-o", out, "-n", "0")
+    a, b = odtmesh.read(src), odtmesh.read(out)
+    assert len(np.unique(b.labels)) == 2
+
+    def by_cell(m):  # each cell's label, keyed by its vertices' coordinates (-n 0)
+        x = np.round(np.sort(np.asarray(m.points)[np.asarray(m.cells)], axis=1), 12)
+        return dict(zip(map(tuple, x.reshape(len(x), -1).tolist()), np.asarray(m.labels)))
+
+    assert by_cell(a) == by_cell(b)
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(out))
+        assert {t for d, t in gmsh.model.getPhysicalGroups() if d == 2} == {3, 7}
+    finally:
+        gmsh.finalize()

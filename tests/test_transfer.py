@@ -118,3 +118,50 @@ def test_two_cycles_of_the_loop_with_a_solver():
     energies.append(_solve(mesh)[1])
     # the energy of the P1 solution rises to the exact one as the mesh refines
     assert energies[0] < energies[1] < energies[2] < 0.0351443
+
+
+def test_a_loop_of_adaptations_keeps_its_parents_and_transfers(tmp_path):
+    """Adapting an adapted mesh (coarser, then finer): the parents are the given mesh's
+    (each cell near its parent, a linear field exact), not the file's."""
+    mesh = odtmesh.read(SAMPLES / "square.vtu")
+    r1 = odtmesh.adapt(mesh, "iso", vertices=200)
+    r2 = odtmesh.adapt(r1.mesh, "iso", vertices=300)
+    p_in, p = np.asarray(r2.input.points), np.asarray(r2.mesh.points)
+    assert r2.input is r1.mesh
+    u = 2 * p_in[:, 0] + p_in[:, 1]
+    assert np.abs(r2.transfer(u) - (2 * p[:, 0] + p[:, 1])).max() < 1e-12
+    cen_parent = p_in[np.asarray(r1.mesh.cells)[r2.cell_parents]].mean(axis=1)
+    cen = p[np.asarray(r2.mesh.cells)].mean(axis=1)
+    assert np.median(np.linalg.norm(cen - cen_parent, axis=1)) < 0.05  # an edge or so
+    kept = r2.vertex_parents >= 0
+    assert r2.vertex_parents.max() < len(p_in) and kept.sum() > 100
+
+
+def test_transfer_around_a_hole_in_3d(tmp_path):
+    """A box minus a sphere (gmsh), refined across the hole: every new vertex is found in
+    the source cell that holds it, so a linear field is exact (a walk that stopped at
+    the hole's boundary would clip it into a wrong cell)."""
+    import gmsh
+
+    path = tmp_path / "holed.msh"
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        box = gmsh.model.occ.addBox(0, 0, 0, 1, 1, 1)
+        ball = gmsh.model.occ.addSphere(0.5, 0.5, 0.5, 0.25)
+        gmsh.model.occ.cut([(3, box)], [(3, ball)])
+        gmsh.model.occ.synchronize()
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 0.25)
+        gmsh.model.mesh.generate(3)
+        gmsh.write(str(path))
+    finally:
+        gmsh.finalize()
+    mesh = odtmesh.read(path)
+    n = len(mesh.points)
+    res = odtmesh.adapt(mesh, "expr:tanh(10*(x+y+z-1.5))", vertices=4 * n)
+    p_in, p = np.asarray(mesh.points), np.asarray(res.mesh.points)
+    w = np.array([1.0, 2.0, 3.0])
+    assert np.abs(res.transfer(p_in @ w) - p @ w).max() < 1e-10
+    at = res.locate()
+    back = np.einsum("qk,qkd->qd", at.lam, p_in[np.asarray(mesh.cells)[at.cells]])
+    assert np.abs(back - p).max() < 1e-10
