@@ -542,7 +542,7 @@ def read_raw(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
 
 def _labels(
     m: meshio.Mesh, blocks: tuple[int, ...], ncells: int, material: str | None, where: str,
-    fields: set[str] = frozenset(),  # type: ignore[assignment]
+    fields: frozenset[str] | set[str] = frozenset(),
 ) -> tuple[np.ndarray, tuple[str, ...], tuple[str, ...]]:  # fmt: skip
     """Material labels (0..L-1 per cell), the cell data names they come from, and notes;
     cell data named in ``fields`` are no materials unless ``material`` names them."""
