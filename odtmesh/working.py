@@ -451,12 +451,17 @@ class WorkingMesh:
         n = len(self.points)
         keys = np.unique(np.minimum(self.lines[:, 0], self.lines[:, 1]) * n
                          + np.maximum(self.lines[:, 0], self.lines[:, 1]))  # fmt: skip
+        on_line = np.zeros(n, dtype=bool)
+        on_line[self.lines.ravel()] = True
+        # only cells with two vertices on lines can hold a line's edge (their stars: few)
+        near = np.flatnonzero(on_line[self.cells].sum(axis=1) >= 2)
         i, j = _local_pairs(4)
-        c = self.cells
-        k = np.minimum(c[:, i], c[:, j]) * n + np.maximum(c[:, i], c[:, j])  # (M, 6)
+        c = self.cells[near]
+        k = np.minimum(c[:, i], c[:, j]) * n + np.maximum(c[:, i], c[:, j])  # (K, 6)
         pos = np.minimum(np.searchsorted(keys, k), len(keys) - 1)
         hit = keys[pos] == k
-        rows = np.flatnonzero(hit.any(axis=1))
+        rows = near[hit.any(axis=1)]
+        hit = hit[hit.any(axis=1)]
         if not on:
             if len(rows):
                 self._cons[rows] = constrained_facets(self.cells, self.nbr, self.labels,
@@ -464,7 +469,7 @@ class WorkingMesh:
             return
         for e in range(6):  # the two facets holding local edge (i, j) omit the others
             others = [v for v in range(4) if v not in (i[e], j[e])]
-            at = np.flatnonzero(hit[:, e])
+            at = rows[hit[:, e]]
             self._cons[at[:, None], others] = True
 
     def adopt(self, arrays: tuple[np.ndarray, ...], m: int, made: np.ndarray) -> None:
