@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .simplex import signed_volumes
+from .simplex import barycentric, signed_volumes
 
 #: a node further than this fraction of its cell's size from its lattice point makes the
 #: cell curved
@@ -71,7 +71,7 @@ def analyse(points: np.ndarray, cells: np.ndarray, extra: np.ndarray, used: np.n
     x = points[cells]  # (M, d+1, d)
     m, k = extra.shape
     y = points[np.where(used, extra, cells[:, :1])]  # (M, k, d)
-    lam = _bary(y.reshape(m * k, -1), np.repeat(x, k, axis=0)).reshape(m, k, -1)
+    lam = barycentric(y.reshape(m * k, -1), np.repeat(x, k, axis=0)).reshape(m, k, -1)
     p = order[:, None, None].astype(np.float64)
     snapped = np.round(lam * p) / p
     snapped[~used] = 0.0
@@ -169,13 +169,6 @@ def element_lattice(x: np.ndarray, c: int) -> tuple[np.ndarray, int]:
     rest = np.linalg.lstsq(e, (x[c:] - x[0]).T, rcond=None)[0].T  # (k, c-1)
     lam = np.c_[1 - rest.sum(axis=1), rest]
     return np.rint(lam * p).astype(np.int64), int(p)
-
-
-def _bary(x: np.ndarray, simplex: np.ndarray) -> np.ndarray:
-    """Barycentric coordinates (Q, d+1) of points x (Q, d) in simplices (Q, d+1, d)."""
-    a = (simplex[:, 1:] - simplex[:, :1]).transpose(0, 2, 1)
-    rest = np.linalg.solve(a, (x - simplex[:, 0])[..., None])[..., 0]
-    return np.c_[1 - rest.sum(axis=1), rest]
 
 
 def rebuild(
@@ -293,7 +286,7 @@ def _on_map(ho: HighOrder, src_points, src_cells, which, parents, x, fallback):
     that holds the point is taken; else ``fallback``. Returns the points and which were
     mapped."""
     d = src_cells.shape[1] - 1
-    lam = _bary(x[which], src_points[src_cells[parents]])
+    lam = barycentric(x[which], src_points[src_cells[parents]])
     inside = np.all((lam > -1e-9) & (lam < 1 + 1e-9), axis=1)
     cand = np.flatnonzero(inside)
     cand = cand[np.unique(which[cand], return_index=True)[1]]  # the first per point

@@ -37,6 +37,14 @@ def signed_volumes(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
     )
 
 
+def barycentric(x: np.ndarray, simplices: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates (Q, d+1) of points ``x`` (Q, d) in the simplices
+    ``simplices`` (Q, d+1, d), point q in simplex q (any orientation)."""
+    a = (simplices[:, 1:] - simplices[:, :1]).transpose(0, 2, 1)  # columns x_j - x_0
+    rest = np.linalg.solve(a, (x - simplices[:, 0])[..., None])[..., 0]
+    return np.c_[1 - rest.sum(axis=1), rest]
+
+
 @njit(cache=True)
 def face_normal(p, i, j, m):
     """(x_j - x_i) x (x_m - x_i): twice the area of the face ijm times its unit normal."""

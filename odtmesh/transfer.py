@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .simplex import barycentric
+
 #: at most this many points lost by both walks are searched for among all source cells
 SEARCH_AT_MOST = 32
 
@@ -82,30 +84,18 @@ def locate(
             t = _search(src_points, src_cells, query[i])
             if t >= 0:
                 hint[i] = t
-                lam[i] = _bary(src_points[src_cells[t]], query[i])
+                lam[i] = barycentric(query[i][None], src_points[src_cells[t]][None])[0]
     return Located(which, hint, lam)
-
-
-def _bary(x: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Barycentric coordinates of q in the simplex x (d+1, d)."""
-    rest = np.linalg.solve((x[1:] - x[0]).T, q - x[0])
-    return np.r_[1 - rest.sum(), rest]
 
 
 def _outside(src_points, src_cells, cells, query, tol: float = 1e-9) -> np.ndarray:
     """Whether each query lies outside its cell (a barycentric coordinate below -tol)."""
-    x = src_points[src_cells[cells]]  # (Q, d+1, d)
-    rest = np.linalg.solve((x[:, 1:] - x[:, :1]).transpose(0, 2, 1),
-                           (query - x[:, 0])[..., None])[..., 0]  # fmt: skip
-    lam = np.c_[1 - rest.sum(axis=1), rest]
-    return lam.min(axis=1) < -tol
+    return barycentric(query, src_points[src_cells[cells]]).min(axis=1) < -tol
 
 
 def _search(src_points, src_cells, q, tol: float = 1e-9) -> int:
     """The source cell holding q by testing every cell, -1 if none (q outside)."""
-    x = src_points[src_cells]
-    rest = np.linalg.solve((x[:, 1:] - x[:, :1]).transpose(0, 2, 1), (q - x[:, 0])[..., None])
-    lam = np.c_[1 - rest[..., 0].sum(axis=1), rest[..., 0]]
+    lam = barycentric(np.broadcast_to(q, (len(src_cells), len(q))), src_points[src_cells])
     inside = np.flatnonzero(lam.min(axis=1) >= -tol)
     return int(inside[0]) if len(inside) else -1
 
