@@ -1,7 +1,7 @@
 """The install's one compiled step: odtmesh's kernels built ahead of time (odtmesh._aot1 and
 odtmesh._aot2), and for an editable install the package's sources byte-compiled.
 
-Everything else is in pyproject.toml. ``build_ext`` runs ``python -m odtmesh._aot_build``
+Everything else is in pyproject.toml. ``build_ext`` runs ``python -m odtmesh.kernels._aot_build``
 (numba's AOT compiler, for this machine's CPU; the two modules side by side, about a minute
 on two cores). Where that fails, for example with no C compiler, the install goes on
 without them and the kernels are compiled by numba on first use instead (see
@@ -19,7 +19,7 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 ROOT = Path(__file__).resolve().parent
-MODULES = ("_aot1", "_aot2")  # odtmesh.compiled.AOT_MODULES
+MODULES = ("_aot1", "_aot2")  # odtmesh.kernels.compiled.AOT_MODULES
 
 
 class BuildKernels(build_ext):
@@ -31,7 +31,7 @@ class BuildKernels(build_ext):
         directory.mkdir(parents=True, exist_ok=True)
         path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
         done = subprocess.run(
-            [sys.executable, "-m", "odtmesh._aot_build", str(directory)],
+            [sys.executable, "-m", "odtmesh.kernels._aot_build", str(directory)],
             cwd=ROOT, env=dict(os.environ, PYTHONPATH=path), capture_output=True, text=True,
         )  # fmt: skip
         if done.returncode != 0 or not all(t.exists() for t in targets):

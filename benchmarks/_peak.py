@@ -14,6 +14,6 @@ def _report() -> None:
 
 
 atexit.register(_report)
-from odtmesh.cli import main  # noqa: E402
+from odtmesh.cli.group import main  # noqa: E402
 
 main(sys.argv[1:])

@@ -47,12 +47,16 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import odtmesh  # noqa: E402
-from odtmesh.adaptation import KAPPA, _Target, _unit_count, adapt  # noqa: E402
-from odtmesh.expr import Function  # noqa: E402
-from odtmesh.geometry import angle_stats, reoriented  # noqa: E402
-from odtmesh.metrics import HESSIAN_FLOOR, parse_metric  # noqa: E402
-from odtmesh.quality import interpolation_errors, lower_bound_iso, quadratic_cell_errors  # noqa: E402
-from odtmesh.simplex import signed_volumes  # noqa: E402
+from odtmesh.adaptation.cycles import KAPPA, _Target, _unit_count, adapt  # noqa: E402
+from odtmesh.kernels.geometry import angle_stats, reoriented  # noqa: E402
+from odtmesh.kernels.interpolation import (  # noqa: E402
+    interpolation_errors,
+    lower_bound_iso,
+    quadratic_cell_errors,
+)
+from odtmesh.kernels.simplex import signed_volumes  # noqa: E402
+from odtmesh.metrics.expr import Function  # noqa: E402
+from odtmesh.metrics.tensors import HESSIAN_FLOOR, parse_metric  # noqa: E402
 
 LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.001)**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
 SPHERE = ("exp(-((sqrt((x-0.5)**2+(y-0.5)**2+(z-0.5)**2)-0.5)/0.02)**2)"

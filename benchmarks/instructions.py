@@ -47,7 +47,7 @@ def child(code: str, case: str, n: int, sweeps: int) -> None:
     sys.path.insert(0, str(HERE))
     import run
 
-    from odtmesh import compiled
+    from odtmesh.kernels import compiled
 
     smoother, dim = case.split("-")
     pts, cells = run.square_mesh(n) if dim == "2d" else run.cube_mesh(n)
@@ -79,7 +79,7 @@ def per_sweep(code: Path, case: str, n: int, sweeps: int) -> float:
 def with_kernels(tree: Path) -> None:
     """Build the ahead-of-time modules into a worktree that has none."""
     if not list((tree / "odtmesh").glob("_aot*.so")):
-        subprocess.run([sys.executable, "-m", "odtmesh._aot_build", str(tree / "odtmesh")],
+        subprocess.run([sys.executable, "-m", "odtmesh.kernels._aot_build", str(tree / "odtmesh")],
                        cwd=tree, check=True, capture_output=True)  # fmt: skip
 
 

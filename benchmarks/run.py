@@ -61,11 +61,11 @@ CODE = _code_dir()
 sys.path.insert(0, str(CODE))
 
 import odtmesh  # noqa: E402
-from odtmesh import flips  # noqa: E402
-from odtmesh.geometry import spatial_order  # noqa: E402
+from odtmesh.kernels.geometry import spatial_order  # noqa: E402
+from odtmesh.remesh import flips  # noqa: E402
 
 try:
-    from odtmesh.feasibility import cells_max_cos  # noqa: E402
+    from odtmesh.kernels.feasibility import cells_max_cos  # noqa: E402
 except ImportError:  # commits before the kernels were grouped by family
     from odtmesh.kernels import cells_max_cos  # noqa: E402
 
@@ -83,7 +83,7 @@ def lawson(points, cells, nbr, cons, h, fv, convex, gh, floor_cos, max_flips):
 def flip3d(points, cells, nbr, cons, origin, m, h, fv, convex, crit, floor_cos, budget, start,
            max_flips):  # fmt: skip
     """``flips3d.flip`` of the commit measured (its arguments were grouped in tuples)."""
-    from odtmesh import flips3d
+    from odtmesh.remesh import flips3d
 
     if "mesh" in inspect.signature(getattr(flips3d.flip, "py_func", flips3d.flip)).parameters:
         return flips3d.flip(points, (cells, nbr, cons, origin), m, (h, fv, convex), crit,
@@ -300,7 +300,7 @@ def jacobi_floor_3d(points, cells, repeats):
 
 
 def bench_tetra(n, repeats, log):
-    from odtmesh import flips3d
+    from odtmesh.remesh import flips3d
 
     pts, cells = cube_mesh(n)
     mesh = odtmesh.Mesh(pts, cells)

@@ -19,7 +19,7 @@ Every figure is the wall time of a whole `odtmesh` process, the median over repe
 - cold 2D, numba only: the cold 2D run with the ahead-of-time module switched off
   (ODTMESH_AOT=0), what an install without a C compiler gets;
 - AOT build: what the install spends compiling the kernels ahead of time
-  (`python -m odtmesh._aot_build DIR`, once).
+  (`python -m odtmesh.kernels._aot_build DIR`, once).
 
 Python writes its bytecode caches as usual (PYTHONDONTWRITEBYTECODE is unset).
 The outputs go to a temporary directory; the numba caches are thrown away afterwards.
@@ -102,7 +102,7 @@ def measure(repeats: int, code: Path | None = None) -> dict[str, float]:
         helps = [_run(["--help"], warm_cache, code) for _ in range(max(5, repeats))]
         jit = [_run(two_d, work / f"jit-{r}", code, ODTMESH_AOT="0") for r in range(repeats)]
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "odtmesh._aot_build", str(work)], check=True,
+        subprocess.run([sys.executable, "-m", "odtmesh.kernels._aot_build", str(work)], check=True,
                        cwd=code or ROOT, stdout=subprocess.DEVNULL,
                        env=dict(os.environ, NUMBA_CACHE_DIR=str(work / "build-cache")))  # fmt: skip
         build = time.perf_counter() - t0

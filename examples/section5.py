@@ -24,9 +24,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import odtmesh  # noqa: E402
-from odtmesh.expr import Function  # noqa: E402
-from odtmesh.plots import draw_mesh  # noqa: E402
-from odtmesh.quality import interpolation_errors  # noqa: E402
+from odtmesh.cli.plots import draw_mesh  # noqa: E402
+from odtmesh.kernels.interpolation import interpolation_errors  # noqa: E402
+from odtmesh.metrics.expr import Function  # noqa: E402
 
 DOCS = ROOT / "docs"
 #: the paper's third example: an interior layer of width 1e-3 around r = 0.5

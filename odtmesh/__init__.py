@@ -24,31 +24,32 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the names below are loaded on first use (a light `import odtmesh`)
-    from . import geometry, metrics, smoothers, transfer
-    from .adaptation import AdaptResult, CycleRecord, adapt
-    from .driver import Result, SweepRecord, smooth
-    from .errors import MeshError, MetricError, OdtmeshError, OutputError
-    from .io import read, write
-    from .mesh import Mesh
+    from odtmesh import metrics, smoothers
+    from odtmesh.adaptation import AdaptResult, CycleRecord, adapt
+    from odtmesh.errors import MeshError, MetricError, OdtmeshError, OutputError
+    from odtmesh.fields import transfer
+    from odtmesh.io.reading import read
+    from odtmesh.io.writing import write
+    from odtmesh.mesh import Mesh
+    from odtmesh.smoothing import Result, SweepRecord, smooth
 
 _WHERE = {
-    "geometry": None,
-    "metrics": None,
-    "smoothers": None,
-    "transfer": None,
-    "AdaptResult": "adaptation",
-    "CycleRecord": "adaptation",
-    "adapt": "adaptation",
-    "Result": "driver",
-    "SweepRecord": "driver",
-    "smooth": "driver",
-    "MeshError": "errors",
-    "MetricError": "errors",
-    "OdtmeshError": "errors",
-    "OutputError": "errors",
-    "read": "io",
-    "write": "io",
-    "Mesh": "mesh",
+    "metrics": "odtmesh.metrics",
+    "smoothers": "odtmesh.smoothers",
+    "transfer": "odtmesh.fields.transfer",
+    "AdaptResult": "odtmesh.adaptation.cycles",
+    "CycleRecord": "odtmesh.adaptation.cycles",
+    "adapt": "odtmesh.adaptation.cycles",
+    "Result": "odtmesh.smoothing.driver",
+    "SweepRecord": "odtmesh.smoothing.driver",
+    "smooth": "odtmesh.smoothing.driver",
+    "MeshError": "odtmesh.errors",
+    "MetricError": "odtmesh.errors",
+    "OdtmeshError": "odtmesh.errors",
+    "OutputError": "odtmesh.errors",
+    "read": "odtmesh.io.reading",
+    "write": "odtmesh.io.writing",
+    "Mesh": "odtmesh.mesh",
 }
 
 
@@ -63,11 +64,8 @@ def __getattr__(name: str) -> Any:
         except PackageNotFoundError:  # pragma: no cover - running from a source tree
             value = "0+unknown"
     elif name in _WHERE:
-        module = _WHERE[name]
-        if module is None:
-            value = importlib.import_module(f".{name}", __name__)
-        else:
-            value = getattr(importlib.import_module(f".{module}", __name__), name)
+        module = importlib.import_module(_WHERE[name])
+        value = module if module.__name__.endswith(f".{name}") else getattr(module, name)
     else:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     globals()[name] = value
@@ -90,7 +88,6 @@ __all__ = [
     "SweepRecord",
     "__version__",
     "adapt",
-    "geometry",
     "metrics",
     "read",
     "smooth",

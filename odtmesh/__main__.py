@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import sys
 
-from . import _signals
+from odtmesh import _signals
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -22,7 +22,7 @@ def main(argv: list[str] | None = None) -> None:
         return
     _signals.install()
     try:
-        from .cli import main as run
+        from odtmesh.cli.group import main as run
     except (KeyboardInterrupt, _signals.Stopped):
         _signals.leave()
     run(argv)

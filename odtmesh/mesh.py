@@ -4,16 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
-from . import simplex, topology
-from .errors import MeshError
-from .geometry import facet_keys, reoriented
-
-if TYPE_CHECKING:  # io.py imports this module; the type only
-    from .io import Source
+from odtmesh.errors import MeshError
+from odtmesh.kernels import simplex, topology
+from odtmesh.kernels.geometry import facet_keys, reoriented
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -71,7 +68,9 @@ class Mesh:
     labels: np.ndarray | None = None
     pinned: np.ndarray | None = None
     constrained: np.ndarray | None = None
-    source: Source | None = field(default=None, repr=False)
+    #: where the mesh was read from (``odtmesh.io.core.Source``, which the writer needs to
+    #: put it back), or None; typed Any so that the value does not depend on the reader
+    source: Any = field(default=None, repr=False)
     origin: np.ndarray | None = field(default=None, repr=False)
     constrained_origin: np.ndarray | None = field(default=None, repr=False)
     #: why flips and boundary transitions must keep the connectivity (higher-order

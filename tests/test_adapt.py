@@ -18,11 +18,11 @@ from scipy.spatial import Delaunay
 from test_working import grid_mesh
 
 import odtmesh
-from odtmesh.adaptation import CLEAN_ANGLE, COUNT_TOLERANCE, _clean, _Target, adapt
-from odtmesh.cli import cli
-from odtmesh.geometry import triangle_angles
-from odtmesh.metrics import parse_metric
-from odtmesh.working import WorkingMesh
+from odtmesh.adaptation.cycles import CLEAN_ANGLE, COUNT_TOLERANCE, _clean, _Target, adapt
+from odtmesh.cli.group import cli
+from odtmesh.kernels.geometry import triangle_angles
+from odtmesh.metrics.tensors import parse_metric
+from odtmesh.remesh.working import WorkingMesh
 
 ROOT = Path(__file__).resolve().parents[1]
 SQUARE = ROOT / "sample_meshes" / "square.vtu"
@@ -209,8 +209,8 @@ def test_the_clean_up_leaves_cells_flat_only_in_euclidean_terms():
 def test_a_cell_with_a_bump_between_its_vertices_is_split():
     # the target metric is sampled at the vertices: a bump inside one cell is invisible
     # to it, but not to the cell's interpolation error
-    from odtmesh.adaptation import _errors, _long_edges, _outliers
-    from odtmesh.working import WorkingMesh
+    from odtmesh.adaptation.cycles import _errors, _long_edges, _outliers
+    from odtmesh.remesh.working import WorkingMesh
 
     wm = WorkingMesh(odtmesh.read(SQUARE))
     k = int(np.argmax(np.abs(signed_volumes(wm.points, wm.cells))))  # the largest cell
@@ -232,8 +232,8 @@ def test_a_cell_with_a_bump_between_its_vertices_is_split():
 def test_an_outlier_is_split_even_beside_a_nearly_flat_cell():
     # the outlier's longest edge is also that of a sliver of a cell below it: conforming
     # bisection splits both (the sliver alone would not be split)
-    from odtmesh.adaptation import FLAT_CELL, _errors, _long_edges, _outliers
-    from odtmesh.working import WorkingMesh
+    from odtmesh.adaptation.cycles import FLAT_CELL, _errors, _long_edges, _outliers
+    from odtmesh.remesh.working import WorkingMesh
 
     # a grid of 4 x 4 squares on [0, 1] x [0.6, 1.6] (vertices 0-24, row by row), below
     # it the cell (a, b, top middle) and the sliver (b, a, s)
@@ -409,7 +409,7 @@ def test_library_arguments_are_checked():
 
 
 def test_tetrahedra_with_a_known_f_close_with_odt2(monkeypatch):
-    from odtmesh import adaptation
+    from odtmesh.adaptation import cycles as adaptation
 
     used = []
     real = adaptation._sweeps
@@ -432,7 +432,7 @@ def test_the_first_run_note_looks_at_the_target_size(monkeypatch, tmp_path):
     """`adapt` says "compiling the kernels" when the sweep build for the run's largest
     mesh (the target count's cells, about two per vertex for triangles) is not compiled;
     with it compiled, nothing."""
-    from odtmesh import commands
+    from odtmesh.cli import commands
 
     asked = []
 

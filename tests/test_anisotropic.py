@@ -13,12 +13,12 @@ from click.testing import CliRunner
 from conftest import is_delaunay, paper_square
 
 import odtmesh
-from odtmesh import metrics
-from odtmesh.cli import cli
-from odtmesh.driver import LINE_SEARCH_STEPS
-from odtmesh.expr import Function, parse
-from odtmesh.fields import Background, recover_hessians
-from odtmesh.quality import interpolation_errors
+from odtmesh.cli.group import cli
+from odtmesh.fields.recovery import Background, recover_hessians
+from odtmesh.kernels.interpolation import interpolation_errors
+from odtmesh.metrics import tensors as metrics
+from odtmesh.metrics.expr import Function, parse
+from odtmesh.smoothing.driver import LINE_SEARCH_STEPS
 
 LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/{w})**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
 
@@ -184,7 +184,7 @@ def test_usable_is_the_same_in_blocks_and_takes_a_singular_hessian_as_the_finest
 def test_an_expression_gives_the_same_values_in_blocks(monkeypatch):
     """f and its Hessian are evaluated in blocks of points (their temporaries bounded):
     the values are those of one pass over all points, constants and 3D included."""
-    from odtmesh import expr
+    from odtmesh.metrics import expr
 
     rng = np.random.default_rng(2)
     cases = [("exp(-((sqrt(x^2+y^2)-0.5)/0.01)^2) + x*y^3", 2), ("x^2 + 3", 2),
@@ -205,7 +205,7 @@ def test_a_new_vertex_where_the_hessian_is_singular_gets_the_finest_metric():
     such an f is refused upfront; a vertex that a split puts on c (a midpoint: it
     happens) gets the finest tensor of the others, and the flips take f as not convex
     there, instead of the eigensolver failing."""
-    from odtmesh.adaptation import _Target
+    from odtmesh.adaptation.cycles import _Target
 
     cone = "expr:sqrt((x-0.375)^2+(y-0.375)^2)"
     metric = metrics.parse_metric(cone, 2)
@@ -242,7 +242,7 @@ def layer_values(x, w):
 
 
 def layer_hessians(x, w):
-    """LAYER's Hessian by hand (not by odtmesh.expr): for a radial g(r),
+    """LAYER's Hessian by hand (not by odtmesh.metrics.expr): for a radial g(r),
     H = g''(r) n n^T + g'(r) / r (I - n n^T), n = (x - c) / r; plus I for r^2 / 2."""
     u, v = x[:, 0] + 0.1, x[:, 1] + 0.1
     r = np.sqrt(u * u + v * v)
@@ -292,7 +292,7 @@ def test_odt2_reference_small():
     The free vertices are an independent set (no two share a triangle; the others are
     pinned) and there are no flips, so each vertex's move depends on its own star only
     and the sweep order does not matter: the reference can be exact. For each vertex,
-    by hand: LAYER's Hessian (layer_hessians, not odtmesh.expr) at the triangles'
+    by hand: LAYER's Hessian (layer_hessians, not odtmesh.metrics.expr) at the triangles'
     centroids, |H| floored at 1e-3 of its largest eigenvalue (the default
     --hessian-floor), area-averaged over the star (the patch average of
     odtmesh.metrics); the ODT point of that metric by circumcentres (not by eq. 16, as

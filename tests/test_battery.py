@@ -28,10 +28,10 @@ from readback import (
 from reference import signed_volumes
 
 import odtmesh
-from odtmesh.cli import cli
-from odtmesh.geometry import angle_stats
-from odtmesh.io import read_raw
-from odtmesh.metrics import iso
+from odtmesh.cli.group import cli
+from odtmesh.io.reading import read_raw
+from odtmesh.kernels.geometry import angle_stats
+from odtmesh.metrics.tensors import iso
 
 pytestmark = pytest.mark.slow  # pytest -m "not slow" leaves these out
 

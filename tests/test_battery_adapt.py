@@ -32,8 +32,8 @@ from readback import (
     signed_measure,
 )
 
-from odtmesh.adaptation import COUNT_TOLERANCE
-from odtmesh.cli import cli
+from odtmesh.adaptation.cycles import COUNT_TOLERANCE
+from odtmesh.cli.group import cli
 
 pytestmark = pytest.mark.slow  # pytest -m "not slow" leaves these out
 

@@ -12,8 +12,8 @@ from click.testing import CliRunner
 from conftest import SAMPLES, midpoint_error, paper_square
 
 import odtmesh
-from odtmesh.boundary import AREA_TOLERANCE, curves, feature_edges
-from odtmesh.cli import cli
+from odtmesh.cli.group import cli
+from odtmesh.smoothing.boundary import AREA_TOLERANCE, curves, feature_edges
 
 
 def on_polyline(points, segments, tol=1e-9):
@@ -70,7 +70,7 @@ def test_transition_odt_point_minimises_the_star_error():
     rule (exact for quadratics), and the fan's area by the shoelace formula."""
     from scipy.optimize import minimize
 
-    from odtmesh.transitions import _odt_point
+    from odtmesh.smoothing.transitions import _odt_point
 
     h = np.diag([20.0, 2.0])
     rng = np.random.default_rng(0)
@@ -155,9 +155,9 @@ def test_two_materials_stay_on_their_polylines(tmp_path):
 
 def test_slide_is_the_exact_minimiser_on_a_straight_side():
     # one slider on the bottom side, moved by slide() alone; brute force along the side
-    from odtmesh import topology
-    from odtmesh.boundary import slide
-    from odtmesh.quality import quadratic_cell_errors
+    from odtmesh.kernels import topology
+    from odtmesh.kernels.interpolation import quadratic_cell_errors
+    from odtmesh.smoothing.boundary import slide
 
     pts, cells = paper_square(3, per_side=6, interior=12)
     m = odtmesh.Mesh(pts, cells)
@@ -364,7 +364,7 @@ def test_sliding_on_curves_keeps_each_material_area(tmp_path, monkeypatch, metri
     """On a curved interface a vertex off the input's knots cuts across the polyline's
     bends: each material's area may change by at most AREA_TOLERANCE. Without the budget
     the same run changes the disc's area by far more (the case is not trivially met)."""
-    from odtmesh import boundary
+    from odtmesh.smoothing import boundary
 
     src = tmp_path / "disc.msh"
     coarse_disc_mesh(src, 0.09)

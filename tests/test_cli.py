@@ -19,8 +19,8 @@ from click.testing import CliRunner
 from conftest import SAMPLES, paper_square
 
 import odtmesh
-from odtmesh import launcher
-from odtmesh.cli import cli
+from odtmesh.cli.group import cli
+from odtmesh.parallel import launcher
 
 
 def invoke(*args):
@@ -163,8 +163,8 @@ def test_a_serial_run_imports_neither_the_mpi_driver_nor_a_progress_bar(square, 
         "import sys; from odtmesh.__main__ import main\n"
         "try: main(sys.argv[1:])\n"
         "except SystemExit as e: assert not e.code\n"
-        "print(sorted(m for m in ('odtmesh.parallel', 'odtmesh.partition', 'rich.progress',"
-        " 'mpi4py') if m in sys.modules))"
+        "print(sorted(m for m in ('odtmesh.parallel.smooth', 'odtmesh.parallel.partition',"
+        " 'rich.progress', 'mpi4py') if m in sys.modules))"
     )
     out = tmp_path / "o.vtu"
     args = ["smooth", str(square), "-o", str(out), "-n", "2"]

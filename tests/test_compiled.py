@@ -1,4 +1,4 @@
-"""The two builds of a kernel (odtmesh.compiled): serial below PARALLEL_FROM rows,
+"""The two builds of a kernel (odtmesh.kernels.compiled): serial below PARALLEL_FROM rows,
 parallel=True above, the same Python function, so the same results."""
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from numba import prange
 from scipy.spatial import Delaunay
 
 import odtmesh
-from odtmesh import compiled, stats
-from odtmesh.adaptation import COUNT_TOLERANCE
-from odtmesh.compiled import kernel
+from odtmesh.adaptation.cycles import COUNT_TOLERANCE
+from odtmesh.kernels import compiled, stats
+from odtmesh.kernels.compiled import kernel
 
 
 @kernel(size=1)
@@ -88,8 +88,8 @@ def test_a_smoothing_run_chooses_every_build_by_the_cells(monkeypatch, dim):
     monkeypatch.setattr(compiled, "PARALLEL_FROM", len(cells))
     odtmesh.smooth(odtmesh.Mesh(pts, cells), smoother="odt1", sweeps=2)
     sweep = "odtmesh.smoothers.odt:odt_sweep"
-    flips = "odtmesh.flips:_candidates" if dim == 2 else "odtmesh.flips3d:_candidates"
-    assert {sweep, flips, "odtmesh.stats:quadratic_error"} <= set(asked)
+    flips = "odtmesh.remesh.flips:_candidates" if dim == 2 else "odtmesh.remesh.flips3d:_candidates"
+    assert {sweep, flips, "odtmesh.kernels.stats:quadratic_error"} <= set(asked)
     asked.clear()
     monkeypatch.setattr(compiled, "PARALLEL_FROM", len(cells) + 1)
     odtmesh.smooth(odtmesh.Mesh(pts, cells), smoother="odt1", sweeps=2)
@@ -193,7 +193,7 @@ def test_the_first_run_note_asks_the_build_the_mesh_will_use(monkeypatch, tmp_pa
     a mesh of that size runs (here pointed at files under tmp_path)."""
     from types import SimpleNamespace
 
-    from odtmesh import commands
+    from odtmesh.cli import commands
 
     monkeypatch.setitem(commands.REGISTRY, "fake", SimpleNamespace(sweep=_cached_kernel))
     monkeypatch.setattr(compiled, "PARALLEL_FROM", 100)
@@ -287,7 +287,7 @@ def test_an_ahead_of_time_build_is_used_only_if_built_from_these_sources(monkeyp
 
 
 def test_the_install_builds_every_ahead_of_time_module():
-    """setup.py declares the modules that odtmesh.compiled loads, and each listed
+    """setup.py declares the modules that odtmesh.kernels.compiled loads, and each listed
     function is in one of them; the tetrahedral kernels are built beside the rest."""
     import ast
 
@@ -300,8 +300,8 @@ def test_the_install_builds_every_ahead_of_time_module():
     _files, entries = compiled.read_signatures()
     parts = {compiled.aot_module(name) for _e, name, _k, _s in entries}
     assert parts == set(compiled.AOT_MODULES)
-    assert compiled.aot_module("odtmesh.flips3d:_flip") == "_aot2"
-    assert compiled.aot_module("odtmesh.flips:_lawson") == "_aot1"
+    assert compiled.aot_module("odtmesh.remesh.flips3d:_flip") == "_aot2"
+    assert compiled.aot_module("odtmesh.remesh.flips:_lawson") == "_aot1"
 
 
 def test_the_signature_list_names_compiled_functions():
@@ -331,7 +331,10 @@ def _python(*args: str, **env: str) -> str:
 def test_importing_the_kernels_does_not_import_numba():
     """numba (half a second to import, and a second of set-up for its first function) is
     imported only when a function must be compiled."""
-    modules = "odtmesh.smoothers, odtmesh.flips3d, odtmesh.slivers, odtmesh.fields"
+    modules = (
+        "odtmesh.smoothers, odtmesh.remesh.flips3d, odtmesh.smoothing.slivers, "
+        "odtmesh.fields.recovery"
+    )
     code = f"import sys, {modules}; print('numba' in sys.modules)"
     assert _python("-c", code) == "False"
 
@@ -464,7 +467,7 @@ import copy, hashlib, json, re, sys
 import numba
 import numpy as np
 from numba.core import ir
-from odtmesh import _inline_copy
+from odtmesh.kernels import _inline_copy
 
 installed = _inline_copy.install() if sys.argv[1] == "shared" else False
 copies = [0]

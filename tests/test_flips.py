@@ -11,8 +11,8 @@ from conftest import facet_neighbours, is_delaunay
 from scipy.spatial import Delaunay
 
 import odtmesh
-from odtmesh import flips
-from odtmesh.metrics import Quadratic, iso
+from odtmesh.metrics.tensors import Quadratic, iso
+from odtmesh.remesh import flips
 
 
 def bad_triangulation(seed, n=12):

@@ -1,4 +1,4 @@
-"""Higher-order meshes: smoothed as their skeleton, nodes placed after (odtmesh.highorder).
+"""Higher-order meshes: smoothed as their skeleton, nodes placed after (odtmesh.io.highorder).
 
 A gmsh setOrder(2) two-material mesh (curved interface) and a tetra10 box minus a
 sphere: interior mid-edge nodes at the midpoints of their moved edges, curved nodes
@@ -19,8 +19,8 @@ from battery import gmsh_boxes, gmsh_two_materials
 from click.testing import CliRunner
 from skfem.helpers import dot, grad
 
-from odtmesh import highorder
-from odtmesh.cli import cli
+from odtmesh.cli.group import cli
+from odtmesh.io import highorder
 
 #: the edges of triangle6 and tetra10 (meshio's order), node k+d+1 on edge k
 EDGES = {

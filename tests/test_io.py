@@ -14,7 +14,7 @@ from conftest import SAMPLES, paper_square
 from fem import poisson_error
 
 import odtmesh
-from odtmesh.cli import cli
+from odtmesh.cli.group import cli
 
 
 def digest(path):

@@ -11,8 +11,9 @@ from scipy.spatial import Delaunay
 from test_flips import bad_triangulation
 
 import odtmesh
-from odtmesh import flips, topology
-from odtmesh.geometry import SMALL_ANGLE, angle_stats, spatial_order
+from odtmesh.kernels import topology
+from odtmesh.kernels.geometry import SMALL_ANGLE, angle_stats, spatial_order
+from odtmesh.remesh import flips
 
 
 def proper(col, cells, free):

@@ -11,8 +11,9 @@ import pytest
 from conftest import paper_square
 
 import odtmesh
-from odtmesh import _malloc, driver
-from odtmesh.io import from_meshio
+from odtmesh.io import memory as _malloc
+from odtmesh.io.extract import from_meshio
+from odtmesh.smoothing import driver
 
 
 def _square_file(tmp_path, reverse=False, name="in.vtu"):
@@ -47,7 +48,7 @@ def test_a_read_mesh_shares_its_connectivity_with_its_source(tmp_path):
 
 
 def test_a_ranks_piece_shares_its_connectivity_with_its_mesh(tmp_path):
-    from odtmesh import parallel
+    from odtmesh.parallel import smooth as parallel
 
     _, pts, cells = _square_file(tmp_path)
     piece = meshio.Mesh(np.c_[pts, np.zeros(len(pts))], [("triangle", cells.copy())])

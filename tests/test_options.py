@@ -21,8 +21,8 @@ from conftest import SAMPLES, is_delaunay, midpoint_error, write_sol
 from scipy.spatial import Delaunay
 
 import odtmesh
-from odtmesh.adaptation import COUNT_TOLERANCE
-from odtmesh.cli import cli
+from odtmesh.adaptation.cycles import COUNT_TOLERANCE
+from odtmesh.cli.group import cli
 
 TESTS = Path(__file__).resolve().parent
 SQUARE = SAMPLES / "square.vtu"
@@ -292,7 +292,7 @@ def test_adapt_log_jsonl_sweeps_cycles_timings_quiet(tmp_path, monkeypatch):
     command), then one per cycle (at most --cycles), then "final" with the output's
     counts and error; --no-timings zeroes the seconds; -n 0 makes no moves in the
     cycles; --quiet prints nothing, without it one line per cycle and the summary."""
-    from odtmesh.report import ADAPT_COLUMNS
+    from odtmesh.cli.log import ADAPT_COLUMNS
 
     for sweeps in (0, 3):
         out, log = tmp_path / f"n{sweeps}.vtu", tmp_path / f"n{sweeps}.jsonl"
@@ -766,7 +766,7 @@ def test_plot_draws_each_log(tmp_path, monkeypatch):
 def test_plot_draws_an_adapt_log(tmp_path):
     """An adapt log (one row per cycle, then the closing stage's) is drawn against the
     cycle: its errors as the log holds them."""
-    from odtmesh.plots import read_log
+    from odtmesh.cli.plots import read_log
 
     out, log = tmp_path / "a.vtu", tmp_path / "a.csv"
     ok("adapt", SQUARE, "-N", 600, "-o", out, "--log", log, "-q")

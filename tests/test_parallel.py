@@ -15,8 +15,10 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
-from odtmesh import launcher, parallel, partition
-from odtmesh.driver import SweepRecord
+from odtmesh.io import pvtu
+from odtmesh.parallel import launcher, partition
+from odtmesh.parallel import smooth as parallel
+from odtmesh.smoothing.driver import SweepRecord
 
 pytestmark = pytest.mark.slow  # pytest -m "not slow" leaves these out
 
@@ -164,7 +166,7 @@ def test_partition_merge_round_trip(tmp_path, name, parts, cli):
         from odtmesh import io
 
         m = io.read(src).source.meshio_mesh
-        partition.write_pvtu(partition.split(m, parts), index, dict(m.field_data))
+        pvtu.write_pvtu(partition.split(m, parts), index, dict(m.field_data))
         mesh = io.read(index)
         io.write(mesh, out)
     assert src.read_bytes() == before
@@ -201,7 +203,7 @@ def test_pvtu_read_by_vtk_and_by_meshio_per_piece(tmp_path):
     m = random_square(500)
     pieces = partition.split(m, 3)
     index = tmp_path / "sq.pvtu"
-    partition.write_pvtu(pieces, index)
+    pvtu.write_pvtu(pieces, index)
     reader = vtk.vtkXMLPUnstructuredGridReader()
     reader.SetFileName(str(index))
     reader.Update()
@@ -224,7 +226,7 @@ def test_pvtu_read_by_vtk_and_by_meshio_per_piece(tmp_path):
 
 
 def reference_join(pieces, minimum=()):
-    """``partition.join`` by plain loops over points and cells: (points by global id,
+    """``pvtu.join`` by plain loops over points and cells: (points by global id,
     point data by name and global id, cells by type as global id rows with their cell
     data, in global cell order)."""
     points, pdata = {}, {}
@@ -279,7 +281,7 @@ def test_join_takes_shared_points_from_the_first_piece_and_cells_in_global_order
                 },
             )
         )
-    m = partition.join(pieces, minimum=("dist",))
+    m = pvtu.join(pieces, minimum=("dist",))
     points, pdata, cells = reference_join(pieces, minimum=("dist",))
     gids = sorted(points)
     assert np.array_equal(m.point_data["GlobalPointIds"], gids)
@@ -310,7 +312,7 @@ def test_join_costs_little_more_than_its_result():
         for k in range(2)
     ]
     tracemalloc.start()
-    m = partition.join(pieces)
+    m = pvtu.join(pieces)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     result = (
@@ -350,7 +352,7 @@ def test_partition_and_merge_bad_input(tmp_path):
     r = odtmesh("merge", str(SAMPLES / "square.vtu"), "-o", str(tmp_path / "b.vtu"))
     assert r.returncode == 2
     index = tmp_path / "p.pvtu"
-    partition.write_pvtu(partition.split(random_square(300), 2), index)
+    pvtu.write_pvtu(partition.split(random_square(300), 2), index)
     (tmp_path / "p" / "p_1.vtu").write_text("not a piece")
     r = odtmesh("merge", str(index), "-o", str(tmp_path / "c.vtu"))
     assert r.returncode == 1 and "piece 2 of 2" in r.stderr
@@ -362,7 +364,7 @@ def test_a_failed_write_leaves_no_pieces(tmp_path):
     index = tmp_path / "q.pvtu"
     (tmp_path / "q").write_text("a file where the pieces' folder goes")
     with pytest.raises(partition.OutputError):
-        partition.write_pvtu(partition.split(random_square(300), 2), index)
+        pvtu.write_pvtu(partition.split(random_square(300), 2), index)
     assert not index.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["q"]
 
@@ -444,7 +446,7 @@ def test_band_groups_visit_the_band_only_and_match_spreading_over_every_cell(dim
     points = np.vstack([m.points, np.full((3, m.points.shape[1]), 0.5)])
     gid = np.arange(n, dtype=np.int64) * 7 + 11  # global ids are not local indices
     piece = meshio.Mesh(points, [(m.cells[0].type, cells)])
-    piece.point_data[partition.GLOBAL_POINT] = gid
+    piece.point_data[pvtu.GLOBAL_POINT] = gid
     part = parallel.Part(piece, {})
     rng = np.random.default_rng(6)
     # seeds with labels 0..3 along two lines (2D) or near a corner (3D: six rings from a
@@ -476,13 +478,13 @@ def _serial_and_parallel(tmp_path, mesh: meshio.Mesh, ranks: list[int], extra=()
     outs = {}
     for p in ranks:  # partition and merge in this process (their commands: tests above)
         index = tmp_path / f"in{p}.pvtu"
-        partition.write_pvtu(partition.split(meshio.read(src), p), index)
+        pvtu.write_pvtu(partition.split(meshio.read(src), p), index)
         out = tmp_path / f"out{p}.pvtu"
         log = tmp_path / f"out{p}.csv"
         r = odtmesh("smooth", str(index), "-o", str(out), "--log", str(log), *extra, ranks=p)
         assert r.returncode == 0, r.stderr
         assert len(list((tmp_path / f"out{p}").glob("*.vtu"))) == p
-        merged = partition.without_bookkeeping(partition.read_pvtu(out)[0])
+        merged = pvtu.without_bookkeeping(pvtu.read_pvtu(out)[0])
         outs[p] = (merged, log, r)
     return meshio.read(ser), outs
 
@@ -570,7 +572,7 @@ def test_a_band_hands_on_every_interface_vertex_it_did_not_move(monkeypatch):
         m.points,
         m.cells,
         point_data={
-            partition.GLOBAL_POINT: gid,
+            pvtu.GLOBAL_POINT: gid,
             parallel._DIST: dist,
             parallel._FREE: free,
         },
@@ -585,7 +587,7 @@ def test_a_band_hands_on_every_interface_vertex_it_did_not_move(monkeypatch):
         return out, parallel.Result(mesh, [], "sweeps", {}, mesh)
 
     monkeypatch.setattr(parallel, "_run", fake_run)
-    part = parallel.Part(partition.empty_like(band), {})
+    part = parallel.Part(pvtu.empty_like(band), {})
     options = {"metric": "iso", "hessian_floor": parallel.HESSIAN_FLOOR, "lp": None}
     _, got_pinned, got_held = parallel._band_smooth(
         part, [band], None, "interfaces", options, None, None, 0.0, np.zeros(0, np.int64)
@@ -700,7 +702,7 @@ def _one_error_line(r: subprocess.CompletedProcess) -> str:
 
 def test_mpi_faults(tmp_path):
     index = tmp_path / "p.pvtu"
-    partition.write_pvtu(partition.split(random_square(800), 2), index)
+    pvtu.write_pvtu(partition.split(random_square(800), 2), index)
     out = tmp_path / "out.pvtu"
     r = odtmesh("smooth", str(index), "-o", str(out), ranks=3)  # fewer pieces than ranks
     assert r.returncode == 1 and "fewer than the 3 ranks" in _one_error_line(r)
@@ -728,7 +730,7 @@ def test_mpi_faults(tmp_path):
 
 def test_mpi_ctrl_c_leaves_no_output(tmp_path):
     index = tmp_path / "p.pvtu"
-    partition.write_pvtu(partition.split(random_square(30000), 2), index)
+    pvtu.write_pvtu(partition.split(random_square(30000), 2), index)
     out = tmp_path / "out.pvtu"
     proc = subprocess.Popen(
         [
@@ -777,7 +779,7 @@ def test_a_rank_with_one_core_runs_the_serial_builds(monkeypatch):
     """Ranks sharing a node: with one core each, every kernel runs its serial build (no
     one-thread parallel build, no numba import for it); alone on the node with its cores,
     nothing changes."""
-    from odtmesh import compiled
+    from odtmesh.kernels import compiled
 
     monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
     monkeypatch.setattr(compiled, "PARALLEL_FROM", 2_000)
@@ -804,7 +806,7 @@ def test_ranks_sharing_a_node_get_their_share_of_threads_without_importing_numba
     code = (
         "import os, sys\n"
         "os.sched_getaffinity = lambda pid: {0, 1, 2, 3}\n"
-        "from odtmesh import parallel\n"
+        "from odtmesh.parallel import smooth as parallel\n"
         "parallel._share_cores(2)\n"
         "print('numba' in sys.modules, os.environ.get('NUMBA_NUM_THREADS'))\n"
         "import numba\n"
@@ -823,7 +825,7 @@ def test_a_parts_smoothing_lets_the_input_meshs_derived_arrays_go():
     lets go of the copy's only, so the input Mesh must let go of its own (at 2x10^6 cells
     the neighbours alone are 48 MB)."""
     import odtmesh
-    from odtmesh.metrics import parse_metric
+    from odtmesh.metrics.tensors import parse_metric
 
     rng = np.random.default_rng(0)
     pts = np.vstack([[[0, 0], [1, 0], [0, 1], [1, 1]], rng.uniform(0.1, 0.9, (40, 2))])

@@ -12,7 +12,7 @@ from matplotlib import colormaps
 from matplotlib.image import imread
 from scipy.spatial import cKDTree
 
-from odtmesh.cli import cli
+from odtmesh.cli.group import cli
 
 
 def radius_ratio_by_area(path):

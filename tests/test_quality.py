@@ -9,7 +9,7 @@ import pytest
 from conftest import midpoint_error
 from scipy import integrate
 
-from odtmesh.quality import (
+from odtmesh.kernels.interpolation import (
     interpolation_errors,
     lower_bound_iso,
     quadratic_cell_errors,

@@ -11,10 +11,10 @@ from click.testing import CliRunner
 from conftest import SAMPLES, paper_square
 from scipy.optimize import minimize
 
-from odtmesh.cli import cli
-from odtmesh.expr import Function
-from odtmesh.metrics import parse_metric
-from odtmesh.report_quality import assess
+from odtmesh.cli.group import cli
+from odtmesh.metrics.expr import Function
+from odtmesh.metrics.tensors import parse_metric
+from odtmesh.quality.report import assess
 
 LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.05)**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
 
@@ -78,7 +78,7 @@ def test_layer_errors_within_one_percent_of_fine_quadrature(tmp_path):
         ref = fine_reference(pts, cells, fn.values, p)
         assert abs(rep["error"][str(p)] / ref - 1) < 0.01, p
 
-    # inf: the true max of |f - f_I|, by hand (f written out, not odtmesh.expr): 3000
+    # inf: the true max of |f - f_I|, by hand (f written out, not odtmesh.metrics.expr): 3000
     # random points per cell, then a local maximisation (scipy, barycentric coordinates)
     # from the best point of each of the 20 best cells
     def f(x):

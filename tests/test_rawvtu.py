@@ -12,8 +12,9 @@ from meshio import Mesh
 from meshio import read as meshio_read
 from meshio import vtu as meshio_vtu
 
-from odtmesh import partition, rawvtu
 from odtmesh.errors import MeshError
+from odtmesh.io import pvtu, rawvtu
+from odtmesh.parallel import partition
 
 
 def mixed_mesh(seed: int = 0) -> Mesh:
@@ -114,11 +115,11 @@ def test_what_it_leaves_to_meshio(tmp_path):
     ]:
         assert not rawvtu.write(path, other)
         assert not path.exists()
-    m.point_data[partition.GLOBAL_POINT] = np.arange(len(m.points))
+    m.point_data[pvtu.GLOBAL_POINT] = np.arange(len(m.points))
     for compression in (None, "zlib"):
         meshio_vtu.write(path, m, compression=compression)
         assert rawvtu.read(path) is None
-        piece = partition.read_piece(path, 0, 1)  # then meshio reads it
+        piece = pvtu.read_piece(path, 0, 1)  # then meshio reads it
         assert len(piece.cells) == len(m.cells)
 
 
@@ -147,11 +148,11 @@ def test_cut_or_inconsistent_files_are_mesh_errors(tmp_path):
     with pytest.raises(MeshError, match="point that does not exist"):
         rawvtu.read(bad)
     index = tmp_path / "p.pvtu"
-    partition.write_pvtu(partition.split(m, 2), index)
+    pvtu.write_pvtu(partition.split(m, 2), index)
     piece = tmp_path / "p" / "p_1.vtu"
     piece.write_bytes(piece.read_bytes()[:-200])
     with pytest.raises(MeshError, match=r"piece 2 of 2 .* cannot be read: array .* cut short"):
-        partition.read_pvtu(index)
+        pvtu.read_pvtu(index)
 
 
 def test_pieces_are_written_raw_and_read_as_before(tmp_path):
@@ -161,12 +162,12 @@ def test_pieces_are_written_raw_and_read_as_before(tmp_path):
     m.point_data = {}
     index = tmp_path / "s.pvtu"
     pieces = partition.split(m, 2)
-    partition.write_pvtu(pieces, index)
+    pvtu.write_pvtu(pieces, index)
     for k in range(len(pieces)):
         path = tmp_path / "s" / f"s_{k}.vtu"
         assert b'<AppendedData encoding="raw">' in path.read_bytes()
-        same(partition.read_piece(path, k, 2), meshio_read(path))
-    whole, _ = partition.read_pvtu(index)
+        same(pvtu.read_piece(path, k, 2), meshio_read(path))
+    whole, _ = pvtu.read_pvtu(index)
     assert sum(len(c.data) for c in whole.cells) == sum(len(c.data) for c in m.cells)
 
 
@@ -174,7 +175,7 @@ def test_every_command_reads_a_raw_vtu_file(tmp_path):
     from click.testing import CliRunner
 
     import odtmesh
-    from odtmesh.cli import cli
+    from odtmesh.cli.group import cli
 
     sample = meshio_read(Path(__file__).parent.parent / "sample_meshes" / "square.vtu")
     sample.point_data = {"t": np.arange(len(sample.points), dtype=np.float64)}
@@ -199,7 +200,7 @@ def test_every_command_reads_a_raw_vtu_file(tmp_path):
     index = tmp_path / "parts.pvtu"
     r = CliRunner().invoke(cli, ["partition", str(raw), "-n", "2", "-q", "-o", str(index)])
     assert r.exit_code == 0, r.output
-    whole, _ = partition.read_pvtu(index)
+    whole, _ = pvtu.read_pvtu(index)
     assert len(whole.points) == len(sample.points)
     png = tmp_path / "m.png"
     r = CliRunner().invoke(cli, ["plot", str(raw), "-o", str(png)])

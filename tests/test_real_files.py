@@ -17,10 +17,10 @@ from click.testing import CliRunner
 from conftest import write_sol
 
 import odtmesh
-from odtmesh import msh
-from odtmesh.angles import tri_max_cos
-from odtmesh.cli import cli
-from odtmesh.geometry import triangle_angles
+from odtmesh.cli.group import cli
+from odtmesh.io import msh
+from odtmesh.kernels.angles import tri_max_cos
+from odtmesh.kernels.geometry import triangle_angles
 
 
 def smooth(*args):
@@ -244,7 +244,7 @@ def test_cell_ids_are_not_materials_and_material_names_one(tmp_path):
 
 
 def test_mmg_sol_sizes_and_tensors(tmp_path):
-    from odtmesh.io import read_sol
+    from odtmesh.io.sol import read_sol
 
     h = np.array([0.5, 0.25])
     write_sol(tmp_path / "s.sol", 2, 2, 1, h)
@@ -384,9 +384,10 @@ def test_medit_corners_and_required_vertices_kept(tmp_path):
     a, b = meshio.read(src), meshio.read(out)
     assert np.array_equal(a.points[req_v - 1], b.points[req_v - 1])
     assert np.any(a.points != b.points)
-    from odtmesh.io import _medit_sections
 
-    assert {k: v.tolist() for k, v in _medit_sections(out).items()} == {
+    from odtmesh.io.extract import medit_sections
+
+    assert {k: v.tolist() for k, v in medit_sections(out).items()} == {
         "Corners": [1, 2], "RequiredVertices": req_v.tolist()}  # fmt: skip
 
 

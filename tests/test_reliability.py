@@ -23,7 +23,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import odtmesh
-from odtmesh.cli import cli
+from odtmesh.cli.group import cli
 
 
 def invoke(*args):
@@ -65,7 +65,7 @@ def test_a_swallowed_signal_is_not_lost(monkeypatch, sig, code):
     """numba catches a Ctrl-C while it compiles and raises a RuntimeError instead, or
     carries on: the signal is remembered, so the command still ends with its status."""
     from odtmesh import _signals
-    from odtmesh.cli import Interrupted, handle_errors
+    from odtmesh.cli.group import Interrupted, handle_errors
 
     monkeypatch.setattr(_signals, "_received", [])
     old = {s: signal.getsignal(s) for s in _signals.EXIT}
@@ -101,7 +101,7 @@ def test_signal_while_click_parses_is_ours_not_clicks(monkeypatch, capsys, sig, 
     import click
 
     from odtmesh import _signals
-    from odtmesh.cli import main
+    from odtmesh.cli.group import main
 
     monkeypatch.setattr(_signals, "_received", [])
     monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)
@@ -149,10 +149,10 @@ main(sys.argv[4:])
     ("module", "sig"),
     [
         ("click", signal.SIGINT),  # odtmesh.cli, after the handlers are in
-        ("odtmesh.commands", signal.SIGINT),  # click chose the command
+        ("odtmesh.cli.commands", signal.SIGINT),  # click chose the command
         ("numpy", signal.SIGINT),
         ("meshio", signal.SIGTERM),
-        ("odtmesh.driver", signal.SIGINT),
+        ("odtmesh.smoothing.driver", signal.SIGINT),
     ],
 )
 def test_interrupt_while_starting_is_one_line(tmp_path, module, sig):
@@ -531,7 +531,7 @@ def test_fuzz_free_boundary(mesh, smoother, metric):
     material's area within the budget, odt1's error never rising."""
     from test_boundary import material_areas, on_polyline
 
-    from odtmesh.boundary import AREA_TOLERANCE, feature_edges
+    from odtmesh.smoothing.boundary import AREA_TOLERANCE, feature_edges
 
     pts, cells, labels = mesh
     m = odtmesh.Mesh(pts, cells, labels=labels)

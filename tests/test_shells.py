@@ -1,4 +1,4 @@
-"""Tetrahedral edge removal (``odtmesh.shells``): a shell of n cells around an edge becomes
+"""Tetrahedral edge removal (``odtmesh.remesh.shells``): a shell of n cells around an edge becomes
 2(n - 2) cells, the best fan of its ring, checked against fans enumerated here with the
 mean ratio computed independently."""
 
@@ -11,8 +11,8 @@ import pytest
 from scipy.spatial import Delaunay
 
 import odtmesh
-from odtmesh.simplex import signed_volumes
-from odtmesh.working import WorkingMesh
+from odtmesh.kernels.simplex import signed_volumes
+from odtmesh.remesh.working import WorkingMesh
 
 
 def mean_ratio(x: np.ndarray) -> float:
@@ -109,7 +109,7 @@ def test_removals_on_a_mesh_keep_it_valid_and_its_worst_cell_better():
     cells[vol < 0, :2] = cells[vol < 0, 1::-1]
     labels = (pts[cells].mean(axis=1)[:, 0] > 0.5).astype(np.int64)
     mets = np.diag([1.0, 1.0, 25.0])[None]
-    from odtmesh.refine import mean_ratios
+    from odtmesh.remesh.refine import mean_ratios
 
     wm = WorkingMesh(odtmesh.Mesh(pts, cells, labels=labels))
     q0 = mean_ratios(wm.points, mets, wm.cells)

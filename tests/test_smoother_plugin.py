@@ -16,8 +16,8 @@ from conftest import SAMPLES
 from numba import njit
 
 import odtmesh
-from odtmesh.cli import cli
-from odtmesh.compiled import kernel
+from odtmesh.cli.group import cli
+from odtmesh.kernels.compiled import kernel
 from odtmesh.smoothers import REGISTRY, register
 from odtmesh.smoothers.sweep import run_classes
 

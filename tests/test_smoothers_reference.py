@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from conftest import midpoint_error
 
 import odtmesh
-from odtmesh.cli import cli
+from odtmesh.cli.group import cli
 
 
 def star(ring: np.ndarray, centre: np.ndarray):
@@ -116,7 +116,7 @@ def test_odt1_minimises_exact_error(k, seed, cocircular):
 
 def feasible_target(ring, x):
     """The test's premise: x keeps every cell above the feasibility floor."""
-    from odtmesh.driver import MIN_VOLUME_FRACTION
+    from odtmesh.smoothing.driver import MIN_VOLUME_FRACTION
 
     p, c = star(ring, x)
     v = reference.signed_volumes(p, c)
@@ -197,7 +197,7 @@ def test_infeasible_target_is_pulled_back_and_error_does_not_rise():
     # by a general constrained optimiser
     from scipy.optimize import minimize
 
-    from odtmesh.driver import MIN_VOLUME_FRACTION
+    from odtmesh.smoothing.driver import MIN_VOLUME_FRACTION
 
     areas0 = reference.signed_volumes(pts, cells)
     floor = MIN_VOLUME_FRACTION * areas0.mean()

@@ -7,7 +7,7 @@ import numpy as np
 from scipy.spatial import Delaunay
 
 import odtmesh
-from odtmesh.surface import FIXED, INTERIOR, LINE, PLANE, constraints
+from odtmesh.smoothing.surface import FIXED, INTERIOR, LINE, PLANE, constraints
 
 
 def cube_with_edges(seed=0, n_edge=5, n_face=25, n_in=200):
@@ -97,7 +97,7 @@ def test_gmsh_box_with_surface_triangles(tmp_path):
     import meshio
     from click.testing import CliRunner
 
-    from odtmesh.cli import cli
+    from odtmesh.cli.group import cli
 
     path = tmp_path / "box.msh"
     gmsh.initialize(["-v", "0"])

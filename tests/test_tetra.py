@@ -14,7 +14,7 @@ from matplotlib import colormaps
 from matplotlib.image import imread
 
 import odtmesh
-from odtmesh.cli import cli
+from odtmesh.cli.group import cli
 
 RING = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]])
 CELLS = np.array([[0, sx, sy, sz] for sx in (1, 2) for sy in (3, 4) for sz in (5, 6)])
@@ -193,7 +193,7 @@ def test_3d_expression_metric_and_density_field_move_the_vertex(tmp_path):
 
 
 def test_dihedral_angles_by_hand():
-    from odtmesh.geometry import dihedral_angles
+    from odtmesh.kernels.geometry import dihedral_angles
 
     t = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
     a = np.sort(dihedral_angles(t, np.array([[0, 1, 2, 3]]))[0])
@@ -207,8 +207,8 @@ def test_star_smallest_angle_from_any_cell_and_stopped_at_a_bound(seed):
     the value returned reaches the bound, with one above it is the whole star's."""
     from scipy.spatial import Delaunay
 
-    from odtmesh import feasibility, topology
-    from odtmesh.geometry import dihedral_angles
+    from odtmesh.kernels import feasibility, topology
+    from odtmesh.kernels.geometry import dihedral_angles
 
     rng = np.random.default_rng(seed)
     pts = rng.random((80, 3))
@@ -232,7 +232,7 @@ def test_star_smallest_angle_from_any_cell_and_stopped_at_a_bound(seed):
 def test_quality_and_plot_of_a_tetrahedral_mesh(tmp_path):
     import json
 
-    from odtmesh.quality import tetra_shape
+    from odtmesh.kernels.interpolation import tetra_shape
 
     pts, cells = star(RING * [1.3, 0.8, 1.1], X0)
     cells = cells.copy()

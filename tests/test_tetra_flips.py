@@ -14,11 +14,12 @@ from click.testing import CliRunner
 from scipy.spatial import Delaunay
 
 import odtmesh
-from odtmesh import angles, flips3d, simplex
-from odtmesh.cli import cli
-from odtmesh.geometry import dihedral_angles
-from odtmesh.metrics import iso
-from odtmesh.working import WorkingMesh
+from odtmesh.cli.group import cli
+from odtmesh.kernels import angles, simplex
+from odtmesh.kernels.geometry import dihedral_angles
+from odtmesh.metrics.tensors import iso
+from odtmesh.remesh import flips3d
+from odtmesh.remesh.working import WorkingMesh
 
 
 def lemma1(x, h=None):
@@ -401,7 +402,7 @@ def mean_ratio_by_jacobian(x, m):
 
 
 def test_the_mean_ratio_in_a_metric_against_the_jacobian_form():
-    from odtmesh.refine import mean_ratios, tet_mean_ratio
+    from odtmesh.remesh.refine import mean_ratios, tet_mean_ratio
 
     rng = np.random.default_rng(4)
     for _ in range(20):
@@ -429,7 +430,7 @@ def test_the_mean_ratio_in_a_metric_against_the_jacobian_form():
 def test_shape_flips_raise_the_worst_mean_ratio_in_a_metric():
     # a stretched metric: the Delaunay cube is poor in it; flips by the mean ratio in m
     # raise its worst cell and keep a valid tiling of the same volume
-    from odtmesh.refine import mean_ratios
+    from odtmesh.remesh.refine import mean_ratios
 
     pts, cells = cube_mesh(3, 10, 80)
     wm = WorkingMesh(odtmesh.Mesh(pts, cells))
@@ -457,7 +458,7 @@ def test_error_flips_guarded_by_the_mean_ratio_keep_the_worst_cell():
     # the error criterion's flips, guarded by the mean ratio in m with floor q: no flip
     # makes a cell worse than min(q, the worst it replaces), so the mesh's worst mean
     # ratio never falls below min(q, before)
-    from odtmesh.refine import mean_ratios
+    from odtmesh.remesh.refine import mean_ratios
 
     pts, cells = cube_mesh(5, 10, 120)
     m = np.diag([1.0, 9.0, 1.0])[None]
@@ -476,9 +477,9 @@ def test_error_flips_guarded_by_the_mean_ratio_keep_the_worst_cell():
 def test_boundary_vertices_slide_in_their_planes_in_the_sliver_stage(seed):
     # random points on the cube's faces make flat boundary triangles: only moving their
     # vertices within the faces opens them
-    from odtmesh.adaptation import _smoothing
-    from odtmesh.extensions import SliverStage
-    from odtmesh.surface import array_constraints
+    from odtmesh.adaptation.cycles import _smoothing
+    from odtmesh.smoothing.extensions import SliverStage
+    from odtmesh.smoothing.surface import array_constraints
 
     pts, cells = cube_mesh(seed)
     lows = []

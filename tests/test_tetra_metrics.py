@@ -11,11 +11,15 @@ from scipy.spatial import Delaunay
 from test_tetra import RING, X0, brute_odt, move, rel, star, tet_volume
 
 import odtmesh
-from odtmesh.cli import cli
+from odtmesh.cli.group import cli
 from odtmesh.errors import MetricError
-from odtmesh.fields import Background
-from odtmesh.metrics import Field, Quadratic, parse_metric
-from odtmesh.quality import composite_rule, interpolation_errors, quadratic_cell_errors
+from odtmesh.fields.recovery import Background
+from odtmesh.kernels.interpolation import (
+    composite_rule,
+    interpolation_errors,
+    quadratic_cell_errors,
+)
+from odtmesh.metrics.tensors import Field, Quadratic, parse_metric
 
 
 def cube(n=200, seed=0):

@@ -12,8 +12,8 @@ from conftest import SAMPLES
 from skfem.helpers import dot, grad
 
 import odtmesh
-from odtmesh import metrics
-from odtmesh.adaptation import COUNT_TOLERANCE
+from odtmesh.adaptation.cycles import COUNT_TOLERANCE
+from odtmesh.metrics import tensors as metrics
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Write odtmesh/aot_signatures.txt: the compiled functions that the install builds ahead
+"""Write odtmesh/kernels/aot_signatures.txt: the compiled functions that the install builds ahead
 of time, with the argument types they are called with.
 
     python tools/aot_signatures.py          # rewrites the file; then pip install -e .
@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from odtmesh import compiled  # noqa: E402
+from odtmesh.kernels import compiled  # noqa: E402
 
 SAMPLE = str(ROOT / "sample_meshes" / "square.vtu")
 #: the commands whose calls are recorded: the sample with every smoother, metric kinds,
@@ -93,7 +93,7 @@ def _field_runs(tmp: Path, mesh: str) -> list[list[str]]:
 def main() -> None:
     from numba import typeof
 
-    from odtmesh.cli import main as cli
+    from odtmesh.cli.group import main as cli
 
     calls: dict[str, set] = {}
     original = compiled.Compiled.__call__
@@ -123,7 +123,7 @@ def main() -> None:
                 if e.code:
                     raise
     sources = sorted(
-        str(Path(m.__file__).resolve().relative_to(compiled.HERE))
+        str(Path(m.__file__).resolve().relative_to(compiled.ROOT))
         for name, m in sys.modules.items()
         if name.startswith("odtmesh.") and getattr(m, "__file__", None)
         and any(isinstance(v, compiled.Compiled) and v.__module__ == name

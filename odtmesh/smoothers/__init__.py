@@ -8,10 +8,10 @@ capabilities and never branch on a smoother's name.
 
 from __future__ import annotations
 
-from .base import Smoother
-from .cvt import CVT1, CVT2
-from .laplace import Laplace
-from .odt import ODT1, ODT2
+from odtmesh.smoothers.base import Smoother
+from odtmesh.smoothers.cvt import CVT1, CVT2
+from odtmesh.smoothers.laplace import Laplace
+from odtmesh.smoothers.odt import ODT1, ODT2
 
 REGISTRY: dict[str, Smoother] = {s.name: s for s in (Laplace(), CVT1(), CVT2(), ODT1(), ODT2())}
 

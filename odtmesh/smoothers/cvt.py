@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from ..angles import FAST
-from ..compiled import kernel, njit
-from ..simplex import star_cell
-from .sweep import run_classes
+from odtmesh.kernels.angles import FAST
+from odtmesh.kernels.compiled import kernel, njit
+from odtmesh.kernels.simplex import star_cell
+from odtmesh.smoothers.sweep import run_classes
 
 
 @njit(cache=True)

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from ..angles import FAST
-from ..compiled import into_serial_builds, kernel, njit
-from ..feasibility import hidx
-from ..simplex import star_cell
-from .sweep import run_classes
+from odtmesh.kernels.angles import FAST
+from odtmesh.kernels.compiled import into_serial_builds, kernel, njit
+from odtmesh.kernels.feasibility import hidx
+from odtmesh.kernels.simplex import star_cell
+from odtmesh.smoothers.sweep import run_classes
 
 
 @njit(cache=True, fastmath=FAST, inline=into_serial_builds)

@@ -5,7 +5,7 @@ A smoother's file holds its target, ``target(i, points, star, moves) -> (x*, |Om
 target to ``run_classes`` below; numba compiles the two together, so each smoother gets
 its own specialised, cached kernel and this file never names a smoother.
 
-Arguments, as the driver builds them (``odtmesh.driver``):
+Arguments, as the driver builds them (``odtmesh.smoothing.driver``):
 
 - ``star`` = (cells, ptr, inc_t, inc_k): the cells and the vertex -> cell incidence;
 - ``moves`` = (h, hinv, dens, aptr, adj): the Hessians (1 or N, d, d) of f and their
@@ -19,8 +19,8 @@ Arguments, as the driver builds them (``odtmesh.driver``):
 
 from __future__ import annotations
 
-from ..compiled import njit, prange
-from ..feasibility import INTERIOR, angle_guard, feasible, hidx, on_surface
+from odtmesh.kernels.compiled import njit, prange
+from odtmesh.kernels.feasibility import INTERIOR, angle_guard, feasible, hidx, on_surface
 
 
 @njit(inline="always")

@@ -1,0 +1,275 @@
+"""Interpolation error Q(T, f, p) = ||f - f_I||_Lp and its bounds (paper, Section 2)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from itertools import combinations
+
+import numpy as np
+
+from odtmesh.kernels.simplex import lemma1_value, signed_volumes
+
+
+def quadratic_cell_errors(points: np.ndarray, cells: np.ndarray, hessian: np.ndarray) -> np.ndarray:
+    """Exact Q(tau, f, 1) per simplex for f(x) = x^T H x / 2 (Lemma 1, corrected).
+
+    Q(tau, f, 1) = |tau| / (2 (n+1)(n+2)) * sum_{i<j} (x_i - x_j)^T H (x_i - x_j).
+    ``hessian`` is one (d, d) matrix or one per cell (M, d, d). For positive definite H
+    this equals Theorem 2's 1/(n+1) sum |tau| sum f(x_k) - int f, without its cancellation.
+    """
+    d = points.shape[1]
+    x = points[cells]
+    s = np.zeros(len(cells))
+    for i, j in combinations(range(d + 1), 2):
+        e = x[:, i] - x[:, j]
+        if hessian.ndim == 2:
+            s += np.einsum("pi,ij,pj->p", e, hessian, e)
+        else:
+            s += np.einsum("pi,pij,pj->p", e, hessian, e)
+    return lemma1_value(np.abs(signed_volumes(points, cells)), s, d)
+
+
+def theorem2_error(
+    points: np.ndarray, cells: np.ndarray, f_values: np.ndarray, integral: float
+) -> float:
+    """Q(T, f, 1) for convex f by Theorem 2, eq. (6): 1/(n+1) sum |tau| sum f(x_k) - int f."""
+    d = points.shape[1]
+    vol = np.abs(signed_volumes(points, cells))
+    return float(np.sum(vol * f_values[cells].sum(axis=1)) / (d + 1) - integral)
+
+
+def lower_bound_iso(volumes: np.ndarray, n: int) -> float:
+    """Floor of Q(T, |x|^2, 1) for these n-simplex volumes: C_n sum |tau|^(1+2/n).
+
+    Equality for equilateral simplices (Lemma 1 on the regular simplex); in 2D
+    C_2 = 1/sqrt(3), so Q >= sum |tau|^2 / sqrt(3) (docs/paper.md, the lower bound).
+    """
+    vol = np.abs(np.asarray(volumes, dtype=float))
+    return float(regular_simplex_constant(n) * np.sum(vol ** (1 + 2 / n)))
+
+
+def regular_simplex_constant(n: int) -> float:
+    """C_n with Q(tau, |x|^2, 1) = C_n |tau|^(1+2/n) for a regular n-simplex."""
+    # regular simplex of edge 1: volume sqrt(n+1) / (n! 2^(n/2)); n(n+1)/2 edges of length 1
+    vol = math.sqrt(n + 1) / (math.factorial(n) * 2 ** (n / 2))
+    q = vol * 2 * (n * (n + 1) / 2) / (2 * (n + 1) * (n + 2))
+    return q / vol ** (1 + 2 / n)
+
+
+#: Dunavant's 6-point rule on the reference triangle (degree 4): barycentric points, weights
+_A, _B = 0.445948490915965, 0.091576213509771
+_WA, _WB = 0.223381589678011, 0.109951743655322
+DUNAVANT6 = (
+    np.array(
+        [
+            [_A, _A, 1 - 2 * _A],
+            [_A, 1 - 2 * _A, _A],
+            [1 - 2 * _A, _A, _A],
+            [_B, _B, 1 - 2 * _B],
+            [_B, 1 - 2 * _B, _B],
+            [1 - 2 * _B, _B, _B],
+        ]
+    ),
+    np.array([_WA] * 3 + [_WB] * 3),
+)
+
+
+_KA, _KB = 0.5854101966249685, 0.1381966011250105
+#: the 4-point rule of degree 2 on a tetrahedron (positive weights; Keast)
+KEAST4 = (
+    np.full((4, 4), _KB) + np.eye(4) * (_KA - _KB),
+    np.full(4, 0.25),
+)
+
+
+def _tet_children(t: np.ndarray) -> list[np.ndarray]:
+    """The 8 children of equal volume of a tetrahedron (rows: barycentric vertices): its
+    four corners and the octahedron cut along the diagonal m02-m13."""
+    m = {(i, j): (t[i] + t[j]) / 2 for i in range(4) for j in range(i + 1, 4)}
+    return [
+        np.array(x)
+        for x in (
+            [t[0], m[0, 1], m[0, 2], m[0, 3]],
+            [m[0, 1], t[1], m[1, 2], m[1, 3]],
+            [m[0, 2], m[1, 2], t[2], m[2, 3]],
+            [m[0, 3], m[1, 3], m[2, 3], t[3]],
+            [m[0, 1], m[0, 2], m[0, 3], m[1, 3]],
+            [m[0, 1], m[0, 2], m[1, 2], m[1, 3]],
+            [m[0, 2], m[0, 3], m[1, 3], m[2, 3]],
+            [m[0, 2], m[1, 2], m[1, 3], m[2, 3]],
+        )
+    ]
+
+
+def composite_rule(level: int, dim: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Barycentric points and weights (summing to 1) of Dunavant's 6-point rule on each
+    of the 4**level similar subtriangles of a triangle; in 3D, of the 4-point degree-2
+    rule on each of the 8**level children of a tetrahedron (exact for quadratics)."""
+    if dim == 3:
+        tets = [np.eye(4)]
+        for _ in range(level):
+            tets = [c for t in tets for c in _tet_children(t)]
+        lam, w = KEAST4
+        return np.concatenate([lam @ t for t in tets]), np.tile(w, len(tets)) / len(tets)
+    tris = [np.eye(3)]
+    for _ in range(level):
+        nxt = []
+        for t in tris:
+            m01, m12, m20 = (t[0] + t[1]) / 2, (t[1] + t[2]) / 2, (t[2] + t[0]) / 2
+            nxt += [
+                np.array(x)
+                for x in ([t[0], m01, m20], [m01, t[1], m12], [m20, m12, t[2]], [m01, m12, m20])
+            ]
+        tris = nxt
+    lam, w = DUNAVANT6
+    pts = np.concatenate([lam @ t for t in tris])
+    return pts, np.tile(w, len(tris)) / len(tris)
+
+
+#: the rule the log and ``odtmesh quality`` use for non-quadratic f (stated in the README)
+ERROR_RULE_LEVEL = 2
+#: the same for tetrahedra (8 children with 4 points each)
+ERROR_RULE_LEVEL_3D = 1
+
+
+def rule_text(dim: int) -> str:
+    """How the error of a non-quadratic f is integrated (for the summary and reports)."""
+    if dim == 3:
+        return (
+            f"the 4-point degree-2 rule on the 8^{ERROR_RULE_LEVEL_3D} children of each tetrahedron"
+        )
+    return f"Dunavant's 6-point rule on 4^{ERROR_RULE_LEVEL} subtriangles of each cell"
+
+
+def _pointwise_errors(points, cells, f, lam, chunk):
+    """For chunks of cells: (first cell, |f - f_I| at the barycentric points ``lam``)."""
+    fv = f(points)
+    for lo in range(0, len(cells), chunk):
+        c = cells[lo : lo + chunk]
+        x = lam @ points[c]  # (cells, quadrature points, d)
+        fi = fv[c] @ lam.T
+        fx = f(x.reshape(-1, points.shape[1])).reshape(len(c), -1)
+        yield lo, np.abs(fx - fi)
+
+
+def interpolation_errors(
+    points: np.ndarray,
+    cells: np.ndarray,
+    f,
+    p: float | Sequence[float] = 1.0,
+    level: int | None = None,
+    chunk: int = 20000,
+) -> np.ndarray:
+    """Per cell ``∫ |f - f_I|^p`` (p finite) by the composite rule of ``level`` (default
+    ERROR_RULE_LEVEL, ERROR_RULE_LEVEL_3D for tetrahedra); ``f`` maps (Q, d) points to
+    (Q,) values. Q(T, f, p) = (sum of these) ** (1/p). Several p (a sequence) share one
+    evaluation of f: then (len(p), M)."""
+    dim = cells.shape[1] - 1
+    if level is None:
+        level = ERROR_RULE_LEVEL_3D if dim == 3 else ERROR_RULE_LEVEL
+    lam, w = composite_rule(level, dim)
+    vol = np.abs(signed_volumes(points, cells))
+    ps = np.atleast_1d(np.asarray(p, dtype=float))
+    out = np.empty((len(ps), len(cells)))
+    for lo, err in _pointwise_errors(points, cells, f, lam, chunk):
+        for k, q in enumerate(ps):
+            out[k, lo : lo + len(err)] = vol[lo : lo + len(err)] * (err**q @ w)
+    return out if np.ndim(p) else out[0]
+
+
+def lattice_points(k: int) -> np.ndarray:
+    """Barycentric coordinates of the order-k lattice of a triangle ((k+1)(k+2)/2 points)."""
+    pts = [(i, j, k - i - j) for i in range(k + 1) for j in range(k + 1 - i)]
+    return np.array(pts, dtype=float) / k
+
+
+#: the sup-norm sample: the barycentric lattice of this order in every triangle
+SUP_LATTICE = 24
+
+
+def sup_errors(
+    points: np.ndarray, cells: np.ndarray, f, k: int = SUP_LATTICE, chunk: int = 5000
+) -> np.ndarray:
+    """Per triangle, max |f - f_I| over the order-k barycentric lattice of the triangle."""
+    out = np.empty(len(cells))
+    for lo, err in _pointwise_errors(points, cells, f, lattice_points(k), chunk):
+        out[lo : lo + len(err)] = err.max(axis=1)
+    return out
+
+
+def quadratic_sup_errors(points: np.ndarray, cells: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Exact max of f_I - f >= 0 per triangle for f = x^T H x / 2 with H positive definite.
+
+    f_I - f is a concave quadratic; its maximum is at the stationary point if that lies
+    in the triangle, else on an edge, where it is a concave parabola in the edge
+    parameter (maximum 1/8 e^T H e at the edge midpoint, as f_I - f vanishes at both ends).
+    """
+    x = points[cells]
+    # relative to vertex 0: g(y) = f_I(y) - f(y) with f(y) = y^T H y / 2 (shift-invariant)
+    e1, e2 = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
+    q = lambda a: 0.5 * np.einsum("mi,ij,mj->m", a, h, a)  # noqa: E731
+    # in barycentric terms y = s e1 + t e2: g = s q(e1) + t q(e2) - q(s e1 + t e2)
+    a11, a22 = 2 * q(e1), 2 * q(e2)
+    a12 = np.einsum("mi,ij,mj->m", e1, h, e2)
+    det = a11 * a22 - a12**2
+    # stationary point: [a11 a12; a12 a22] [s t] = [q(e1) q(e2)]
+    b1, b2 = q(e1), q(e2)
+    s = (b1 * a22 - b2 * a12) / det
+    t = (a11 * b2 - a12 * b1) / det
+    inside = (s >= 0) & (t >= 0) & (s + t <= 1)
+    interior = s * b1 + t * b2 - 0.5 * (a11 * s * s + 2 * a12 * s * t + a22 * t * t)
+    edges = np.stack([q(e1), q(e2), q(x[:, 2] - x[:, 1])], axis=1) / 4
+    return np.where(inside, interior, edges.max(axis=1))
+
+
+def triangle_shape(points: np.ndarray, cells: np.ndarray, h: np.ndarray | None = None):
+    """Per triangle: radius ratio 2r/R (1 for equilateral) and the ratio of the longest to
+    the shortest edge measured in the metric h (Euclidean when None)."""
+    x = points[cells]
+    e = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 1], x[:, 0] - x[:, 2]], axis=1)
+    lengths = np.linalg.norm(e, axis=2)
+    area = 0.5 * np.abs(e[:, 0, 0] * e[:, 1, 1] - e[:, 0, 1] * e[:, 1, 0])
+    a, b, c = lengths.T
+    s = (a + b + c) / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = area / s
+        big_r = a * b * c / (4 * area)
+        rr = np.where(area > 0, 2 * r / big_r, 0.0)
+        hm = np.eye(points.shape[1]) if h is None else h
+        lm = np.sqrt(np.einsum("mki,ij,mkj->mk", e, hm, e))
+        ratio = lm.max(axis=1) / lm.min(axis=1)
+    return rr, ratio
+
+
+def tetra_shape(points: np.ndarray, cells: np.ndarray, h: np.ndarray | None = None):
+    """Per tetrahedron: radius ratio 3r/R (1 for the regular one) and the ratio of the
+    longest to the shortest edge in the metric h (Euclidean when None)."""
+    x = points[cells]
+    vol = (
+        np.abs(
+            np.einsum("ij,ij->i", x[:, 1] - x[:, 0], np.cross(x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]))
+        )
+        / 6
+    )
+    area = np.zeros(len(cells))
+    for k in range(4):
+        f = np.delete(x, k, axis=1)
+        area += 0.5 * np.linalg.norm(np.cross(f[:, 1] - f[:, 0], f[:, 2] - f[:, 0]), axis=1)
+    # circumradius: |a|^2 (b x c) + |b|^2 (c x a) + |c|^2 (a x b) over 12 V, edges from x0
+    a, b, c = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
+    num = (
+        (a * a).sum(1)[:, None] * np.cross(b, c)
+        + (b * b).sum(1)[:, None] * np.cross(c, a)
+        + (c * c).sum(1)[:, None] * np.cross(a, b)
+    )
+    pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    e = np.stack([x[:, j] - x[:, i] for i, j in pairs], axis=1)
+    hm = np.eye(3) if h is None else h
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r_in = 3 * vol / area
+        r_out = np.linalg.norm(num, axis=1) / (12 * vol)
+        rr = np.where(vol > 0, 3 * r_in / r_out, 0.0)
+        lm = np.sqrt(np.einsum("mki,ij,mkj->mk", e, hm, e))
+        ratio = lm.max(axis=1) / lm.min(axis=1)
+    return rr, ratio

@@ -1,0 +1,1 @@
+"""The error-based quality report of a mesh (what ``odtmesh quality`` prints)."""

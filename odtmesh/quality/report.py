@@ -1,0 +1,134 @@
+"""``odtmesh quality``: the error-based quality Q(T, f, p), its bound, and geometry."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from odtmesh.errors import MeshError, MetricError
+from odtmesh.kernels import simplex
+from odtmesh.kernels.geometry import SMALL_ANGLE, dihedral_angles, triangle_angles
+from odtmesh.kernels.interpolation import (
+    SUP_LATTICE,
+    interpolation_errors,
+    quadratic_cell_errors,
+    quadratic_sup_errors,
+    regular_simplex_constant,
+    rule_text,
+    sup_errors,
+    tetra_shape,
+    triangle_shape,
+)
+from odtmesh.metrics.tensors import Expression, Field, Quadratic
+
+
+def _f_of(metric):
+    if isinstance(metric, Quadratic):
+        h = metric.hessian
+        return lambda x: 0.5 * np.einsum("pi,ij,pj->p", x, h, x)
+    if isinstance(metric, Expression):
+        return metric.fn.values
+    return None
+
+
+def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> dict[str, Any]:
+    """The quality report of a triangle or tetrahedral mesh as stored (cells in either
+    orientation). In 3D the angles are dihedral angles and the radius ratio is 3r/R.
+
+    ``ps``: the p of Q(T, f, p) = ||f - f_I||_Lp wanted (math.inf for the sup norm).
+    """
+    d = points.shape[1]
+    if cells.shape[1] != d + 1 or d not in (2, 3):
+        raise MeshError("odtmesh quality handles triangle and tetrahedral meshes")
+    if d == 3:
+        for p in ps:
+            if math.isinf(p) or (p != 1 and not isinstance(metric, Expression)):
+                raise MetricError(
+                    "for tetrahedra odtmesh quality reports Q(T, f, p) for finite p with an "
+                    "expr: metric, and Q(T, f, 1) otherwise; use -p 1"
+                )
+    used = np.bincount(cells.ravel(), minlength=len(points)) > 0
+    if not np.all(np.isfinite(points[used])):
+        raise MeshError("points have NaN or infinite coordinates")
+    vol = simplex.signed_volumes(np.ascontiguousarray(points), cells)
+    extent = float(np.ptp(points[used], axis=0).max())
+    degenerate = np.abs(vol) <= 1e-14 * extent**d
+    orient = np.sign(np.sum(np.sign(vol[~degenerate]))) or 1.0
+    inverted = (~degenerate) & (np.sign(vol) == -orient)
+    ok = ~degenerate
+    pts = np.ascontiguousarray(points)
+    good = np.ascontiguousarray(cells[ok])
+    hm = metric.hessian if isinstance(metric, Quadratic) else None
+    if d == 2:
+        ang = triangle_angles(pts, cells)
+        rr, ratio = triangle_shape(pts, cells, hm)
+    else:
+        ang = dihedral_angles(pts, cells)
+        rr, ratio = tetra_shape(pts, cells, hm)
+    f = _f_of(metric)
+    errors: dict[str, float] = {}
+    methods: dict[str, str] = {}
+    quadrature: dict[float, float] = {}  # every finite p from one evaluation of f
+    for p in ps:
+        key = "inf" if math.isinf(p) else f"{p:g}"
+        if isinstance(metric, Field):
+            if p != 1:
+                raise MetricError(
+                    f"-p {key}: a field: metric knows only the Hessian, so only the "
+                    "metric-based p = 1 error is available"
+                )
+            errors[key] = metric.error(pts, good, np.arange(len(pts)))
+            methods[key] = metric.error_kind
+        elif isinstance(metric, Quadratic) and p == 1:
+            errors[key] = float(quadratic_cell_errors(pts, good, metric.hessian).sum())
+            methods[key] = "exact (Lemma 1)"
+        elif isinstance(metric, Quadratic) and p == 2 and d == 2:
+            # (f - f_I)^2 has degree 4: Dunavant's 6-point rule (level 0) is exact
+            errors[key] = float(interpolation_errors(pts, good, f, 2.0, level=0).sum() ** 0.5)
+            methods[key] = "exact (degree-4 Dunavant rule)"
+        elif isinstance(metric, Quadratic) and math.isinf(p):
+            errors[key] = float(quadratic_sup_errors(pts, good, metric.hessian).max())
+            methods[key] = "exact (stationary point or edge midpoints)"
+        elif math.isinf(p):
+            errors[key] = float(sup_errors(pts, good, f).max())
+            methods[key] = f"max over the order-{SUP_LATTICE} barycentric lattice of each cell"
+        else:
+            if not quadrature:
+                finite = sorted({q for q in ps if math.isfinite(q)})
+                sums = interpolation_errors(pts, good, f, finite).sum(axis=1)
+                quadrature.update(zip(finite, sums))
+            errors[key] = float(quadrature[p] ** (1 / p))
+            methods[key] = f"quadrature: {rule_text(d)}"
+    # how far from optimal: Q(T, |x|^2, 1) over C_n |Omega|^(1+2/n) / M^(2/n)
+    q_iso = float(quadratic_cell_errors(pts, good, 2 * np.eye(d)).sum())
+    area = float(np.abs(vol[ok]).sum())
+    m = int(ok.sum())
+    # sum |tau|^(1+2/n) >= M (|Omega| / M)^(1+2/n) (Jensen), equality for equal volumes
+    bound = regular_simplex_constant(d) * area ** (1 + 2 / d) / m ** (2 / d) if m else float("nan")
+    return {
+        "vertices": int(used.sum()),
+        "cells": int(len(cells)),
+        "dimension": d,
+        "metric": metric.description,
+        "error": errors,
+        "error_method": methods,
+        "bound_ratio": q_iso / bound if m else float("nan"),
+        "min_angle": float(ang.min()),
+        "max_angle": float(ang.max()),
+        # cells with an angle (in 3D a dihedral angle) below geometry.SMALL_ANGLE
+        "small_angles": int((ang.min(axis=1) < SMALL_ANGLE).sum()),
+        "radius_ratio": {"min": float(rr.min()), "mean": float(rr.mean()), "max": float(rr.max())},
+        "edge_ratio": {
+            "min": float(ratio[ok].min()),
+            "mean": float(ratio[ok].mean()),
+            "max": float(ratio[ok].max()),
+        },
+        **({"min_dihedral": float(ang.min()), "max_dihedral": float(ang.max())} if d == 3 else {}),
+        "inverted": int(inverted.sum()),
+        "degenerate": int(degenerate.sum()),
+        "area": area,
+        "_angles": ang.ravel(),
+        "_radius_ratio": rr,
+    }

@@ -1,0 +1,269 @@
+"""Lawson edge swaps in 2D by the interpolation-error criterion (docs/paper.md, flips).
+
+An interior edge is flipped when the other diagonal of its quadrilateral gives a lower
+interpolation error of f: Theorem 2 on the two triangles. For f = |x|^2 this is the
+empty-circle test, for f = x^T A x the empty-circle test in the metric A. Each flip
+strictly lowers the error, so the loop ends; it is the classic stack-based Lawson
+algorithm (compiled: it is sequential by nature).
+
+State arrays are updated in place: ``cells`` (M, 3) counter-clockwise, ``nbr`` (M, 3)
+neighbour opposite local vertex k, ``cons`` (M, 3) constrained facets (boundary,
+material interfaces, constrained edges), never flipped. A cell keeps its slot (its row
+index) through a flip, so per-cell data in that slot stays attached to it: the two
+triangles of a flip have the same material label because interfaces never flip.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from odtmesh.kernels.angles import GUARD_TOL, tri_min_sin
+from odtmesh.kernels.compiled import kernel, njit, prange
+from odtmesh.kernels.simplex import lemma1
+from odtmesh.kernels.topology import NONE, after, grown, grown_vector
+
+#: relative decrease of the pair's error a flip must achieve (cocircular quads never cycle)
+RTOL = 1e-12
+#: new triangles must keep at least this fraction of the quadrilateral's area
+MIN_AREA = 1e-10
+
+
+@njit(cache=True)
+def push_edge(made, n, a, b):
+    """Append the edge (a, b) as row n of the growable (F, 2) array ``made``; returns it
+    (reallocated when full) and n + 1."""
+    if n == made.shape[0]:
+        made = grown(made, 2 * n + 16, NONE)
+    made[n, 0] = a
+    made[n, 1] = b
+    return made, n + 1
+
+
+@njit(cache=True)
+def _area(p, a, b, c):
+    return 0.5 * (
+        (p[b, 0] - p[a, 0]) * (p[c, 1] - p[a, 1]) - (p[b, 1] - p[a, 1]) * (p[c, 0] - p[a, 0])
+    )
+
+
+@njit(cache=True)
+def _q(p, h00, h01, h11, a, b):
+    e0 = p[a, 0] - p[b, 0]
+    e1 = p[a, 1] - p[b, 1]
+    return h00 * e0 * e0 + 2.0 * h01 * e0 * e1 + h11 * e1 * e1
+
+
+@njit(cache=True)
+def _lemma1(p, h00, h01, h11, a, b, c):
+    """Q(tau, f, 1) for f = x^T H x / 2 (Lemma 1), for a counter-clockwise triangle."""
+    s = _q(p, h00, h01, h11, a, b) + _q(p, h00, h01, h11, b, c) + _q(p, h00, h01, h11, c, a)
+    return lemma1(_area(p, a, b, c), s, np.int64(2))
+
+
+@njit(cache=True)
+def _lemma1_own(p, h, a, b, c):
+    """Lemma 1 in the triangle's own metric, the mean of its vertices' Hessians."""
+    h00 = (h[a, 0, 0] + h[b, 0, 0] + h[c, 0, 0]) / 3.0
+    h01 = (h[a, 0, 1] + h[b, 0, 1] + h[c, 0, 1]) / 3.0
+    h11 = (h[a, 1, 1] + h[b, 1, 1] + h[c, 1, 1]) / 3.0
+    return _lemma1(p, h00, h01, h11, a, b, c)
+
+
+@njit(cache=True)
+def _nodal(p, fv, fmin, a, b, c):
+    """Theorem 2's part of the error that depends on the triangulation of a fixed
+    quadrilateral: |tau| / 3 * sum f(x_k) (f shifted by a constant, which cancels)."""
+    return _area(p, a, b, c) * (fv[a] + fv[b] + fv[c] - 3.0 * fmin) / 3.0
+
+
+@njit(cache=True, inline="always")
+def _quad(cells, nbr, t, k):
+    """The quadrilateral of edge k of cell t = (c, a, b): (u, j, c, a, b, d), u the cell
+    across the edge and d its vertex j, opposite the edge."""
+    u = nbr[t, k]
+    j = 0
+    while nbr[u, j] != t:
+        j += 1
+    return u, j, cells[t, k], cells[t, (k + 1) % 3], cells[t, (k + 2) % 3], cells[u, j]
+
+
+@njit(cache=True, inline="always")
+def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
+    """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d).
+
+    A flip is never made when it would make the pair's smallest angle, measured in the
+    metric ``gh`` of f (``angles.tri_min_sin``), smaller than min(floor, before), the
+    floor of cosine ``floor_cos`` (1: no guard). For one Hessian the error test is the
+    empty-circle test in its metric, which never lowers the pair's smallest angle there.
+
+    One Hessian (h of shape (1, 2, 2)): Lemma 1 in it, i.e. the empty-circle test in that
+    metric. One per vertex: Theorem 2 on the nodal values ``fv`` where f is convex at all
+    four vertices, else Lemma 1 with each triangle in its own metric (the mean of its
+    vertices' Hessians): the sum of these over the mesh is the field metric's error, so
+    for a field every flip lowers it and the pass ends.
+    """
+    u, j, c, a, b, d = _quad(cells, nbr, t, k)
+    old_area = _area(points, c, a, b) + _area(points, d, b, a)
+    if (
+        _area(points, c, a, d) <= MIN_AREA * old_area
+        or _area(points, d, b, c) <= MIN_AREA * old_area
+    ):
+        return 0.0, u, j, d
+    if fv.shape[0] > 0 and convex[a] and convex[b] and convex[c] and convex[d]:
+        fmin = min(min(fv[a], fv[b]), min(fv[c], fv[d]))
+        old = _nodal(points, fv, fmin, c, a, b) + _nodal(points, fv, fmin, d, b, a)
+        new = _nodal(points, fv, fmin, c, a, d) + _nodal(points, fv, fmin, d, b, c)
+    elif h.shape[0] == 1:
+        h00, h01, h11 = h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
+        old = _lemma1(points, h00, h01, h11, c, a, b) + _lemma1(points, h00, h01, h11, d, b, a)
+        new = _lemma1(points, h00, h01, h11, c, a, d) + _lemma1(points, h00, h01, h11, d, b, c)
+    else:
+        old = _lemma1_own(points, h, c, a, b) + _lemma1_own(points, h, d, b, a)
+        new = _lemma1_own(points, h, c, a, d) + _lemma1_own(points, h, d, b, c)
+    if not old - new > RTOL * abs(old):
+        return 0.0, u, j, d
+    if floor_cos < 1.0:
+        # in sines, which (unlike cosines) tell apart the tiny angles of slivers
+        floor_sin = math.sqrt(max(1.0 - floor_cos * floor_cos, 0.0))
+        os = min(tri_min_sin(points, gh, c, a, b), tri_min_sin(points, gh, d, b, a))
+        ns = min(tri_min_sin(points, gh, c, a, d), tri_min_sin(points, gh, d, b, c))
+        if ns < min(floor_sin, os) * (1.0 - GUARD_TOL) - GUARD_TOL * GUARD_TOL:
+            return 0.0, u, j, d
+    return old - new, u, j, d
+
+
+#: ``_clearly_kept``'s margin, relative to the largest rounding of its determinant
+#: (about 1e-15): far above both roundings, far below any gain a flip is made for
+KEEP_MARGIN = 1e-8
+
+
+@njit(cache=True, inline="always")
+def _clearly_kept(points, cells, nbr, h00, h01, h11, t, k):
+    """Whether edge k of cell t is kept by the error test with a wide margin, for one
+    positive definite Hessian H: the pair's error decrease (``_gain``, Lemma 1) is
+    exactly D / 12, D the empty-circle determinant in the metric H,
+    D = q(c-d) (a-d)x(b-d) - q(a-d) (c-d)x(b-d) + q(b-d) (c-d)x(a-d) with q(y) = y^T H y
+    (Theorem 2: the error of a quadrilateral's split is the volume under the lifted
+    points). When D is below -KEEP_MARGIN times the sum of its terms' sizes, the rounded
+    decrease is negative too, so the flag is the one ``_gain`` would give."""
+    u, j, c, a, b, d = _quad(cells, nbr, t, k)
+    x0, x1 = points[d, 0], points[d, 1]
+    c0, c1 = points[c, 0] - x0, points[c, 1] - x1
+    a0, a1 = points[a, 0] - x0, points[a, 1] - x1
+    b0, b1 = points[b, 0] - x0, points[b, 1] - x1
+    qc = h00 * c0 * c0 + 2.0 * h01 * c0 * c1 + h11 * c1 * c1
+    qa = h00 * a0 * a0 + 2.0 * h01 * a0 * a1 + h11 * a1 * a1
+    qb = h00 * b0 * b0 + 2.0 * h01 * b0 * b1 + h11 * b1 * b1
+    xab = a0 * b1 - a1 * b0
+    xcb = c0 * b1 - c1 * b0
+    xca = c0 * a1 - c1 * a0
+    det = qc * xab - qa * xcb + qb * xca
+    size = qc * abs(xab) + qa * abs(xcb) + qb * abs(xca)
+    return det < -KEEP_MARGIN * size
+
+
+@kernel(size=1)
+def _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos):
+    """Interior edges (each once) whose flip lowers the error, flagged in parallel. For
+    one positive definite Hessian (no nodal values) most edges are settled by the
+    cheaper ``_clearly_kept`` first."""
+    m = cells.shape[0]
+    flag = np.zeros((m, 3), dtype=np.bool_)
+    h00, h01, h11 = h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
+    quick = fv.shape[0] == 0 and h.shape[0] == 1 and h00 > 0.0 and h00 * h11 - h01 * h01 > 0.0
+    for t in prange(m):
+        for k in range(3):
+            if nbr[t, k] > t and not cons[t, k]:
+                if quick and _clearly_kept(points, cells, nbr, h00, h01, h11, t, k):
+                    continue
+                g, u, j, d = _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k)
+                flag[t, k] = g > 0.0
+    return flag
+
+
+def lawson(points, mesh, f, gh, floor_cos, max_flips):
+    """Flip until no flip lowers the interpolation error of f (see ``_gain``), each flip
+    kept by the angle guard (``gh``, ``floor_cos``; see ``_gain``). ``mesh`` = (cells,
+    nbr, cons), worked on in place; ``f`` = (h, fv, convex) (``metrics.FlipData``).
+
+    Returns the number of flips, the new edges (F, 2) they made and which cells (rows)
+    they changed (M,) bool.
+    """
+    cells, nbr, cons = mesh
+    h, fv, convex = f
+    flag = _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos)
+    return _lawson(points, mesh, f, gh, floor_cos, max_flips, flag)
+
+
+@njit(cache=True)
+def _lawson(points, mesh, f, gh, floor_cos, max_flips, flag):
+    """``lawson`` from the candidate flags ``flag`` (M, 3) of ``_candidates``."""
+    cells, nbr, cons = mesh
+    h, fv, convex = f
+    m = cells.shape[0]
+    cap = 64
+    for t in range(m):
+        for k in range(3):
+            if flag[t, k]:
+                cap += 1
+    cap = 2 * cap
+    st_t = np.empty(cap, dtype=np.int64)
+    st_k = np.empty(cap, dtype=np.int64)
+    top = 0
+    for t in range(m):
+        for k in range(3):
+            if flag[t, k]:
+                st_t[top] = t
+                st_k[top] = k
+                top += 1
+    made = np.empty((max(top, 16), 2), dtype=np.int64)
+    changed = np.zeros(m, dtype=np.bool_)
+    flips = np.int64(0)
+    while top > 0 and flips < max_flips:
+        top -= 1
+        t = st_t[top]
+        k = st_k[top]
+        if nbr[t, k] < 0 or cons[t, k]:
+            continue
+        g, u, j, d = _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k)
+        if not g > 0.0:
+            continue
+        c = cells[t, k]
+        k1 = after(k, 1, 3)
+        k2 = after(k, 2, 3)
+        a = cells[t, k1]
+        b = cells[t, k2]
+        j1 = after(j, 1, 3)
+        j2 = after(j, 2, 3)
+        # t: (c, a, b) -> (c, a, d); u: (d, b, a) -> (d, b, c)
+        n_tb, n_ta, n_ua, n_ub = nbr[t, k1], nbr[t, k2], nbr[u, j1], nbr[u, j2]
+        c_tb, c_ta, c_ua, c_ub = cons[t, k1], cons[t, k2], cons[u, j1], cons[u, j2]
+        cells[t, 0], cells[t, 1], cells[t, 2] = c, a, d
+        cells[u, 0], cells[u, 1], cells[u, 2] = d, b, c
+        nbr[t, 0], nbr[t, 1], nbr[t, 2] = n_ua, u, n_ta
+        nbr[u, 0], nbr[u, 1], nbr[u, 2] = n_tb, t, n_ub
+        cons[t, 0], cons[t, 1], cons[t, 2] = c_ua, False, c_ta
+        cons[u, 0], cons[u, 1], cons[u, 2] = c_tb, False, c_ub
+        if n_ua >= 0:
+            for s in range(3):
+                if nbr[n_ua, s] == u:
+                    nbr[n_ua, s] = t
+        if n_tb >= 0:
+            for s in range(3):
+                if nbr[n_tb, s] == t:
+                    nbr[n_tb, s] = u
+        changed[t] = True
+        changed[u] = True
+        made, flips = push_edge(made, flips, c, d)
+        if top + 4 > st_t.shape[0]:
+            st_t = grown_vector(st_t, 2 * st_t.shape[0], NONE)
+            st_k = grown_vector(st_k, 2 * st_k.shape[0], NONE)
+        # the four outer edges of the quadrilateral may have become flippable
+        st_t[top], st_k[top] = t, 0
+        st_t[top + 1], st_k[top + 1] = t, 2
+        st_t[top + 2], st_k[top + 2] = u, 0
+        st_t[top + 3], st_k[top + 3] = u, 2
+        top += 4
+    return flips, made[:flips], changed
