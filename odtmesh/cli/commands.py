@@ -823,6 +823,7 @@ def partition(inp: Path, parts: int, output: Path | None, quiet: bool) -> None:
       mpiexec -n 8 odtmesh smooth big.pvtu -o big.smoothed.pvtu
       odtmesh merge big.smoothed.pvtu -o big.smoothed.msh
     """
+    from odtmesh.io import pvtu
     from odtmesh.parallel import partition as pt
 
     out = output if output is not None else inp.with_name(Path(inp.name).stem + ".pvtu")
@@ -833,7 +834,7 @@ def partition(inp: Path, parts: int, output: Path | None, quiet: bool) -> None:
     mesh = read(inp)
     m = mesh.source.meshio_mesh
     pieces = pt.split(m, parts)
-    pt.write_pvtu(pieces, out, dict(m.field_data))
+    pvtu.write_pvtu(pieces, out, dict(m.field_data))
     if not quiet:
         sizes = [sum(len(b.data) for b in p.cells if b.type.startswith(pt.top_family(p)))
                  for p in pieces]  # fmt: skip
