@@ -11,6 +11,7 @@ import numpy as np
 
 from . import topology
 from .compiled import kernel, njit, prange
+from .simplex import barycentric
 
 
 @njit(cache=True)
@@ -184,6 +185,7 @@ class Background:
         self.nbr = np.ascontiguousarray(nbr, dtype=np.int64)
         self.data = np.asarray(data, dtype=np.float64)
         self._hint = None
+        self._tree = None
         # a starting cell for every vertex: one of its own cells
         first = np.zeros(len(points), dtype=np.int64)
         first[self.cells[::-1].ravel()] = np.repeat(np.arange(len(cells))[::-1], cells.shape[1])
@@ -198,7 +200,31 @@ class Background:
             if self._hint is None:
                 self._hint = self.vertex_cell.copy()
             hint = self._hint[ids]
-        lam = locate(self.points, self.cells, self.nbr, np.ascontiguousarray(query), hint)
+        query = np.ascontiguousarray(query, dtype=np.float64)
+        lam = locate(self.points, self.cells, self.nbr, query, hint)
+        # a walk across a non-convex background (the re-entrant corner of an L-shape, a
+        # hole) can stop at its boundary in a wrong cell: walk those again from a cell of
+        # the nearest background vertex, and search the few left among all cells (as
+        # ``transfer.locate`` does; a point outside the background stays clipped)
+        lost = np.flatnonzero(barycentric(query, self.points[self.cells[hint]]).min(axis=1)
+                              < -1e-9)  # fmt: skip
+        if len(lost):
+            if self._tree is None:
+                from scipy.spatial import cKDTree
+
+                self._tree = cKDTree(self.points)
+            again = self.vertex_cell[self._tree.query(query[lost])[1]]
+            lam[lost] = locate(self.points, self.cells, self.nbr, query[lost], again)
+            hint[lost] = again
+            still = lost[barycentric(query[lost], self.points[self.cells[again]]).min(axis=1)
+                         < -1e-9]  # fmt: skip
+            from .transfer import SEARCH_AT_MOST, _search
+
+            for i in still if len(still) <= SEARCH_AT_MOST else ():  # the few left: all cells
+                t = _search(self.points, self.cells, query[i])
+                if t >= 0:
+                    hint[i] = t
+                    lam[i] = barycentric(query[i][None], self.points[self.cells[t]][None])[0]
         if ids is not None:
             self._hint[ids] = hint
         vals = self.data[self.cells[hint]]

@@ -165,3 +165,25 @@ def test_transfer_around_a_hole_in_3d(tmp_path):
     at = res.locate()
     back = np.einsum("qk,qkd->qd", at.lam, p_in[np.asarray(mesh.cells)[at.cells]])
     assert np.abs(back - p).max() < 1e-10
+
+
+def test_a_field_metric_is_interpolated_in_the_right_cell_of_a_non_convex_mesh():
+    """The L-shape: a walk from an arbitrary cell to a point across the re-entrant
+    corner stops at the boundary; the metric there is still the interpolation in the
+    background cell that holds the point (found here by testing every cell)."""
+    from odtmesh.simplex import barycentric
+
+    m = skfem.MeshTri.init_lshaped().refined(3)
+    mesh = odtmesh.Mesh(m.p.T.copy(), m.t.T.copy())
+    p, t = np.asarray(mesh.points), np.asarray(mesh.cells)
+    x, y = p.T
+    metric = metrics.from_values(mesh, np.exp(x - 2 * y) + x**4)
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-1, 1, (400, 2))
+    q = q[~((q[:, 0] > 0) & (q[:, 1] > 0))]  # skfem's L-shape lacks the first quadrant
+    lam = barycentric(np.repeat(q, len(t), axis=0), np.tile(p[t], (len(q), 1, 1)))
+    holder = lam.reshape(len(q), len(t), 3).min(axis=2).argmax(axis=1)
+    lam = barycentric(q, p[t[holder]])
+    want = np.einsum("qk,qkij->qij", lam, metric.background.data[t[holder]])
+    got = metric.vertex_tensors(q, None)
+    assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
