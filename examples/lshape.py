@@ -105,9 +105,9 @@ def run(counts=COUNTS, uniform=UNIFORM, mmg=None) -> dict:
 
 
 def main() -> None:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = run()
-    text = report(out, "energy error", time.perf_counter() - t0)
+    text = report(out, "energy error", time.perf_counter() - t0, time.process_time() - c0)
     DOCS.mkdir(parents=True, exist_ok=True)
     (DOCS / "lshape.md").write_text(text)
     plot(series(out), DOCS / "lshape.png", "energy error |u - u_h|_H1",

@@ -22,6 +22,7 @@ import numpy as np
 
 import odtmesh
 from odtmesh import metrics
+from odtmesh.geometry import reoriented
 from odtmesh.simplex import signed_volumes
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,13 +78,14 @@ def mmg_step(points, cells, h: np.ndarray, count: int, **options) -> Step:
     import mmgpy
 
     points = np.ascontiguousarray(points, dtype=np.float64)
-    cells32 = np.ascontiguousarray(cells, dtype=np.int32)
+    cells = reoriented(np.asarray(cells, dtype=np.int64), signed_volumes(points, cells))
+    cells32 = np.ascontiguousarray(cells, dtype=np.int32)  # MMG wants positive volumes
     d = points.shape[1]
     vol = np.abs(signed_volumes(points, cells))
     root = np.sqrt(np.maximum(np.linalg.det(h), 0.0))[cells].mean(axis=1)
     scale = (count / (KAPPA[d] * float(vol @ root))) ** (2.0 / d)
     seconds = 0.0
-    best, tries = None, 0
+    best, tries, last = None, 0, None
     while tries < MMG_TRIES:
         tries += 1
         m = mmgpy.MmgMesh2D(points, cells32) if d == 2 else mmgpy.MmgMesh3D(points, cells32)
@@ -97,7 +99,13 @@ def mmg_step(points, cells, h: np.ndarray, count: int, **options) -> Step:
             best = (p, c)
         if abs(len(p) - count) <= COUNT_MATCH * count:
             break
-        scale *= (count / len(p)) ** (2.0 / d)
+        # the next scale: N ~ scale^(d/2) for a unit mesh; after two tries, the exponent
+        # measured between them (secant in log-log, kept within [d/4, d])
+        slope = d / 2.0
+        if last is not None and last[1] != len(p) and last[0] != scale:
+            slope = min(max(math.log(len(p) / last[1]) / math.log(scale / last[0]), d / 4), d)
+        last = (scale, len(p))
+        scale *= (count / len(p)) ** (1.0 / slope)
     p, c = best
     return Step(p, c, seconds, tries)
 
@@ -221,7 +229,7 @@ def shape(points, cells, h) -> tuple[float, float]:
     return float(q.min()), float((q < 0.3).mean())
 
 
-def report(out: dict, error: str, seconds: float) -> str:
+def report(out: dict, error: str, seconds: float, cpu: float | None = None) -> str:
     """The markdown tables: each loop's N, error, rate, time, shape in the metric; then
     odtmesh against each MMG loop cycle by cycle."""
     lines = []
@@ -252,7 +260,8 @@ def report(out: dict, error: str, seconds: float) -> str:
                  f"{a.error / b.error:.3f}"]
                 for k, (a, b) in enumerate(zip(out["odtmesh"], out[name]))]  # fmt: skip
         lines.append(table(cols, data))
-    lines.append(f"Whole example: {seconds:.0f} s on this machine.\n")
+    cpu_text = f" ({cpu:.0f} s of CPU time)" if cpu is not None else ""
+    lines.append(f"Whole example: {seconds:.0f} s{cpu_text} on this machine (2 cores).\n")
     return "\n".join(lines)
 
 
