@@ -29,8 +29,8 @@ from odtmesh import metrics  # noqa: E402
 
 EPS = 0.05
 COUNTS = (600, 1200, 2400)
-#: uniform refinements of the 5^3-vertex cube: 729 ... 35937 vertices
-UNIFORM = (1, 2, 3)
+#: uniform refinements of the 5^3-vertex cube: 729 and 4913 vertices
+UNIFORM = (1, 2)
 #: the loops start from the cube with 9 vertices a side (729)
 START = 9
 LP = 2.0
