@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from odtmesh.geometry import reoriented
-from odtmesh.simplex import signed_volumes
 
 import odtmesh
 from odtmesh import metrics
+from odtmesh.kernels.geometry import reoriented
+from odtmesh.kernels.simplex import signed_volumes
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs" / "examples"

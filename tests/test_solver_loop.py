@@ -10,10 +10,10 @@ import sys
 import numpy as np
 import pytest
 from conftest import ROOT
-from odtmesh.simplex import signed_volumes
 
 import odtmesh
 from odtmesh.fields.transfer import interpolate, locate
+from odtmesh.kernels.simplex import signed_volumes
 
 sys.path.insert(0, str(ROOT / "examples"))
 

@@ -171,7 +171,7 @@ def test_a_field_metric_is_interpolated_in_the_right_cell_of_a_non_convex_mesh()
     """The L-shape: a walk from an arbitrary cell to a point across the re-entrant
     corner stops at the boundary; the metric there is still the interpolation in the
     background cell that holds the point (found here by testing every cell)."""
-    from odtmesh.simplex import barycentric
+    from odtmesh.kernels.simplex import barycentric
 
     m = skfem.MeshTri.init_lshaped().refined(3)
     mesh = odtmesh.Mesh(m.p.T.copy(), m.t.T.copy())
