@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from odtmesh.fields.locate import outside, retry, walk
 from odtmesh.kernels import topology
-from odtmesh.kernels.compiled import kernel, njit, prange
-from odtmesh.kernels.simplex import barycentric
+from odtmesh.kernels.compiled import njit
 
 
 @njit(cache=True)
@@ -101,81 +101,6 @@ def recover_hessians(points, cells, values):
     return out
 
 
-@njit(cache=True)
-def _bary2(points, cells, t, x0, x1, lam):
-    a, b, c = cells[t, 0], cells[t, 1], cells[t, 2]
-    det = (points[b, 0] - points[a, 0]) * (points[c, 1] - points[a, 1]) - (
-        points[b, 1] - points[a, 1]
-    ) * (points[c, 0] - points[a, 0])
-    lam[1] = (
-        (x0 - points[a, 0]) * (points[c, 1] - points[a, 1])
-        - (x1 - points[a, 1]) * (points[c, 0] - points[a, 0])
-    ) / det
-    lam[2] = (
-        (points[b, 0] - points[a, 0]) * (x1 - points[a, 1])
-        - (points[b, 1] - points[a, 1]) * (x0 - points[a, 0])
-    ) / det
-    lam[0] = 1.0 - lam[1] - lam[2]
-
-
-@njit(cache=True)
-def _det3(u0, u1, u2, v0, v1, v2, w0, w1, w2):
-    return u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)
-
-
-@njit(cache=True)
-def _bary3(points, cells, t, x0, x1, x2, lam):
-    """Barycentric coordinates of x in tetrahedron t (Cramer's rule)."""
-    a = cells[t, 0]
-    e = np.empty((3, 3))
-    for j in range(3):
-        v = cells[t, j + 1]
-        for r in range(3):
-            e[j, r] = points[v, r] - points[a, r]
-    y0 = x0 - points[a, 0]
-    y1 = x1 - points[a, 1]
-    y2 = x2 - points[a, 2]
-    det = _det3(e[0, 0], e[0, 1], e[0, 2], e[1, 0], e[1, 1], e[1, 2], e[2, 0], e[2, 1], e[2, 2])
-    lam[1] = _det3(y0, y1, y2, e[1, 0], e[1, 1], e[1, 2], e[2, 0], e[2, 1], e[2, 2]) / det
-    lam[2] = _det3(e[0, 0], e[0, 1], e[0, 2], y0, y1, y2, e[2, 0], e[2, 1], e[2, 2]) / det
-    lam[3] = _det3(e[0, 0], e[0, 1], e[0, 2], e[1, 0], e[1, 1], e[1, 2], y0, y1, y2) / det
-    lam[0] = 1.0 - lam[1] - lam[2] - lam[3]
-
-
-@kernel(size=3)
-def locate(bg_points, bg_cells, bg_nbr, query, hint):
-    """Cell of the background (triangles or tetrahedra) containing each query point, by a
-    visibility walk from ``hint`` (updated in place): across the facet of the most
-    negative barycentric coordinate. Returns barycentric coordinates (Q, d+1), clipped to
-    the cell and renormalised for a point outside the background mesh."""
-    q = query.shape[0]
-    c = bg_cells.shape[1]
-    lam_out = np.empty((q, c))
-    for i in prange(q):
-        lam = np.empty(c)
-        t = hint[i]
-        for _ in range(10000):
-            if c == 3:
-                _bary2(bg_points, bg_cells, t, query[i, 0], query[i, 1], lam)
-            else:
-                _bary3(bg_points, bg_cells, t, query[i, 0], query[i, 1], query[i, 2], lam)
-            k = 0
-            for j in range(1, c):
-                if lam[j] < lam[k]:
-                    k = j
-            if lam[k] >= -1e-12 or bg_nbr[t, k] < 0:
-                break
-            t = bg_nbr[t, k]
-        hint[i] = t
-        s = 0.0
-        for j in range(c):
-            lam[j] = max(lam[j], 0.0)
-            s += lam[j]
-        for j in range(c):
-            lam_out[i, j] = lam[j] / s
-    return lam_out
-
-
 class Background:
     """The input mesh as a fixed background carrying one value per vertex (any shape)."""
 
@@ -201,30 +126,16 @@ class Background:
                 self._hint = self.vertex_cell.copy()
             hint = self._hint[ids]
         query = np.ascontiguousarray(query, dtype=np.float64)
-        lam = locate(self.points, self.cells, self.nbr, query, hint)
+        lam = walk(self.points, self.cells, self.nbr, query, hint)
         # a walk across a non-convex background (the re-entrant corner of an L-shape, a
-        # hole) can stop at its boundary in a wrong cell: walk those again from a cell of
-        # the nearest background vertex, and search the few left among all cells (as
-        # ``transfer.locate`` does; a point outside the background stays clipped)
-        lost = np.flatnonzero(barycentric(query, self.points[self.cells[hint]]).min(axis=1)
-                              < -1e-9)  # fmt: skip
-        if len(lost):
-            if self._tree is None:
-                from scipy.spatial import cKDTree
+        # hole) can stop at its boundary in a wrong cell: walked again (``locate.retry``)
+        if self._tree is None and np.any(outside(self.points, self.cells, hint, query)):
+            from scipy.spatial import cKDTree
 
-                self._tree = cKDTree(self.points)
-            again = self.vertex_cell[self._tree.query(query[lost])[1]]
-            lam[lost] = locate(self.points, self.cells, self.nbr, query[lost], again)
-            hint[lost] = again
-            still = lost[barycentric(query[lost], self.points[self.cells[again]]).min(axis=1)
-                         < -1e-9]  # fmt: skip
-            from .transfer import SEARCH_AT_MOST, _search
-
-            for i in still if len(still) <= SEARCH_AT_MOST else ():  # the few left: all cells
-                t = _search(self.points, self.cells, query[i])
-                if t >= 0:
-                    hint[i] = t
-                    lam[i] = barycentric(query[i][None], self.points[self.cells[t]][None])[0]
+            self._tree = cKDTree(self.points)
+        if self._tree is not None:
+            retry(self.points, self.cells, self.nbr, query, hint, lam, self.vertex_cell,
+                  self._tree)  # fmt: skip
         if ids is not None:
             self._hint[ids] = hint
         vals = self.data[self.cells[hint]]

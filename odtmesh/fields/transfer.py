@@ -16,10 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from odtmesh.kernels.simplex import barycentric
-
-#: at most this many points lost by both walks are searched for among all source cells
-SEARCH_AT_MOST = 32
+from odtmesh.fields.locate import outside, retry, walk
 
 
 @dataclass(frozen=True)
@@ -49,7 +46,6 @@ def locate(
     ``cells`` (M, c) and ``origin`` (M,): the adapted mesh and each cell's source cell;
     ``hint_nodes`` (M, k): further points of each cell (higher-order nodes) to start
     their walks from that cell's source cell too."""
-    from odtmesh.fields.recovery import locate as walk
     from odtmesh.kernels.topology import facet_neighbours
 
     src_points = np.ascontiguousarray(src_points, dtype=np.float64)
@@ -66,38 +62,14 @@ def locate(
     lam = walk(src_points, src_cells, nbr, query, hint)
     # a walk across a non-convex source (a hole) can stop at its boundary: walk those
     # again from a cell of the nearest source vertex, and search the few left outright
-    lost = np.flatnonzero(_outside(src_points, src_cells, hint, query))
-    if len(lost):
+    if np.any(outside(src_points, src_cells, hint, query)):
         from scipy.spatial import cKDTree
 
         cell_of_vertex = np.zeros(len(src_points), dtype=np.int64)
         cell_of_vertex[src_cells.ravel()] = np.repeat(np.arange(len(src_cells)),
                                                       src_cells.shape[1])  # fmt: skip
-        near = cKDTree(src_points).query(query[lost])[1]
-        again = cell_of_vertex[near]
-        lam[lost] = walk(src_points, src_cells, nbr, query[lost], again)
-        hint[lost] = again
-        still = lost[_outside(src_points, src_cells, again, query[lost])]
-        # a few may remain; more are points outside the source (the nodes of a curved
-        # boundary beyond its straight cells), which keep their clipped coordinates
-        for i in still if len(still) <= SEARCH_AT_MOST else ():
-            t = _search(src_points, src_cells, query[i])
-            if t >= 0:
-                hint[i] = t
-                lam[i] = barycentric(query[i][None], src_points[src_cells[t]][None])[0]
+        retry(src_points, src_cells, nbr, query, hint, lam, cell_of_vertex, cKDTree(src_points))
     return Located(which, hint, lam)
-
-
-def _outside(src_points, src_cells, cells, query, tol: float = 1e-9) -> np.ndarray:
-    """Whether each query lies outside its cell (a barycentric coordinate below -tol)."""
-    return barycentric(query, src_points[src_cells[cells]]).min(axis=1) < -tol
-
-
-def _search(src_points, src_cells, q, tol: float = 1e-9) -> int:
-    """The source cell holding q by testing every cell, -1 if none (q outside)."""
-    lam = barycentric(np.broadcast_to(q, (len(src_cells), len(q))), src_points[src_cells])
-    inside = np.flatnonzero(lam.min(axis=1) >= -tol)
-    return int(inside[0]) if len(inside) else -1
 
 
 def interpolate(values: np.ndarray, src_cells: np.ndarray, at: Located) -> np.ndarray:

@@ -109,7 +109,7 @@ def tri_exceeds_at(points, h, a, b, c, i, y0, y1, lim):
     return (m00 * m11 - m01 * m01) * cross * cross <= (1.0 - lim * lim) * longer
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _outward(p, i, j, m, o):
     """Unit normal of the face ijm pointing away from vertex o; (0, 0, 0) if degenerate."""
     n0, n1, n2 = face_normal(p, i, j, m)
@@ -121,7 +121,7 @@ def _outward(p, i, j, m, o):
     return n0 * sg, n1 * sg, n2 * sg
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def cos_range(p, a, b, c, d):
     """Cosines of the smallest and of the largest dihedral angle of the tetrahedron
     (1 and 1 when it is flat). The dihedral angle at the edge of two faces is pi minus
@@ -176,7 +176,7 @@ def tet_clear_of(p, a, b, c, d, lim):
     return v6 * v6 * (1.0 - CLEAR_RTOL) > (1.0 - lim * lim + CLEAR_ATOL) * l2 * l2 * l2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def max_cos(p, a, b, c, d):
     """Cosine of the smallest dihedral angle of the tetrahedron (1 when flat)."""
     return cos_range(p, a, b, c, d)[0]

@@ -107,7 +107,11 @@ class Compiled:
 
     def __init__(self, fn: Callable, options: dict[str, Any]) -> None:
         self.py_func = fn
-        self.options = options
+        # always explicit: numba gives a function compiled without ``fastmath`` the
+        # caller's (the function whose compilation compiled it first), and keeps that
+        # build for every later caller, so a kernel's rounding would depend on the order
+        # in which a process (the ahead-of-time build, numba's cache) compiled them
+        self.options = {"fastmath": False, **options}
         self._dispatcher: Any = None
         self._aot: dict | None = None
         self.__doc__ = fn.__doc__

@@ -27,7 +27,7 @@ from odtmesh.kernels.simplex import star_cell
 FIXED, INTERIOR, PLANE, LINE = -1, 0, 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def hidx(h, i):
     return 0 if h.shape[0] == 1 else i
 

@@ -14,6 +14,9 @@ import numpy as np
 from odtmesh.kernels.compiled import kernel, njit, prange
 from odtmesh.kernels.topology import _opposite_local, after, after4
 
+#: ``angles.FAST`` (angles imports this module)
+FAST = {"contract", "arcp", "afn"}
+
 #: local vertex 0, as a numpy integer (a plain 0 would compile the callee once more)
 ZERO = np.int64(0)
 
@@ -57,7 +60,7 @@ def face_normal(p, i, j, m):
     return u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def tet_volume(p, a, b, c, d):
     """Signed volume det[b - a, c - a, d - a] / 6."""
     n0, n1, n2 = face_normal(p, a, b, c)

@@ -64,7 +64,7 @@ ANGLE_RTOL = 1e-9
 _NO_SHAPE = np.zeros((0, 3, 3))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _bad(points, g, a, b, c, d):
     """How bad the tetrahedron's shape is, the measure of the guard and of the DIHEDRAL
     criterion: with no tensors g (0, 3, 3), the cosine of its smallest dihedral angle;
@@ -75,7 +75,7 @@ def _bad(points, g, a, b, c, d):
     return 1.0 - tet_mean_ratio(points, g, (a, b, c, d))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _edges_h(p, h, hi, a, b, c, d):
     """sum over the six edges of e^T H e, H = h[hi] or the mean of the vertices' h."""
     s = 0.0
@@ -99,7 +99,7 @@ def _edges_h(p, h, hi, a, b, c, d):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def tet_error(p, h, fv, mode, shift, a, b, c, d):
     """The triangulation-dependent part of one tetrahedron's error.
 
@@ -122,7 +122,7 @@ def tet_error(p, h, fv, mode, shift, a, b, c, d):
     return lemma1(v, _edges_h(p, h, hi, a, b, c, d), np.int64(3))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _nodal(p, h, fv, mode, o, v):
     """The nodal value of the region's f at vertex v: fv[v] - fv[o] (mode 0) or f centred
     at vertex o (mode 3); constants and affine parts cancel over a fixed region."""
@@ -131,7 +131,7 @@ def _nodal(p, h, fv, mode, o, v):
     return _fc(p, h, o, v)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _fc(p, h, o, v):
     """f(x_v) for f = (x - x_o)^T H (x - x_o) / 2, H = h[0]."""
     e0 = p[v, 0] - p[o, 0]
@@ -145,12 +145,12 @@ def _fc(p, h, o, v):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _in(cells, t, v):
     return cells[t, 0] == v or cells[t, 1] == v or cells[t, 2] == v or cells[t, 3] == v
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _local(cells, t, v):
     for q in range(4):
         if cells[t, q] == v:
@@ -158,7 +158,7 @@ def _local(cells, t, v):
     return NONE
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _mode(fv, convex, h, vs):
     if fv.shape[0] > 0:
         ok = True
@@ -390,7 +390,7 @@ def _evaluate44(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, 
     return _decide(crit, old, new, oc, nc, floor_cos, FLIP44, u, w1, p, q, r, d, e, w2, f)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e, w2, f):
     """(kind, gain, error increase, u, w, a, b, c, d, e, w2, f) if the flip is wanted,
     else kind NO_FLIP."""
@@ -411,7 +411,7 @@ def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e, w2, f)
 KEEP_MARGIN = 1e-6
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _quick(h, fv, crit):
     """Whether ``_clearly_kept`` may settle faces: the error criterion with one positive
     definite Hessian and no nodal values (``_mode`` is then NODAL_CENTRED everywhere)."""

@@ -30,11 +30,11 @@ import math
 
 import numpy as np
 
-from odtmesh.kernels.angles import tri_min_sin
+from odtmesh.kernels.angles import FAST, tri_min_sin
 from odtmesh.kernels.compiled import njit
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _volume(points, v):
     """Signed volume of the simplex with vertex ids v (3 or 4 of them)."""
     if len(v) == 3:
@@ -73,7 +73,7 @@ def metric_length(points, mets, a, b):
     return np.sqrt(max(s, 0.0))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _sq(points, a, b, m00, m01, m02, m11, m12, m22):
     """Squared length of edge ab in the metric m (3D)."""
     x = points[b, 0] - points[a, 0]
@@ -83,7 +83,7 @@ def _sq(points, a, b, m00, m01, m02, m11, m12, m22):
             + 2.0 * (m01 * x * y + m02 * x * z + m12 * y * z))  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def tet_mean_ratio(points, mets, v):
     """Mean ratio of the tetrahedron with vertex ids v in the metric M, the mean of its
     vertices' tensors (``mets`` (N, 3, 3), or (1, 3, 3) for one): 12 (3 |T|_M)^(2/3)

@@ -8,7 +8,7 @@ from odtmesh.kernels.simplex import star_cell
 from odtmesh.smoothers.sweep import run_classes
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def centroid_target(i, points, cells, ptr, inc_t, inc_k, weight, dens):
     """sum_tau x_tau w_tau / sum w_tau over the star: eq. (12) with w = |tau|, eq. (13)
     with w = rho_tau |tau| (rho from ``dens`` per cell, or |tau|^(-n/2): eq. (14))."""
@@ -41,14 +41,14 @@ def centroid_target(i, points, cells, ptr, inc_t, inc_k, weight, dens):
     return s0 / sw, s1 / sw, s2 / sw, -1.0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def cvt1_target(i, points, star, moves):
     """Eq. (12)."""
     cells, ptr, inc_t, inc_k = star
     return centroid_target(i, points, cells, ptr, inc_t, inc_k, 0, moves[2])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def cvt2_target(i, points, star, moves):
     """Eq. (13), or (14) without a density."""
     cells, ptr, inc_t, inc_k = star

@@ -8,7 +8,7 @@ from odtmesh.kernels.topology import after
 from odtmesh.smoothers.sweep import run_classes
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def laplace_target(i, points, star, moves):
     """Eq. (10): the mean of the ring neighbours. Triangles: an interior vertex's star is
     a closed fan, so every ring neighbour is one of the two other vertices of exactly two
