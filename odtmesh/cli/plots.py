@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from odtmesh.errors import OdtmeshError, OutputError
-from odtmesh.io.atomic import write_atomic
+from odtmesh.errors import OdtmeshError
+from odtmesh.io.atomic import check_parent, write_atomic
 from odtmesh.kernels.interpolation import triangle_shape
 
 
@@ -115,9 +115,7 @@ def plot(
     surface), and beside it the error per sweep of each log (semilog), as in the paper's
     Figure 6."""
     out = Path(out)
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise OutputError(f"cannot write '{out}': directory '{parent}' does not exist")
+    check_parent(out)
     plt = _pyplot()
     ncol = 2 if logs else 1
     fig = plt.figure(figsize=(5.5 * ncol, 5))

@@ -32,16 +32,44 @@ def missing_module(exc: ModuleNotFoundError, what: str) -> str:
     return f"{what} needs the Python package {name}, which is not installed"
 
 
+def parent_dir(path: Path) -> Path:
+    """The directory ``path`` is written into (``.`` for a bare file name)."""
+    return path.parent if str(path.parent) else Path(".")
+
+
+def check_parent(path: Path) -> None:
+    """OutputError unless the directory ``path`` is to be written into exists."""
+    parent = parent_dir(path)
+    if not parent.is_dir():
+        raise OutputError(f"cannot write '{path}': directory '{parent}' does not exist")
+
+
+def temporary_directory(path: Path) -> Path:
+    """A new temporary directory beside ``path``, for the files of an atomic write."""
+    try:
+        # a short name of its own: the output's name may be as long as the system allows
+        return Path(
+            tempfile.mkdtemp(prefix=f".{path.name[:24]}.", suffix=".tmp", dir=parent_dir(path))
+        )
+    except OSError as exc:
+        raise OutputError(f"cannot write '{path}': {exc.strerror or one_line(exc)}") from None
+
+
+def move_into_place(files: list[Path], folder: Path) -> None:
+    """Rename ``files`` (written in a temporary directory) into ``folder``, in order, each
+    with the permissions a new file gets (the umask's)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    for f in files:
+        os.chmod(f, 0o666 & ~umask)
+        os.replace(f, folder / f.name)
+
+
 def write_atomic(path: Path, writer, text: str | None = None) -> None:
     """Run ``writer(tmp_path)`` (or write ``text``) into a temporary directory beside
     ``path``, under ``path``'s own name, then rename what it wrote into place (the file
     at ``path`` last)."""
-    parent = path.parent if str(path.parent) else Path(".")
-    try:
-        # a short name of its own: the output's name may be as long as the system allows
-        tmpdir = Path(tempfile.mkdtemp(prefix=f".{path.name[:24]}.", suffix=".tmp", dir=parent))
-    except OSError as exc:
-        raise OutputError(f"cannot write '{path}': {exc.strerror or one_line(exc)}") from None
+    tmpdir = temporary_directory(path)
     tmp = tmpdir / path.name
     try:
         if text is not None:
@@ -57,11 +85,7 @@ def write_atomic(path: Path, writer, text: str | None = None) -> None:
         made = sorted(tmpdir.iterdir(), key=lambda f: f.name == path.name)
         if not made or made[-1].name != path.name:
             raise OutputError(f"cannot write '{path}': the writer wrote no such file")
-        umask = os.umask(0)
-        os.umask(umask)
-        for f in made:
-            os.chmod(f, 0o666 & ~umask)
-            os.replace(f, parent / f.name)
+        move_into_place(made, parent_dir(path))
     except BaseException as exc:
         if isinstance(exc, SystemExit):  # meshio exits on some write errors
             raise OutputError(f"cannot write '{path}': the writer gave up") from None

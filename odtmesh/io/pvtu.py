@@ -22,10 +22,8 @@ ParaView ignores.
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
-import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
@@ -35,6 +33,7 @@ import numpy as np
 
 from odtmesh.errors import MeshError, OutputError
 from odtmesh.io import rawvtu
+from odtmesh.io.atomic import check_parent, move_into_place, temporary_directory, write_atomic
 
 GLOBAL_POINT = "GlobalPointIds"
 GLOBAL_CELL = "GlobalCellIds"
@@ -205,8 +204,6 @@ def write_piece(piece: meshio.Mesh, path: Path) -> None:
     """Write one piece as VTU, atomically (points padded to 3D as VTK wants): raw
     appended data where ``rawvtu`` takes the piece, else meshio's base64, uncompressed
     (zlib took a sixth of a run at 10^6 vertices)."""
-    from odtmesh.io.atomic import write_atomic
-
     out = meshio.Mesh(piece.points, piece.cells, point_data=piece.point_data,
                       cell_data=piece.cell_data)  # fmt: skip
 
@@ -225,15 +222,8 @@ class PieceWriter:
     def __init__(self, index: Path, count: int, tmp: Path | None = None) -> None:
         self.index = index
         self.count = count
-        parent = index.parent if str(index.parent) else Path(".")
-        if not parent.is_dir():
-            raise OutputError(f"cannot write '{index}': directory '{parent}' does not exist")
-        if tmp is None:
-            try:
-                tmp = Path(tempfile.mkdtemp(prefix=f".{index.stem}.", suffix=".tmp", dir=parent))
-            except OSError as exc:
-                raise OutputError(f"cannot write '{index}': {exc.strerror}") from None
-        self.tmp = tmp
+        check_parent(index)
+        self.tmp = temporary_directory(index) if tmp is None else tmp
 
     def write(self, k: int, piece: meshio.Mesh) -> None:
         write_piece(piece, self.tmp / piece_paths(self.index, self.count)[k].name)
@@ -241,8 +231,6 @@ class PieceWriter:
     def commit(self, layout: meshio.Mesh, field_data: dict | None) -> None:
         """Move the pieces into OUT/ (pieces of an earlier write beyond ``count`` are
         removed) and write the index."""
-        from odtmesh.io.atomic import write_atomic
-
         final = piece_paths(self.index, self.count)
         folder = final[0].parent
         if folder.exists() and not folder.is_dir():
@@ -251,8 +239,7 @@ class PieceWriter:
         for p in final:
             if not (self.tmp / p.name).is_file():
                 raise OutputError(f"cannot write '{self.index}': piece '{p.name}' is missing")
-        for p in final:
-            os.replace(self.tmp / p.name, p)
+        move_into_place([self.tmp / p.name for p in final], folder)
         sources = [f"{folder.name}/{p.name}" for p in final]
         write_atomic(self.index, None, index_text(layout, sources, field_data))
         stale = re.compile(re.escape(self.index.stem) + r"_(\d+)\.vtu")

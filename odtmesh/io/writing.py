@@ -14,7 +14,7 @@ import numpy as np
 
 from odtmesh.errors import MeshError, OutputError
 from odtmesh.io import highorder, msh
-from odtmesh.io.atomic import write_atomic
+from odtmesh.io.atomic import check_parent, write_atomic
 from odtmesh.io.formats import format_suffix, output_format
 from odtmesh.io.gmsh import gmsh_from_meshio
 from odtmesh.io.newpoints import NewPoints
@@ -223,9 +223,7 @@ def write(mesh: Mesh, path: str | os.PathLike[str], file_format: str | None = No
     p = Path(path)
     src: Source | None = mesh.source if isinstance(mesh.source, Source) else None
     fmt = file_format or output_format(p, src)
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise OutputError(f"cannot write '{p}': directory '{parent}' does not exist")
+    check_parent(p)
     if p.is_dir():
         raise OutputError(f"cannot write '{p}': it is a directory")
     m, rows = _to_meshio(mesh, fmt)
