@@ -314,7 +314,11 @@ def bench_tetra(n, repeats, log):
     row["sliver_row"] = res.records[-1]
     row["before"] = res.records[0]
     row["last_sweep"] = sweeps[-1]
-    moved = odtmesh.smooth(mesh, "odt1", sweeps=1, swap=False, slivers=False).mesh
+    if hasattr(odtmesh, "SmoothOptions"):
+        no_slivers = {"options": odtmesh.SmoothOptions(slivers=False)}
+    else:  # --against a commit from before the options were grouped
+        no_slivers = {"slivers": False}
+    moved = odtmesh.smooth(mesh, "odt1", sweeps=1, swap=False, **no_slivers).mesh
     m2 = odtmesh.Mesh(moved.points, moved.cells)
 
     def flip_pass():

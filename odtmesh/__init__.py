@@ -10,6 +10,15 @@ neighbour".
     result = odtmesh.smooth(mesh, smoother="odt1", metric="iso", sweeps=10)
     odtmesh.write(result.mesh, "out.msh")
     adapted = odtmesh.adapt(mesh, metric="iso", vertices=10000)  # refine and coarsen
+    report = odtmesh.quality(result.mesh, metric="iso")  # what `odtmesh quality --json` prints
+
+The less common settings of ``smooth`` go in ``odtmesh.SmoothOptions`` (``options=``:
+the density of cvt2, the Hessian floor, L^p scaling, the line search, the free
+boundary's corners and transitions, the sliver stage). Results are typed:
+``Result.info`` is a ``SmoothInfo``, ``AdaptResult.info`` an ``AdaptInfo``, ``quality``
+returns a ``QualityReport``. The function f: a spec string (``"iso"``, ``"quad:..."``,
+``"expr:..."``, ``"field:NAME"``) or one of ``odtmesh.Quadratic``, ``iso(dim)``,
+``Expression``, ``Field`` (``odtmesh.metrics`` has the rest); ``Density`` for cvt2.
 
 In a solver's loop: ``metric = odtmesh.metrics.from_values(mesh, u)`` (u at the
 vertices: its Hessian recovered), ``res = odtmesh.adapt(mesh, metric, vertices=N)``,
@@ -25,22 +34,35 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the names below are loaded on first use (a light `import odtmesh`)
     from odtmesh import metrics, smoothers
-    from odtmesh.adaptation import AdaptResult, CycleRecord, adapt
+    from odtmesh.adaptation import AdaptInfo, AdaptResult, CycleRecord, adapt
+    from odtmesh.assessment import QualityReport, Range, quality
     from odtmesh.errors import MeshError, MetricError, OdtmeshError, OutputError
     from odtmesh.fields import transfer
     from odtmesh.io.reading import read
     from odtmesh.io.writing import write
     from odtmesh.mesh import Mesh
-    from odtmesh.smoothing import Result, SweepRecord, smooth
+    from odtmesh.metrics import Density, Expression, Field, Quadratic, iso
+    from odtmesh.smoothing import Result, SmoothInfo, SmoothOptions, SweepRecord, smooth
 
 _WHERE = {
     "metrics": "odtmesh.metrics",
     "smoothers": "odtmesh.smoothers",
     "transfer": "odtmesh.fields.transfer",
+    "AdaptInfo": "odtmesh.adaptation.cycles",
     "AdaptResult": "odtmesh.adaptation.cycles",
     "CycleRecord": "odtmesh.adaptation.cycles",
     "adapt": "odtmesh.adaptation.cycles",
+    "QualityReport": "odtmesh.assessment.report",
+    "Range": "odtmesh.assessment.report",
+    "quality": "odtmesh.assessment.report",
+    "Density": "odtmesh.metrics.tensors",
+    "Expression": "odtmesh.metrics.tensors",
+    "Field": "odtmesh.metrics.tensors",
+    "Quadratic": "odtmesh.metrics.tensors",
+    "iso": "odtmesh.metrics.tensors",
     "Result": "odtmesh.smoothing.driver",
+    "SmoothInfo": "odtmesh.smoothing.driver",
+    "SmoothOptions": "odtmesh.smoothing.driver",
     "SweepRecord": "odtmesh.smoothing.driver",
     "smooth": "odtmesh.smoothing.driver",
     "MeshError": "odtmesh.errors",
@@ -77,18 +99,29 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
+    "AdaptInfo",
     "AdaptResult",
     "CycleRecord",
+    "Density",
+    "Expression",
+    "Field",
     "Mesh",
     "MeshError",
     "MetricError",
     "OdtmeshError",
     "OutputError",
+    "Quadratic",
+    "QualityReport",
+    "Range",
     "Result",
+    "SmoothInfo",
+    "SmoothOptions",
     "SweepRecord",
     "__version__",
     "adapt",
+    "iso",
     "metrics",
+    "quality",
     "read",
     "smooth",
     "smoothers",

@@ -84,7 +84,11 @@ def main() -> None:
         pts, cells = cube_mesh(seed, n_face, n_in)
         m = odtmesh.Mesh(pts, cells)
         fixed = np.asarray(m.fixed)
-        ours = odtmesh.smooth(m, "odt1", sweeps=n, slivers=False).records[-1].error
+        ours = (
+            odtmesh.smooth(m, "odt1", sweeps=n, options=odtmesh.SmoothOptions(slivers=False))
+            .records[-1]
+            .error
+        )
         refs = [ref.run(pts, fixed, n)[2][-1], gs_cube(pts, fixed, n), jacobi_cube(pts, fixed, n)]
         name = f"seed {seed}, {n_face}/face, {n_in} in"
         print(f"{name:>22} {ours:10.4g} " + " ".join(f"{ours / r:8.4f}" for r in refs))

@@ -432,7 +432,7 @@ def test_the_first_run_note_looks_at_the_target_size(monkeypatch, tmp_path):
     """`adapt` says "compiling the kernels" when the sweep build for the run's largest
     mesh (the target count's cells, about two per vertex for triangles) is not compiled;
     with it compiled, nothing."""
-    from odtmesh.cli import commands
+    from odtmesh.cli import checks
 
     asked = []
 
@@ -440,7 +440,7 @@ def test_the_first_run_note_looks_at_the_target_size(monkeypatch, tmp_path):
         asked.append((smoother, cells))
         return cells < 3000
 
-    monkeypatch.setattr(commands, "_kernels_compiled", compiled_for)
+    monkeypatch.setattr(checks, "kernels_compiled", compiled_for)
     for n, noted in ((1000, False), (2000, True)):
         r = run(SQUARE, "-N", n, "-n", "0", "--cycles", "1", "-o", tmp_path / "out.vtu")
         assert r.exit_code == 0, r.output

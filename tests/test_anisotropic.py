@@ -264,7 +264,9 @@ def test_odt2_layer_beats_isotropic_and_matches_reference():
     assert got[0] <= 0.6 * iso[0] and got[1] <= 0.6 * iso[1]
     assert np.all(r.mesh.volumes > 0)
     # --line-search is what odt2 with an expression does: the flag changes nothing
-    ls = odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=2, line_search=True).mesh
+    ls = odtmesh.smooth(
+        m, "odt2", "expr:" + layer, sweeps=2, options=odtmesh.SmoothOptions(line_search=True)
+    ).mesh
     two = odtmesh.smooth(m, "odt2", "expr:" + layer, sweeps=2).mesh
     assert np.array_equal(np.asarray(ls.points), np.asarray(two.points))
 
@@ -362,7 +364,7 @@ def test_scalar_field_of_the_layer(tmp_path):
     iso = fine_errors(odtmesh.smooth(m, "odt1", sweeps=10).mesh, f)
     r = odtmesh.smooth(m, "odt2", "field:f", sweeps=10)
     assert fine_errors(r.mesh, f)[0] <= 0.8 * iso[0]
-    assert "recovered" in r.info["metric"]
+    assert "recovered" in r.info.metric
 
 
 def test_line_search_on_quadratic_takes_the_full_odt_step():
@@ -372,7 +374,12 @@ def test_line_search_on_quadratic_takes_the_full_odt_step():
     # the ODT step, odt2 searches along it and takes all of it
     a = odtmesh.smooth(m, "odt1", "expr:x**2+y**2+1e-12*x**3", sweeps=2, swap=False)
     b = odtmesh.smooth(
-        m, "odt2", "expr:x**2+y**2+1e-12*x**3", sweeps=2, swap=False, line_search=True
+        m,
+        "odt2",
+        "expr:x**2+y**2+1e-12*x**3",
+        sweeps=2,
+        swap=False,
+        options=odtmesh.SmoothOptions(line_search=True),
     )
     assert np.max(np.abs(a.mesh.points - b.mesh.points)) < 1e-9
     e = [x.error for x in b.records]
@@ -384,7 +391,7 @@ def test_constant_density_cvt2_is_cvt1(tmp_path):
     m = mesh_with_data(tmp_path, pts, cells, rho=np.full(len(pts), 3.0))
     a = odtmesh.smooth(m, "cvt1", sweeps=3)
     for spec in ("expr:2.5", "field:rho"):
-        b = odtmesh.smooth(m, "cvt2", density=spec, sweeps=3)
+        b = odtmesh.smooth(m, "cvt2", sweeps=3, options=odtmesh.SmoothOptions(density=spec))
         assert np.max(np.abs(a.mesh.points - b.mesh.points)) < 1e-12
 
 
@@ -398,9 +405,9 @@ def test_density_refusals(tmp_path):
         ("expr:log(x-2)", "not finite"),
     ):
         with pytest.raises(odtmesh.MetricError, match=word):
-            odtmesh.smooth(m, "cvt2", density=spec, sweeps=1)
+            odtmesh.smooth(m, "cvt2", sweeps=1, options=odtmesh.SmoothOptions(density=spec))
     with pytest.raises(odtmesh.OdtmeshError, match="cvt2"):
-        odtmesh.smooth(m, "odt1", density="expr:1", sweeps=1)
+        odtmesh.smooth(m, "odt1", sweeps=1, options=odtmesh.SmoothOptions(density="expr:1"))
 
 
 def test_field_refusals(tmp_path):

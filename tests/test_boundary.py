@@ -59,7 +59,14 @@ def test_square_anisotropic_free_boundary():
     e = [r.error for r in free.records]
     assert all(b <= a * (1 + 1e-12) for a, b in zip(e, e[1:]))
     # without transitions the vertices stay on their sides
-    kept = odtmesh.smooth(m, "odt1", "quad:20,0,2", sweeps=5, free_boundary=True, transitions=False)
+    kept = odtmesh.smooth(
+        m,
+        "odt1",
+        "quad:20,0,2",
+        sweeps=5,
+        free_boundary=True,
+        options=odtmesh.SmoothOptions(transitions=False),
+    )
     assert vertical(np.asarray(kept.mesh.points), boundary_vertices(m)) == before
 
 
@@ -321,7 +328,14 @@ def test_line_search_with_free_boundary():
     pts, cells = paper_square(10)
     m = odtmesh.Mesh(pts, cells)
     spec = "expr:exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.1)**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
-    r = odtmesh.smooth(m, "odt2", spec, sweeps=3, line_search=True, free_boundary=True)
+    r = odtmesh.smooth(
+        m,
+        "odt2",
+        spec,
+        sweeps=3,
+        free_boundary=True,
+        options=odtmesh.SmoothOptions(line_search=True),
+    )
     out = odtmesh.Mesh(r.mesh.points, r.mesh.cells)
     p = np.asarray(out.points)
     bnd = boundary_vertices(out)

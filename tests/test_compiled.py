@@ -193,19 +193,19 @@ def test_the_first_run_note_asks_the_build_the_mesh_will_use(monkeypatch, tmp_pa
     a mesh of that size runs (here pointed at files under tmp_path)."""
     from types import SimpleNamespace
 
-    from odtmesh.cli import commands
+    from odtmesh.cli import checks
 
-    monkeypatch.setitem(commands.REGISTRY, "fake", SimpleNamespace(sweep=_cached_kernel))
+    monkeypatch.setitem(checks.REGISTRY, "fake", SimpleNamespace(sweep=_cached_kernel))
     monkeypatch.setattr(compiled, "PARALLEL_FROM", 100)
     serial, parallel = tmp_path / "serial.nbi", tmp_path / "parallel.nbi"
     monkeypatch.setattr(_cached_kernel.serial._cache._cache_file, "_index_path", str(serial))
     monkeypatch.setattr(_cached_kernel.parallel._cache._cache_file, "_index_path", str(parallel))
-    assert not commands._kernels_compiled("fake", 10)
+    assert not checks.kernels_compiled("fake", 10)
     serial.write_bytes(b"")
-    assert commands._kernels_compiled("fake", 10)
-    assert not commands._kernels_compiled("fake", 1000)
+    assert checks.kernels_compiled("fake", 10)
+    assert not checks.kernels_compiled("fake", 1000)
     parallel.write_bytes(b"")
-    assert commands._kernels_compiled("fake", 1000)
+    assert checks.kernels_compiled("fake", 1000)
 
 
 # -- compiled ahead of time, or on first use -------------------------------------------

@@ -11,10 +11,10 @@ from click.testing import CliRunner
 from conftest import SAMPLES, paper_square
 from scipy.optimize import minimize
 
+from odtmesh.assessment.report import assess
 from odtmesh.cli.group import cli
 from odtmesh.metrics.expr import Function
 from odtmesh.metrics.tensors import parse_metric
-from odtmesh.quality.report import assess
 
 LAYER = "exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.05)**2)+0.5*((x+0.1)**2+(y+0.1)**2)"
 
@@ -50,7 +50,7 @@ def test_quadratic_errors_exact(tmp_path):
     pts, cells = paper_square(2, per_side=6, interior=25)
     h = np.array([[20.0, 3.0], [3.0, 2.0]])
     f = lambda x: 0.5 * np.einsum("pi,ij,pj->p", x, h, x)  # noqa: E731
-    rep = assess(pts, cells, parse_metric("quad:20,3,2", 2), [1, 2, np.inf])
+    rep = assess(pts, cells, parse_metric("quad:20,3,2", 2), [1, 2, np.inf]).as_dict()
     # p = 1: Theorem 2 with the exact integral of f over the unit square
     integral = (20 / 3 + 2 * 3 / 4 + 2 / 3) / 2
     u, v = pts[cells[:, 1]] - pts[cells[:, 0]], pts[cells[:, 2]] - pts[cells[:, 0]]
@@ -73,7 +73,7 @@ def test_quadratic_errors_exact(tmp_path):
 def test_layer_errors_within_one_percent_of_fine_quadrature(tmp_path):
     pts, cells = paper_square(4, per_side=8, interior=60)
     fn = Function(LAYER, 2)
-    rep = assess(pts, cells, parse_metric("expr:" + LAYER, 2), [1, 2, np.inf])
+    rep = assess(pts, cells, parse_metric("expr:" + LAYER, 2), [1, 2, np.inf]).as_dict()
     for p in (1, 2):
         ref = fine_reference(pts, cells, fn.values, p)
         assert abs(rep["error"][str(p)] / ref - 1) < 0.01, p
@@ -148,7 +148,7 @@ def test_bound_ratio_is_one_for_equilateral_mesh(tmp_path):
     s = np.sqrt(3) / 2
     pts = np.array([[0, 0], [1, 0], [0.5, s], [1.5, s], [2, 0]])
     cells = np.array([[0, 1, 2], [1, 3, 2], [1, 4, 3]])
-    rep = assess(pts.astype(float), cells, parse_metric("iso", 2), [1])
+    rep = assess(pts.astype(float), cells, parse_metric("iso", 2), [1]).as_dict()
     assert abs(rep["bound_ratio"] - 1) < 1e-12
 
 

@@ -359,9 +359,13 @@ def test_guard_holds_through_the_line_search():
         return triangle_angles(np.asarray(m.points) @ lt.T, np.asarray(m.cells)).min()
 
     spec = "expr:10*x**2+y**2+1e-12*x**3"  # not quadratic, so the line search runs
-    res = odtmesh.smooth(mesh, "odt2", spec, sweeps=4, line_search=True)
+    res = odtmesh.smooth(
+        mesh, "odt2", spec, sweeps=4, options=odtmesh.SmoothOptions(line_search=True)
+    )
     assert metric_min(res.mesh) >= metric_min(mesh) - 1e-6
-    loose = odtmesh.smooth(mesh, "odt2", spec, sweeps=4, line_search=True, guard=False)
+    loose = odtmesh.smooth(
+        mesh, "odt2", spec, sweeps=4, guard=False, options=odtmesh.SmoothOptions(line_search=True)
+    )
     assert metric_min(loose.mesh) < metric_min(mesh)  # the case is real
 
 

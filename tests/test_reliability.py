@@ -149,7 +149,7 @@ main(sys.argv[4:])
     ("module", "sig"),
     [
         ("click", signal.SIGINT),  # odtmesh.cli, after the handlers are in
-        ("odtmesh.cli.commands", signal.SIGINT),  # click chose the command
+        ("odtmesh.cli.smooth", signal.SIGINT),  # click chose the command
         ("numpy", signal.SIGINT),
         ("meshio", signal.SIGTERM),
         ("odtmesh.smoothing.driver", signal.SIGINT),

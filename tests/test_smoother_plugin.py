@@ -64,7 +64,7 @@ def test_a_registered_smoother_runs_through_smooth_and_the_cli(registered, tmp_p
     mesh = odtmesh.read(SAMPLES / "square.vtu")
     ours = odtmesh.smooth(mesh, "pairmean", sweeps=3, swap=False)
     ref = odtmesh.smooth(mesh, "laplace", sweeps=3, swap=False)
-    assert ours.info["smoother"] == "pairmean"
+    assert ours.info.smoother == "pairmean"
     assert ours.records[-1].moved > 0
     assert np.allclose(ours.mesh.points, ref.mesh.points, rtol=0, atol=1e-12)
     out = tmp_path / "out.vtu"
@@ -94,7 +94,9 @@ def test_odt2_equals_odt1_for_a_quadratic_and_differs_for_a_known_f():
     expr = "expr:exp(-((sqrt((x-0.5)**2+(y-0.5)**2)-0.3)/0.1)**2)"
     c = odtmesh.smooth(mesh, "odt1", metric=expr, sweeps=2)
     d = odtmesh.smooth(mesh, "odt2", metric=expr, sweeps=2)
-    e = odtmesh.smooth(mesh, "odt2", metric=expr, sweeps=2, line_search=True)
+    e = odtmesh.smooth(
+        mesh, "odt2", metric=expr, sweeps=2, options=odtmesh.SmoothOptions(line_search=True)
+    )
     assert not np.array_equal(c.mesh.points, d.mesh.points)
     assert np.array_equal(d.mesh.points, e.mesh.points)
 

@@ -57,8 +57,10 @@ def test_classification_of_a_cube():
 def test_free_boundary_keeps_the_cube():
     pts, cells = cube_with_edges(1)
     m = odtmesh.Mesh(pts, cells)
-    fixed = odtmesh.smooth(m, "odt1", sweeps=8, slivers=False)
-    free = odtmesh.smooth(m, "odt1", sweeps=8, free_boundary=True, slivers=False)
+    fixed = odtmesh.smooth(m, "odt1", sweeps=8, options=odtmesh.SmoothOptions(slivers=False))
+    free = odtmesh.smooth(
+        m, "odt1", sweeps=8, free_boundary=True, options=odtmesh.SmoothOptions(slivers=False)
+    )
     p = np.asarray(free.mesh.points)
     out = odtmesh.Mesh(p, free.mesh.cells)
     exact = on_faces(pts)
@@ -85,7 +87,9 @@ def test_curved_boundary_pieces_stay_fixed():
     kind, _ = constraints(m)
     inner = top & (pts[:, 1] > 0) & (pts[:, 1] < 1)
     assert np.all(kind[inner] == FIXED)
-    r = odtmesh.smooth(m, "odt1", sweeps=3, free_boundary=True, slivers=False)
+    r = odtmesh.smooth(
+        m, "odt1", sweeps=3, free_boundary=True, options=odtmesh.SmoothOptions(slivers=False)
+    )
     assert np.array_equal(np.asarray(r.mesh.points)[inner], pts[inner])
 
 

@@ -229,7 +229,12 @@ def test_sliver_tolerance_bounds_the_stage_error(tmp_path):
     pts, cells = cube_mesh(5, 50, 500)
     rows = {}
     for tol in (0.0, 0.1):
-        r = odtmesh.smooth(odtmesh.Mesh(pts, cells), "odt1", sweeps=3, sliver_tolerance=tol)
+        r = odtmesh.smooth(
+            odtmesh.Mesh(pts, cells),
+            "odt1",
+            sweeps=3,
+            options=odtmesh.SmoothOptions(sliver_tolerance=tol),
+        )
         last, stage = r.records[-2], r.records[-1]
         assert stage.stage == "slivers"
         assert stage.error <= last.error * (1 + tol) * (1 + 1e-12)
@@ -246,7 +251,12 @@ def test_sliver_tolerance_bounds_the_stage_error(tmp_path):
     assert stage["stage"] == "slivers"
     assert int(stage["small_angles"]) == rows[0.1][1].small_angles
     with pytest.raises(odtmesh.OdtmeshError, match="tolerance"):
-        odtmesh.smooth(odtmesh.Mesh(pts, cells), "odt1", sweeps=1, sliver_tolerance=-0.1)
+        odtmesh.smooth(
+            odtmesh.Mesh(pts, cells),
+            "odt1",
+            sweeps=1,
+            options=odtmesh.SmoothOptions(sliver_tolerance=-0.1),
+        )
 
 
 def test_ten_sweeps_of_odt1_against_a_delaunay_reference():
@@ -257,7 +267,7 @@ def test_ten_sweeps_of_odt1_against_a_delaunay_reference():
     test bounds it from above by 3% and from below by 10%."""
     pts, cells = cube_mesh(5, 30, 200)
     m = odtmesh.Mesh(pts, cells)
-    r = odtmesh.smooth(m, "odt1", sweeps=10, slivers=False)
+    r = odtmesh.smooth(m, "odt1", sweeps=10, options=odtmesh.SmoothOptions(slivers=False))
     out = odtmesh.Mesh(r.mesh.points, r.mesh.cells)
     fixed = np.asarray(m.fixed)
     assert np.array_equal(out.points[fixed], pts[fixed])

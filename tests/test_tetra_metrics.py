@@ -121,7 +121,7 @@ def test_expression_metric_smooths_a_cube_and_reports(tmp_path):
     out = odtmesh.Mesh(r.mesh.points, r.mesh.cells)
     assert abs(np.abs(out.volumes).sum() - 1) < 1e-12
     assert r.records[-1].error < r.records[0].error
-    assert "tetrahedron" in r.info["error_kind"]
+    assert "tetrahedron" in r.info.error_kind
     path = tmp_path / "c.vtu"
     meshio.write(path, meshio.Mesh(m.points, [("tetra", np.asarray(m.cells))]))
     res = CliRunner().invoke(cli, ["quality", str(path), "--metric", SPEC, "-p", "1", "-p", "2"])

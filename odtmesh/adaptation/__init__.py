@@ -1,6 +1,6 @@
 """Adaptation to a vertex count or an error: cycles of splits, collapses, flips and
 sweeps (``adapt``), and its result (``AdaptResult``)."""
 
-from odtmesh.adaptation.cycles import AdaptResult, CycleRecord, adapt
+from odtmesh.adaptation.cycles import AdaptInfo, AdaptResult, CycleRecord, adapt
 
-__all__ = ["AdaptResult", "CycleRecord", "adapt"]
+__all__ = ["AdaptInfo", "AdaptResult", "CycleRecord", "adapt"]

@@ -233,6 +233,26 @@ class CycleRecord:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
+@dataclass(frozen=True)
+class AdaptInfo:
+    """What a run of ``adapt`` used and how long it took."""
+
+    smoother: str
+    #: the paper's equation of the smoother
+    equation: str
+    #: the function f, as ``Metric.description`` says it, and how its error is computed
+    metric: str
+    error_kind: str
+    #: the L^p norm of the target metric
+    p: float
+    #: "N vertices" or "error E"
+    target: str
+    dimension: int
+    #: the vertices no adaptation removes (corners, curved boundary and interface, pinned)
+    fixed_vertices: int
+    seconds: float
+
+
 @dataclass
 class AdaptResult:
     """What ``adapt`` returns: the mesh, one record per cycle (0 = input), why it stopped."""
@@ -243,7 +263,7 @@ class AdaptResult:
     #: reached: the target is named in ``stop_detail``), "callback"
     stop_reason: str
     stop_detail: str = ""
-    info: dict[str, Any] = field(default_factory=dict)
+    info: AdaptInfo | None = None
     input: Mesh | None = None
 
     #: (M,) the cell of ``input`` each adapted cell comes from (its labels, cell data;
@@ -476,17 +496,17 @@ def adapt(
         skeleton = np.asarray(mesh.point_origin)
         vertex_parents = np.where(vertex_parents >= 0, skeleton[np.maximum(vertex_parents, 0)],
                                   -1)  # fmt: skip
-    info = {
-        "smoother": sm.name,
-        "equation": sm.equation,
-        "metric": metric.description,
-        "error_kind": metric.error_kind,
-        "p": p,
-        "target": f"{vertices} vertices" if vertices is not None else f"error {error:g}",
-        "dimension": dim,
-        "fixed_vertices": fixed,
-        "seconds": time.perf_counter() - t_start,
-    }
+    info = AdaptInfo(
+        smoother=sm.name,
+        equation=sm.equation,
+        metric=metric.description,
+        error_kind=metric.error_kind,
+        p=p,
+        target=f"{vertices} vertices" if vertices is not None else f"error {error:g}",
+        dimension=dim,
+        fixed_vertices=fixed,
+        seconds=time.perf_counter() - t_start,
+    )
     return AdaptResult(out, records, stop, detail, info, given, cell_parents, vertex_parents)
 
 

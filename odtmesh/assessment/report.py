@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from odtmesh.errors import MeshError, MetricError
+from odtmesh.io.reading import read, read_raw
 from odtmesh.kernels import simplex
 from odtmesh.kernels.geometry import SMALL_ANGLE, dihedral_angles, triangle_angles
 from odtmesh.kernels.interpolation import (
@@ -21,7 +26,101 @@ from odtmesh.kernels.interpolation import (
     tetra_shape,
     triangle_shape,
 )
-from odtmesh.metrics.tensors import Expression, Field, Quadratic
+from odtmesh.mesh import Mesh
+from odtmesh.metrics.tensors import Expression, Field, Metric, Quadratic, parse_metric
+
+
+@dataclass(frozen=True)
+class Range:
+    """The smallest, mean and largest value of a figure over the cells."""
+
+    min: float
+    mean: float
+    max: float
+
+
+@dataclass(frozen=True)
+class QualityReport:
+    """The quality of a mesh as ``odtmesh quality`` reports it; ``as_dict()`` is what
+    ``odtmesh quality --json`` prints. Angles in degrees; in 3D dihedral angles, and the
+    radius ratio is 3r/R (2D: 2r/R)."""
+
+    vertices: int
+    cells: int
+    dimension: int
+    #: the function f, as ``Metric.description`` says it
+    metric: str
+    #: Q(T, f, p) by p ("1", "2", "inf", ...), and how each was computed
+    error: dict[str, float]
+    error_method: dict[str, str]
+    #: Q(T, |x|^2, 1) over its lower bound for as many cells (1: equal volumes, equilateral)
+    bound_ratio: float
+    min_angle: float
+    max_angle: float
+    #: cells with an angle (in 3D a dihedral angle) below geometry.SMALL_ANGLE
+    small_angles: int
+    radius_ratio: Range
+    #: the edge-length ratio in the metric, of the cells that are not degenerate
+    edge_ratio: Range
+    #: 3D: the dihedral angles' range (None in 2D, and left out of ``as_dict``)
+    min_dihedral: float | None
+    max_dihedral: float | None
+    inverted: int
+    degenerate: int
+    #: the total volume (2D: area) of the cells that are not degenerate
+    area: float
+    #: every angle (M, 3) in 2D, dihedral angle (M, 6) in 3D, flattened, and each cell's
+    #: radius ratio: what the histograms show (not in ``as_dict``)
+    angles: np.ndarray = field(repr=False, compare=False, metadata={"json": False})
+    cell_radius_ratios: np.ndarray = field(repr=False, compare=False, metadata={"json": False})
+
+    def as_dict(self) -> dict[str, Any]:
+        """The report as ``odtmesh quality --json`` prints it (3D's keys only in 3D)."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.metadata.get("json", True) is False or value is None:
+                continue
+            out[f.name] = vars(value).copy() if isinstance(value, Range) else value
+        return out
+
+
+def _figures(values: np.ndarray) -> Range:
+    return Range(float(values.min()), float(values.mean()), float(values.max()))
+
+
+def quality(
+    mesh: Mesh | str | os.PathLike[str],
+    metric: Metric | str = "iso",
+    p: float | Sequence[float] | None = None,
+) -> QualityReport:
+    """The error-based quality report of a triangle or tetrahedral mesh: what
+    ``odtmesh quality --json`` prints (``QualityReport.as_dict()``).
+
+    ``mesh``: a Mesh, or a file, read as stored (cells in either orientation, inverted and
+    degenerate ones counted, not refused). ``metric``: the function f, a Metric or a spec
+    string as for ``smooth`` (``field:NAME``: point data of the file or Mesh). ``p``: the
+    norm(s) of Q(T, f, p) = ||f - f_I||_Lp, each at least 1 or math.inf [default: 1, 2 and
+    inf for triangles; 1 for tetrahedra and ``field:`` metrics].
+    """
+    if isinstance(mesh, Mesh):
+        pts, cells, source = np.asarray(mesh.points), np.asarray(mesh.cells), mesh
+    else:
+        pts, cells = read_raw(mesh)
+        field_spec = isinstance(metric, str) and metric.startswith("field:")
+        source = read(mesh) if field_spec else SimpleNamespace(points=pts, cells=cells)
+    met = parse_metric(metric, pts.shape[1], source) if isinstance(metric, str) else metric
+    if p is None:
+        # the metric-based error of a field is the p = 1 one; other norms need f itself
+        field_f = metric.startswith("field:") if isinstance(metric, str) else isinstance(met, Field)
+        ps = [1.0, 2.0, math.inf] if pts.shape[1] == 2 and not field_f else [1.0]
+    else:
+        ps = [p] if isinstance(p, (int, float)) else list(p)
+        for q in ps:
+            if isinstance(q, bool) or not isinstance(q, (int, float)) or not q >= 1:
+                raise MetricError(f"p must be at least 1 (or inf), got {q!r}")
+        ps = [float(q) for q in ps]
+    return assess(pts, cells, met, ps)
 
 
 def _f_of(metric):
@@ -33,7 +132,7 @@ def _f_of(metric):
     return None
 
 
-def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> dict[str, Any]:
+def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> QualityReport:
     """The quality report of a triangle or tetrahedral mesh as stored (cells in either
     orientation). In 3D the angles are dihedral angles and the radius ratio is 3r/R.
 
@@ -107,28 +206,24 @@ def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> di
     m = int(ok.sum())
     # sum |tau|^(1+2/n) >= M (|Omega| / M)^(1+2/n) (Jensen), equality for equal volumes
     bound = regular_simplex_constant(d) * area ** (1 + 2 / d) / m ** (2 / d) if m else float("nan")
-    return {
-        "vertices": int(used.sum()),
-        "cells": int(len(cells)),
-        "dimension": d,
-        "metric": metric.description,
-        "error": errors,
-        "error_method": methods,
-        "bound_ratio": q_iso / bound if m else float("nan"),
-        "min_angle": float(ang.min()),
-        "max_angle": float(ang.max()),
-        # cells with an angle (in 3D a dihedral angle) below geometry.SMALL_ANGLE
-        "small_angles": int((ang.min(axis=1) < SMALL_ANGLE).sum()),
-        "radius_ratio": {"min": float(rr.min()), "mean": float(rr.mean()), "max": float(rr.max())},
-        "edge_ratio": {
-            "min": float(ratio[ok].min()),
-            "mean": float(ratio[ok].mean()),
-            "max": float(ratio[ok].max()),
-        },
-        **({"min_dihedral": float(ang.min()), "max_dihedral": float(ang.max())} if d == 3 else {}),
-        "inverted": int(inverted.sum()),
-        "degenerate": int(degenerate.sum()),
-        "area": area,
-        "_angles": ang.ravel(),
-        "_radius_ratio": rr,
-    }
+    return QualityReport(
+        vertices=int(used.sum()),
+        cells=int(len(cells)),
+        dimension=d,
+        metric=metric.description,
+        error=errors,
+        error_method=methods,
+        bound_ratio=q_iso / bound if m else float("nan"),
+        min_angle=float(ang.min()),
+        max_angle=float(ang.max()),
+        small_angles=int((ang.min(axis=1) < SMALL_ANGLE).sum()),
+        radius_ratio=_figures(rr),
+        edge_ratio=_figures(ratio[ok]),
+        min_dihedral=float(ang.min()) if d == 3 else None,
+        max_dihedral=float(ang.max()) if d == 3 else None,
+        inverted=int(inverted.sum()),
+        degenerate=int(degenerate.sum()),
+        area=area,
+        angles=ang.ravel(),
+        cell_radius_ratios=rr,
+    )

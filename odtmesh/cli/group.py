@@ -4,9 +4,10 @@ Exit status: 0 success; 1 a data error (unreadable or invalid mesh, unusable met
 unwritable output), one line ``odtmesh: error: ...`` on stderr; 2 a usage error (click's
 message); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
 
-This module is light (click and the standard library): the commands live in
-``odtmesh.cli.commands`` and are imported when one runs, so that ``odtmesh --help`` does not
-import numpy, numba and meshio.
+This module is light (click and the standard library): the commands live in a module
+each (``odtmesh.cli.smooth``, ``adapt``, ``quality``, ``plot``, ``partition`` with
+``merge``; what they share in ``odtmesh.cli.checks``) and are imported when one runs, so
+that ``odtmesh --help`` does not import numpy, numba and meshio.
 """
 
 from __future__ import annotations
@@ -24,23 +25,23 @@ from odtmesh.errors import OdtmeshError
 #: the commands: name -> (module, function, the one-line help of ``odtmesh --help``)
 COMMANDS = {
     "adapt": (
-        "odtmesh.cli.commands",
+        "odtmesh.cli.adapt",
         "adapt",
         "Refine, coarsen, flip and smooth to a vertex count or error target.",
     ),
-    "merge": ("odtmesh.cli.commands", "merge", "Join the pieces of a .pvtu into one mesh."),
+    "merge": ("odtmesh.cli.partition", "merge", "Join the pieces of a .pvtu into one mesh."),
     "partition": (
-        "odtmesh.cli.commands",
+        "odtmesh.cli.partition",
         "partition",
         "Split a mesh into parts (.pvtu) for mpiexec -n P odtmesh smooth.",
     ),
     "plot": (
-        "odtmesh.cli.commands",
+        "odtmesh.cli.plot",
         "plot",
         "Draw a mesh, cells coloured by radius ratio, to a PNG.",
     ),
-    "quality": ("odtmesh.cli.commands", "quality", "Report the error-based quality of a mesh."),
-    "smooth": ("odtmesh.cli.commands", "smooth", "Smooth triangle or tetrahedral meshes (ODT)."),
+    "quality": ("odtmesh.cli.quality", "quality", "Report the error-based quality of a mesh."),
+    "smooth": ("odtmesh.cli.smooth", "smooth", "Smooth triangle or tetrahedral meshes (ODT)."),
 }
 
 EXIT_CODES = """\b

@@ -19,10 +19,12 @@ from rich.table import Table
 
 from odtmesh.io.atomic import write_atomic
 from odtmesh.kernels.geometry import SMALL_ANGLE
-from odtmesh.smoothing.driver import SweepRecord
+from odtmesh.smoothing.driver import SmoothInfo, SweepRecord
 
 if TYPE_CHECKING:
     from rich.progress import Progress
+
+    from odtmesh.assessment.report import QualityReport
 
 #: the log's columns, in order (see README "The log")
 LOG_COLUMNS = [
@@ -187,9 +189,10 @@ class Reporter:
 
 def summary_table(
     records: Sequence[SweepRecord],
-    info: dict[str, Any],
+    info: SmoothInfo | None,
+    stop_reason: str,
     title: str,
-    shapes: Sequence[dict[str, Any]] | None = None,
+    shapes: Sequence[QualityReport] | None = None,
 ) -> Table:
     """Before/after table: error, angles, shape (from ``odtmesh quality``), flips, time."""
     first, last = records[0], records[-1]
@@ -201,7 +204,7 @@ def summary_table(
     t.add_column("after", justify="right")
     change = (last.error / first.error - 1) * 100 if first.error else float("nan")
     t.add_row("error Q(T, f, 1)", f"{first.error:.6g}", f"{last.error:.6g} ({change:+.1f}%)")
-    what = "dihedral angle" if info.get("dimension") == 3 else "angle"
+    what = "dihedral angle" if info is not None and info.dimension == 3 else "angle"
     t.add_row(f"min {what}", f"{first.min_angle:.2f}", f"{last.min_angle:.2f}")
     t.add_row(f"max {what}", f"{first.max_angle:.2f}", f"{last.max_angle:.2f}")
     t.add_row(
@@ -218,10 +221,8 @@ def summary_table(
         )
     if shapes:
         a, b = shapes
-        t.add_row("Q(T, |x|^2, 1) / bound", f"{a['bound_ratio']:.4f}", f"{b['bound_ratio']:.4f}")
-        t.add_row(
-            "min radius ratio", f"{a['radius_ratio']['min']:.3f}", f"{b['radius_ratio']['min']:.3f}"
-        )
+        t.add_row("Q(T, |x|^2, 1) / bound", f"{a.bound_ratio:.4f}", f"{b.bound_ratio:.4f}")
+        t.add_row("min radius ratio", f"{a.radius_ratio.min:.3f}", f"{b.radius_ratio.min:.3f}")
     t.add_row("sweeps", "", str(last.sweep))
     t.add_row("flips", "", str(sum(r.flips for r in sweeps)))
     if any(r.boundary_moved for r in records):
@@ -231,11 +232,15 @@ def summary_table(
     if left or joined:
         t.add_row("boundary transitions", "", f"{left} left, {joined} joined")
     t.add_row("time (s)", "", f"{sum(r.seconds for r in records):.3f}")
+
+    def get(name: str) -> Any:
+        return getattr(info, name, None)
+
     t.caption = (
-        f"{info.get('smoother')} {info.get('equation')}; {info.get('metric')}; "
-        f"error: {info.get('error_kind')}; flips: {info.get('flip_rule')}; "
-        f"stopped: {info.get('stop_reason')}"
-        + (f"; no flips: {info['keep_topology']}" if info.get("keep_topology") else "")
+        f"{get('smoother')} {get('equation')}; {get('metric')}; "
+        f"error: {get('error_kind')}; flips: {get('flip_rule')}; "
+        f"stopped: {stop_reason}"
+        + (f"; no flips: {get('keep_topology')}" if get("keep_topology") else "")
     )
     t.caption_justify = "left"
     return t
@@ -257,28 +262,24 @@ def histogram(values, lo: float, hi: float, bins: int, title: str, width: int = 
     return t
 
 
-def quality_table(rep: dict[str, Any], title: str) -> Table:
+def quality_table(rep: QualityReport, title: str) -> Table:
     """The quality report as a table."""
     t = Table(title=title, title_justify="left", show_header=False)
     t.add_column()
     t.add_column(justify="right")
-    t.add_row(
-        "vertices / cells / dimension", f"{rep['vertices']} / {rep['cells']} / {rep['dimension']}"
-    )
-    t.add_row("f", str(rep["metric"]))
-    for p, v in rep["error"].items():
-        t.add_row(f"Q(T, f, {p})", f"{v:.6g}  [dim]({rep['error_method'][p]})[/dim]")
-    t.add_row("Q(T, |x|^2, 1) / lower bound", f"{rep['bound_ratio']:.4f}")
-    what = "dihedral angle" if rep["dimension"] == 3 else "angle"
-    t.add_row(f"min / max {what}", f"{rep['min_angle']:.2f} / {rep['max_angle']:.2f}")
-    t.add_row(f"cells with {what} < {SMALL_ANGLE:g}", str(rep["small_angles"]))
-    rr, er = rep["radius_ratio"], rep["edge_ratio"]
-    t.add_row(
-        "radius ratio min / mean / max", f"{rr['min']:.3f} / {rr['mean']:.3f} / {rr['max']:.3f}"
-    )
+    t.add_row("vertices / cells / dimension", f"{rep.vertices} / {rep.cells} / {rep.dimension}")
+    t.add_row("f", str(rep.metric))
+    for p, v in rep.error.items():
+        t.add_row(f"Q(T, f, {p})", f"{v:.6g}  [dim]({rep.error_method[p]})[/dim]")
+    t.add_row("Q(T, |x|^2, 1) / lower bound", f"{rep.bound_ratio:.4f}")
+    what = "dihedral angle" if rep.dimension == 3 else "angle"
+    t.add_row(f"min / max {what}", f"{rep.min_angle:.2f} / {rep.max_angle:.2f}")
+    t.add_row(f"cells with {what} < {SMALL_ANGLE:g}", str(rep.small_angles))
+    rr, er = rep.radius_ratio, rep.edge_ratio
+    t.add_row("radius ratio min / mean / max", f"{rr.min:.3f} / {rr.mean:.3f} / {rr.max:.3f}")
     t.add_row(
         "edge ratio in the metric min / mean / max",
-        f"{er['min']:.3f} / {er['mean']:.3f} / {er['max']:.3f}",
+        f"{er.min:.3f} / {er.mean:.3f} / {er.max:.3f}",
     )
-    t.add_row("inverted / degenerate cells", f"{rep['inverted']} / {rep['degenerate']}")
+    t.add_row("inverted / degenerate cells", f"{rep.inverted} / {rep.degenerate}")
     return t

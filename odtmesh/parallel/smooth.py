@@ -27,6 +27,7 @@ into place only when every rank has written its own; the index is written last.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import time
@@ -53,7 +54,14 @@ from odtmesh.mesh import _readable
 from odtmesh.metrics.tensors import HESSIAN_FLOOR, parse_metric
 from odtmesh.parallel import partition
 from odtmesh.parallel.launcher import under_launcher
-from odtmesh.smoothing.driver import Result, SweepRecord, floor_cos, smooth
+from odtmesh.smoothing.driver import (
+    Result,
+    SmoothInfo,
+    SweepRecord,
+    floor_cos,
+    smooth_arguments,
+    smooth_from_floor,
+)
 
 #: the bands of stage 2 and 3: cells within this many rings of an interface vertex
 RINGS = 6
@@ -283,7 +291,9 @@ class Stage:
     #: the error, angle range and small-angle count of the cells the stage left alone
     rest: tuple[float, float, float, int]
     comm_seconds: float
-    info: dict[str, Any]
+    #: what the run used (None: the rank had no cells in the stage)
+    info: SmoothInfo | None
+    stop_reason: str = ""
 
 
 def _prepare(piece: meshio.Mesh, options: dict, material: str | None):
@@ -308,7 +318,8 @@ def _run(
     tags = opts.pop("fix_tags", ())
     if tags:
         opts["pin"] = fix_tag_pins(mesh, list(tags))
-    res = smooth(mesh, metric=metric, callback=callback, _floor_cos=floor, **opts)
+    res = smooth_from_floor(mesh, floor, metric=metric, callback=callback,
+                            **smooth_arguments(opts))  # fmt: skip
     return to_meshio(res.mesh), res
 
 
@@ -416,7 +427,7 @@ def _band_smooth(
     rest_stats = _stats(rest, options, material) if rest is not None else _NOTHING
     records: list[SweepRecord] = []
     pinned = held = np.zeros(0, dtype=np.int64)
-    info: dict[str, Any] = {}
+    info: SmoothInfo | None = None
     pieces = [rest] if rest is not None else []
     if band_parts:
         band = pvtu.join(band_parts, minimum=(_DIST, _FREE))
@@ -610,7 +621,10 @@ class Outcome:
     """What rank 0 reports of a run on several ranks."""
 
     records: list[ParallelRecord]
-    info: dict[str, Any]
+    #: the first rank's (with cells) SmoothInfo, the cells, free vertices and colours of all
+    info: SmoothInfo | None
+    #: why the first rank's (with cells) smoothing of its part stopped
+    stop_reason: str
     notes: list[str]
     stuck: int
 
@@ -672,10 +686,10 @@ def run(
 
     def parts() -> Stage:
         if prepared is None:  # an empty piece
-            return Stage("parts", [], _NOTHING, 0.0, {})
+            return Stage("parts", [], _NOTHING, 0.0, None)
         new, res = _run(*prepared, pinned, options, floor, _collect(records))
         part.piece = new
-        return Stage("parts", records, _NOTHING, 0.0, dict(res.info, stop_reason=res.stop_reason))
+        return Stage("parts", records, _NOTHING, 0.0, res.info, res.stop_reason)
 
     stages = [collective(comm, parts)]
     prepared = None  # the input's Mesh and piece: let them go before the bands and output
@@ -711,13 +725,18 @@ def run(
     if r != 0:
         return None
     rows = combine(all_stages)
-    infos = [st[0].info for st in all_stages]
-    info = dict(next((i for i in infos if i), {}))
-    info["ranks"] = p
-    info["cells"] = sum(i.get("cells", 0) for i in infos)
-    info["free_vertices"] = sum(i.get("free_vertices", 0) for i in infos)
-    info["colours"] = max(i.get("colours", 0) for i in infos)
-    return Outcome(rows, info, notes, stuck_total)
+    firsts = [st[0] for st in all_stages if st[0].info is not None]
+    infos = [st.info for st in firsts]
+    info = None
+    if infos:
+        info = dataclasses.replace(
+            infos[0],
+            cells=sum(i.cells for i in infos),
+            free_vertices=sum(i.free_vertices for i in infos),
+            colours=max(i.colours for i in infos),
+        )
+    stop = firsts[0].stop_reason if firsts else ""
+    return Outcome(rows, info, stop, notes, stuck_total)
 
 
 #: temporary directories of this process's output, removed when the job is aborted

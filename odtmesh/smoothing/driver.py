@@ -12,12 +12,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from odtmesh.errors import OdtmeshError
+from odtmesh.errors import MetricError, OdtmeshError
 from odtmesh.kernels import feasibility, topology
 from odtmesh.kernels.geometry import angle_stats, volume_gradients
 from odtmesh.mesh import Mesh
@@ -83,6 +83,31 @@ class SweepRecord:
 
 
 @dataclass(frozen=True)
+class SmoothInfo:
+    """What a run of ``smooth`` used: the smoother, the function f, the mesh's parts."""
+
+    smoother: str
+    #: the paper's equation of the smoother
+    equation: str
+    #: the function f, as ``Metric.description`` says it
+    metric: str
+    #: what the flips minimise, and how the error of the log is computed
+    flip_rule: str
+    error_kind: str
+    #: the density of cvt2 (its spec), or None
+    density: str | None
+    free_vertices: int
+    #: boundary and interface vertices that may slide (``free_boundary``)
+    boundary_sliders: int
+    #: colour classes of the Gauss-Seidel sweeps
+    colours: int
+    dimension: int
+    cells: int
+    #: why the cells could not change (e.g. higher-order cells), or None
+    keep_topology: str | None = None
+
+
+@dataclass(frozen=True)
 class Result:
     """What ``smooth`` returns: the mesh, one record per sweep (0 = input), why it stopped."""
 
@@ -90,9 +115,78 @@ class Result:
     records: list[SweepRecord]
     #: "sweeps" (all done), "converged" (nothing moved or flipped), "callback"
     stop_reason: str
-    info: dict[str, Any] = field(default_factory=dict)
+    info: SmoothInfo
     #: the mesh that was smoothed
     input: Mesh | None = None
+
+
+def _number(value: object) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
+
+@dataclass(frozen=True)
+class SmoothOptions:
+    """The less common settings of ``smooth`` (each checked when the options are made).
+
+    ``density``: rho for ``cvt2`` (a spec string ``expr:EXPR`` or ``field:NAME``, or a
+    Density; None: |tau|^(-n/2), eq. 14). ``hessian_floor`` and ``lp`` make a variable
+    Hessian usable when the metric is given as a spec string (see ``odtmesh.metrics``).
+    ``line_search``: odt2 with an ``expr:`` metric chooses each step by the true local L1
+    error (eq. 19) anyway; this asks for it explicitly (an error where it cannot be had).
+    With ``free_boundary``: ``corner_angle`` (degrees) makes a curve vertex that turns
+    more a corner; ``transitions`` lets vertices leave a straight boundary piece into the
+    domain or join it (``odtmesh.smoothing.transitions``). Tetrahedra: ``slivers`` (None:
+    on with ``swap``, off without) runs the sliver stage (``odtmesh.smoothing.slivers``)
+    after the last sweep, its changes raising the error by at most ``sliver_tolerance``
+    (a fraction) of the error before it.
+    """
+
+    density: Density | str | None = None
+    hessian_floor: float = HESSIAN_FLOOR
+    lp: float | None = None
+    line_search: bool = False
+    corner_angle: float = CORNER_ANGLE
+    transitions: bool = True
+    slivers: bool | None = None
+    sliver_tolerance: float = SLIVER_TOLERANCE
+
+    def __post_init__(self) -> None:
+        if not (self.density is None or isinstance(self.density, (str, Density))):
+            raise MetricError(
+                f"the density must be a spec string or a Density, got {self.density!r}"
+            )
+        if not (_number(self.hessian_floor) and 0 <= self.hessian_floor < 1):
+            raise MetricError(f"the Hessian floor must be in [0, 1), got {self.hessian_floor!r}")
+        if self.lp is not None and not (_number(self.lp) and self.lp >= 1):
+            raise MetricError(f"the L^p exponent must be at least 1, got {self.lp!r}")
+        for name in ("line_search", "transitions"):
+            if not isinstance(getattr(self, name), bool):
+                raise OdtmeshError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        if not (self.slivers is None or isinstance(self.slivers, bool)):
+            raise OdtmeshError(f"slivers must be True, False or None, got {self.slivers!r}")
+        if not (_number(self.corner_angle) and 0 < self.corner_angle < 180):
+            raise OdtmeshError(
+                f"the corner angle must be between 0 and 180 degrees, got {self.corner_angle!r}"
+            )
+        if not (_number(self.sliver_tolerance) and 0 <= self.sliver_tolerance < math.inf):
+            raise OdtmeshError(f"the sliver tolerance must be >= 0, got {self.sliver_tolerance!r}")
+
+
+#: the settings of ``smooth`` given as keyword parameters (the others: SmoothOptions)
+SMOOTH_KEYWORDS = ("smoother", "metric", "sweeps", "swap", "free_boundary", "pin", "guard")
+
+
+def smooth_arguments(settings: dict[str, Any]) -> dict[str, Any]:
+    """``smooth``'s keyword arguments from one flat mapping of its settings (the command
+    line's, a parallel run's): the fields of SmoothOptions grouped into ``options``. A
+    name that is neither is an error."""
+    fields = SmoothOptions.__dataclass_fields__
+    unknown = sorted(k for k in settings if k not in fields and k not in SMOOTH_KEYWORDS)
+    if unknown:
+        raise OdtmeshError(f"smooth has no setting {', '.join(map(repr, unknown))}")
+    out = {k: v for k, v in settings.items() if k in SMOOTH_KEYWORDS}
+    out["options"] = SmoothOptions(**{k: v for k, v in settings.items() if k in fields})
+    return out
 
 
 def smooth(
@@ -102,35 +196,23 @@ def smooth(
     sweeps: int = 10,
     swap: bool = True,
     callback: Callable[[SweepRecord], bool | None] | None = None,
-    density: Density | str | None = None,
-    hessian_floor: float = HESSIAN_FLOOR,
-    lp: float | None = None,
-    line_search: bool = False,
+    *,
     free_boundary: bool = False,
-    corner_angle: float = CORNER_ANGLE,
     pin: np.ndarray | None = None,
-    slivers: bool | None = None,
-    transitions: bool = True,
-    sliver_tolerance: float = SLIVER_TOLERANCE,
     guard: bool = True,
-    _floor_cos: float | None = None,
+    options: SmoothOptions | None = None,
 ) -> Result:
     """Smooth ``mesh`` by ``sweeps`` Gauss-Seidel sweeps of ``smoother``.
 
     ``smoother``: a registry name (``laplace``, ``cvt1``, ``cvt2``, ``odt1``, ``odt2``) or
     object. ``metric``: the function f (a Metric, a ``--metric`` spec string, or None for
-    ``iso``); ``hessian_floor`` and ``lp`` make a variable Hessian usable (see
-    ``odtmesh.metrics``). ``density``: rho for ``cvt2`` (a spec string or Density; None:
-    |tau|^(-n/2), eq. 14). ``odt2`` with an ``expr:`` metric chooses each step by the
-    true local L1 error (a line search, eq. 19); ``line_search`` asks for it explicitly
-    (an error where it cannot be had). ``swap``: flips after every sweep.
-    ``callback(record)`` is called for sweep 0 and after every sweep; returning False
-    stops early. Boundary and interface vertices, and pinned vertices, do not move,
-    unless ``free_boundary``: then curve vertices slide along the input's polyline, all
-    but the corners (turning more than ``corner_angle`` degrees, junctions, and the
-    vertices marked in the boolean array ``pin``); see ``odtmesh.smoothing.boundary``. With
-    ``transitions`` (and ``free_boundary``) vertices may also leave a straight boundary
-    piece into the domain or join it (``odtmesh.smoothing.transitions``).
+    ``iso``). ``swap``: flips after every sweep (tetrahedra: 2-3, 3-2 and 4-4 flips,
+    ``odtmesh.remesh.flips3d``). ``callback(record)`` is called for sweep 0 and after
+    every sweep; returning False stops early. Boundary and interface vertices, and
+    pinned vertices, do not move, unless ``free_boundary``: then curve vertices slide
+    along the input's polyline, all but the corners (turning more than SmoothOptions'
+    ``corner_angle`` degrees, junctions, and the vertices marked in the boolean array
+    ``pin``); see ``odtmesh.smoothing.boundary``.
 
     ``guard`` (default on): no move and no flip makes a cell's smallest angle smaller than
     min(the input's smallest angle, the cell's before): for triangles measured in the
@@ -138,19 +220,42 @@ def smooth(
     output's smallest angle is never below the input's. ``guard=False``: each vertex goes
     where its smoother's formula (and the feasibility rule) puts it.
 
-    Tetrahedra: ``swap`` makes 2-3, 3-2 and 4-4 flips (``odtmesh.remesh.flips3d``);
-    ``slivers`` (default: on in 3D with ``swap``; off with ``swap=False``, which asks for
-    the moves alone) runs the sliver stage (``odtmesh.smoothing.slivers``) after the last
-    sweep, logged in its own record with stage "slivers"; its changes raise the error by at most
-    ``sliver_tolerance`` (a fraction, default 0.01) of the error before it.
+    ``options``: the less common settings (``SmoothOptions``: the density of cvt2, the
+    Hessian floor and L^p scaling, the line search, corners and transitions of the free
+    boundary, the tetrahedral sliver stage).
     """
+    return smooth_from_floor(mesh, None, smoother, metric, sweeps, swap, callback,
+                             free_boundary, pin, guard, options)  # fmt: skip
+
+
+def smooth_from_floor(
+    mesh: Mesh,
+    floor_cos: float | None,
+    smoother: str | Smoother = "odt1",
+    metric: Metric | str | None = None,
+    sweeps: int = 10,
+    swap: bool = True,
+    callback: Callable[[SweepRecord], bool | None] | None = None,
+    free_boundary: bool = False,
+    pin: np.ndarray | None = None,
+    guard: bool = True,
+    options: SmoothOptions | None = None,
+) -> Result:
+    """``smooth`` with the angle guard's floor ``floor_cos`` (the cosine of the smallest
+    angle, None: measured on ``mesh``) given: the stages of a run on several ranks share
+    the whole mesh's (``odtmesh.parallel.smooth``)."""
+    o = options if options is not None else SmoothOptions()
+    if not isinstance(o, SmoothOptions):
+        raise OdtmeshError(f"options must be a SmoothOptions, got {type(o).__name__}")
+    density, line_search = o.density, o.line_search
+    transitions, slivers, sliver_tolerance = o.transitions, o.slivers, o.sliver_tolerance
     if isinstance(sweeps, bool) or not isinstance(sweeps, (int, np.integer)) or sweeps < 0:
         raise OdtmeshError(f"sweeps must be a whole number >= 0, got {sweeps!r}")
     sm = get(smoother) if isinstance(smoother, str) else smoother
     if metric is None:
         metric = iso(mesh.dim)
     elif isinstance(metric, str):
-        metric = parse_metric(metric, mesh.dim, mesh, hessian_floor, lp)
+        metric = parse_metric(metric, mesh.dim, mesh, o.hessian_floor, o.lp)
     if metric.dim != mesh.dim:
         raise OdtmeshError(f"the metric is {metric.dim}D but the mesh is {mesh.dim}D")
     if isinstance(density, str):
@@ -162,20 +267,16 @@ def smooth(
         raise OdtmeshError("the line search needs -s odt2 and an expr: metric (a known f)")
     if mesh.keep_topology:  # e.g. higher-order cells: their nodes sit on the edges
         swap = transitions = slivers = False
-    if not (isinstance(sliver_tolerance, (int, float)) and 0 <= sliver_tolerance < math.inf):
-        raise OdtmeshError(f"the sliver tolerance must be >= 0, got {sliver_tolerance!r}")
 
     wm = WorkingMesh(mesh, spare=SPARE[mesh.dim])
-    exts = extensions.build(mesh, wm, free_boundary, corner_angle, pin, transitions, slivers,
+    exts = extensions.build(mesh, wm, free_boundary, o.corner_angle, pin, transitions, slivers,
                             swap)  # fmt: skip
     mesh.forget_derived()  # the working mesh has its own (renumbered) copies
-    run = _Run(wm, metric, density, sm.minimises_known_f and known_f, exts, guard, _floor_cos)
+    run = _Run(wm, metric, density, sm.minimises_known_f and known_f, exts, guard, floor_cos)
     records = [run.record(0, 0, 0, 0.0, stage="input")]
     stop = "sweeps"
     if callback is not None and callback(records[0]) is False:
-        return Result(
-            mesh, records, "callback", dict(run.info(sm), keep_topology=mesh.keep_topology), mesh
-        )
+        return Result(mesh, records, "callback", run.info(sm, mesh.keep_topology), mesh)
     for s in range(1, sweeps + 1):
         t0 = time.perf_counter()
         moved = run.sweep(sm)
@@ -205,7 +306,7 @@ def smooth(
             records.append(rec)
             if callback is not None:
                 callback(rec)
-    info = dict(run.info(sm), keep_topology=mesh.keep_topology)
+    info = run.info(sm, mesh.keep_topology)
     wm.release()
     arrays, constrained = wm.arrays(), wm.constrained_out()
     del run, exts, wm  # the working arrays go before the output's copies are made
@@ -293,20 +394,21 @@ class _Run:
         h = self.metric.vertex_hessians(wm.points, wm.cells, wm.vertex_origin)
         return np.ascontiguousarray(h, dtype=np.float64)
 
-    def info(self, sm: Smoother) -> dict[str, Any]:
-        return {
-            "smoother": sm.name,
-            "equation": sm.equation,
-            "metric": self.metric.description,
-            "flip_rule": self.metric.flip_rule,
-            "error_kind": self.metric.error_kind,
-            "density": self.density.spec if self.density is not None else None,
-            "free_vertices": int(self.free.sum()),
-            "boundary_sliders": sum(e.boundary_sliders() for e in self.exts),
-            "colours": self.colours,
-            "dimension": self.wm.dim,
-            "cells": int(self.wm.m),
-        }
+    def info(self, sm: Smoother, keep_topology: str | None = None) -> SmoothInfo:
+        return SmoothInfo(
+            smoother=sm.name,
+            equation=sm.equation,
+            metric=self.metric.description,
+            flip_rule=self.metric.flip_rule,
+            error_kind=self.metric.error_kind,
+            density=self.density.spec if self.density is not None else None,
+            free_vertices=int(self.free.sum()),
+            boundary_sliders=sum(e.boundary_sliders() for e in self.exts),
+            colours=self.colours,
+            dimension=self.wm.dim,
+            cells=int(self.wm.m),
+            keep_topology=keep_topology,
+        )
 
     def record(
         self,
