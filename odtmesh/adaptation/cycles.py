@@ -49,20 +49,19 @@ Each cycle:
    2(n - 2); counted with the flips in the log).
 
 After the last cycle: closing sweeps (for tetrahedra with f known, an ``expr:``, by odt2
-with the true local error whatever the cycles' smoother: on the spherical layer of
-benchmarks/adapt_vs_mmg.py at 20,000 vertices, odt1 cycles then odt2 closing sweeps gave
-an L1 error of 0.00488 in 242 s, odt1 throughout 0.00508 in 199 s and odt2 throughout
-0.00483 in 323 s) and, for tetrahedra, the sliver stage, edge
+with the true local error whatever the cycles' smoother) and, for tetrahedra, the sliver
+stage, edge
 removal in the metric, and a clean-up of the cells with a dihedral angle below
 CLEAN_ANGLE that are poor in the metric (``_clean``: removal and collapses judged by the
 Euclidean shape; then, while such cells are left, up to CLEAN_STAGES times the sliver
 stage on them and on the cells below CLEAN_HARD, each at most CLEAN_TOLERANCE dearer in
 error, vertices on a planar piece of the boundary (a straight feature edge) moving within
-it, and ``_clean`` again). On the spherical layer of
-benchmarks/adapt_vs_mmg.py (20,000 vertices) the metric-driven operations leave a few
-hundred nearly flat cells (dihedral angles down to 0.02 degrees, mean ratio in the
-metric about 0.003), most where the Hessian of f changes sign on the layer's flanks,
-which the removals and collapses in the metric do not take.
+it, and ``_clean`` again): the metric-driven operations leave nearly flat cells where
+the Hessian of f changes sign, which the removals and collapses in the metric do not
+take.
+
+How the constants below were chosen, with the benchmark runs behind them, is in
+benchmarks/README.md ("Adaptation constants: history").
 
 The adaptation stops when the vertex count (or the error) is on target and a cycle
 splits and collapses little (QUIET) or leaves the error where it was (STALL), else after
@@ -101,21 +100,19 @@ from odtmesh.smoothing.driver import _Run
 from odtmesh.smoothing.slivers import flat_cells
 from odtmesh.smoothing.surface import array_constraints
 
-#: an edge longer than this in the target metric is split, one shorter than SHORT
-#: collapsed; [SHORT, LONG] = [1/sqrt 2, sqrt 2] is what a split of a long edge and the
-#: collapse of a short one cannot leave behind (MMG's bounds)
+# One line each on what a constant means; how the values were chosen (the benchmark
+# runs behind them) is in benchmarks/README.md, "Adaptation constants: history".
+
+#: an edge longer than LONG in the target metric is split, one shorter than SHORT
+#: collapsed ([1/sqrt 2, sqrt 2]: what a split and a collapse cannot leave behind, MMG's)
 LONG = math.sqrt(2.0)
 SHORT = 1.0 / math.sqrt(2.0)
-#: a collapse may make edges up to this long: tetrahedral meshes of an anisotropic layer
-#: keep many edges just above LONG, next to which no collapse bounded by LONG passed;
-#: the next cycle splits what is too long. On the spherical layer of
-#: benchmarks/adapt_vs_mmg.py (20,000 vertices) 3 rather than 2 lowered the L1 error by
-#: 12% and raised the median mean ratio in the metric from 0.40 to 0.49
+#: the longest edge a collapse may make, by dimension
 COLLAPSE_LONG = {2: LONG, 3: 3.0}
 #: the band the summary counts edges in
 BAND = (0.7, 1.4)
-#: vertices of a unit mesh per unit of integral sqrt(det M): 2D two triangles of area
-#: sqrt(3)/4 per vertex; 3D about six regular tetrahedra of volume sqrt(2)/12 per vertex
+#: vertices of a unit mesh per unit of integral sqrt(det M) (2D: two triangles of area
+#: sqrt(3)/4 per vertex; 3D: about six regular tetrahedra of volume sqrt(2)/12)
 KAPPA = {2: 2.0 / math.sqrt(3.0), 3: 12.0 / (6.0 * math.sqrt(2.0))}
 #: passes of splits and of collapses within one cycle, at most
 SPLIT_PASSES = 30
@@ -124,20 +121,14 @@ COLLAPSE_PASSES = 6
 FINAL_SWEEPS = 6
 #: kappa is measured on meshes with at least this fraction of their edges in BAND ...
 KAPPA_BAND = 0.9
-#: ... except where a gain is given: the tetrahedral operators leave only about 60% of
-#: the edges of an anisotropic mesh in BAND, and a kappa measured on the first cycles'
-#: meshes alone left the count at several times the goal. There kappa follows every
-#: cycle's measure, as the geometric mean weighted by the gain (the mesh lags its metric
-#: by a few cycles: a gain of 1 overshoots)
+#: ... or, where a gain is given, follows every cycle's measure (a geometric mean
+#: weighted by the gain)
 KAPPA_GAIN = {2: 0.0, 3: 0.5}
 #: a vertex count within this fraction of the target is on target
 COUNT_TOLERANCE = 0.015
 #: a cycle that splits and collapses at most this fraction of the vertices changes little
 QUIET = 0.05
-#: ... as does one whose error moved by at most this fraction of the cycle's before: on
-#: an anisotropic layer the splits and collapses settle at several percent per cycle
-#: each, balancing, with the error flat (the paper's layer at 4000 vertices: 9% of the
-#: vertices a cycle, the error within 0.5% from the fourth cycle to the twentieth)
+#: ... as does one whose error moved by at most this fraction of the cycle's before
 STALL = 0.01
 #: flips and moves never make a cell's smallest angle (triangles: in the metric of f;
 #: tetrahedra: dihedral) smaller than min(this, the angle before, in degrees), nor
@@ -146,8 +137,7 @@ ANGLE_FLOOR = 30.0
 FLOOR_SIN = math.sin(math.radians(ANGLE_FLOOR))
 #: a collapse (and a tetrahedral flip) never makes a cell's shape in the target metric
 #: worse than min(this, the worst of what it replaces): triangles the sine of the
-#: smallest angle (ANGLE_FLOOR), tetrahedra the mean ratio (``refine.tet_mean_ratio``,
-#: 1 for the regular one)
+#: smallest angle, tetrahedra the mean ratio (``refine.tet_mean_ratio``, 1 for the regular)
 SHAPE_FLOOR = {2: FLOOR_SIN, 3: 0.3}
 #: tetrahedra: the flips that raise the worst mean ratio (``_flip_shapes``) may raise the
 #: error of f by this fraction of it per pass
@@ -155,12 +145,8 @@ SHAPE_BUDGET = 0.01
 #: tetrahedra: the shortest edge of a cell whose mean ratio in the metric is below this
 #: is a collapse candidate, however long (the collapse then must improve the worst cell)
 BAD_SHAPE = 0.1
-#: tetrahedra: passes of edge removal (``_remove_edges``) before and after a cycle's
-#: sweeps and after the last, on the edges of the cells whose mean ratio in the target
-#: metric is below REMOVE_BELOW. On the spherical layer of benchmarks/adapt_vs_mmg.py
-#: at 20,000 vertices the L1 error fell from 0.0085 to 0.0055 (MMG3D: 0.0049) and the
-#: cells below 0.1 from 27% to 3% (0.3 instead of 0.5: 0.0057 and 6%; 0.8: no better
-#: and slower; 6 passes instead of 3: the same)
+#: tetrahedra: passes of edge removal (``_remove_edges``) on the edges of the cells whose
+#: mean ratio in the target metric is below REMOVE_BELOW
 REMOVE_PASSES = 3
 REMOVE_BELOW = 0.5
 #: tetrahedra: the closing clean-up (``_clean``) works on the cells with a dihedral
@@ -169,13 +155,9 @@ REMOVE_BELOW = 0.5
 CLEAN_ANGLE = 5.0
 CLEAN_SHAPE = 0.5
 CLEAN_ROUNDS = 3
-#: ... then, while such cells are left, at most CLEAN_STAGES times the sliver stage on
-#: them and on every cell with a dihedral angle below CLEAN_HARD (degrees), good in the
-#: metric or not (each stage may raise the error of f by CLEAN_TOLERANCE of it), and the
-#: clean-up again. On the spherical layer at 20,000 vertices (odt1) CLEAN_HARD raised
-#: the smallest dihedral angle from 1.75 to 2.54 degrees, the L1 error the same (0.00506);
-#: with odt2 the boundary vertices' sliding raised it from 1.62 degrees (a cell on a
-#: nearly collinear boundary triangle, which only a move in the face opens) to 2.64
+#: ... then, while such cells are left, at most CLEAN_STAGES sliver stages on them and on
+#: every cell with a dihedral angle below CLEAN_HARD (degrees), each raising the error of
+#: f by at most CLEAN_TOLERANCE of it
 CLEAN_STAGES = 3
 CLEAN_TOLERANCE = 0.003
 CLEAN_HARD = 2.5
@@ -185,21 +167,9 @@ MOVE_VOLUME_FRACTION = 0.1
 #: the error-target mode asks for at most this factor more (or fewer) vertices per cycle
 MAX_GROWTH = 8.0
 #: with f known, a cycle also splits the longest edge of every cell whose interpolation
-#: error is above this many times the mean cell's (``_outliers``): on the paper's layer
-#: (epsilon = 1e-3, 4000 vertices) one cell that the layer crossed between its vertices
-#: held 92% of the squared L2 error; with these splits the L2 error fell 4.8 times and
-#: the L1 error 13%
+#: error is above this many times the mean cell's (``_outliers``)
 OUTLIER = 5.0
-#: the splits of a cycle stop at this many times the vertex goal (the longest edges go
-#: first): refining a coarse tetrahedral mesh that is not yet aligned with a thin layer
-#: splits nearly isotropically, and left alone ran to six times the goal in one cycle.
-#: Tetrahedra stop sooner: what the first cycles refine where a layer meets the coarse
-#: part stays (its short edges cannot collapse without inverting or spoiling a cell); on
-#: the spherical layer of benchmarks/adapt_vs_mmg.py at 20,000 vertices 1.5 instead of 2
-#: took the L1 error from 0.0055 to 0.0050 (MMG3D: 0.0049) and the edges shorter than
-#: 0.7 of the median from 14% to 7%; 1.2 did a little better there (0.00497) but on a
-#: small planar layer (the test of tests/test_adapt.py) ran out of cycles with 8% more
-#: error than 2, where 1.5 converged with 4% less
+#: the splits of a cycle stop at this many times the vertex goal (the longest edges first)
 OVERSHOOT = {2: 2.0, 3: 1.5}
 
 
@@ -321,6 +291,38 @@ def adapt(
     point data is interpolated at new vertices when written (``odtmesh.write``).
     ``callback(record)`` after cycle 0 and each cycle; False stops.
     """
+    _check_targets(mesh, vertices, error, p, cycles)
+    sm = get(smoother)
+    if sm.name not in ("odt1", "odt2"):
+        raise OdtmeshError(f"adaptation smooths by odt1 or odt2, not {sm.name}")
+    if isinstance(metric, str):
+        metric = parse_metric(metric, mesh.dim, mesh, hessian_floor, p)
+    if metric.dim != mesh.dim:
+        raise OdtmeshError(f"the metric is {metric.dim}D but the mesh is {mesh.dim}D")
+
+    run = _Adaptation(mesh, metric, vertices, error, p, sm, sweeps, hessian_floor)
+    stop = "cycles"
+    if callback is not None and callback(run.records[0]) is False:
+        stop = "callback"
+    for cycle in range(1, cycles + 1 if stop != "callback" else 1):
+        rec, forced = run.cycle(cycle)
+        if callback is not None and callback(rec) is False:
+            stop = "callback"
+            break
+        if run.rescale(rec, forced):
+            stop = "converged"
+            break
+    if stop != "callback":
+        rec = run.close()
+        if callback is not None:
+            callback(rec)
+    return run.result(stop)
+
+
+def _check_targets(
+    mesh: Mesh, vertices: int | None, error: float | None, p: float, cycles: int
+) -> None:
+    """The targets and limits of ``adapt``, each a clear error when unusable."""
     if (vertices is None) == (error is None):
         raise OdtmeshError("give exactly one target: a vertex count or an error")
     if vertices is not None:
@@ -337,124 +339,144 @@ def adapt(
     if mesh.keep_topology and _high_order(mesh) is None:
         raise OdtmeshError(f"adaptation changes the cells, which this mesh cannot: "
                            f"{mesh.keep_topology}")  # fmt: skip
-    sm = get(smoother)
-    if sm.name not in ("odt1", "odt2"):
-        raise OdtmeshError(f"adaptation smooths by odt1 or odt2, not {sm.name}")
-    if isinstance(metric, str):
-        metric = parse_metric(metric, mesh.dim, mesh, hessian_floor, p)
-    if metric.dim != mesh.dim:
-        raise OdtmeshError(f"the metric is {metric.dim}D but the mesh is {mesh.dim}D")
 
-    t_start = time.perf_counter()
-    dim = mesh.dim
-    given, mesh = mesh, _skeleton(mesh)
-    wm = WorkingMesh(mesh)
-    fixed = int((~wm.removable() & (np.bincount(wm.cells.ravel(), minlength=len(wm.points)) > 0))
-                .sum())  # fmt: skip
-    if vertices is not None and vertices < fixed:
-        raise OdtmeshError(
-            f"--vertices {vertices} is below the {fixed} vertices no adaptation removes "
-            "(corners, curved boundary and interface vertices, pinned vertices)"
-        )
-    target = _Target(metric, hessian_floor, p)
-    known_f = isinstance(metric, Expression)
-    line_search = sm.minimises_known_f and known_f
 
-    h = target.tensors(wm.points)
-    density = _unit_count(wm.points, wm.cells, h)
-    kappa = KAPPA[dim]
-    n_now = len(wm.points)
-    goal = vertices if vertices is not None else n_now
-    err0, cell_err = _errors(wm, metric)
-    if error is not None:
-        goal = _count_for_error(n_now, err0, error, dim)
-    scale = (goal / (kappa * density)) ** (2.0 / dim)
-    records = [_record(wm, metric, 0, scale * h, 0, 0, 0, 0, 0.0, "input", err0)]
-    stop, detail = "cycles", ""
-    if callback is not None and callback(records[0]) is False:
-        stop = "callback"
-    for cycle in range(1, cycles + 1 if stop != "callback" else 1):
+class _Adaptation:
+    """One run of ``adapt``, step by step: the working mesh and its target (made here),
+    the cycles (``cycle``, then ``rescale`` for the next), the closing stage (``close``)
+    and the adapted mesh in the input's frame (``result``)."""
+
+    def __init__(self, mesh: Mesh, metric: Metric, vertices: int | None, error: float | None,
+                 p: float, sm, sweeps: int, hessian_floor: float) -> None:  # fmt: skip
+        self.t_start = time.perf_counter()
+        self.metric, self.vertices, self.error, self.p = metric, vertices, error, p
+        self.sm, self.sweeps = sm, sweeps
+        self.dim = dim = mesh.dim
+        self.given, self.mesh = mesh, _skeleton(mesh)
+        self.wm = wm = WorkingMesh(self.mesh)
+        alive = np.bincount(wm.cells.ravel(), minlength=len(wm.points)) > 0
+        self.fixed = int((~wm.removable() & alive).sum())
+        if vertices is not None and vertices < self.fixed:
+            raise OdtmeshError(
+                f"--vertices {vertices} is below the {self.fixed} vertices no adaptation "
+                "removes (corners, curved boundary and interface vertices, pinned vertices)"
+            )
+        self.target = _Target(metric, hessian_floor, p)
+        self.known_f = isinstance(metric, Expression)
+        self.line_search = sm.minimises_known_f and self.known_f
+        self.h = self.target.tensors(wm.points)
+        self.density = _unit_count(wm.points, wm.cells, self.h)
+        self.kappa = KAPPA[dim]
+        n_now = len(wm.points)
+        self.goal: float = vertices if vertices is not None else n_now
+        err0, self.cell_err = _errors(wm, metric)
+        if error is not None:
+            self.goal = _count_for_error(n_now, err0, error, dim)
+        self.scale = (self.goal / (self.kappa * self.density)) ** (2.0 / dim)
+        self.records = [_record(wm, metric, 0, self.scale * self.h, 0, 0, 0, 0, 0.0, "input",
+                                err0)]  # fmt: skip
+
+    def cycle(self, cycle: int) -> tuple[CycleRecord, int]:
+        """One cycle: splits, collapses, the count made up, flips and sweeps. Returns its
+        record and the vertices the making up added (negative: removed)."""
+        wm, metric, target, dim = self.wm, self.metric, self.target, self.dim
         t0 = time.perf_counter()
         fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
-        most = int(OVERSHOOT[dim] * goal) - len(wm.points)
-        h, fd, n_split, n_flip = _split_passes(
-            wm, target, metric, scale, h, fd, most, LONG, _outliers(cell_err)
+        most = int(OVERSHOOT[dim] * self.goal) - len(wm.points)
+        self.h, fd, n_split, n_flip = _split_passes(
+            wm, target, metric, self.scale, self.h, fd, most, LONG, _outliers(self.cell_err)
         )
-        n_coll = _collapse_passes(wm, scale * h, None, SHORT)
-        # a mesh near its unit mesh but off the count: the metric's new scale moves few
-        # edges out of [SHORT, LONG], so the count would creep; the longest (shortest)
-        # edges within it make up the difference (what kappa measures below is the count
-        # before them: the scale then makes the next cycle's count of itself)
-        forced = 0
-        short = error is None or records[-1].error > error  # an error target not yet met
-        if short and records[-1].in_band >= KAPPA_BAND:
+        n_coll = _collapse_passes(wm, self.scale * self.h, None, SHORT)
+        fd, more, flips, fewer, forced = self._make_up_count(fd)
+        n_split, n_flip, n_coll = n_split + more, n_flip + flips, n_coll + fewer
+        alive = wm.alive.copy()
+        wm.drop_removed()
+        self.h = self.h[alive][wm.reorder()]
+        run = _smoothing(wm, metric, self.line_search, [], self.scale * self.h)
+        fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+        n_flip += run.flip(fd)
+        if dim == 3:  # flips move no vertex: the same flip data
+            n_flip += _flip_shapes(wm, fd, self.scale * self.h, self.records[-1].error)
+            n_flip += _remove_edges(wm, self.scale * self.h)
+        moved, nflips = _sweeps(run, self.sm, self.sweeps)
+        nflips += n_flip
+        self.h = target.tensors(wm.points)
+        if dim == 3:  # the moves leave cells poor in the metric behind (no vertex moves)
+            nflips += _remove_edges(wm, self.scale * self.h)
+        self.density = _unit_count(wm.points, wm.cells, self.h)
+        err, self.cell_err = _errors(wm, metric)
+        rec = _record(wm, metric, cycle, self.scale * self.h, n_split, n_coll, nflips, moved,
+                      time.perf_counter() - t0, "cycle", err)  # fmt: skip
+        self.records.append(rec)
+        return rec, forced
+
+    def _make_up_count(self, fd: FlipData) -> tuple[FlipData, int, int, int, int]:
+        """A mesh near its unit mesh but off the count: the metric's new scale moves few
+        edges out of [SHORT, LONG], so the count would creep; the longest (shortest)
+        edges within it make up the difference (what kappa measures in ``rescale`` is
+        the count before them: the scale then makes the next cycle's count of itself).
+        Returns the flip data, the vertices split, the flips, the vertices collapsed
+        and the change of the count."""
+        wm, error, goal = self.wm, self.error, self.goal
+        more = flips = fewer = forced = 0
+        short = error is None or self.records[-1].error > error  # an error target not yet met
+        if short and self.records[-1].in_band >= KAPPA_BAND:
             n_alive = int(wm.alive.sum())
             off = int(round(goal)) - n_alive
             if abs(off) > COUNT_TOLERANCE / 2 * goal:
                 if off > 0:
-                    h, fd, more, flips = _split_passes(
-                        wm, target, metric, scale, h, fd, off, 1.0, None
+                    self.h, fd, more, flips = _split_passes(
+                        wm, self.target, self.metric, self.scale, self.h, fd, off, 1.0, None
                     )
-                    n_split, n_flip = n_split + more, n_flip + flips
                 else:
-                    n_coll += _collapse_passes(wm, scale * h, -off, 1.0)
+                    fewer = _collapse_passes(wm, self.scale * self.h, -off, 1.0)
                 forced = int(wm.alive.sum()) - n_alive
-        alive = wm.alive.copy()
-        wm.drop_removed()
-        h = h[alive][wm.reorder()]
-        run = _smoothing(wm, metric, line_search, [], scale * h)
-        fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
-        n_flip += run.flip(fd)
-        if dim == 3:  # flips move no vertex: the same flip data
-            n_flip += _flip_shapes(wm, fd, scale * h, records[-1].error)
-            n_flip += _remove_edges(wm, scale * h)
-        moved, nflips = _sweeps(run, sm, sweeps)
-        nflips += n_flip
-        h = target.tensors(wm.points)
-        if dim == 3:  # the moves leave cells poor in the metric behind (no vertex moves)
-            nflips += _remove_edges(wm, scale * h)
-        density = _unit_count(wm.points, wm.cells, h)
-        n_now = len(wm.points)
-        err, cell_err = _errors(wm, metric)
-        rec = _record(wm, metric, cycle, scale * h, n_split, n_coll, nflips, moved,
-                      time.perf_counter() - t0, "cycle", err)  # fmt: skip
-        records.append(rec)
-        if callback is not None and callback(rec) is False:
-            stop = "callback"
-            break
+        return fd, more, flips, fewer, forced
+
+    def rescale(self, rec: CycleRecord, forced: int) -> bool:
+        """After a cycle: kappa measured on it, the goal and the scale of the target for
+        the next; whether the adaptation has converged."""
+        dim, error = self.dim, self.error
+        n_now = rec.vertices
         # the unit mesh's count per unit of integral, as this cycle made it (once the
         # mesh is near a unit mesh: during the first refinements it is not)
-        measured = (n_now - forced) / (scale ** (dim / 2.0) * density)
+        measured = (n_now - forced) / (self.scale ** (dim / 2.0) * self.density)
         gain = KAPPA_GAIN[dim]
         if gain:
-            kappa = kappa ** (1.0 - gain) * measured**gain
+            self.kappa = self.kappa ** (1.0 - gain) * measured**gain
         elif rec.in_band >= KAPPA_BAND:
-            kappa = measured
+            self.kappa = measured
+        err = rec.error
         if error is not None:
-            goal = _count_for_error(n_now, err, error, dim)
+            self.goal = _count_for_error(n_now, err, error, dim)
             if err > error:  # aim past the target, or a mesh near it stalls above it
-                goal *= 1.0 + COUNT_TOLERANCE
+                self.goal *= 1.0 + COUNT_TOLERANCE
             on_target = err <= error
         else:
-            on_target = abs(n_now - goal) <= COUNT_TOLERANCE * goal
-        scale = (goal / (kappa * density)) ** (2.0 / dim)
-        stalled = abs(err - records[-2].error) <= STALL * records[-2].error
-        if on_target and (n_split + n_coll <= QUIET * n_now or stalled):
-            stop = "converged"
-            break
-    if stop != "callback":
+            on_target = abs(n_now - self.goal) <= COUNT_TOLERANCE * self.goal
+        self.scale = (self.goal / (self.kappa * self.density)) ** (2.0 / dim)
+        before = self.records[-2].error
+        stalled = abs(err - before) <= STALL * before
+        return on_target and (rec.split + rec.collapsed <= QUIET * n_now or stalled)
+
+    def close(self) -> CycleRecord:
+        """The closing stage after the last cycle: sweeps (for tetrahedra with f known by
+        odt2 with the true local error) and, for tetrahedra, the sliver stage, edge
+        removal and the clean-up of flat cells (module docstring). Returns its record."""
+        wm, metric, dim, target = self.wm, self.metric, self.dim, self.target
         t0 = time.perf_counter()
         slivers = extensions.SliverStage() if dim == 3 else None
-        closing, closing_search = sm, line_search
-        if dim == 3 and known_f:  # the closing sweeps by the true local error (odt2)
+        closing, closing_search = self.sm, self.line_search
+        if dim == 3 and self.known_f:  # the closing sweeps by the true local error (odt2)
             closing = get("odt2")
             closing_search = closing.minimises_known_f
-        run = _smoothing(wm, metric, closing_search, [slivers] if slivers else [], scale * h)
-        moved, nflips = _sweeps(run, closing, max(sweeps, FINAL_SWEEPS))
+        run = _smoothing(wm, metric, closing_search, [slivers] if slivers else [],
+                         self.scale * self.h)  # fmt: skip
+        moved, nflips = _sweeps(run, closing, max(self.sweeps, FINAL_SWEEPS))
         n_coll = 0
         if slivers is not None:
             stages = [slivers.finish(run, 0.01)]
-            mets = np.ascontiguousarray(scale * target.tensors(wm.points))
+            mets = np.ascontiguousarray(self.scale * target.tensors(wm.points))
             nflips += _remove_edges(wm, mets)
             # the cells flat in Euclidean terms and poor in the metric that the operations
             # driven by the metric leave: by their Euclidean shape
@@ -473,41 +495,48 @@ def adapt(
             wm.drop_removed()
             moved += sum(s[0] for s in stages)
             nflips += sum(s[1] for s in stages) + removed
-        h = target.tensors(wm.points)
+        self.h = target.tensors(wm.points)
         err = metric.error(wm.points, wm.cells, wm.vertex_origin)
-        records.append(_record(wm, metric, records[-1].cycle, scale * h, 0, n_coll, nflips, moved,
-                               time.perf_counter() - t0, "final", err))  # fmt: skip
-        if callback is not None:
-            callback(records[-1])
-    last = records[-1]  # after the closing stage, whose clean-up may remove vertices
-    if stop == "cycles":
-        if error is not None:
-            detail = f"error {last.error:.4g} (target {error:.4g})"
-        else:
-            detail = f"{last.vertices} vertices (target {vertices})"
-    elif (
-        stop == "converged"
-        and error is None
-        and abs(last.vertices - goal) > (COUNT_TOLERANCE * goal)
-    ):
-        detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
-    out, cell_parents, vertex_parents = _output(mesh, wm)
-    if mesh is not given:  # the skeleton's vertices are some of the given mesh's
-        skeleton = np.asarray(mesh.point_origin)
-        vertex_parents = np.where(vertex_parents >= 0, skeleton[np.maximum(vertex_parents, 0)],
-                                  -1)  # fmt: skip
-    info = AdaptInfo(
-        smoother=sm.name,
-        equation=sm.equation,
-        metric=metric.description,
-        error_kind=metric.error_kind,
-        p=p,
-        target=f"{vertices} vertices" if vertices is not None else f"error {error:g}",
-        dimension=dim,
-        fixed_vertices=fixed,
-        seconds=time.perf_counter() - t_start,
-    )
-    return AdaptResult(out, records, stop, detail, info, given, cell_parents, vertex_parents)
+        self.records.append(_record(wm, metric, self.records[-1].cycle, self.scale * self.h, 0,
+                                    n_coll, nflips, moved, time.perf_counter() - t0, "final",
+                                    err))  # fmt: skip
+        return self.records[-1]
+
+    def result(self, stop: str) -> AdaptResult:
+        """The AdaptResult: the adapted mesh in the input's frame, why it stopped."""
+        sm, error, vertices, goal = self.sm, self.error, self.vertices, self.goal
+        detail = ""
+        last = self.records[-1]  # after the closing stage, whose clean-up may remove vertices
+        if stop == "cycles":
+            if error is not None:
+                detail = f"error {last.error:.4g} (target {error:.4g})"
+            else:
+                detail = f"{last.vertices} vertices (target {vertices})"
+        elif (
+            stop == "converged"
+            and error is None
+            and abs(last.vertices - goal) > (COUNT_TOLERANCE * goal)
+        ):
+            detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
+        mesh, given = self.mesh, self.given
+        out, cell_parents, vertex_parents = _output(mesh, self.wm)
+        if mesh is not given:  # the skeleton's vertices are some of the given mesh's
+            skeleton = np.asarray(mesh.point_origin)
+            vertex_parents = np.where(vertex_parents >= 0,
+                                      skeleton[np.maximum(vertex_parents, 0)], -1)  # fmt: skip
+        info = AdaptInfo(
+            smoother=sm.name,
+            equation=sm.equation,
+            metric=self.metric.description,
+            error_kind=self.metric.error_kind,
+            p=self.p,
+            target=f"{vertices} vertices" if vertices is not None else f"error {error:g}",
+            dimension=self.dim,
+            fixed_vertices=self.fixed,
+            seconds=time.perf_counter() - self.t_start,
+        )
+        return AdaptResult(out, self.records, stop, detail, info, given, cell_parents,
+                           vertex_parents)  # fmt: skip
 
 
 def _smoothing(
