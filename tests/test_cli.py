@@ -381,3 +381,17 @@ def test_same_command_twice_gives_identical_mesh(square, tmp_path):
     invoke("smooth", square, "-o", a, "-q")
     invoke("smooth", square, "-o", b, "-q")
     assert a.read_bytes() == b.read_bytes()
+
+
+def test_partition_and_merge_in_this_process(tmp_path):
+    """``partition`` then ``merge`` through the command objects (not a console script,
+    which may run another checkout): the sample comes back point for point."""
+    index, out = tmp_path / "parts.pvtu", tmp_path / "merged.vtu"
+    r = CliRunner().invoke(cli, ["partition", str(SAMPLES / "square.vtu"), "-n", "2",
+                                 "-o", str(index)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "2 pieces" in r.stderr
+    r = CliRunner().invoke(cli, ["merge", str(index), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    a, b = meshio.read(SAMPLES / "square.vtu"), meshio.read(out)
+    assert np.array_equal(np.asarray(a.points), np.asarray(b.points))
