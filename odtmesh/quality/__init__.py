@@ -1,1 +1,0 @@
-"""The error-based quality report of a mesh (what ``odtmesh quality`` prints)."""
