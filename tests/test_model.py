@@ -9,8 +9,8 @@ import itertools
 import numpy as np
 import pytest
 
-gmsh_shapes = pytest.importorskip("gmsh_shapes")
 pytest.importorskip("gmsh")
+import gmsh_shapes  # noqa: E402
 
 from odtmesh import model as M  # noqa: E402
 from odtmesh.errors import MeshError  # noqa: E402
