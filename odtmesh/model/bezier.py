@@ -29,7 +29,9 @@ _NEWTON = 8
 _WALK = 40
 
 
-def curve_eval(ctrl: np.ndarray, t: np.ndarray, derivatives: bool = False):
+def curve_eval(
+    ctrl: np.ndarray, t: np.ndarray, derivatives: bool = False
+) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points of the curves ``ctrl`` (P, 4, d) at t (P,); with ``derivatives`` also the
     first and second derivatives."""
     s = 1.0 - t
@@ -91,7 +93,9 @@ def _chord_parameter(ctrl: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.clip(np.einsum("pd,pd->p", x - a, ab) / np.maximum(den, 1e-300), 0.0, 1.0)
 
 
-def tri_eval(ctrl: np.ndarray, lam: np.ndarray, derivatives: bool = False):
+def tri_eval(
+    ctrl: np.ndarray, lam: np.ndarray, derivatives: bool = False
+) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points of the triangles ``ctrl`` (P, 10, 3) at barycentric coordinates lam (P, 3);
     with ``derivatives`` also d/dl1 and d/dl2 (l0 = 1 - l1 - l2)."""
     e = TRI_INDEX
