@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
+from odtmesh.errors import OutputError
 from odtmesh.io import pvtu
 from odtmesh.parallel import launcher, partition
 from odtmesh.parallel import smooth as parallel
@@ -363,7 +364,7 @@ def test_partition_and_merge_bad_input(tmp_path):
 def test_a_failed_write_leaves_no_pieces(tmp_path):
     index = tmp_path / "q.pvtu"
     (tmp_path / "q").write_text("a file where the pieces' folder goes")
-    with pytest.raises(odtmesh.OutputError):
+    with pytest.raises(OutputError):
         pvtu.write_pvtu(partition.split(random_square(300), 2), index)
     assert not index.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["q"]
