@@ -363,6 +363,43 @@ def test_adapt_metric_from_an_mmg_sol_file(tmp_path):
     assert abs(left / right / want - 1) < 0.2, (left, right)
 
 
+def test_adapt_gradation_grades_a_size_jump(tmp_path):
+    """--gradation 1.3 on sizes h that jump from 1e-4 (x < 0.1) to 0.1 (the L1-optimal
+    metric's sizes, -p 1, from sqrt(h)): the sizes beside the jump may grow by at most
+    ln(1.3) per unit of distance (MMG's -hgrad), so the band 0.15 < x < 0.4 gets more
+    than 1.5 times the vertices it gets ungraded (about 205 against 113), at the same
+    count; the result is the library's ``adapt(mesh, from_values(..., lp=1,
+    gradation=1.3))``; a
+    gradation of 1 or less is a usage error, one on an expr: metric a data error."""
+    m = meshio.read(SQUARE)
+    p = np.asarray(m.points)
+    h = np.where(p[:, 0] < 0.1, 1e-4, 0.1)
+    src = tmp_path / "in.vtu"
+    meshio.write(src, meshio.Mesh(p, m.cells, point_data={"hessian": np.c_[h**-2, 0 * h, h**-2]}))
+    band = {}
+    for extra in ([], ["--gradation", 1.3]):
+        out = tmp_path / f"g{len(extra)}.vtu"
+        ok("adapt", src, "-N", 1500, "--metric", "field:hessian", *extra, "-o", out, "-q")
+        pts, cells = read2d(out)
+        assert abs(len(pts) - 1500) <= COUNT_TOLERANCE * 1500
+        assert areas(pts, cells).min() > 0
+        band[len(extra)] = int(((pts[:, 0] > 0.15) & (pts[:, 0] < 0.4)).sum())
+    assert band[2] > 1.5 * band[0], band
+    mesh = odtmesh.read(src)
+    met = odtmesh.metrics.from_values(mesh, np.c_[h**-2, 0 * h, h**-2], lp=1, gradation=1.3)
+    want = odtmesh.adapt(mesh, met, vertices=1500)
+    assert np.allclose(np.asarray(want.mesh.points)[:, :2], read2d(tmp_path / "g2.vtu")[0],
+                       rtol=0, atol=1e-12)  # fmt: skip
+    for bad in (1, 0.5):
+        r = invoke("adapt", src, "-N", 1500, "--metric", "field:hessian", "--gradation", bad,
+                   "-o", tmp_path / "bad.vtu")  # fmt: skip
+        assert r.exit_code == 2 and "--gradation" in r.output and "above 1" in r.output
+    r = invoke("adapt", SQUARE, "-N", 300, "--metric", "expr:" + LAYER, "--gradation", 1.3,
+               "-o", tmp_path / "bad.vtu")  # fmt: skip
+    assert r.exit_code == 1 and r.stderr.startswith("odtmesh: error: a gradation needs")
+    assert not (tmp_path / "bad.vtu").exists()
+
+
 def test_adapt_error_target(tmp_path):
     """--error TOL: the final error (as the log says, and by an independent rule for
     this quadratic f) is at most TOL; half the tolerance takes about twice the vertices

@@ -82,6 +82,7 @@ from odtmesh.errors import OdtmeshError
 from odtmesh.kernels.geometry import angle_stats
 from odtmesh.kernels.simplex import signed_volumes
 from odtmesh.mesh import Mesh
+from odtmesh.metrics.gradation import GradedMetric, check_hgrad
 from odtmesh.metrics.tensors import (
     HESSIAN_FLOOR,
     Expression,
@@ -171,6 +172,11 @@ MAX_GROWTH = 8.0
 OUTLIER = 5.0
 #: the splits of a cycle stop at this many times the vertex goal (the longest edges first)
 OVERSHOOT = {2: 2.0, 3: 1.5}
+#: a graded metric (``GradedMetric``) is graded at the scale of the target, which depends
+#: on the graded tensors: at most this many rounds of grading and rescaling, until the
+#: scale moves by less than GRADE_SCALE_TOLERANCE
+GRADE_ROUNDS = 4
+GRADE_SCALE_TOLERANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -267,7 +273,7 @@ class AdaptResult:
 
 def adapt(
     mesh: Mesh,
-    metric: Metric | str = "iso",
+    metric: Metric | GradedMetric | str = "iso",
     vertices: int | None = None,
     error: float | None = None,
     p: float = 1.0,
@@ -290,6 +296,10 @@ def adapt(
     parent's); line/face elements are split with their edge and joined by collapses;
     point data is interpolated at new vertices when written (``odtmesh.write``).
     ``callback(record)`` after cycle 0 and each cycle; False stops.
+
+    A ``GradedMetric`` (``metrics.from_values(..., gradation=G)``, ``with_gradation``)
+    is graded at the scale of the target, each time that scale changes
+    (``odtmesh.metrics.gradation``).
     """
     _check_targets(mesh, vertices, error, p, cycles)
     sm = get(smoother)
@@ -319,6 +329,24 @@ def adapt(
     return run.result(stop)
 
 
+def with_gradation(metric: Metric | GradedMetric, gradation: float) -> Metric | GradedMetric:
+    """``metric`` graded with the factor ``gradation`` > 1 (MMG's ``-hgrad``) when
+    ``adapt`` scales it: a ``GradedMetric`` of a ``Field`` (tensors at the vertices of its
+    background mesh); a constant metric as it is (graded already); an ``expr:`` metric
+    refused (it has no tensors at vertices to grade)."""
+    if isinstance(metric, GradedMetric):
+        return GradedMetric(metric.field, gradation)
+    if isinstance(metric, Field):
+        return GradedMetric(metric, gradation)
+    check_hgrad(gradation)
+    if isinstance(metric, Quadratic):  # the same tensor everywhere: graded already
+        return metric
+    raise OdtmeshError(
+        f"a gradation needs the metric's tensors at the input's vertices (a field: metric "
+        f"or metrics.from_values), not {metric.spec!r}"
+    )
+
+
 def _check_targets(
     mesh: Mesh, vertices: int | None, error: float | None, p: float, cycles: int
 ) -> None:
@@ -346,9 +374,14 @@ class _Adaptation:
     the cycles (``cycle``, then ``rescale`` for the next), the closing stage (``close``)
     and the adapted mesh in the input's frame (``result``)."""
 
-    def __init__(self, mesh: Mesh, metric: Metric, vertices: int | None, error: float | None,
-                 p: float, sm, sweeps: int, hessian_floor: float) -> None:  # fmt: skip
+    def __init__(self, mesh: Mesh, metric: Metric | GradedMetric, vertices: int | None,
+                 error: float | None, p: float, sm, sweeps: int,
+                 hessian_floor: float) -> None:  # fmt: skip
         self.t_start = time.perf_counter()
+        #: a graded metric: ``metric`` is then its field graded at the current scale
+        self.graded = metric if isinstance(metric, GradedMetric) else None
+        if isinstance(metric, GradedMetric):
+            metric = metric.field
         self.metric, self.vertices, self.error, self.p = metric, vertices, error, p
         self.sm, self.sweeps = sm, sweeps
         self.dim = dim = mesh.dim
@@ -373,8 +406,27 @@ class _Adaptation:
         if error is not None:
             self.goal = _count_for_error(n_now, err0, error, dim)
         self.scale = (self.goal / (self.kappa * self.density)) ** (2.0 / dim)
-        self.records = [_record(wm, metric, 0, self.scale * self.h, 0, 0, 0, 0, 0.0, "input",
-                                err0)]  # fmt: skip
+        if self._grade():
+            err0, self.cell_err = _errors(wm, self.metric)
+        self.records = [_record(wm, self.metric, 0, self.scale * self.h, 0, 0, 0, 0, 0.0,
+                                "input", err0)]  # fmt: skip
+
+    def _grade(self) -> bool:
+        """A graded metric graded at the target's scale, which then follows the graded
+        tensors' integral (GRADE_ROUNDS): the metric, target, tensors at the vertices and
+        density for it. Whether there is a gradation."""
+        if self.graded is None:
+            return False
+        for _ in range(GRADE_ROUNDS):
+            self.metric = self.graded.at_scale(self.scale)
+            self.target = _Target(self.metric, self.target.floor, self.p)
+            self.h = self.target.tensors(self.wm.points)
+            self.density = _unit_count(self.wm.points, self.wm.cells, self.h)
+            scale = (self.goal / (self.kappa * self.density)) ** (2.0 / self.dim)
+            if abs(scale / self.scale - 1.0) <= GRADE_SCALE_TOLERANCE:
+                break
+            self.scale = scale
+        return True
 
     def cycle(self, cycle: int) -> tuple[CycleRecord, int]:
         """One cycle: splits, collapses, the count made up, flips and sweeps. Returns its
@@ -455,6 +507,7 @@ class _Adaptation:
         else:
             on_target = abs(n_now - self.goal) <= COUNT_TOLERANCE * self.goal
         self.scale = (self.goal / (self.kappa * self.density)) ** (2.0 / dim)
+        self._grade()
         before = self.records[-2].error
         stalled = abs(err - before) <= STALL * before
         return on_target and (rec.split + rec.collapsed <= QUIET * n_now or stalled)
@@ -527,7 +580,7 @@ class _Adaptation:
         info = AdaptInfo(
             smoother=sm.name,
             equation=sm.equation,
-            metric=self.metric.description,
+            metric=(self.graded or self.metric).description,
             error_kind=self.metric.error_kind,
             p=self.p,
             target=f"{vertices} vertices" if vertices is not None else f"error {error:g}",

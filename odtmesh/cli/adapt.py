@@ -93,6 +93,17 @@ from odtmesh.metrics.tensors import HESSIAN_FLOOR
     show_default=True,
     help="|H| with eigenvalues at least this fraction of its largest.",
 )
+@click.option(
+    "--gradation",
+    type=float,
+    metavar="G",
+    default=None,
+    help="Grade the metric (a field: metric: its tensors at INPUT's vertices), at the "
+    "scale of the target, so that sizes grow by at most the factor G > 1 per unit of "
+    "metric length between neighbouring vertices (Borouchaki, Hecht and Frey 1998; "
+    "MMG's -hgrad, whose default is 1.3). Finer meshes beside steep size changes, such as "
+    "a singularity a coarse mesh's recovered Hessian underestimates. [default: off]",
+)
 @output_option(
     "Output mesh [default: <stem>.adapted<suffix> beside INPUT]; the format follows "
     "the suffix, .msh is gmsh."
@@ -112,6 +123,7 @@ def adapt(
     smoother: str,
     sweeps: int,
     hessian_floor: float,
+    gradation: float | None,
     output: Path | None,
     material: str | None,
     log_path: Path | None,
@@ -146,6 +158,9 @@ def adapt(
     if error_target is not None and not (0 < error_target < math.inf):
         raise click.BadParameter(f"must be a positive number, got {error_target}",
                                  param_hint="'--error'")  # fmt: skip
+    if gradation is not None and not (1 < gradation < math.inf):
+        raise click.BadParameter(f"must be a number above 1 (MMG's -hgrad), got {gradation}",
+                                 param_hint="'--gradation'")  # fmt: skip
     out = output if output is not None else default_output(inp, "adapted")
     check_output(inp, out)
     check_log(log_path)
@@ -171,7 +186,13 @@ def adapt(
                 soft_wrap=True,
             )
 
-    result = run_adapt(mesh, metric, vertices=vertices, error=error_target, p=p, cycles=cycles,
+    chosen = metric
+    if gradation is not None:
+        from odtmesh.adaptation.cycles import with_gradation
+        from odtmesh.metrics.tensors import parse_metric
+
+        chosen = with_gradation(parse_metric(metric, mesh.dim, mesh, hessian_floor, p), gradation)
+    result = run_adapt(mesh, chosen, vertices=vertices, error=error_target, p=p, cycles=cycles,
                        smoother=smoother, sweeps=sweeps, hessian_floor=hessian_floor,
                        callback=progress)  # fmt: skip
     _signals.check()

@@ -26,6 +26,7 @@ import numpy as np
 
 from odtmesh.errors import MetricError, OdtmeshError
 from odtmesh.kernels import simplex, stats
+from odtmesh.metrics.gradation import GradedMetric, check_hgrad
 
 #: order of the entries of a symmetric tensor in specs and fields (MMG's .sol order)
 SYM_ORDER = {2: [(0, 0), (0, 1), (1, 1)], 3: [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)]}
@@ -314,16 +315,29 @@ def _check_finite(values: np.ndarray, hessians: np.ndarray, spec: str) -> None:
 
 
 def from_values(
-    mesh, values: np.ndarray, hessian_floor: float = HESSIAN_FLOOR, lp: float | None = None
-) -> Metric:
+    mesh,
+    values: np.ndarray,
+    hessian_floor: float = HESSIAN_FLOOR,
+    lp: float | None = None,
+    gradation: float | None = None,
+) -> Metric | GradedMetric:
     """The metric of a discrete field on ``mesh``, as ``--metric field:NAME`` makes it:
     ``values`` (N,) of f at the vertices (a solution: its Hessian recovered by least
     squares on each vertex's patch), or (N, d, d) tensors (or their N x 3 / N x 6
     components in MMG's order) taken as |H| directly; |H| floored at ``hessian_floor``
     of its largest eigenvalue and, with ``lp``, scaled to the L^p-optimal metric
-    (``usable``). Pass it to ``odtmesh.adapt(mesh, metric)``."""
-    return _tensor_field(mesh, np.asarray(values, dtype=float), "the values", mesh.dim,
-                         hessian_floor, lp)  # fmt: skip
+    (``usable``). With ``gradation`` (> 1, MMG's ``-hgrad``: 1.3 is its default) the
+    vertex tensors are graded (``odtmesh.metrics.gradation``: the sizes grow by at most
+    that factor per unit of metric length between neighbours) at the scale ``adapt``
+    gives them: a ``GradedMetric`` (a constant metric needs no gradation and comes back
+    as it is). Pass it to ``odtmesh.adapt(mesh, metric)``."""
+    if gradation is not None:
+        check_hgrad(gradation)
+    metric = _tensor_field(mesh, np.asarray(values, dtype=float), "the values", mesh.dim,
+                           hessian_floor, lp)  # fmt: skip
+    if gradation is None or not isinstance(metric, Field):
+        return metric
+    return GradedMetric(metric, gradation)
 
 
 def _field(mesh, name: str, spec: str, dim: int, floor: float, lp: float | None):
