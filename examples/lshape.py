@@ -11,7 +11,9 @@ towards the corner recovers the optimal N^(-1/2).
 The loop (for odtmesh and for MMG2D alike, from the same initial mesh): solve, recover
 the metric of u_h (``odtmesh.metrics.from_values``, M = |H| floored: the metric whose
 unit meshes equidistribute the H^1-seminorm error of P1 interpolation in 2D), adapt to the
-next vertex count, solve again. MMG gets the same tensors (see solver_loop.py).
+next vertex count, solve again. MMG gets the same tensors (see solver_loop.py). odtmesh
+grades its metric with ``gradation=1.3`` (MMG's default hgrad); MMG gets the tensors
+before the gradation and grades them itself.
 """
 
 from __future__ import annotations
@@ -35,6 +37,10 @@ COUNTS = (200, 400, 800, 1600, 3200, 6400, 12800)
 UNIFORM = (2, 3, 4, 5, 6, 7)
 #: None: M = |H| (the H^1-seminorm metric in 2D); a number p: the L^p-optimal metric
 LP = None
+#: odtmesh's metric gradation (``from_values(..., gradation=...)``): MMG's default hgrad,
+#: so that both loops grade alike; MMG gets the tensors before the gradation and grades
+#: them itself
+GRADATION = 1.3
 
 
 def angle(x, y):
@@ -85,7 +91,7 @@ def solve(points, cells) -> tuple[np.ndarray, float]:
 def metric_of(points, cells, u):
     import odtmesh
 
-    return metrics.from_values(odtmesh.Mesh(points, cells), u, lp=LP)
+    return metrics.from_values(odtmesh.Mesh(points, cells), u, lp=LP, gradation=GRADATION)
 
 
 #: the MMG2D loops: its defaults (metric gradation hgrad 1.3) and with the gradation off
