@@ -10,7 +10,7 @@ import numpy as np
 
 from odtmesh.errors import MeshError
 from odtmesh.kernels import simplex, topology
-from odtmesh.kernels.geometry import facet_keys, reoriented
+from odtmesh.kernels.geometry import edge_keys, facet_keys, reoriented
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -294,12 +294,10 @@ def constrained_facets(
             cf[:, k] |= (nk >= 0) & (labels[np.maximum(nk, 0)] != own)
     if constrained is not None and len(constrained) and cells.shape[1] == 3:
         n = int(max(cells.max(), constrained.max())) + 1
-        ce = np.sort(np.asarray(constrained, dtype=np.int64), axis=1)
-        ckey = np.unique(ce[:, 0] * n + ce[:, 1])
+        ce = np.asarray(constrained, dtype=np.int64)
+        ckey = np.unique(edge_keys(ce[:, 0], ce[:, 1], n))
         for k in range(3):
-            a, b = cells[:, (k + 1) % 3], cells[:, (k + 2) % 3]
-            key = np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b)
-            cf[:, k] |= np.isin(key, ckey)
+            cf[:, k] |= np.isin(edge_keys(cells[:, (k + 1) % 3], cells[:, (k + 2) % 3], n), ckey)
     if constrained is not None and len(constrained) and cells.shape[1] == 4:
         ckey = facet_keys(constrained)
         for k in range(4):

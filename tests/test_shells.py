@@ -109,7 +109,7 @@ def test_removals_on_a_mesh_keep_it_valid_and_its_worst_cell_better():
     cells[vol < 0, :2] = cells[vol < 0, 1::-1]
     labels = (pts[cells].mean(axis=1)[:, 0] > 0.5).astype(np.int64)
     mets = np.diag([1.0, 1.0, 25.0])[None]
-    from odtmesh.remesh.refine import mean_ratios
+    from odtmesh.kernels.shape import mean_ratios
 
     wm = WorkingMesh(odtmesh.Mesh(pts, cells, labels=labels))
     q0 = mean_ratios(wm.points, mets, wm.cells)

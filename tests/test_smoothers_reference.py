@@ -116,11 +116,11 @@ def test_odt1_minimises_exact_error(k, seed, cocircular):
 
 def feasible_target(ring, x):
     """The test's premise: x keeps every cell above the feasibility floor."""
-    from odtmesh.smoothing.driver import MIN_VOLUME_FRACTION
+    from odtmesh.smoothing.driver import MOVE_VOLUME_FRACTION
 
     p, c = star(ring, x)
     v = reference.signed_volumes(p, c)
-    return bool(np.all(v > MIN_VOLUME_FRACTION * v.mean()))
+    return bool(np.all(v > MOVE_VOLUME_FRACTION * v.mean()))
 
 
 QUAD_CASES = [(6, 0, True), (7, 1, False), (9, 2, False), (8, 3, True), (8, 4, False)]
@@ -193,14 +193,14 @@ def test_infeasible_target_is_pulled_back_and_error_does_not_rise():
     assert np.all(res.mesh.volumes > 0)
     assert res.records[1].error < res.records[0].error
     # eq. (18): the best feasible point is the projection of the free minimiser onto the
-    # feasible set (cells keep MIN_VOLUME_FRACTION of the star's mean area), found here
+    # feasible set (cells keep MOVE_VOLUME_FRACTION of the star's mean area), found here
     # by a general constrained optimiser
     from scipy.optimize import minimize
 
-    from odtmesh.smoothing.driver import MIN_VOLUME_FRACTION
+    from odtmesh.smoothing.driver import MOVE_VOLUME_FRACTION
 
     areas0 = reference.signed_volumes(pts, cells)
-    floor = MIN_VOLUME_FRACTION * areas0.mean()
+    floor = MOVE_VOLUME_FRACTION * areas0.mean()
 
     def areas(x):
         p = pts.copy()

@@ -232,7 +232,7 @@ def test_star_smallest_angle_from_any_cell_and_stopped_at_a_bound(seed):
 def test_quality_and_plot_of_a_tetrahedral_mesh(tmp_path):
     import json
 
-    from odtmesh.kernels.interpolation import tetra_shape
+    from odtmesh.kernels.shape import tetra_shape
 
     pts, cells = star(RING * [1.3, 0.8, 1.1], X0)
     cells = cells.copy()

@@ -402,7 +402,7 @@ def mean_ratio_by_jacobian(x, m):
 
 
 def test_the_mean_ratio_in_a_metric_against_the_jacobian_form():
-    from odtmesh.remesh.refine import mean_ratios, tet_mean_ratio
+    from odtmesh.kernels.shape import mean_ratios, tet_mean_ratio
 
     rng = np.random.default_rng(4)
     for _ in range(20):
@@ -430,7 +430,7 @@ def test_the_mean_ratio_in_a_metric_against_the_jacobian_form():
 def test_shape_flips_raise_the_worst_mean_ratio_in_a_metric():
     # a stretched metric: the Delaunay cube is poor in it; flips by the mean ratio in m
     # raise its worst cell and keep a valid tiling of the same volume
-    from odtmesh.remesh.refine import mean_ratios
+    from odtmesh.kernels.shape import mean_ratios
 
     pts, cells = cube_mesh(3, 10, 80)
     wm = WorkingMesh(odtmesh.Mesh(pts, cells))
@@ -458,7 +458,7 @@ def test_error_flips_guarded_by_the_mean_ratio_keep_the_worst_cell():
     # the error criterion's flips, guarded by the mean ratio in m with floor q: no flip
     # makes a cell worse than min(q, the worst it replaces), so the mesh's worst mean
     # ratio never falls below min(q, before)
-    from odtmesh.remesh.refine import mean_ratios
+    from odtmesh.kernels.shape import mean_ratios
 
     pts, cells = cube_mesh(5, 10, 120)
     m = np.diag([1.0, 9.0, 1.0])[None]

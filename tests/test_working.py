@@ -310,7 +310,7 @@ def test_split_then_collapse_gives_back_the_mesh():
 def test_tetrahedral_collapses_keep_the_worst_mean_ratio():
     # with a shape floor q, a collapse never makes a cell's mean ratio (in the metric)
     # lower than min(q, the worst of the star before)
-    from odtmesh.remesh.refine import mean_ratios
+    from odtmesh.kernels.shape import mean_ratios
 
     mesh = grid_mesh(3, 4, 1)
     rng = np.random.default_rng(0)

@@ -81,6 +81,7 @@ import numpy as np
 
 from odtmesh.errors import OdtmeshError
 from odtmesh.kernels.geometry import angle_stats
+from odtmesh.kernels.shape import edge_lengths, mean_ratios
 from odtmesh.kernels.simplex import signed_volumes
 from odtmesh.mesh import Mesh
 from odtmesh.metrics.tensors import (
@@ -146,7 +147,7 @@ ANGLE_FLOOR = 30.0
 FLOOR_SIN = math.sin(math.radians(ANGLE_FLOOR))
 #: a collapse (and a tetrahedral flip) never makes a cell's shape in the target metric
 #: worse than min(this, the worst of what it replaces): triangles the sine of the
-#: smallest angle (ANGLE_FLOOR), tetrahedra the mean ratio (``refine.tet_mean_ratio``,
+#: smallest angle (ANGLE_FLOOR), tetrahedra the mean ratio (``shape.tet_mean_ratio``,
 #: 1 for the regular one)
 SHAPE_FLOOR = {2: FLOOR_SIN, 3: 0.3}
 #: tetrahedra: the flips that raise the worst mean ratio (``_flip_shapes``) may raise the
@@ -581,7 +582,7 @@ def _flip_shapes(wm: WorkingMesh, fd: FlipData, mets: np.ndarray, error: float) 
     cells below SHAPE_FLOOR (the worst first), at the cost of at most SHAPE_BUDGET times
     ``error`` in the error of f."""
     mets = np.ascontiguousarray(mets, dtype=np.float64)
-    q = refine.mean_ratios(wm.points, mets, wm.cells)
+    q = mean_ratios(wm.points, mets, wm.cells)
     bad = np.flatnonzero(q < SHAPE_FLOOR[3])
     if not len(bad):
         return 0
@@ -602,7 +603,7 @@ def _remove_edges(wm: WorkingMesh, mets: np.ndarray) -> int:
     mets = np.ascontiguousarray(mets, dtype=np.float64)
     done = 0
     for _ in range(REMOVE_PASSES):
-        q = refine.mean_ratios(wm.points, mets, wm.cells)
+        q = mean_ratios(wm.points, mets, wm.cells)
         bad = np.flatnonzero(q < REMOVE_BELOW)
         if not len(bad):
             break
@@ -632,7 +633,7 @@ def _clean(wm: WorkingMesh, mets: np.ndarray) -> tuple[int, int]:
         k = 0
         if len(bad):
             e = wm.edges_of(bad)
-            e = e[np.argsort(refine.edge_lengths(wm.points, eye, e), kind="stable")]
+            e = e[np.argsort(edge_lengths(wm.points, eye, e), kind="stable")]
             k = wm.collapse_edges(_both_ways(e), eye, math.inf, SHAPE_FLOOR[3])
         removed, collapsed = removed + n, collapsed + k
         if not n + k:
@@ -723,7 +724,7 @@ def _long_edges(
     if most <= 0:
         return np.zeros((0, 2), dtype=np.int64)
     edges, ce = wm.edges_any_order()
-    length = refine.edge_lengths(wm.points, mets, edges)
+    length = edge_lengths(wm.points, mets, edges)
     none = np.zeros(0, dtype=bool)
     ok = refine.bisection_votes(
         wm.points, wm.cells, ce, length, length > longer, signed_volumes(wm.points, wm.cells),
@@ -747,10 +748,10 @@ def _short_edges(wm: WorkingMesh, mets: np.ndarray, shorter: float = SHORT) -> n
     edges shorter than ``shorter`` and, for tetrahedra, the shortest edge of each cell
     whose mean ratio in the metric is below BAD_SHAPE."""
     edges, ce = wm.edges_any_order()
-    length = refine.edge_lengths(wm.points, mets, edges)
+    length = edge_lengths(wm.points, mets, edges)
     pick = length < shorter
     if wm.dim == 3 and BAD_SHAPE > 0:
-        bad = refine.mean_ratios(wm.points, mets, wm.cells) < BAD_SHAPE
+        bad = mean_ratios(wm.points, mets, wm.cells) < BAD_SHAPE
         rows = ce[bad]
         pick[rows[np.arange(len(rows)), np.argmin(length[rows], axis=1)]] = True
     short = _in_key_order(edges, np.flatnonzero(pick))
@@ -767,7 +768,7 @@ def _both_ways(e: np.ndarray) -> np.ndarray:
 def _record(wm, metric, cycle, mets, split, collapsed, flips, moved, seconds, stage, err):
     lo, _, _ = angle_stats(wm.points, wm.cells)
     edges, _ = wm.edges_any_order()
-    length = refine.edge_lengths(wm.points, np.ascontiguousarray(mets), edges)
+    length = edge_lengths(wm.points, np.ascontiguousarray(mets), edges)
     in_band = float(np.mean((length >= BAND[0]) & (length <= BAND[1])))
     return CycleRecord(
         cycle, int(len(wm.points)), int(wm.m), int(split), int(collapsed), int(flips),

@@ -11,7 +11,8 @@ import numpy as np
 
 from odtmesh.errors import OdtmeshError, OutputError
 from odtmesh.io.atomic import write_atomic
-from odtmesh.kernels.interpolation import triangle_shape
+from odtmesh.kernels.geometry import cell_facets, facet_keys
+from odtmesh.kernels.shape import triangle_shape
 
 
 def _pyplot():
@@ -71,10 +72,9 @@ def draw_mesh(ax, points: np.ndarray, cells: np.ndarray, title: str = "", colour
 
 def boundary_faces(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Faces (F, 3) of tetrahedra that belong to one tetrahedron only, and that cell."""
-    faces = np.concatenate([np.delete(cells, k, axis=1) for k in range(4)])
+    faces = cell_facets(cells)
     owner = np.tile(np.arange(len(cells)), 4)
-    key = np.sort(faces, axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    _, inverse, counts = np.unique(facet_keys(faces), return_inverse=True, return_counts=True)
     once = counts[inverse.ravel()] == 1
     return faces[once], owner[once]
 
@@ -86,7 +86,7 @@ def draw_surface(ax, points: np.ndarray, cells: np.ndarray, title: str = ""):
     from matplotlib.colors import Normalize
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    from odtmesh.kernels.interpolation import tetra_shape
+    from odtmesh.kernels.shape import tetra_shape
 
     faces, owner = boundary_faces(cells)
     rr, _ = tetra_shape(points, cells)

@@ -11,6 +11,7 @@ import numpy as np
 
 from odtmesh.kernels import topology
 from odtmesh.kernels.compiled import kernel, njit, prange
+from odtmesh.kernels.simplex import det3
 
 
 @njit(cache=True)
@@ -118,11 +119,6 @@ def _bary2(points, cells, t, x0, x1, lam):
 
 
 @njit(cache=True)
-def _det3(u0, u1, u2, v0, v1, v2, w0, w1, w2):
-    return u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)
-
-
-@njit(cache=True)
 def _bary3(points, cells, t, x0, x1, x2, lam):
     """Barycentric coordinates of x in tetrahedron t (Cramer's rule)."""
     a = cells[t, 0]
@@ -134,10 +130,10 @@ def _bary3(points, cells, t, x0, x1, x2, lam):
     y0 = x0 - points[a, 0]
     y1 = x1 - points[a, 1]
     y2 = x2 - points[a, 2]
-    det = _det3(e[0, 0], e[0, 1], e[0, 2], e[1, 0], e[1, 1], e[1, 2], e[2, 0], e[2, 1], e[2, 2])
-    lam[1] = _det3(y0, y1, y2, e[1, 0], e[1, 1], e[1, 2], e[2, 0], e[2, 1], e[2, 2]) / det
-    lam[2] = _det3(e[0, 0], e[0, 1], e[0, 2], y0, y1, y2, e[2, 0], e[2, 1], e[2, 2]) / det
-    lam[3] = _det3(e[0, 0], e[0, 1], e[0, 2], e[1, 0], e[1, 1], e[1, 2], y0, y1, y2) / det
+    det = det3(e[0, 0], e[0, 1], e[0, 2], e[1, 0], e[1, 1], e[1, 2], e[2, 0], e[2, 1], e[2, 2])
+    lam[1] = det3(y0, y1, y2, e[1, 0], e[1, 1], e[1, 2], e[2, 0], e[2, 1], e[2, 2]) / det
+    lam[2] = det3(e[0, 0], e[0, 1], e[0, 2], y0, y1, y2, e[2, 0], e[2, 1], e[2, 2]) / det
+    lam[3] = det3(e[0, 0], e[0, 1], e[0, 2], e[1, 0], e[1, 1], e[1, 2], y0, y1, y2) / det
     lam[0] = 1.0 - lam[1] - lam[2] - lam[3]
 
 

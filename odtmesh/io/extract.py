@@ -15,7 +15,7 @@ from odtmesh.errors import MeshError
 from odtmesh.io import highorder, msh
 from odtmesh.io.formats import format_suffix
 from odtmesh.io.source import MEDIT_KEPT, Source, integer_array
-from odtmesh.kernels.geometry import facet_keys
+from odtmesh.kernels.geometry import cell_facets, facet_keys
 from odtmesh.kernels.simplex import signed_volumes
 from odtmesh.mesh import Mesh
 
@@ -259,8 +259,7 @@ def _are_faces(tris: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """Which triangles (K, 3) are faces of the tetrahedra (M, 4)."""
     if not len(tris) or not len(tets):
         return np.zeros(len(tris), dtype=bool)
-    faces = np.concatenate([facet_keys(np.delete(tets, k, axis=1)) for k in range(4)])
-    return np.isin(facet_keys(tris), faces)
+    return np.isin(facet_keys(tris), facet_keys(cell_facets(tets)))
 
 
 def _labels(

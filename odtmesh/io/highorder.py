@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from odtmesh.kernels.geometry import cell_facets
 from odtmesh.kernels.simplex import barycentric, signed_volumes
 
 #: a node further than this fraction of its cell's size from its lattice point makes the
@@ -95,8 +96,7 @@ def pins_and_facets(ho: HighOrder, cells: np.ndarray) -> tuple[np.ndarray, np.nd
     """The vertices of curved cells (to pin) and their facets (to constrain)."""
     c = cells[ho.curved]
     d1 = cells.shape[1]
-    facets = np.concatenate([np.delete(c, k, axis=1) for k in range(d1)]) if len(c) else (
-        np.zeros((0, d1 - 1), dtype=np.int64))  # fmt: skip
+    facets = cell_facets(c) if len(c) else np.zeros((0, d1 - 1), dtype=np.int64)
     return np.unique(c.ravel()), facets
 
 

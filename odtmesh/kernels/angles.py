@@ -9,19 +9,21 @@ from __future__ import annotations
 
 import math
 
-from odtmesh.kernels.compiled import njit
-from odtmesh.kernels.simplex import face_normal, tet_volume
+from odtmesh.kernels.compiled import FAST, njit
+from odtmesh.kernels.simplex import face_normal, form2, tet_volume, tri_metric
 
-#: numba's floating-point relaxations for every compiled kernel: fused multiply-add,
-#: reciprocals and approximate functions, but no reassociation and no "no signed zeros",
-#: and NaN and infinity kept (the kernels test for them). With reassociation, a kernel's
-#: rounding depended on what numba had compiled before it in the same process (how it
-#: links the functions a kernel calls): a kernel loaded from numba's cache, one compiled
-#: in the running process and one built ahead of time gave meshes that differed in the
-#: last bits, in 3D sometimes by a flip.
-FAST = {"contract", "arcp", "afn"}
 #: rounding allowed in the angle guard's cosines (cocircular quadrilaterals)
 GUARD_TOL = 1e-12
+
+
+@njit(cache=True, inline="always")
+def corner_cos(points, a, b, c):
+    """Cosine of the triangle (a, b, c)'s angle at a, Euclidean (NaN when degenerate)."""
+    u0 = points[b, 0] - points[a, 0]
+    u1 = points[b, 1] - points[a, 1]
+    v0 = points[c, 0] - points[a, 0]
+    v1 = points[c, 1] - points[a, 1]
+    return (u0 * v0 + u1 * v1) / math.sqrt((u0 * u0 + u1 * u1) * (v0 * v0 + v1 * v1))
 
 
 @njit(cache=True, fastmath=FAST)
@@ -32,23 +34,11 @@ def _corner_cos(points, m00, m01, m11, p, q, r):
     v0 = points[r, 0] - points[p, 0]
     v1 = points[r, 1] - points[p, 1]
     uv = m00 * u0 * v0 + m01 * (u0 * v1 + u1 * v0) + m11 * u1 * v1
-    uu = m00 * u0 * u0 + 2.0 * m01 * u0 * u1 + m11 * u1 * u1
-    vv = m00 * v0 * v0 + 2.0 * m01 * v0 * v1 + m11 * v1 * v1
+    uu = form2(m00, m01, m11, u0, u1)
+    vv = form2(m00, m01, m11, v0, v1)
     if not uu * vv > 0.0:
         return 1.0
     return uv / math.sqrt(uu * vv)
-
-
-@njit(cache=True, fastmath=FAST, inline="always")
-def tri_metric(h, a, b, c):
-    """The metric (m00, m01, m11) of triangle (a, b, c): the one Hessian h (1, 2, 2), or
-    the mean of its vertices' (h of shape (N, 2, 2))."""
-    if h.shape[0] == 1:
-        return h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
-    m00 = (h[a, 0, 0] + h[b, 0, 0] + h[c, 0, 0]) / 3.0
-    m01 = (h[a, 0, 1] + h[b, 0, 1] + h[c, 0, 1]) / 3.0
-    m11 = (h[a, 1, 1] + h[b, 1, 1] + h[c, 1, 1]) / 3.0
-    return m00, m01, m11
 
 
 @njit(cache=True, fastmath=FAST)
@@ -73,9 +63,9 @@ def tri_min_sin(points, h, a, b, c):
     u0, u1 = points[b, 0] - points[a, 0], points[b, 1] - points[a, 1]
     v0, v1 = points[c, 0] - points[a, 0], points[c, 1] - points[a, 1]
     w0, w1 = points[c, 0] - points[b, 0], points[c, 1] - points[b, 1]
-    uu = m00 * u0 * u0 + 2.0 * m01 * u0 * u1 + m11 * u1 * u1
-    vv = m00 * v0 * v0 + 2.0 * m01 * v0 * v1 + m11 * v1 * v1
-    ww = m00 * w0 * w0 + 2.0 * m01 * w0 * w1 + m11 * w1 * w1
+    uu = form2(m00, m01, m11, u0, u1)
+    vv = form2(m00, m01, m11, v0, v1)
+    ww = form2(m00, m01, m11, w0, w1)
     cross = u0 * v1 - u1 * v0
     prod = uu * vv * ww
     if not prod > 0.0:
@@ -100,9 +90,9 @@ def tri_exceeds_at(points, h, a, b, c, i, y0, y1, lim):
     u0, u1 = bx - ax, by - ay
     v0, v1 = cx - ax, cy - ay
     w0, w1 = cx - bx, cy - by
-    uu = m00 * u0 * u0 + 2.0 * m01 * u0 * u1 + m11 * u1 * u1
-    vv = m00 * v0 * v0 + 2.0 * m01 * v0 * v1 + m11 * v1 * v1
-    ww = m00 * w0 * w0 + 2.0 * m01 * w0 * w1 + m11 * w1 * w1
+    uu = form2(m00, m01, m11, u0, u1)
+    vv = form2(m00, m01, m11, v0, v1)
+    ww = form2(m00, m01, m11, w0, w1)
     cross = u0 * v1 - u1 * v0
     shortest = min(uu, min(vv, ww))
     longer = uu * vv * ww / shortest if shortest > 0.0 else 0.0

@@ -50,6 +50,14 @@ from typing import Any
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+#: numba's floating-point relaxations for every compiled kernel: fused multiply-add,
+#: reciprocals and approximate functions, but no reassociation and no "no signed zeros",
+#: and NaN and infinity kept (the kernels test for them). With reassociation, a kernel's
+#: rounding depended on what numba had compiled before it in the same process (how it
+#: links the functions a kernel calls): a kernel loaded from numba's cache, one compiled
+#: in the running process and one built ahead of time gave meshes that differed in the
+#: last bits, in 3D sometimes by a flip.
+FAST = {"contract", "arcp", "afn"}
 #: the package's root: the signature list names source files relative to it
 ROOT = HERE.parent
 #: the exported signatures (written by tools/aot_signatures.py, read by the build)

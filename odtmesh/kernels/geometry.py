@@ -16,6 +16,18 @@ def facet_keys(f: np.ndarray) -> np.ndarray:
     return f.view(np.dtype((np.void, 8 * f.shape[1]))).ravel()
 
 
+def cell_facets(cells: np.ndarray) -> np.ndarray:
+    """The facets ((d+1) M, d) of cells (M, d+1): block k holds each cell's facet opposite
+    its local vertex k, the other vertices in their order."""
+    return np.concatenate([np.delete(cells, k, axis=1) for k in range(cells.shape[1])])
+
+
+def edge_keys(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    """One int64 key per edge (a, b) of a mesh of n vertices, independent of the order of
+    its ends: min * n + max (sortable, unlike ``facet_keys``)."""
+    return np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b)
+
+
 def facet_normals(facet: np.ndarray) -> np.ndarray:
     """Area-weighted normals of facets given as (P, d, d) vertex coordinates.
 
@@ -53,8 +65,13 @@ def cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def triangle_angles(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
     """Interior angles (M, 3) in degrees of triangles; angle k at local vertex k."""
-    x = points[cells]
-    out = np.empty((len(cells), 3))
+    return corner_angles(points[cells])
+
+
+def corner_angles(x: np.ndarray) -> np.ndarray:
+    """Interior angles (M, 3) in degrees of triangles given as vertex coordinates
+    (M, 3, d), d = 2 or 3: angle k at vertex k, arctan2(|u x v|, u . v) of its edges."""
+    out = np.empty((len(x), 3))
     for k in range(3):
         u = x[:, (k + 1) % 3] - x[:, k]
         v = x[:, (k + 2) % 3] - x[:, k]

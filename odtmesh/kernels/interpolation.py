@@ -8,7 +8,7 @@ from itertools import combinations
 
 import numpy as np
 
-from odtmesh.kernels.simplex import lemma1_value, signed_volumes
+from odtmesh.kernels.simplex import edge_sums, lemma1_value, signed_volumes
 
 
 def quadratic_cell_errors(points: np.ndarray, cells: np.ndarray, hessian: np.ndarray) -> np.ndarray:
@@ -20,13 +20,7 @@ def quadratic_cell_errors(points: np.ndarray, cells: np.ndarray, hessian: np.nda
     """
     d = points.shape[1]
     x = points[cells]
-    s = np.zeros(len(cells))
-    for i, j in combinations(range(d + 1), 2):
-        e = x[:, i] - x[:, j]
-        if hessian.ndim == 2:
-            s += np.einsum("pi,ij,pj->p", e, hessian, e)
-        else:
-            s += np.einsum("pi,pij,pj->p", e, hessian, e)
+    s = edge_sums([x[:, i] - x[:, j] for i, j in combinations(range(d + 1), 2)], hessian)
     return lemma1_value(np.abs(signed_volumes(points, cells)), s, d)
 
 
@@ -221,55 +215,3 @@ def quadratic_sup_errors(points: np.ndarray, cells: np.ndarray, h: np.ndarray) -
     interior = s * b1 + t * b2 - 0.5 * (a11 * s * s + 2 * a12 * s * t + a22 * t * t)
     edges = np.stack([q(e1), q(e2), q(x[:, 2] - x[:, 1])], axis=1) / 4
     return np.where(inside, interior, edges.max(axis=1))
-
-
-def triangle_shape(points: np.ndarray, cells: np.ndarray, h: np.ndarray | None = None):
-    """Per triangle: radius ratio 2r/R (1 for equilateral) and the ratio of the longest to
-    the shortest edge measured in the metric h (Euclidean when None)."""
-    x = points[cells]
-    e = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 1], x[:, 0] - x[:, 2]], axis=1)
-    lengths = np.linalg.norm(e, axis=2)
-    area = 0.5 * np.abs(e[:, 0, 0] * e[:, 1, 1] - e[:, 0, 1] * e[:, 1, 0])
-    a, b, c = lengths.T
-    s = (a + b + c) / 2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = area / s
-        big_r = a * b * c / (4 * area)
-        rr = np.where(area > 0, 2 * r / big_r, 0.0)
-        hm = np.eye(points.shape[1]) if h is None else h
-        lm = np.sqrt(np.einsum("mki,ij,mkj->mk", e, hm, e))
-        ratio = lm.max(axis=1) / lm.min(axis=1)
-    return rr, ratio
-
-
-def tetra_shape(points: np.ndarray, cells: np.ndarray, h: np.ndarray | None = None):
-    """Per tetrahedron: radius ratio 3r/R (1 for the regular one) and the ratio of the
-    longest to the shortest edge in the metric h (Euclidean when None)."""
-    x = points[cells]
-    vol = (
-        np.abs(
-            np.einsum("ij,ij->i", x[:, 1] - x[:, 0], np.cross(x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]))
-        )
-        / 6
-    )
-    area = np.zeros(len(cells))
-    for k in range(4):
-        f = np.delete(x, k, axis=1)
-        area += 0.5 * np.linalg.norm(np.cross(f[:, 1] - f[:, 0], f[:, 2] - f[:, 0]), axis=1)
-    # circumradius: |a|^2 (b x c) + |b|^2 (c x a) + |c|^2 (a x b) over 12 V, edges from x0
-    a, b, c = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
-    num = (
-        (a * a).sum(1)[:, None] * np.cross(b, c)
-        + (b * b).sum(1)[:, None] * np.cross(c, a)
-        + (c * c).sum(1)[:, None] * np.cross(a, b)
-    )
-    pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
-    e = np.stack([x[:, j] - x[:, i] for i, j in pairs], axis=1)
-    hm = np.eye(3) if h is None else h
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r_in = 3 * vol / area
-        r_out = np.linalg.norm(num, axis=1) / (12 * vol)
-        rr = np.where(vol > 0, 3 * r_in / r_out, 0.0)
-        lm = np.sqrt(np.einsum("mki,ij,mkj->mk", e, hm, e))
-        ratio = lm.max(axis=1) / lm.min(axis=1)
-    return rr, ratio

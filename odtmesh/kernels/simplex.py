@@ -1,17 +1,25 @@
-"""Simplex geometry, compiled: volumes, their gradients, Lemma 1.
+"""Simplex geometry, compiled: volumes, their gradients, Lemma 1 and its edge sums.
 
-One place for each formula the kernels share: the face normal, the signed volume of a
-tetrahedron (``tet_volume``) and of every cell (``signed_volumes``), the volume of a star
-cell and its gradient in the free vertex (``star_cell``), and Lemma 1 (``lemma1``), the
-exact interpolation error of a quadratic on a simplex, whose Python form
-(``lemma1_value``) numpy callers use on arrays.
+One place for each formula the kernels share: the face normal, the signed area of a
+triangle (``tri_area``), the signed volume of a tetrahedron (``tet_volume``, from the face
+normal; ``volume_of``, by the cofactor expansion ``det3``) and of every cell
+(``signed_volumes``; ``tet_volumes`` on numpy arrays), the volume of a star cell and its
+gradient in the free vertex (``star_cell``); the quadratic forms e^T M e of a symmetric M
+(``form2``, ``form3``), the cell tensor from vertex tensors (``cell_tensor_entry``,
+``tri_metric``), Lemma 1's sum over a cell's edges (``edge_sum``; ``edge_sums`` on
+numpy arrays) and Lemma 1 (``lemma1``), the exact interpolation error of a quadratic on a
+simplex, whose Python form (``lemma1_value``) numpy callers use on arrays.
+
+The two volume formulas and the two forms of an edge sum (term by term, or the compact
+symmetric form) round differently: each kernel keeps the one it was written with, so
+that its results stay the same to the bit.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from odtmesh.kernels.compiled import kernel, njit, prange
+from odtmesh.kernels.compiled import FAST, kernel, njit, prange
 from odtmesh.kernels.topology import _opposite_local, after, after4
 
 #: local vertex 0, as a numpy integer (a plain 0 would compile the callee once more)
@@ -43,6 +51,131 @@ def barycentric(x: np.ndarray, simplices: np.ndarray) -> np.ndarray:
     a = (simplices[:, 1:] - simplices[:, :1]).transpose(0, 2, 1)  # columns x_j - x_0
     rest = np.linalg.solve(a, (x - simplices[:, 0])[..., None])[..., 0]
     return np.c_[1 - rest.sum(axis=1), rest]
+
+
+def tet_volumes(x: np.ndarray) -> np.ndarray:
+    """Signed volumes (M,) of tetrahedra given as vertex coordinates (M, 4, 3):
+    (x1 - x0) . ((x2 - x0) x (x3 - x0)) / 6, on numpy arrays."""
+    a = x[:, 1] - x[:, 0]
+    return np.einsum("ij,ij->i", a, np.cross(x[:, 2] - x[:, 0], x[:, 3] - x[:, 0])) / 6
+
+
+def edge_sums(edges, h: np.ndarray) -> np.ndarray:
+    """Lemma 1's sum over edges on numpy arrays: sum over ``edges`` (each (P, d), one row
+    per cell, in the cells' edge order) of e^T H e, with one H (d, d) or one per row
+    (P, d, d), the terms added in the order of ``edges``."""
+    sub = "pi,ij,pj->p" if h.ndim == 2 else "pi,pij,pj->p"
+    s = 0
+    for e in edges:
+        s = s + np.einsum(sub, e, h, e)
+    return s
+
+
+@njit(cache=True, inline="always")
+def form2(m00, m01, m11, e0, e1):
+    """e^T M e for a symmetric 2 x 2 M, in its compact form."""
+    return m00 * e0 * e0 + 2.0 * m01 * e0 * e1 + m11 * e1 * e1
+
+
+@njit(cache=True, inline="always")
+def form3(m00, m01, m02, m11, m12, m22, e0, e1, e2):
+    """e^T M e for a symmetric 3 x 3 M, in its compact form."""
+    return (m00 * e0 * e0 + m11 * e1 * e1 + m22 * e2 * e2
+            + 2.0 * (m01 * e0 * e1 + m02 * e0 * e2 + m12 * e1 * e2))  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def det3(u0, u1, u2, v0, v1, v2, w0, w1, w2):
+    """det[u, v, w] (rows u, v, w), by the cofactor expansion along u."""
+    return u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)
+
+
+@njit(cache=True, inline="always")
+def det3_sized(u0, u1, u2, v0, v1, v2, w0, w1, w2):
+    """det[u, v, w] as the sum of its six products, and the sum of their sizes (a bound
+    of its rounding, in units of the rounding of one product)."""
+    p = (u0 * v1 * w2, u1 * v2 * w0, u2 * v0 * w1, u2 * v1 * w0, u0 * v2 * w1, u1 * v0 * w2)
+    size = abs(p[0]) + abs(p[1]) + abs(p[2]) + abs(p[3]) + abs(p[4]) + abs(p[5])
+    return p[0] + p[1] + p[2] - p[3] - p[4] - p[5], size
+
+
+@njit(cache=True)
+def tri_area(p, a, b, c):
+    """Signed area of the triangle (a, b, c): (x_b - x_a) x (x_c - x_a) / 2."""
+    return 0.5 * (
+        (p[b, 0] - p[a, 0]) * (p[c, 1] - p[a, 1]) - (p[b, 1] - p[a, 1]) * (p[c, 0] - p[a, 0])
+    )
+
+
+@njit(cache=True)
+def volume_of(points, v):
+    """Signed volume of the simplex with vertex ids v (3 or 4 of them): ``tri_area``, or
+    det[x1 - x0, x2 - x0, x3 - x0] / 6 by ``det3``."""
+    if len(v) == 3:
+        return tri_area(points, v[0], v[1], v[2])
+    a = v[0]
+    u = points[v[1]] - points[a]
+    w = points[v[2]] - points[a]
+    z = points[v[3]] - points[a]
+    return det3(u[0], u[1], u[2], w[0], w[1], w[2], z[0], z[1], z[2]) / 6.0
+
+
+@njit(cache=True, inline="always")
+def cell_tensor_entry(h, vs, r, q):
+    """Entry (r, q) of a cell's tensor from its vertices' tensors h (N, d, d): their
+    mean over the vertex ids ``vs`` (3 or 4), summed in the order of ``vs``."""
+    s = h[vs[0], r, q]
+    for i in range(1, len(vs)):
+        s += h[vs[i], r, q]
+    return 0.25 * s if len(vs) == 4 else s / 3.0
+
+
+@njit(cache=True, fastmath=FAST, inline="always")
+def tri_metric(h, a, b, c):
+    """The metric (m00, m01, m11) of triangle (a, b, c): the one Hessian h (1, 2, 2), or
+    the mean of its vertices' (h of shape (N, 2, 2), ``cell_tensor_entry``)."""
+    if h.shape[0] == 1:
+        return h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
+    vs = (a, b, c)
+    return (
+        cell_tensor_entry(h, vs, 0, 0),
+        cell_tensor_entry(h, vs, 0, 1),
+        cell_tensor_entry(h, vs, 1, 1),
+    )
+
+
+@njit(cache=True, inline="always")
+def tri_lemma1(p, h00, h01, h11, a, b, c):
+    """Lemma 1 of the triangle (a, b, c) for f = x^T H x / 2, H symmetric, with its edge
+    sum in the compact form (``form2``); its signed area, i.e. Q(tau, f, 1) for a
+    counter-clockwise triangle."""
+    s = (form2(h00, h01, h11, p[a, 0] - p[b, 0], p[a, 1] - p[b, 1])
+         + form2(h00, h01, h11, p[b, 0] - p[c, 0], p[b, 1] - p[c, 1])
+         + form2(h00, h01, h11, p[c, 0] - p[a, 0], p[c, 1] - p[a, 1]))  # fmt: skip
+    return lemma1(tri_area(p, a, b, c), s, np.int64(2))
+
+
+@njit(cache=True, inline="always")
+def edge_sum(p, h, hi, vs):
+    """Lemma 1's sum over the edges (i < j, e = x_vs[i] - x_vs[j]) of the simplex with
+    vertex ids ``vs`` (a tuple of d + 1) of e^T H e, term by term (e_r H_rq e_q, r then
+    q), H = h[hi], or for hi < 0 the mean of the vertices' h (``cell_tensor_entry``)."""
+    n = len(vs)
+    s = 0.0
+    for i in range(n):
+        for j in range(i + 1, n):
+            x = vs[i]
+            y = vs[j]
+            for r in range(n - 1):
+                er = p[x, r] - p[y, r]
+                for q in range(n - 1):
+                    eq = p[x, q] - p[y, q]
+                    if hi >= 0:
+                        hq = h[hi, r, q]
+                    else:
+                        hq = cell_tensor_entry(h, vs, r, q)
+                    s += er * hq * eq
+    return s
 
 
 @njit(cache=True)
@@ -158,32 +291,13 @@ def first_fold(points, cells, nbr):
 @njit(cache=True, inline="always")
 def cell_quadratic_error(points, cells, t, h, ht):
     """Lemma 1 (``lemma1``) of cell t for f = x^T H x / 2, H = h[ht]: the sum over its
-    edges e of e^T H e, term by term (e_p H_pq e_q, p then q), times its volume."""
+    edges e of e^T H e (``edge_sum``), times its volume."""
     c = cells.shape[1]
     d = c - 1
-    s = 0.0
-    for a in range(c):
-        for b in range(a + 1, c):
-            va = cells[t, a]
-            vb = cells[t, b]
-            e0 = points[va, 0] - points[vb, 0]
-            e1 = points[va, 1] - points[vb, 1]
-            if d == 2:
-                s += e0 * h[ht, 0, 0] * e0
-                s += e0 * h[ht, 0, 1] * e1
-                s += e1 * h[ht, 1, 0] * e0
-                s += e1 * h[ht, 1, 1] * e1
-            else:
-                e2 = points[va, 2] - points[vb, 2]
-                s += e0 * h[ht, 0, 0] * e0
-                s += e0 * h[ht, 0, 1] * e1
-                s += e0 * h[ht, 0, 2] * e2
-                s += e1 * h[ht, 1, 0] * e0
-                s += e1 * h[ht, 1, 1] * e1
-                s += e1 * h[ht, 1, 2] * e2
-                s += e2 * h[ht, 2, 0] * e0
-                s += e2 * h[ht, 2, 1] * e1
-                s += e2 * h[ht, 2, 2] * e2
+    if d == 2:
+        s = edge_sum(points, h, ht, (cells[t, 0], cells[t, 1], cells[t, 2]))
+    else:
+        s = edge_sum(points, h, ht, (cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3]))
     v0 = cells[t, 0]
     vol, g0, g1, g2 = star_cell(
         points, cells, t, ZERO, points[v0, 0], points[v0, 1], points[v0, 2] if d == 3 else 0.0

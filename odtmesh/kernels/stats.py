@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from odtmesh.kernels.angles import cos_range
+from odtmesh.kernels.angles import corner_cos, cos_range
 from odtmesh.kernels.compiled import kernel, njit, prange
 from odtmesh.kernels.simplex import cell_quadratic_error
 
@@ -36,14 +36,7 @@ def triangle_angle_range(points, cells, small_cos):
         hi = -1.0
         lo = 1.0
         for k in range(3):
-            a = cells[t, k]
-            b = cells[t, (k + 1) % 3]
-            c = cells[t, (k + 2) % 3]
-            u0 = points[b, 0] - points[a, 0]
-            u1 = points[b, 1] - points[a, 1]
-            v0 = points[c, 0] - points[a, 0]
-            v1 = points[c, 1] - points[a, 1]
-            cs = (u0 * v0 + u1 * v1) / math.sqrt((u0 * u0 + u1 * u1) * (v0 * v0 + v1 * v1))
+            cs = corner_cos(points, cells[t, k], cells[t, (k + 1) % 3], cells[t, (k + 2) % 3])
             hi = max(hi, cs)
             lo = min(lo, cs)
         top = max(top, hi)

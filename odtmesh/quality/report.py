@@ -18,9 +18,8 @@ from odtmesh.kernels.interpolation import (
     regular_simplex_constant,
     rule_text,
     sup_errors,
-    tetra_shape,
-    triangle_shape,
 )
+from odtmesh.kernels.shape import tetra_shape, triangle_shape
 from odtmesh.metrics.tensors import Expression, Field, Quadratic
 
 

@@ -21,11 +21,11 @@ import numpy as np
 
 from odtmesh.kernels.angles import GUARD_TOL, tri_min_sin
 from odtmesh.kernels.compiled import kernel, njit, prange
-from odtmesh.kernels.simplex import lemma1
+from odtmesh.kernels.simplex import form2, tri_area, tri_lemma1, tri_metric
 from odtmesh.kernels.topology import NONE, after, grown, grown_vector
 
 #: relative decrease of the pair's error a flip must achieve (cocircular quads never cycle)
-RTOL = 1e-12
+FLIP_RTOL = 1e-12
 #: new triangles must keep at least this fraction of the quadrilateral's area
 MIN_AREA = 1e-10
 
@@ -42,40 +42,17 @@ def push_edge(made, n, a, b):
 
 
 @njit(cache=True)
-def _area(p, a, b, c):
-    return 0.5 * (
-        (p[b, 0] - p[a, 0]) * (p[c, 1] - p[a, 1]) - (p[b, 1] - p[a, 1]) * (p[c, 0] - p[a, 0])
-    )
-
-
-@njit(cache=True)
-def _q(p, h00, h01, h11, a, b):
-    e0 = p[a, 0] - p[b, 0]
-    e1 = p[a, 1] - p[b, 1]
-    return h00 * e0 * e0 + 2.0 * h01 * e0 * e1 + h11 * e1 * e1
-
-
-@njit(cache=True)
-def _lemma1(p, h00, h01, h11, a, b, c):
-    """Q(tau, f, 1) for f = x^T H x / 2 (Lemma 1), for a counter-clockwise triangle."""
-    s = _q(p, h00, h01, h11, a, b) + _q(p, h00, h01, h11, b, c) + _q(p, h00, h01, h11, c, a)
-    return lemma1(_area(p, a, b, c), s, np.int64(2))
-
-
-@njit(cache=True)
 def _lemma1_own(p, h, a, b, c):
     """Lemma 1 in the triangle's own metric, the mean of its vertices' Hessians."""
-    h00 = (h[a, 0, 0] + h[b, 0, 0] + h[c, 0, 0]) / 3.0
-    h01 = (h[a, 0, 1] + h[b, 0, 1] + h[c, 0, 1]) / 3.0
-    h11 = (h[a, 1, 1] + h[b, 1, 1] + h[c, 1, 1]) / 3.0
-    return _lemma1(p, h00, h01, h11, a, b, c)
+    h00, h01, h11 = tri_metric(h, a, b, c)
+    return tri_lemma1(p, h00, h01, h11, a, b, c)
 
 
 @njit(cache=True)
 def _nodal(p, fv, fmin, a, b, c):
     """Theorem 2's part of the error that depends on the triangulation of a fixed
     quadrilateral: |tau| / 3 * sum f(x_k) (f shifted by a constant, which cancels)."""
-    return _area(p, a, b, c) * (fv[a] + fv[b] + fv[c] - 3.0 * fmin) / 3.0
+    return tri_area(p, a, b, c) * (fv[a] + fv[b] + fv[c] - 3.0 * fmin) / 3.0
 
 
 @njit(cache=True, inline="always")
@@ -105,10 +82,10 @@ def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     for a field every flip lowers it and the pass ends.
     """
     u, j, c, a, b, d = _quad(cells, nbr, t, k)
-    old_area = _area(points, c, a, b) + _area(points, d, b, a)
+    old_area = tri_area(points, c, a, b) + tri_area(points, d, b, a)
     if (
-        _area(points, c, a, d) <= MIN_AREA * old_area
-        or _area(points, d, b, c) <= MIN_AREA * old_area
+        tri_area(points, c, a, d) <= MIN_AREA * old_area
+        or tri_area(points, d, b, c) <= MIN_AREA * old_area
     ):
         return 0.0, u, j, d
     if fv.shape[0] > 0 and convex[a] and convex[b] and convex[c] and convex[d]:
@@ -117,12 +94,16 @@ def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
         new = _nodal(points, fv, fmin, c, a, d) + _nodal(points, fv, fmin, d, b, c)
     elif h.shape[0] == 1:
         h00, h01, h11 = h[0, 0, 0], h[0, 0, 1], h[0, 1, 1]
-        old = _lemma1(points, h00, h01, h11, c, a, b) + _lemma1(points, h00, h01, h11, d, b, a)
-        new = _lemma1(points, h00, h01, h11, c, a, d) + _lemma1(points, h00, h01, h11, d, b, c)
+        old = tri_lemma1(points, h00, h01, h11, c, a, b) + tri_lemma1(
+            points, h00, h01, h11, d, b, a
+        )
+        new = tri_lemma1(points, h00, h01, h11, c, a, d) + tri_lemma1(
+            points, h00, h01, h11, d, b, c
+        )
     else:
         old = _lemma1_own(points, h, c, a, b) + _lemma1_own(points, h, d, b, a)
         new = _lemma1_own(points, h, c, a, d) + _lemma1_own(points, h, d, b, c)
-    if not old - new > RTOL * abs(old):
+    if not old - new > FLIP_RTOL * abs(old):
         return 0.0, u, j, d
     if floor_cos < 1.0:
         # in sines, which (unlike cosines) tell apart the tiny angles of slivers
@@ -153,9 +134,9 @@ def _clearly_kept(points, cells, nbr, h00, h01, h11, t, k):
     c0, c1 = points[c, 0] - x0, points[c, 1] - x1
     a0, a1 = points[a, 0] - x0, points[a, 1] - x1
     b0, b1 = points[b, 0] - x0, points[b, 1] - x1
-    qc = h00 * c0 * c0 + 2.0 * h01 * c0 * c1 + h11 * c1 * c1
-    qa = h00 * a0 * a0 + 2.0 * h01 * a0 * a1 + h11 * a1 * a1
-    qb = h00 * b0 * b0 + 2.0 * h01 * b0 * b1 + h11 * b1 * b1
+    qc = form2(h00, h01, h11, c0, c1)
+    qa = form2(h00, h01, h11, a0, a1)
+    qb = form2(h00, h01, h11, b0, b1)
     xab = a0 * b1 - a1 * b0
     xcb = c0 * b1 - c1 * b0
     xca = c0 * a1 - c1 * a0

@@ -35,13 +35,21 @@ import numpy as np
 
 from odtmesh.kernels.angles import FAST, max_cos
 from odtmesh.kernels.compiled import kernel, njit, prange
-from odtmesh.kernels.simplex import lemma1, tet_volume
-from odtmesh.kernels.topology import NONE, after4, grown, grown_vector
-from odtmesh.remesh.flips import push_edge
-from odtmesh.remesh.refine import tet_mean_ratio
+from odtmesh.kernels.shape import tet_mean_ratio
+from odtmesh.kernels.simplex import det3, det3_sized, edge_sum, form3, lemma1, tet_volume
+from odtmesh.kernels.topology import NONE, after4, grown_vector
+from odtmesh.remesh.flips import FLIP_RTOL, push_edge
+from odtmesh.remesh.slots import (
+    fill_holes,
+    holds,
+    link,
+    local_index,
+    outer_faces,
+    set_positive,
+    slots,
+    take_slot,
+)
 
-#: relative decrease of the region's error a flip must achieve
-RTOL = 1e-12
 #: each new tetrahedron must keep at least this fraction of the region's volume
 MIN_VOLUME = 1e-9
 # The constants that the kernels pass on are numpy integers (``topology.NONE``): numba
@@ -68,35 +76,11 @@ _NO_SHAPE = np.zeros((0, 3, 3))
 def _bad(points, g, a, b, c, d):
     """How bad the tetrahedron's shape is, the measure of the guard and of the DIHEDRAL
     criterion: with no tensors g (0, 3, 3), the cosine of its smallest dihedral angle;
-    else one minus its mean ratio in the metric g (``refine.tet_mean_ratio``). 1 when
+    else one minus its mean ratio in the metric g (``shape.tet_mean_ratio``). 1 when
     flat, smaller is better."""
     if g.shape[0] == 0:
         return max_cos(points, a, b, c, d)
     return 1.0 - tet_mean_ratio(points, g, (a, b, c, d))
-
-
-@njit(cache=True)
-def _edges_h(p, h, hi, a, b, c, d):
-    """sum over the six edges of e^T H e, H = h[hi] or the mean of the vertices' h."""
-    s = 0.0
-    vs = (a, b, c, d)
-    for i in range(4):
-        for j in range(i + 1, 4):
-            x = vs[i]
-            y = vs[j]
-            e0 = p[x, 0] - p[y, 0]
-            e1 = p[x, 1] - p[y, 1]
-            e2 = p[x, 2] - p[y, 2]
-            for r in range(3):
-                er = e0 if r == 0 else (e1 if r == 1 else e2)
-                for q in range(3):
-                    eq = e0 if q == 0 else (e1 if q == 1 else e2)
-                    if hi >= 0:
-                        hq = h[hi, r, q]
-                    else:
-                        hq = 0.25 * (h[a, r, q] + h[b, r, q] + h[c, r, q] + h[d, r, q])
-                    s += er * hq * eq
-    return s
 
 
 @njit(cache=True)
@@ -119,7 +103,7 @@ def tet_error(p, h, fv, mode, shift, a, b, c, d):
         o = np.int64(shift)
         return v * (_fc(p, h, o, a) + _fc(p, h, o, b) + _fc(p, h, o, c) + _fc(p, h, o, d)) / 4.0
     hi = np.int64(0) if mode == ONE_HESSIAN else NONE
-    return lemma1(v, _edges_h(p, h, hi, a, b, c, d), np.int64(3))
+    return lemma1(v, edge_sum(p, h, hi, (a, b, c, d)), np.int64(3))
 
 
 @njit(cache=True)
@@ -137,25 +121,8 @@ def _fc(p, h, o, v):
     e0 = p[v, 0] - p[o, 0]
     e1 = p[v, 1] - p[o, 1]
     e2 = p[v, 2] - p[o, 2]
-    return 0.5 * (
-        h[0, 0, 0] * e0 * e0
-        + h[0, 1, 1] * e1 * e1
-        + h[0, 2, 2] * e2 * e2
-        + 2.0 * (h[0, 0, 1] * e0 * e1 + h[0, 0, 2] * e0 * e2 + h[0, 1, 2] * e1 * e2)
-    )
-
-
-@njit(cache=True)
-def _in(cells, t, v):
-    return cells[t, 0] == v or cells[t, 1] == v or cells[t, 2] == v or cells[t, 3] == v
-
-
-@njit(cache=True)
-def _local(cells, t, v):
-    for q in range(4):
-        if cells[t, q] == v:
-            return q
-    return NONE
+    return 0.5 * form3(h[0, 0, 0], h[0, 0, 1], h[0, 0, 2], h[0, 1, 1], h[0, 1, 2], h[0, 2, 2],
+                       e0, e1, e2)  # fmt: skip
 
 
 @njit(cache=True)
@@ -222,7 +189,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k):
                 + tet_error(points, h, fv, m, 0.0, b, c, e, d)
                 + tet_error(points, h, fv, m, 0.0, c, a, e, d)
             )
-        if crit == ERROR and not old - new > RTOL * abs(old):
+        if crit == ERROR and not old - new > FLIP_RTOL * abs(old):
             return none
         nc = max(
             max(_bad(points, g, a, b, e, d), _bad(points, g, b, c, e, d)),
@@ -245,11 +212,11 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k):
         p, q, r = b, c, a
     else:
         p, q, r = c, a, b
-    kt = _local(cells, t, r)
+    kt = local_index(cells, t, r)
     w = nbr[t, kt]
     if w < 0 or cons[t, kt]:
         return none
-    if not _in(cells, w, e):
+    if not holds(cells, w, e):
         nd = tet_volume(points, p, q, e, d)
         if abs(nd) <= thr:  # p, q, d, e coplanar: the edge pq may have degree four
             return _evaluate44(
@@ -257,7 +224,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k):
                 d, e, vt, vu,
             )  # fmt: skip
         return none
-    ku = _local(cells, u, r)
+    ku = local_index(cells, u, r)
     if nbr[u, ku] != w or cons[u, ku]:
         return none
     v1 = tet_volume(points, r, d, e, p)
@@ -291,7 +258,7 @@ def evaluate(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k):
         new = tet_error(points, h, fv, m, 0.0, n_p[0], n_p[1], n_p[2], n_p[3]) + tet_error(
             points, h, fv, m, 0.0, n_q[0], n_q[1], n_q[2], n_q[3]
         )
-    if crit == ERROR and not old - new > RTOL * abs(old):
+    if crit == ERROR and not old - new > FLIP_RTOL * abs(old):
         return none
     nc = max(
         _bad(points, g, n_p[0], n_p[1], n_p[2], n_p[3]),
@@ -314,7 +281,7 @@ def _evaluate44(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, 
     p, q, d, e coplanar, become the four around de: (d, e, p, r), (d, e, r, q), (d, e, q, f),
     (d, e, f, p). This is the flip a 2-3 needs when de passes through the edge pq."""
     none = (NO_FLIP, 0.0, 0.0, NONE, NONE, NONE, NONE, NONE, NONE, NONE, NONE, NONE)
-    ku = _local(cells, u, r)
+    ku = local_index(cells, u, r)
     w2 = nbr[u, ku]
     if w2 < 0 or cons[u, ku] or w2 == w1:
         return none
@@ -323,9 +290,9 @@ def _evaluate44(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, 
         v = cells[w1, j]
         if v != p and v != q and v != d:
             f = v
-    if f < 0 or not _in(cells, w2, f):
+    if f < 0 or not holds(cells, w2, f):
         return none
-    kd = _local(cells, w1, d)
+    kd = local_index(cells, w1, d)
     if nbr[w1, kd] != w2 or cons[w1, kd]:
         return none
     v1 = abs(tet_volume(points, p, q, d, f))
@@ -374,7 +341,7 @@ def _evaluate44(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, 
             + tet_error(points, h, fv, m, 0.0, d, e, q, f)
             + tet_error(points, h, fv, m, 0.0, d, e, f, p)
         )
-    if crit == ERROR and not old - new > RTOL * abs(old):
+    if crit == ERROR and not old - new > FLIP_RTOL * abs(old):
         return none
     nc = max(
         max(_bad(points, g, d, e, p, r), _bad(points, g, d, e, r, q)),
@@ -395,7 +362,7 @@ def _decide(crit, old, new, oc, nc, floor_cos, kind, u, w, a, b, c, d, e, w2, f)
     """(kind, gain, error increase, u, w, a, b, c, d, e, w2, f) if the flip is wanted,
     else kind NO_FLIP."""
     if crit == ERROR:
-        ok = old - new > RTOL * abs(old) and nc <= max(floor_cos, oc)
+        ok = old - new > FLIP_RTOL * abs(old) and nc <= max(floor_cos, oc)
         gain = old - new
     else:
         ok = oc - nc > ANGLE_RTOL * (1.0 - oc + 1e-300)
@@ -418,20 +385,9 @@ def _quick(h, fv, crit):
     if crit != ERROR or fv.shape[0] > 0 or h.shape[0] != 1:
         return False
     m2 = h[0, 0, 0] * h[0, 1, 1] - h[0, 0, 1] * h[0, 1, 0]
-    m3 = (
-        h[0, 0, 0] * (h[0, 1, 1] * h[0, 2, 2] - h[0, 1, 2] * h[0, 2, 1])
-        - h[0, 0, 1] * (h[0, 1, 0] * h[0, 2, 2] - h[0, 1, 2] * h[0, 2, 0])
-        + h[0, 0, 2] * (h[0, 1, 0] * h[0, 2, 1] - h[0, 1, 1] * h[0, 2, 0])
-    )
+    m3 = det3(h[0, 0, 0], h[0, 0, 1], h[0, 0, 2], h[0, 1, 0], h[0, 1, 1], h[0, 1, 2],
+              h[0, 2, 0], h[0, 2, 1], h[0, 2, 2])  # fmt: skip
     return h[0, 0, 0] > 0.0 and m2 > 0.0 and m3 > 0.0
-
-
-@njit(cache=True, inline="always")
-def _det3(u0, u1, u2, v0, v1, v2, w0, w1, w2):
-    """det[u, v, w] and the sum of its six terms' sizes."""
-    p = (u0 * v1 * w2, u1 * v2 * w0, u2 * v0 * w1, u2 * v1 * w0, u0 * v2 * w1, u1 * v0 * w2)
-    size = abs(p[0]) + abs(p[1]) + abs(p[2]) + abs(p[3]) + abs(p[4]) + abs(p[5])
-    return p[0] + p[1] + p[2] - p[3] - p[4] - p[5], size
 
 
 @njit(cache=True, inline="always")
@@ -440,12 +396,7 @@ def _lifted(points, h, v, x0, x1, x2):
     y0 = points[v, 0] - x0
     y1 = points[v, 1] - x1
     y2 = points[v, 2] - x2
-    q = (
-        h[0, 0, 0] * y0 * y0
-        + h[0, 1, 1] * y1 * y1
-        + h[0, 2, 2] * y2 * y2
-        + 2.0 * (h[0, 0, 1] * y0 * y1 + h[0, 0, 2] * y0 * y2 + h[0, 1, 2] * y1 * y2)
-    )
+    q = form3(h[0, 0, 0], h[0, 0, 1], h[0, 0, 2], h[0, 1, 1], h[0, 1, 2], h[0, 2, 2], y0, y1, y2)
     return y0, y1, y2, q
 
 
@@ -480,10 +431,10 @@ def _clearly_kept(points, cells, nbr, h, t, k):
     c0, c1, c2, qc = _lifted(points, h, cells[t, 2], x0, x1, x2)
     d0, d1, d2, qd = _lifted(points, h, cells[t, 3], x0, x1, x2)
     # the expansion along the last column: minor i leaves out row i
-    ma, sa = _det3(b0, b1, b2, c0, c1, c2, d0, d1, d2)
-    mb, sb = _det3(a0, a1, a2, c0, c1, c2, d0, d1, d2)
-    mc, sc = _det3(a0, a1, a2, b0, b1, b2, d0, d1, d2)
-    md, sd = _det3(a0, a1, a2, b0, b1, b2, c0, c1, c2)
+    ma, sa = det3_sized(b0, b1, b2, c0, c1, c2, d0, d1, d2)
+    mb, sb = det3_sized(a0, a1, a2, c0, c1, c2, d0, d1, d2)
+    mc, sc = det3_sized(a0, a1, a2, b0, b1, b2, d0, d1, d2)
+    md, sd = det3_sized(a0, a1, a2, b0, b1, b2, c0, c1, c2)
     dsum = -qa * ma + qb * mb - qc * mc + qd * md
     dsize = qa * sa + qb * sb + qc * sc + qd * sd
     wsum = -ma + mb - mc + md
@@ -514,73 +465,6 @@ def _candidates(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, sta
                 r = evaluate(points, cells, nbr, cons, h, fv, convex, g, crit, floor_cos, t, k)
                 flag[j, k] = r[0] > 0
     return flag
-
-
-@njit(cache=True)
-def _link(cells, nbr, cons, new, nn, ov, on, oc, no, old, nold):
-    """Neighbours of the new cells ``new[:nn]``: across the region's outer faces (vertex
-    triples ``ov[:no]`` with outer neighbour ``on`` and constraint ``oc``), else each
-    other; the outer neighbours point back to them."""
-    for i in range(nn):
-        s = new[i]
-        for j in range(4):
-            x = cells[s, after4(j, 1)]
-            y = cells[s, after4(j, 2)]
-            z = cells[s, after4(j, 3)]
-            found = False
-            for f in range(no):
-                hit = 0
-                for g in range(3):
-                    v = ov[f, g]
-                    if v == x or v == y or v == z:
-                        hit += 1
-                if hit == 3:
-                    n = on[f]
-                    nbr[s, j] = n
-                    cons[s, j] = oc[f]
-                    if n >= 0:
-                        for q in range(4):
-                            w = cells[n, q]
-                            if w != x and w != y and w != z:
-                                nbr[n, q] = s
-                    found = True
-                    break
-            if found:
-                continue
-            for i2 in range(nn):
-                s2 = new[i2]
-                if s2 != s and _in(cells, s2, x) and _in(cells, s2, y) and _in(cells, s2, z):
-                    nbr[s, j] = s2
-                    cons[s, j] = False
-                    found = True
-                    break
-            if not found:
-                nbr[s, j] = -1
-                cons[s, j] = True
-    return nold
-
-
-@njit(cache=True)
-def _outer(cells, nbr, cons, old, nold, ov, on, oc):
-    """The faces of the region's cells ``old[:nold]`` that are not shared among them."""
-    no = 0
-    for i in range(nold):
-        t = old[i]
-        for k in range(4):
-            n = nbr[t, k]
-            inner = False
-            for i2 in range(nold):
-                if n == old[i2]:
-                    inner = True
-            if inner:
-                continue
-            ov[no, 0] = cells[t, after4(k, 1)]
-            ov[no, 1] = cells[t, after4(k, 2)]
-            ov[no, 2] = cells[t, after4(k, 3)]
-            on[no] = n
-            oc[no] = cons[t, k]
-            no += 1
-    return no
 
 
 def flip(points, mesh, m, f, crit, floor_cos, budget, start, max_flips, shape=None):
@@ -665,7 +549,7 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
             derr_total += derr
         if kind == FLIP23:
             old[0], old[1] = t, u
-            no = _outer(cells, nbr, cons, old, COUNT[2], ov, on, oc)
+            no = outer_faces(cells, nbr, cons, old, COUNT[2], ov, on, oc)
             s, nfree, used, cells, nbr, cons, origin, alive, free = take_slot(
                 cells, nbr, cons, origin, alive, free, nfree, used
             )
@@ -675,13 +559,13 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
             origin[s] = origin[t]
             alive[s] = True
             new[0], new[1], new[2] = t, u, s
-            _link(cells, nbr, cons, new, COUNT[3], ov, on, oc, no, old, COUNT[2])
+            link(cells, nbr, cons, new, COUNT[3], ov, on, oc, no, old, COUNT[2])
             nn = 3
             made, nmade = push_edge(made, nmade, d, e)
         elif kind == FLIP32:
             # a, b: the removed edge; c, d, e: the ring
             old[0], old[1], old[2] = t, u, w
-            no = _outer(cells, nbr, cons, old, COUNT[3], ov, on, oc)
+            no = outer_faces(cells, nbr, cons, old, COUNT[3], ov, on, oc)
             if tet_volume(points, c, d, e, a) > 0.0:
                 cells[t, 0], cells[t, 1], cells[t, 2], cells[t, 3] = c, d, e, a
                 cells[u, 0], cells[u, 1], cells[u, 2], cells[u, 3] = c, e, d, b
@@ -692,18 +576,18 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
             free[nfree] = w
             nfree += 1
             new[0], new[1] = t, u
-            _link(cells, nbr, cons, new, COUNT[2], ov, on, oc, no, old, COUNT[3])
+            link(cells, nbr, cons, new, COUNT[2], ov, on, oc, no, old, COUNT[3])
             nn = 2
         else:
             # 4-4: the edge ab (ring c, d, f, e) becomes de
             old[0], old[1], old[2], old[3] = t, u, w, w2
-            no = _outer(cells, nbr, cons, old, COUNT[4], ov, on, oc)
-            _set_positive(points, cells, t, d, e, a, c)
-            _set_positive(points, cells, u, d, e, c, b)
-            _set_positive(points, cells, w, d, e, b, f4)
-            _set_positive(points, cells, w2, d, e, f4, a)
+            no = outer_faces(cells, nbr, cons, old, COUNT[4], ov, on, oc)
+            set_positive(points, cells, t, d, e, a, c)
+            set_positive(points, cells, u, d, e, c, b)
+            set_positive(points, cells, w, d, e, b, f4)
+            set_positive(points, cells, w2, d, e, f4, a)
             new[0], new[1], new[2], new[3] = t, u, w, w2
-            _link(cells, nbr, cons, new, COUNT[4], ov, on, oc, no, old, COUNT[4])
+            link(cells, nbr, cons, new, COUNT[4], ov, on, oc, no, old, COUNT[4])
             nn = 4
             made, nmade = push_edge(made, nmade, d, e)
         nflips += 1
@@ -725,74 +609,3 @@ def _flip(points, mesh, m, f, g, crit, floor_cos, budget, start, max_flips, flag
                     top += 1
     m_new = fill_holes(cells, nbr, cons, origin, alive, free, nfree, used)
     return (cells, nbr, cons, origin), m_new, nflips, made[:nmade], derr_total
-
-
-@njit(cache=True)
-def slots(cap, m):
-    """The slot state of an operation that adds and removes cells (``take_slot``,
-    ``fill_holes``): which of ``cap`` rows hold a cell (the first m), and room for the
-    rows it frees."""
-    alive = np.zeros(cap, dtype=np.bool_)
-    alive[:m] = True
-    return alive, np.empty(cap, dtype=np.int64)
-
-
-@njit(cache=True)
-def take_slot(cells, nbr, cons, origin, alive, free, nfree, used):
-    """A row for a new cell: the last freed slot, else the next unused row (the arrays
-    grown when full). Returns (row, nfree, used, cells, nbr, cons, origin, alive, free)."""
-    if nfree > 0:
-        nfree -= 1
-        return free[nfree], nfree, used, cells, nbr, cons, origin, alive, free
-    if used == cells.shape[0]:
-        cells, nbr, cons, origin, alive, free = _grow(cells, nbr, cons, origin, alive, free)
-    return used, nfree, used + 1, cells, nbr, cons, origin, alive, free
-
-
-@njit(cache=True)
-def fill_holes(cells, nbr, cons, origin, alive, free, nfree, used):
-    """Fill the slots ``free[:nfree]`` that operations emptied (rows below ``used``)
-    with the last live cells, their neighbours pointing to the new rows. Returns the
-    number of cells, now rows 0 .. used - nfree - 1."""
-    holes = np.sort(free[:nfree])
-    last = used - 1
-    for hole in holes:
-        while last > hole and not alive[last]:
-            last -= 1
-        if last <= hole:
-            break
-        for j in range(4):
-            cells[hole, j] = cells[last, j]
-            nbr[hole, j] = nbr[last, j]
-            cons[hole, j] = cons[last, j]
-            n = nbr[last, j]
-            if n >= 0:
-                for q in range(4):
-                    if nbr[n, q] == last:
-                        nbr[n, q] = hole
-        origin[hole] = origin[last]
-        alive[hole] = True
-        alive[last] = False
-        last -= 1
-    return used - nfree
-
-
-@njit(cache=True)
-def _set_positive(points, cells, s, a, b, c, d):
-    """Cell s := (a, b, c, d), or (b, a, c, d) if that is the positive orientation."""
-    if tet_volume(points, a, b, c, d) < 0.0:
-        a, b = b, a
-    cells[s, 0], cells[s, 1], cells[s, 2], cells[s, 3] = a, b, c, d
-
-
-@njit(cache=True)
-def _grow(cells, nbr, cons, origin, alive, free):
-    n2 = 2 * cells.shape[0]
-    return (
-        grown(cells, n2, NONE),
-        grown(nbr, n2, NONE),
-        grown(cons, n2, True),
-        grown_vector(origin, n2, NONE),
-        grown_vector(alive, n2, False),
-        grown_vector(free, n2, NONE),
-    )

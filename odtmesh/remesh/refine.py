@@ -32,93 +32,8 @@ import numpy as np
 
 from odtmesh.kernels.angles import tri_min_sin
 from odtmesh.kernels.compiled import njit
-
-
-@njit(cache=True)
-def _volume(points, v):
-    """Signed volume of the simplex with vertex ids v (3 or 4 of them)."""
-    if len(v) == 3:
-        a, b, c = v[0], v[1], v[2]
-        return 0.5 * (
-            (points[b, 0] - points[a, 0]) * (points[c, 1] - points[a, 1])
-            - (points[b, 1] - points[a, 1]) * (points[c, 0] - points[a, 0])
-        )
-    a = v[0]
-    u = points[v[1]] - points[a]
-    w = points[v[2]] - points[a]
-    z = points[v[3]] - points[a]
-    return (
-        u[0] * (w[1] * z[2] - w[2] * z[1])
-        - u[1] * (w[0] * z[2] - w[2] * z[0])
-        + u[2] * (w[0] * z[1] - w[1] * z[0])
-    ) / 6.0
-
-
-@njit(cache=True)
-def metric_length(points, mets, a, b):
-    """Length of edge ab in the metric: sqrt(e^T M e), M the mean of its ends' tensors
-    (``mets`` (N, d, d), or (1, d, d) for one tensor everywhere)."""
-    d = points.shape[1]
-    s = 0.0
-    one = mets.shape[0] == 1
-    for i in range(d):
-        ei = points[b, i] - points[a, i]
-        for j in range(d):
-            ej = points[b, j] - points[a, j]
-            if one:
-                m = mets[0, i, j]
-            else:
-                m = 0.5 * (mets[a, i, j] + mets[b, i, j])
-            s += ei * m * ej
-    return np.sqrt(max(s, 0.0))
-
-
-@njit(cache=True)
-def _sq(points, a, b, m00, m01, m02, m11, m12, m22):
-    """Squared length of edge ab in the metric m (3D)."""
-    x = points[b, 0] - points[a, 0]
-    y = points[b, 1] - points[a, 1]
-    z = points[b, 2] - points[a, 2]
-    return (m00 * x * x + m11 * y * y + m22 * z * z
-            + 2.0 * (m01 * x * y + m02 * x * z + m12 * y * z))  # fmt: skip
-
-
-@njit(cache=True)
-def tet_mean_ratio(points, mets, v):
-    """Mean ratio of the tetrahedron with vertex ids v in the metric M, the mean of its
-    vertices' tensors (``mets`` (N, 3, 3), or (1, 3, 3) for one): 12 (3 |T|_M)^(2/3)
-    over the sum of its six squared edge lengths in M, |T|_M = |T| sqrt(det M). 1 for
-    the regular tetrahedron (in M), 0 for a flat one; invariant under scaling M."""
-    w = 1.0 if mets.shape[0] == 1 else 0.25
-    k = 1 if mets.shape[0] == 1 else 4
-    m00 = m01 = m02 = m11 = m12 = m22 = 0.0
-    for i in range(k):
-        r = 0 if k == 1 else v[i]
-        m00 += w * mets[r, 0, 0]
-        m01 += w * mets[r, 0, 1]
-        m02 += w * mets[r, 0, 2]
-        m11 += w * mets[r, 1, 1]
-        m12 += w * mets[r, 1, 2]
-        m22 += w * mets[r, 2, 2]
-    s = 0.0
-    for i in range(4):
-        for j in range(i + 1, 4):
-            s += _sq(points, v[i], v[j], m00, m01, m02, m11, m12, m22)
-    det = (m00 * (m11 * m22 - m12 * m12) - m01 * (m01 * m22 - m12 * m02)
-           + m02 * (m01 * m12 - m11 * m02))  # fmt: skip
-    vol = abs(_volume(points, v)) * np.sqrt(max(det, 0.0))
-    if not s > 0.0:
-        return 0.0
-    return 12.0 * (3.0 * vol) ** (2.0 / 3.0) / s
-
-
-@njit(cache=True)
-def mean_ratios(points, mets, cells):
-    """``tet_mean_ratio`` of every tetrahedron (M, 4)."""
-    out = np.empty(len(cells))
-    for t in range(len(cells)):
-        out[t] = tet_mean_ratio(points, mets, cells[t])
-    return out
+from odtmesh.kernels.shape import metric_length, tet_mean_ratio
+from odtmesh.kernels.simplex import volume_of
 
 
 @njit(cache=True)
@@ -128,15 +43,6 @@ def _shape(points, mets, v):
     if len(v) == 3:
         return tri_min_sin(points, mets, v[0], v[1], v[2])
     return tet_mean_ratio(points, mets, v)
-
-
-@njit(cache=True)
-def edge_lengths(points, mets, edges):
-    """``metric_length`` of every edge (E, 2)."""
-    out = np.empty(len(edges))
-    for e in range(len(edges)):
-        out[e] = metric_length(points, mets, edges[e, 0], edges[e, 1])
-    return out
 
 
 @njit(cache=True)
@@ -245,7 +151,7 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
         shared = False
         for e in range(s0, s1):
             t = inc_t[e]
-            total += _volume(points, cells[t])
+            total += volume_of(points, cells[t])
             for j in range(c):
                 if cells[t, j] == a:
                     shared = True
@@ -270,7 +176,7 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
                     trial[j] = a
             if holds_a:
                 continue
-            if _volume(points, trial) <= floor:
+            if volume_of(points, trial) <= floor:
                 ok = False
                 break
             if floor_shape > 0.0 and _shape(points, mets, trial) < worst:

@@ -12,7 +12,7 @@ flips that improves at every step may reach.
 A replacement is valid when a and b lie on opposite sides of every triangle, each new
 tetrahedron keeps at least MIN_VOLUME of the shell's volume and the new volumes add up
 to the shell's (then the new cells tile the same region). The quality is the mean
-ratio in metric tensors (``refine.tet_mean_ratio``). Edges on a constrained face (the
+ratio in metric tensors (``shape.tet_mean_ratio``). Edges on a constrained face (the
 boundary, a material interface) are never removed: the shell's faces through ab must
 all be interior and unconstrained, so every new cell keeps the label of the shell.
 """
@@ -22,25 +22,25 @@ from __future__ import annotations
 import numpy as np
 
 from odtmesh.kernels.compiled import njit
+from odtmesh.kernels.shape import tet_mean_ratio
 from odtmesh.kernels.simplex import tet_volume
 from odtmesh.kernels.topology import NONE
 from odtmesh.remesh.flips import push_edge
-from odtmesh.remesh.flips3d import (
-    MIN_VOLUME,
-    _link,
-    _local,
-    _outer,
-    _set_positive,
+from odtmesh.remesh.flips3d import MIN_VOLUME
+from odtmesh.remesh.slots import (
     fill_holes,
+    link,
+    local_index,
+    outer_faces,
+    set_positive,
     slots,
     take_slot,
 )
-from odtmesh.remesh.refine import tet_mean_ratio
 
 #: the largest shell removed (2(n - 2) new cells, n fans tried)
 MAX_RING = 7
 #: relative growth of the worst mean ratio a removal must achieve
-RTOL = 1e-9
+REMOVAL_RTOL = 1e-9
 #: the new volumes must add up to the shell's within this fraction of it
 VOLUME_RTOL = 1e-9
 
@@ -68,7 +68,7 @@ def _shell(cells, nbr, cons, t, a, b, ring, shell):
     prev = c
     last = d
     while True:
-        k = _local(cells, cur, prev)  # across the face (a, b, last)
+        k = local_index(cells, cur, prev)  # across the face (a, b, last)
         nxt = nbr[cur, k]
         if nxt < 0 or cons[cur, k]:
             return 0
@@ -119,7 +119,7 @@ def _best_fan(points, mets, a, b, ring, n, vol, worst, quad):
             if q_min <= best:
                 ok = False
                 break
-        if ok and abs(total - vol) <= VOLUME_RTOL * vol and q_min - best > RTOL * best:
+        if ok and abs(total - vol) <= VOLUME_RTOL * vol and q_min - best > REMOVAL_RTOL * best:
             best = q_min
             best_k = k
     return best_k
@@ -149,7 +149,7 @@ def remove_edges(points, mesh, m, mets, cand):
     done = 0
     for r in range(cand.shape[0]):
         t, a, b = cand[r, 0], cand[r, 1], cand[r, 2]
-        if not alive[t] or _local(cells, t, a) == NONE or _local(cells, t, b) == NONE:
+        if not alive[t] or local_index(cells, t, a) == NONE or local_index(cells, t, b) == NONE:
             continue
         n = _shell(cells, nbr, cons, t, a, b, ring, shell)
         if n < 3:
@@ -163,7 +163,7 @@ def remove_edges(points, mesh, m, mets, cand):
         k = _best_fan(points, mets, a, b, ring, n, vol, worst, quad)
         if k == NONE:
             continue
-        no = _outer(cells, nbr, cons, shell, n, ov, on, oc)
+        no = outer_faces(cells, nbr, cons, shell, n, ov, on, oc)
         nn = 0
         rk = ring[k]
         for i in range(n):
@@ -178,14 +178,14 @@ def remove_edges(points, mesh, m, mets, cand):
                     )
                     origin[s] = origin[shell[0]]
                     alive[s] = True
-                _set_positive(points, cells, s, rk, ring[i], ring[(i + 1) % n], apex)
+                set_positive(points, cells, s, rk, ring[i], ring[(i + 1) % n], apex)
                 new[nn] = s
                 nn += 1
         for i in range(nn, n):  # n = 3: one slot fewer
             alive[shell[i]] = False
             free[nfree] = shell[i]
             nfree += 1
-        _link(cells, nbr, cons, new, nn, ov, on, oc, no, shell, n)
+        link(cells, nbr, cons, new, nn, ov, on, oc, no, shell, n)
         for j in range(n):
             if j != k and (j + 1) % n != k and (k + 1) % n != j:
                 made, nmade = push_edge(made, nmade, rk, ring[j])

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from odtmesh.kernels.geometry import facet_keys, spatial_order
+from odtmesh.kernels.geometry import cell_facets, edge_keys, facet_keys, spatial_order
 from odtmesh.kernels.simplex import signed_volumes
 from odtmesh.kernels.topology import (
     class_order,
@@ -52,7 +52,7 @@ from odtmesh.remesh import flips, flips3d, refine, shells
 
 #: a split or collapse must leave every changed cell at least this fraction of the mean
 #: volume of the cells it changes (so none is inverted or flattened)
-MIN_VOLUME_FRACTION = 0.01
+EDIT_VOLUME_FRACTION = 0.01
 #: 2D flips patch the incidence (``topology.patch_incidence``) when they changed at most
 #: 1/PATCH_AT_MOST of the cells, else it is rebuilt: beyond that the patch's buffers near
 #: a new incidence's size (on top of the one it patches: a run's peak memory at 10^6
@@ -449,15 +449,14 @@ class WorkingMesh:
         if not len(self.lines) or self.dim != 3:
             return
         n = len(self.points)
-        keys = np.unique(np.minimum(self.lines[:, 0], self.lines[:, 1]) * n
-                         + np.maximum(self.lines[:, 0], self.lines[:, 1]))  # fmt: skip
+        keys = np.unique(edge_keys(self.lines[:, 0], self.lines[:, 1], n))
         on_line = np.zeros(n, dtype=bool)
         on_line[self.lines.ravel()] = True
         # only cells with two vertices on lines can hold a line's edge (their stars: few)
         near = np.flatnonzero(on_line[self.cells].sum(axis=1) >= 2)
         i, j = _local_pairs(4)
         c = self.cells[near]
-        k = np.minimum(c[:, i], c[:, j]) * n + np.maximum(c[:, i], c[:, j])  # (K, 6)
+        k = edge_keys(c[:, i], c[:, j], n)  # (K, 6)
         pos = np.minimum(np.searchsorted(keys, k), len(keys) - 1)
         hit = keys[pos] == k
         rows = near[hit.any(axis=1)]
@@ -485,7 +484,7 @@ class WorkingMesh:
         given edge it is (sorted ``keys`` = min * n + max, ``order`` back to the caller's
         rows), or -1."""
         i, j = _local_pairs(rows.shape[1])
-        k = np.minimum(rows[:, i], rows[:, j]) * n + np.maximum(rows[:, i], rows[:, j])
+        k = edge_keys(rows[:, i], rows[:, j], n)
         pos = np.minimum(np.searchsorted(keys, k), len(keys) - 1)
         return np.where(keys[pos] == k, order[pos], -1)
 
@@ -509,7 +508,7 @@ class WorkingMesh:
         """Split each edge ab of ``edges`` (K, 2) at a + s (b - a), all at once: every cell
         holding ab becomes two, both with its input cell (so its label and cell data); a
         line/face element on ab becomes two with its element's row. No cell may hold two
-        of the edges, and s must be within [MIN_VOLUME_FRACTION, 1 - MIN_VOLUME_FRACTION]
+        of the edges, and s must be within [EDIT_VOLUME_FRACTION, 1 - EDIT_VOLUME_FRACTION]
         (a new cell would be flat): else ValueError, nothing changed. Returns the new
         vertices (K,), in the order of ``edges``."""
         edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
@@ -517,12 +516,12 @@ class WorkingMesh:
         s = np.broadcast_to(np.asarray(s, dtype=np.float64), (k,))
         if not k:
             return np.zeros(0, dtype=np.int64)
-        if np.any((s < MIN_VOLUME_FRACTION) | (s > 1.0 - MIN_VOLUME_FRACTION)):
+        if np.any((s < EDIT_VOLUME_FRACTION) | (s > 1.0 - EDIT_VOLUME_FRACTION)):
             raise ValueError("a split point is too close to an end of its edge")
         n = len(self.points)
         if edges.min() < 0 or edges.max() >= n:
             raise ValueError("an edge to split is no edge of the mesh")
-        key = np.minimum(edges[:, 0], edges[:, 1]) * n + np.maximum(edges[:, 0], edges[:, 1])
+        key = edge_keys(edges[:, 0], edges[:, 1], n)
         order = np.argsort(key, kind="stable")
         skey = key[order]
         if np.any(skey[1:] == skey[:-1]) or np.any(edges[:, 0] == edges[:, 1]):
@@ -581,10 +580,10 @@ class WorkingMesh:
     ) -> int:
         """Remove vertex b of each candidate (K, 2) = (b, a), in order, by merging it into
         a, where that is allowed (``odtmesh.remesh.refine``: no cell inverted or flatter than
-        MIN_VOLUME_FRACTION of b's star's mean, no new edge longer than ``lmax`` in
+        EDIT_VOLUME_FRACTION of b's star's mean, no new edge longer than ``lmax`` in
         ``metric`` (N, d, d) or (1, d, d), no cell's shape in it below min(``floor_shape``,
         the star's worst before): triangles the sine of the smallest angle, tetrahedra
-        the mean ratio (``refine.tet_mean_ratio``), b not pinned, on constrained facets only
+        the mean ratio (``shape.tet_mean_ratio``), b not pinned, on constrained facets only
         along one straight line or plane between the same two materials, so no boundary
         or interface moves); the collapses of one call touch disjoint stars. Line/face
         elements on ab go, the others of b take a. Returns the number of vertices
@@ -596,7 +595,7 @@ class WorkingMesh:
         mets = np.ascontiguousarray(metric, dtype=np.float64)
         dead, into = refine.collapse_pass(
             self.points, self.cells, self.nbr, self.cons, self.labels, st.ptr, st.inc_t,
-            self.pinned, mets, cand, float(lmax), MIN_VOLUME_FRACTION, FLAT, float(floor_shape),
+            self.pinned, mets, cand, float(lmax), EDIT_VOLUME_FRACTION, FLAT, float(floor_shape),
         )  # fmt: skip
         gone = np.flatnonzero(into >= 0)
         if not len(gone):
@@ -700,10 +699,7 @@ class WorkingMesh:
             same = all(np.array_equal(x, y) for x, y in zip(fresh, vars(self._star).values()))
             _require(same, "the incidence differs from a rebuild")
         if len(self.facets):
-            keys = set()
-            c = cells.shape[1]
-            for k in range(c):
-                keys |= set(facet_keys(np.delete(cells, k, axis=1)).tolist())
+            keys = set(facet_keys(cell_facets(cells)).tolist())
             _require(set(facet_keys(self.facets).tolist()) <= keys, "an element is no facet")
         if len(self.lines):
             edges, _ = self.edges()

@@ -20,7 +20,7 @@ import numpy as np
 from odtmesh.errors import MeshError
 from odtmesh.kernels import feasibility
 from odtmesh.kernels.geometry import cross2, volume_gradients
-from odtmesh.kernels.simplex import lemma1_value
+from odtmesh.kernels.simplex import edge_sums, lemma1_value
 from odtmesh.kernels.topology import star_entries
 from odtmesh.mesh import Mesh
 
@@ -273,7 +273,7 @@ def slide(
         ar = vol[e_of] + np.einsum("pi,pi->p", grad[e_of], y - x[owner[pc]])
         pa, pb = points[other[e_of, 0]], points[other[e_of, 1]]
         hm = np.broadcast_to(hh, (pc.size, 2, 2)) if hh is not None else h[verts[owner[pc]]]
-        s_e = sum(np.einsum("pi,pij,pj->p", u, hm, u) for u in (y - pa, y - pb, pa - pb))
+        s_e = edge_sums((y - pa, y - pb, pa - pb), hm)
         q[:, col] = np.bincount(pc, weights=lemma1_value(ar, s_e, 2), minlength=owner.size)
         if col == 0:
             area_ab[:, 0] = ar
@@ -373,5 +373,5 @@ def _local_error(points, cells, other, vol, e_own, h, verts, nv) -> np.ndarray:
     x = points[verts][e_own]
     pa, pb = points[other[:, 0]], points[other[:, 1]]
     hm = np.broadcast_to(h[0], (len(e_own), 2, 2)) if h.shape[0] == 1 else h[verts[e_own]]
-    s_e = sum(np.einsum("pi,pij,pj->p", u, hm, u) for u in (x - pa, x - pb, pa - pb))
+    s_e = edge_sums((x - pa, x - pb, pa - pb), hm)
     return np.bincount(e_own, weights=lemma1_value(vol, s_e, 2), minlength=nv)

@@ -39,7 +39,7 @@ from odtmesh.smoothing.slivers import SLIVER_TOLERANCE
 
 #: a move may shrink a cell of the star to this fraction of the star's mean cell volume
 #: and no further: targets that would invert or flatten a cell are pulled back
-MIN_VOLUME_FRACTION = 0.01
+MOVE_VOLUME_FRACTION = 0.01
 #: steps along blocking constraints towards the projection (18) of an infeasible target
 SLIDES = 3
 #: cap on the flips of one Lawson pass, per cell. With one quadratic f each flip lowers
@@ -245,7 +245,7 @@ class _Run:
         self.density = density
         self.line_search = line_search
         self.exts = exts
-        self.frac = MIN_VOLUME_FRACTION
+        self.frac = MOVE_VOLUME_FRACTION
         self.max_flips = MAX_FLIPS_PER_CELL
         self.slid = 0
         self.free = wm.free

@@ -30,8 +30,9 @@ import numpy as np
 from odtmesh.kernels import feasibility, stats, topology
 from odtmesh.kernels.compiled import njit
 from odtmesh.kernels.feasibility import LINE, PLANE
+from odtmesh.kernels.shape import mean_ratios
 from odtmesh.kernels.simplex import tet_volume
-from odtmesh.remesh import flips3d, refine
+from odtmesh.remesh import flips3d
 from odtmesh.remesh.flips3d import MEAN_HESSIAN, ONE_HESSIAN, tet_error
 
 #: tetrahedra with a dihedral angle below this (degrees) are the stage's slivers
@@ -153,13 +154,13 @@ def flat_cells(
 ) -> np.ndarray:
     """The tetrahedra with a dihedral angle below ``angle`` (degrees), the flattest first;
     with ``shape`` = (mets, below, hard) only those whose mean ratio in the tensors mets
-    (N, 3, 3) or (1, 3, 3) is below ``below`` too (``refine.mean_ratios``) or whose
+    (N, 3, 3) or (1, 3, 3) is below ``below`` too (``shape.mean_ratios``) or whose
     dihedral angle is below ``hard`` degrees."""
     mc = stats.min_dihedral_cos(points, cells)
     bad = np.flatnonzero(mc > math.cos(math.radians(angle)))
     if shape is not None and len(bad):
         mets, below, hard = shape
-        poor = refine.mean_ratios(points, mets, cells[bad]) < below
+        poor = mean_ratios(points, mets, cells[bad]) < below
         bad = bad[poor | (mc[bad] > math.cos(math.radians(hard)))]
     return bad[np.argsort(-mc[bad], kind="stable")]
 

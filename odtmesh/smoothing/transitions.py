@@ -31,15 +31,15 @@ import math
 
 import numpy as np
 
-from odtmesh.kernels.geometry import cross2
-from odtmesh.kernels.simplex import lemma1_value
+from odtmesh.kernels.geometry import corner_angles, cross2
+from odtmesh.kernels.simplex import edge_sums, lemma1_value
 from odtmesh.remesh.working import WorkingMesh
 from odtmesh.smoothing.boundary import Curves
 
 #: relative tolerance for "straight": the knots between a and b are within this of the line
 STRAIGHT = 1e-10
 #: relative error decrease a transition must achieve
-RTOL = 1e-9
+TRANSITION_RTOL = 1e-9
 #: a transition must keep the star's smallest angle, measured in the vertex's metric, at
 #: least min(this, the smallest before) in degrees: the error alone would take vertices
 #: off the boundary into flat triangles for a gain of a fraction of a percent
@@ -51,21 +51,14 @@ LEAVE_STEPS = (1.0, 0.5, 0.25)
 def _lemma1(x, p, q, h):
     """Lemma 1 of the triangles (x, p_k, q_k) in one Hessian h; signed area."""
     area = 0.5 * cross2(p - x, q - x)
-    s = sum(np.einsum("...i,ij,...j->...", u, h, u) for u in (p - x, q - x, p - q))
-    return area, lemma1_value(area, s, 2)
+    return area, lemma1_value(area, edge_sums((p - x, q - x, p - q), h), 2)
 
 
-def _min_angle(x, p, q, h):
-    """Smallest angle (degrees) of the triangles (x, p_k, q_k) in the metric h."""
+def _angles(x, p, q, h):
+    """The angles (degrees, (K, 3)) of the triangles (x, p_k, q_k) in the metric h."""
     lt = np.linalg.cholesky(h).T  # |L^T u| = sqrt(u^T h u)
     x, p, q = x @ lt.T, p @ lt.T, q @ lt.T
-    x = np.broadcast_to(x, p.shape)
-    worst = 180.0
-    for a, b, c in ((x, p, q), (p, q, x), (q, x, p)):
-        u, v = b - a, c - a
-        ang = np.degrees(np.arctan2(np.abs(cross2(u, v)), np.einsum("ki,ki->k", u, v)))
-        worst = min(worst, float(ang.min()))
-    return worst
+    return corner_angles(np.stack([np.broadcast_to(x, p.shape), p, q], axis=1))
 
 
 def _odt_point(x, p, q, h):
@@ -177,7 +170,7 @@ class Pass:
         pa = np.vstack([pts[p], pts[vm]])
         qa = np.vstack([pts[q], pts[v0]])
         old = _lemma1(x, pts[p], pts[q], h)[1].sum()
-        angle = min(self.min_angle, _min_angle(x, pts[p], pts[q], h))
+        angle = min(self.min_angle, _angles(x, pts[p], pts[q], h).min())
         y_star, _, _ = _odt_point(x, pa, qa, h)
         if not np.all(np.isfinite(y_star)):
             return False
@@ -186,7 +179,7 @@ class Pass:
             area, err = _lemma1(y, pa, qa, h)
             if area.min() <= frac * area.sum() / len(area):
                 continue
-            if err.sum() < old * (1 - RTOL) and _min_angle(y, pa, qa, h) >= angle:
+            if err.sum() < old * (1 - TRANSITION_RTOL) and _angles(y, pa, qa, h).min() >= angle:
                 st.points[i] = y
                 self.add.append((i, vm, v0, int(st.origin[t[0]])))
                 self.leave.append((i, a, b))
@@ -226,10 +219,10 @@ class Pass:
         tt = float(np.clip(-(area * (d @ h @ (pa - x)) + d @ big) / den, 0.02, 0.98))
         y = pa + tt * d
         ar, err = _lemma1(y, pts[p[keep]], pts[q[keep]], h)
-        if ar.min() <= frac * ar.sum() / len(ar) or not err.sum() < old * (1 - RTOL):
+        if ar.min() <= frac * ar.sum() / len(ar) or not err.sum() < old * (1 - TRANSITION_RTOL):
             return False
-        if _min_angle(y, pts[p[keep]], pts[q[keep]], h) < min(
-            self.min_angle, _min_angle(x, pts[p], pts[q], h)
+        if _angles(y, pts[p[keep]], pts[q[keep]], h).min() < min(
+            self.min_angle, _angles(x, pts[p], pts[q], h).min()
         ):
             return False
         st.points[i] = y
