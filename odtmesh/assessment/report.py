@@ -23,9 +23,8 @@ from odtmesh.kernels.interpolation import (
     regular_simplex_constant,
     rule_text,
     sup_errors,
-    tetra_shape,
-    triangle_shape,
 )
+from odtmesh.kernels.shape import tetra_shape, triangle_shape
 from odtmesh.mesh import Mesh
 from odtmesh.metrics.tensors import Expression, Field, Metric, Quadratic, parse_metric
 
