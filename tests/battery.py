@@ -8,7 +8,7 @@ or tetrahedra, plus the files odtmesh must refuse in one line.
 
     python tests/battery.py DIR      # writes the files into DIR and lists them
 
-``make(directory)`` returns one :class:`Case` per file; ``tests/test_battery.py`` smooths
+``make(directory)`` returns one :class:`Case` per file; ``tests/io/test_battery.py`` smooths
 each with the defaults and with ``--free-boundary`` and checks what comes back.
 """
 

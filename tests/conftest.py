@@ -11,7 +11,15 @@ from scipy.spatial import Delaunay
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "sample_meshes"
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+# the helpers here and in tests/ (battery, readback, reference, ...) and the meshes some
+# test modules build for others (test_working.grid_mesh, ...) import by their names from
+# every family's folder
+for _folder in [
+    Path(__file__).resolve().parent,
+    *sorted(Path(__file__).resolve().parent.glob("*/")),
+]:
+    if _folder.name != "__pycache__" and str(_folder) not in sys.path:
+        sys.path.insert(0, str(_folder))
 
 
 def paper_square(seed: int, per_side: int = 20, interior: int = 361):

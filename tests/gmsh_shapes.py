@@ -150,11 +150,19 @@ def part(h: float = 0.12) -> dict:
         else:
             x0, y0, z0, x1, y1, z1 = gmsh.model.getBoundingBox(2, s)
             if x1 - x0 < 1.2 and x1 > 1.9:  # the fillet: axis x = 2 - R, y = 1 - R
-                kind[10 + i] = ("cylinder", np.array([2 - FILLET_R, 1 - FILLET_R, 0.0]),
-                                np.array([0, 0, 1.0]), FILLET_R)
+                kind[10 + i] = (
+                    "cylinder",
+                    np.array([2 - FILLET_R, 1 - FILLET_R, 0.0]),
+                    np.array([0, 0, 1.0]),
+                    FILLET_R,
+                )
             else:
-                kind[10 + i] = ("cylinder", np.array([HOLE_X, HOLE_Y, 0.0]),
-                                np.array([0, 0, 1.0]), HOLE_R)
+                kind[10 + i] = (
+                    "cylinder",
+                    np.array([HOLE_X, HOLE_Y, 0.0]),
+                    np.array([0, 0, 1.0]),
+                    HOLE_R,
+                )
     gmsh.model.addPhysicalGroup(3, [vol], 1)
     gmsh.option.setNumber("Mesh.MeshSizeMax", h)
     gmsh.model.mesh.generate(3)

@@ -35,30 +35,52 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: module -> (functions whose lines are mutated, the tests that must notice)
 PLAN: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "odtmesh/io.py": (
+    "odtmesh/io/writing.py": (
+        ("_blocks", "_gmsh_blocks", "_gmsh_data", "_stored_cells", "_element_nodes", "_to_meshio"),
         (
-            "_blocks",
-            "_gmsh_blocks",
-            "_gmsh_data",
-            "_by_tag",
-            "output_format",
-            "_is_ansys",
-            "_integer_cells",
-            "_stored_cells",
-            "_element_nodes",
-            "renumbered",
-            "data",
-            "__init__",
-            "_to_meshio",
-        ),
-        (
-            "tests/test_io.py",
-            "tests/test_real_files.py",
-            "tests/test_battery_adapt.py",
-            "tests/test_high_order.py",
+            "tests/io/test_io.py",
+            "tests/io/test_real_files.py",
+            "tests/adaptation/test_battery_adapt.py",
+            "tests/io/test_high_order.py",
         ),
     ),
-    "odtmesh/msh.py": (
+    "odtmesh/io/gmsh.py": (
+        ("_by_tag",),
+        (
+            "tests/io/test_io.py",
+            "tests/io/test_real_files.py",
+            "tests/adaptation/test_battery_adapt.py",
+            "tests/io/test_high_order.py",
+        ),
+    ),
+    "odtmesh/io/formats.py": (
+        ("output_format", "_is_ansys"),
+        (
+            "tests/io/test_io.py",
+            "tests/io/test_real_files.py",
+            "tests/adaptation/test_battery_adapt.py",
+            "tests/io/test_high_order.py",
+        ),
+    ),
+    "odtmesh/io/load.py": (
+        ("_integer_cells",),
+        (
+            "tests/io/test_io.py",
+            "tests/io/test_real_files.py",
+            "tests/adaptation/test_battery_adapt.py",
+            "tests/io/test_high_order.py",
+        ),
+    ),
+    "odtmesh/io/newpoints.py": (
+        ("renumbered", "data", "__init__"),
+        (
+            "tests/io/test_io.py",
+            "tests/io/test_real_files.py",
+            "tests/adaptation/test_battery_adapt.py",
+            "tests/io/test_high_order.py",
+        ),
+    ),
+    "odtmesh/io/msh.py": (
         (
             "with_new_nodes",
             "place_nodes",
@@ -72,9 +94,13 @@ PLAN: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
             "_nodes22",
             "_renumbered",
         ),
-        ("tests/test_io.py", "tests/test_real_files.py", "tests/test_battery_adapt.py"),
+        (
+            "tests/io/test_io.py",
+            "tests/io/test_real_files.py",
+            "tests/adaptation/test_battery_adapt.py",
+        ),
     ),
-    "odtmesh/highorder.py": (
+    "odtmesh/io/highorder.py": (
         (
             "analyse",
             "place",
@@ -84,17 +110,28 @@ PLAN: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
             "_node_keys",
             "element_lattice",
             "_orders",
-            "_bary",
         ),
-        ("tests/test_high_order.py", "tests/test_battery_adapt.py", "tests/test_battery.py"),
+        (
+            "tests/io/test_high_order.py",
+            "tests/adaptation/test_battery_adapt.py",
+            "tests/io/test_battery.py",
+        ),
     ),
-    "odtmesh/adaptation.py": (
+    "odtmesh/adaptation/cycles.py": (
         ("adapt", "_output", "_skeleton", "_count_for_error"),
-        ("tests/test_adapt.py", "tests/test_transfer.py", "tests/test_battery_adapt.py"),
+        (
+            "tests/adaptation/test_adapt.py",
+            "tests/fields/test_transfer.py",
+            "tests/adaptation/test_battery_adapt.py",
+        ),
     ),
-    "odtmesh/working.py": (
+    "odtmesh/remesh/working.py": (
         ("_split_elements", "collapse_edges", "drop_removed", "_guard_lines", "compact"),
-        ("tests/test_working.py", "tests/test_adapt.py", "tests/test_battery_adapt.py"),
+        (
+            "tests/remesh/test_working.py",
+            "tests/adaptation/test_adapt.py",
+            "tests/adaptation/test_battery_adapt.py",
+        ),
     ),
 }
 

@@ -9,7 +9,7 @@ blocks of one copy share one deep-copy memo, so the scope is copied once per cop
 one scope is what the blocks shared before the copy. The machine code numba generates
 is the same: numba's builds of every kernel instruction for instruction, the
 ahead-of-time modules but for the order of two reference-count updates in one function
-(benchmarks/README.md; tests/test_compiled.py).
+(benchmarks/README.md; tests/kernels/test_compiled.py).
 
 ``install()`` (called where odtmesh first imports numba) wraps ``InlineWorker.inline_ir``;
 where numba's inliner is not as described (another numba version), it changes nothing.

@@ -33,7 +33,7 @@ kernel with its callees differently; not traced to the kernel). In the regressio
 (tools/regression.py) the meshes of the ``expr:`` and ``field:`` metrics agree to 1e-12
 of the mesh's extent and the tetrahedral logs' smallest dihedral angle to about eleven
 digits; the Quick start's sample and a small tetrahedral run are identical
-(tests/test_compiled.py).
+(tests/kernels/test_compiled.py).
 """
 
 from __future__ import annotations

@@ -291,7 +291,7 @@ def test_the_install_builds_every_ahead_of_time_module():
     function is in one of them; the tetrahedral kernels are built beside the rest."""
     import ast
 
-    text = (Path(__file__).resolve().parent.parent / "setup.py").read_text()
+    text = (Path(__file__).resolve().parents[2] / "setup.py").read_text()
     declared = next(
         node.value for node in ast.parse(text).body
         if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "MODULES"

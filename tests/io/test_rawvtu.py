@@ -177,7 +177,7 @@ def test_every_command_reads_a_raw_vtu_file(tmp_path):
     import odtmesh
     from odtmesh.cli.group import cli
 
-    sample = meshio_read(Path(__file__).parent.parent / "sample_meshes" / "square.vtu")
+    sample = meshio_read(Path(__file__).parents[2] / "sample_meshes" / "square.vtu")
     sample.point_data = {"t": np.arange(len(sample.points), dtype=np.float64)}
     raw, b64 = tmp_path / "raw.vtu", tmp_path / "b64.vtu"
     assert rawvtu.write(raw, sample)

@@ -24,7 +24,7 @@ import odtmesh
 from odtmesh.adaptation.cycles import COUNT_TOLERANCE
 from odtmesh.cli.group import cli
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 SQUARE = SAMPLES / "square.vtu"
 
 
@@ -106,7 +106,7 @@ def test_every_long_option_appears_in_the_tests():
     me = inspect.getsource(test_every_long_option_appears_in_the_tests)
     text = "\n".join(
         p.read_text().replace(me, "") if p.name == Path(__file__).name else p.read_text()
-        for p in sorted(TESTS.glob("*.py"))
+        for p in sorted(TESTS.rglob("*.py"))
     )
     missing = {}
     for command in ("smooth", "adapt"):

@@ -24,7 +24,7 @@ from odtmesh.kernels.geometry import triangle_angles
 from odtmesh.metrics.tensors import parse_metric
 from odtmesh.remesh.working import WorkingMesh
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SQUARE = ROOT / "sample_meshes" / "square.vtu"
 TWO = ROOT / "sample_meshes" / "two_materials.msh"
 

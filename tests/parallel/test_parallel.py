@@ -23,7 +23,7 @@ from odtmesh.smoothing.driver import SweepRecord
 
 pytestmark = pytest.mark.slow  # pytest -m "not slow" leaves these out
 
-SAMPLES = Path(__file__).resolve().parent.parent / "sample_meshes"
+SAMPLES = Path(__file__).resolve().parents[2] / "sample_meshes"
 MPIEXEC = str(Path(sys.executable).with_name("mpiexec"))
 
 
