@@ -44,7 +44,7 @@ def default_output(path: Path, tag: str = "smoothed") -> Path:
     return path.with_name(f"{stem}.{tag}{sfx}")
 
 
-def _formats(path: Path) -> list[str]:
+def meshio_formats(path: Path) -> list[str]:
     """meshio's format names for a path's suffix (empty if unknown)."""
     sfx = format_suffix(path).lower()
     return list(meshio.extension_to_filetypes.get(sfx, []))
@@ -60,7 +60,7 @@ def output_format(path: str | os.PathLike[str], source: Source | None = None) ->
     p = Path(path)
     if p.suffix.lower() == ".msh":
         return "ansys" if source is not None and _is_ansys(source) else "gmsh"
-    fmts = _formats(p)
+    fmts = meshio_formats(p)
     if not fmts:
         raise OutputError(
             f"cannot write '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'"

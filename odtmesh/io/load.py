@@ -17,7 +17,7 @@ import numpy as np
 from odtmesh.errors import MeshError
 from odtmesh.io import msh, rawvtu
 from odtmesh.io.atomic import missing_module, one_line
-from odtmesh.io.formats import _formats, format_suffix
+from odtmesh.io.formats import format_suffix, meshio_formats
 from odtmesh.io.gmsh import gmsh_to_meshio
 from odtmesh.io.memory import release_free_memory
 from odtmesh.io.source import integer_array
@@ -26,7 +26,7 @@ from odtmesh.io.source import integer_array
 def read_meshio(p: Path, file_format: str | None = None) -> meshio.Mesh:
     """meshio's reading of p, with one-line errors."""
     check_readable(p)
-    if file_format is None and not _formats(p):
+    if file_format is None and not meshio_formats(p):
         raise MeshError(f"cannot read '{p}': unknown mesh format '{''.join(p.suffixes) or p.name}'")
     said = _io.StringIO()
     try:

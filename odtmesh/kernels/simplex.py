@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from odtmesh.kernels.compiled import FAST, kernel, njit, prange
-from odtmesh.kernels.topology import _opposite_local, after, after4
+from odtmesh.kernels.topology import after, after4, opposite_local
 
 #: local vertex 0, as a numpy integer (a plain 0 would compile the callee once more)
 ZERO = np.int64(0)
@@ -266,7 +266,7 @@ def first_fold(points, cells, nbr):
             u = nbr[t, k]
             if u <= t:
                 continue
-            other = cells[u, _opposite_local(cells, t, k, u)]
+            other = cells[u, opposite_local(cells, t, k, u)]
             x0 = points[other, 0]
             x1 = points[other, 1]
             x2 = points[other, 2] if d == 3 else 0.0

@@ -339,7 +339,7 @@ def class_order(col):
 
 
 @njit(cache=True)
-def _opposite_local(cells, t, k, u):
+def opposite_local(cells, t, k, u):
     """Local index in cell u of its vertex off the facet k of cell t (u shares it)."""
     c = cells.shape[1]
     for q in range(c):
@@ -464,7 +464,7 @@ def patch_neighbours(cells, nbr, region, n):
                 return t, k
             if found == 1:
                 new[i, k] = other
-                new[at, _opposite_local(cells, t, k, other)] = t
+                new[at, opposite_local(cells, t, k, other)] = t
             else:
                 u = nbr[t, k]
                 keep = u >= 0 and u < m and not inside[u] and _holds_facet(cells, t, k, u)
