@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from types import SimpleNamespace
 from typing import Any
@@ -27,7 +27,7 @@ from odtmesh.kernels.interpolation import (
     triangle_shape,
 )
 from odtmesh.mesh import Mesh
-from odtmesh.metrics.tensors import Expression, Field, Metric, Quadratic, parse_metric
+from odtmesh.metrics.tensors import Expression, Field, Metric, Quadratic, Sampled, parse_metric
 
 
 @dataclass(frozen=True)
@@ -103,6 +103,7 @@ def quality(
     norm(s) of Q(T, f, p) = ||f - f_I||_Lp, each at least 1 or math.inf [default: 1, 2 and
     inf for triangles; 1 for tetrahedra and ``field:`` metrics].
     """
+    source: Sampled
     if isinstance(mesh, Mesh):
         pts, cells, source = np.asarray(mesh.points), np.asarray(mesh.cells), mesh
     else:
@@ -123,7 +124,8 @@ def quality(
     return assess(pts, cells, met, ps)
 
 
-def _f_of(metric):
+def _f_of(metric: Metric) -> Callable[[np.ndarray], np.ndarray] | None:
+    """f itself on an array of points, where the metric knows it (not for a field)."""
     if isinstance(metric, Quadratic):
         h = metric.hessian
         return lambda x: 0.5 * np.einsum("pi,ij,pj->p", x, h, x)
@@ -132,7 +134,7 @@ def _f_of(metric):
     return None
 
 
-def assess(points: np.ndarray, cells: np.ndarray, metric, ps: list[float]) -> QualityReport:
+def assess(points: np.ndarray, cells: np.ndarray, metric: Metric, ps: list[float]) -> QualityReport:
     """The quality report of a triangle or tetrahedral mesh as stored (cells in either
     orientation). In 3D the angles are dihedral angles and the radius ratio is 3r/R.
 

@@ -134,7 +134,12 @@ def parse(text: str, dim: int, what: str = "expr") -> object:
         raise MetricError(f"{what}: the expression is nested too deeply") from None
 
 
-def _compile_node(node, names: tuple[str, ...]) -> Callable[[dict], np.ndarray]:
+#: a compiled sympy node: the values of the symbols and subexpressions it reads (arrays
+#: of one block's points) to its value, an array or, for a constant, a number
+Node = Callable[[dict[str, np.ndarray | float]], np.ndarray | float]
+
+
+def _compile_node(node, names: tuple[str, ...]) -> Node:
     """A closure evaluating a sympy node on numpy arrays (by structure, no exec)."""
     sp = _sympy()
     if node.is_Symbol:
@@ -237,7 +242,7 @@ def _program(exprs: list, names: tuple[str, ...]) -> Program:
         with np.errstate(all="ignore"):
             for lo in range(0, n, BLOCK):
                 block = points[lo : lo + BLOCK]
-                env = {c: block[:, j] for j, c in enumerate(names)}
+                env: dict[str, np.ndarray | float] = {c: block[:, j] for j, c in enumerate(names)}
                 for name, fn in steps:
                     env[name] = fn(env)
                 for out, f in zip(result, outs):

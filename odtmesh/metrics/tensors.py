@@ -21,11 +21,17 @@ Hessians (the paper's alternative to (19)).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from odtmesh.errors import MetricError, OdtmeshError
 from odtmesh.kernels import simplex, stats
+from odtmesh.mesh import Mesh
+
+if TYPE_CHECKING:
+    from odtmesh.fields.recovery import Background
+    from odtmesh.metrics.expr import Function
 
 #: order of the entries of a symmetric tensor in specs and fields (MMG's .sol order)
 SYM_ORDER = {2: [(0, 0), (0, 1), (1, 1)], 3: [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)]}
@@ -60,14 +66,18 @@ class Quadratic:
 
     error_kind = "exact Q(T, f, 1) (Lemma 1 = Theorem 2)"
 
-    def vertex_hessians(self, points: np.ndarray, cells: np.ndarray, ids=None) -> np.ndarray:
+    def vertex_hessians(
+        self, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None
+    ) -> np.ndarray:
         """The Hessian each vertex's move uses: (1, d, d) when it is the same for all."""
         return self.hessian[None]
 
-    def flip_data(self, points: np.ndarray, cells: np.ndarray, ids=None) -> FlipData:
+    def flip_data(
+        self, points: np.ndarray, cells: np.ndarray | None, ids: np.ndarray | None = None
+    ) -> FlipData:
         return FlipData(self.hessian[None], np.zeros(0), np.zeros(0, dtype=bool))
 
-    def error(self, points: np.ndarray, cells: np.ndarray, ids=None) -> float:
+    def error(self, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None) -> float:
         """Q(T, f, 1), exact (Lemma 1 summed; equal to Theorem 2's eq. (6))."""
         return float(stats.quadratic_error(points, cells, self.hessian[None]))
 
@@ -160,10 +170,14 @@ class Variable:
     lp: float | None
     exact_error = False
 
-    def cell_hessians(self, points: np.ndarray, cells: np.ndarray, ids=None) -> np.ndarray:
+    def cell_hessians(
+        self, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None
+    ) -> np.ndarray:
         raise NotImplementedError
 
-    def vertex_hessians(self, points: np.ndarray, cells: np.ndarray, ids=None) -> np.ndarray:
+    def vertex_hessians(
+        self, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None
+    ) -> np.ndarray:
         vol = np.abs(simplex.signed_volumes(points, cells))
         return _patch_average(cells, vol, self.cell_hessians(points, cells, ids), len(points))
 
@@ -176,7 +190,7 @@ class Expression(Variable):
         "Lemma 1 with each triangle in its own mean |H|"
     )
 
-    def __init__(self, fn, spec: str, floor: float, lp: float | None) -> None:
+    def __init__(self, fn: Function, spec: str, floor: float, lp: float | None) -> None:
         self.fn = fn
         self.dim = fn.dim
         self.spec = spec
@@ -193,11 +207,15 @@ class Expression(Variable):
 
         return f"||f - f_I||_L1 by quadrature ({rule_text(self.dim)})"
 
-    def cell_hessians(self, points, cells, ids=None):
+    def cell_hessians(
+        self, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None
+    ) -> np.ndarray:
         cen = points[cells].mean(axis=1)
         return usable(self.fn.hessians(cen), self.floor, self.lp)
 
-    def flip_data(self, points, cells, ids=None) -> FlipData:
+    def flip_data(
+        self, points: np.ndarray, cells: np.ndarray | None, ids: np.ndarray | None = None
+    ) -> FlipData:
         h = self.fn.hessians(points)
         finite = np.isfinite(h).all(axis=(1, 2))
         g = np.where(finite[:, None, None], h, 0.0)  # before the sum: inf - inf warns
@@ -205,13 +223,13 @@ class Expression(Variable):
         convex &= finite
         return FlipData(usable(h, self.floor, self.lp), self.fn.values(points), convex)
 
-    def cell_errors(self, points, cells) -> np.ndarray:
+    def cell_errors(self, points: np.ndarray, cells: np.ndarray) -> np.ndarray:
         """Each cell's ||f - f_I||_L1 by the quadrature of ``error_kind``."""
         from odtmesh.kernels.interpolation import interpolation_errors
 
         return interpolation_errors(points, cells, self.fn.values)
 
-    def error(self, points, cells, ids=None) -> float:
+    def error(self, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None) -> float:
         return float(self.cell_errors(points, cells).sum())
 
 
@@ -222,7 +240,9 @@ class Field(Variable):
     flip_rule = "Lemma 1 with each triangle in its own mean metric (the error below never rises)"
     error_kind = "metric-based Q: Lemma 1 with each cell's mean metric (Section 2)"
 
-    def __init__(self, background, spec: str, floor: float, lp: float | None, recovered: bool):
+    def __init__(
+        self, background: Background, spec: str, floor: float, lp: float | None, recovered: bool
+    ) -> None:
         self.background = background
         self.dim = background.points.shape[1]
         self.spec = spec
@@ -235,16 +255,21 @@ class Field(Variable):
         how = "Hessian recovered from sampled f" if self.recovered else "Hessian given per vertex"
         return f"{self.spec} ({how}, interpolated on the input mesh)"
 
-    def vertex_tensors(self, points, ids=None) -> np.ndarray:
+    def vertex_tensors(self, points: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
         return self.background.at(points, ids)
 
-    def cell_hessians(self, points, cells, ids=None):
-        return self.vertex_tensors(points, ids)[cells].mean(axis=1)
+    def cell_hessians(
+        self, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None
+    ) -> np.ndarray:
+        h: np.ndarray = self.vertex_tensors(points, ids)[cells].mean(axis=1)
+        return h
 
-    def flip_data(self, points, cells, ids=None) -> FlipData:
+    def flip_data(
+        self, points: np.ndarray, cells: np.ndarray | None, ids: np.ndarray | None = None
+    ) -> FlipData:
         return FlipData(self.vertex_tensors(points, ids), np.zeros(0), np.zeros(0, dtype=bool))
 
-    def error(self, points, cells, ids=None) -> float:
+    def error(self, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None) -> float:
         h = np.ascontiguousarray(self.cell_hessians(points, cells, ids))
         return float(stats.quadratic_error(points, cells, h))
 
@@ -260,10 +285,18 @@ def iso(dim: int) -> Quadratic:
     return Quadratic(2.0 * np.eye(dim), "iso")
 
 
+class Sampled(Protocol):
+    """What an ``expr:`` metric is checked finite on: the points of a mesh (a Mesh, or
+    the arrays of a file read as stored, as the assessment has them)."""
+
+    @property
+    def points(self) -> np.ndarray: ...
+
+
 def parse_metric(
     spec: str,
     dim: int,
-    mesh=None,
+    mesh: Sampled | None = None,
     floor: float = HESSIAN_FLOOR,
     lp: float | None = None,
 ) -> Metric:
@@ -298,7 +331,7 @@ def parse_metric(
             )
         return Expression(fn, spec, floor, lp)
     if kind == "field":
-        if mesh is None:
+        if not isinstance(mesh, Mesh):
             raise MetricError(f"{spec}: a field metric needs the mesh whose point data it names")
         return _field(mesh, body.strip(), spec, dim, floor, lp)
     raise MetricError(
@@ -314,7 +347,7 @@ def _check_finite(values: np.ndarray, hessians: np.ndarray, spec: str) -> None:
 
 
 def from_values(
-    mesh, values: np.ndarray, hessian_floor: float = HESSIAN_FLOOR, lp: float | None = None
+    mesh: Mesh, values: np.ndarray, hessian_floor: float = HESSIAN_FLOOR, lp: float | None = None
 ) -> Metric:
     """The metric of a discrete field on ``mesh``, as ``--metric field:NAME`` makes it:
     ``values`` (N,) of f at the vertices (a solution: its Hessian recovered by least
@@ -326,7 +359,7 @@ def from_values(
                          hessian_floor, lp)  # fmt: skip
 
 
-def _field(mesh, name: str, spec: str, dim: int, floor: float, lp: float | None):
+def _field(mesh: Mesh, name: str, spec: str, dim: int, floor: float, lp: float | None) -> Metric:
     from odtmesh.io.reading import point_data
 
     if not name:
@@ -348,7 +381,9 @@ def _field(mesh, name: str, spec: str, dim: int, floor: float, lp: float | None)
     return _tensor_field(mesh, a, spec, dim, floor, lp)
 
 
-def _tensor_field(mesh, a: np.ndarray, spec: str, dim: int, floor: float, lp: float | None):
+def _tensor_field(
+    mesh: Mesh, a: np.ndarray, spec: str, dim: int, floor: float, lp: float | None
+) -> Metric:
     """The metric of values or tensors ``a`` per vertex of ``mesh`` (``from_values``)."""
     from odtmesh.fields.recovery import Background, recover_hessians
 
@@ -430,12 +465,16 @@ class Density:
     (2D, exact for quadratics) or the centroid (3D); ``field:`` as the mean of its values
     interpolated at the cell's vertices."""
 
-    def __init__(self, spec: str, fn=None, background=None) -> None:
+    def __init__(
+        self, spec: str, fn: Function | None = None, background: Background | None = None
+    ) -> None:
         self.spec = spec
         self.fn = fn
         self.background = background
 
-    def cell_values(self, points: np.ndarray, cells: np.ndarray, ids=None) -> np.ndarray:
+    def cell_values(
+        self, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None
+    ) -> np.ndarray:
         if self.fn is not None:
             x = points[cells]
             if cells.shape[1] == 3:
@@ -444,11 +483,12 @@ class Density:
             else:
                 rho = self.fn.values(x.mean(axis=1))
         else:
+            assert self.background is not None  # a Density has one or the other
             rho = self.background.at(points, ids)[cells].mean(axis=1)
         return np.ascontiguousarray(rho, dtype=np.float64)
 
 
-def parse_density(spec: str, mesh) -> Density:
+def parse_density(spec: str, mesh: Mesh) -> Density:
     """A ``--density`` spec (``expr:EXPR`` or ``field:NAME``), checked positive and
     finite on the input mesh (its vertices and cells)."""
     kind, sep, body = spec.strip().partition(":")
@@ -457,8 +497,9 @@ def parse_density(spec: str, mesh) -> Density:
     if kind == "expr" and sep:
         from odtmesh.metrics.expr import Function
 
-        dens = Density(spec, fn=Function(body, mesh.dim, "density expr"))
-        at_vertices = dens.fn.values(pts[np.unique(cells)])
+        fn = Function(body, mesh.dim, "density expr")
+        dens = Density(spec, fn=fn)
+        at_vertices = fn.values(pts[np.unique(cells)])
     elif kind == "field" and sep:
         from odtmesh.fields.recovery import Background
         from odtmesh.io.reading import point_data
