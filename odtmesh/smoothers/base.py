@@ -22,8 +22,11 @@ class Smoother(Protocol):
     summary: str
     #: the compiled sweep over colour classes
     sweep: Callable[..., int]
-    #: the dimensions in which the target reads the ring adjacency (``moves``' aptr, adj)
-    ring_dims: tuple[int, ...]
+    @property
+    def ring_dims(self) -> tuple[int, ...]:
+        """The dimensions in which the target reads the ring adjacency (``moves``' aptr,
+        adj); read only, so that a class attribute ``(3,)`` or ``()`` provides it."""
+        ...
     #: whether the target reads a density per cell (``--density``)
     uses_density: bool
     #: whether each step is chosen along the segment to the target by the true local

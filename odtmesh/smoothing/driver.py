@@ -13,7 +13,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,6 +36,9 @@ from odtmesh.smoothers import Smoother, get
 from odtmesh.smoothing import extensions
 from odtmesh.smoothing.boundary import CORNER_ANGLE
 from odtmesh.smoothing.slivers import SLIVER_TOLERANCE
+
+if TYPE_CHECKING:
+    from odtmesh.metrics.expr import Function
 
 #: a move may shrink a cell of the star to this fraction of the star's mean cell volume
 #: and no further: targets that would invert or flatten a cell are pulled back
@@ -314,7 +317,9 @@ def smooth_from_floor(
     return Result(out, records, stop, info, mesh)
 
 
-def floor_cos(metric: Metric, points: np.ndarray, cells: np.ndarray, ids=None) -> float:
+def floor_cos(
+    metric: Metric, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None
+) -> float:
     """The cosine of the smallest angle of the cells in the angle guard's measure
     (triangles: in the metric of f, at the vertices' Hessians; tetrahedra: dihedral)."""
     pts = np.ascontiguousarray(points, dtype=np.float64)
@@ -375,7 +380,7 @@ class _Run:
 
     def moving_mask(self) -> np.ndarray:
         """The vertices that move: the free ones, the sliders, the kernel's boundary ones."""
-        moving = self.free.copy()
+        moving: np.ndarray = self.free.copy()
         moving[self.sliders] = True
         if len(self.ckind):
             moving |= self.ckind > 0
@@ -451,7 +456,10 @@ class _Run:
         rules = (self.frac, SLIDES, self.floor_cos, h, self.ckind, self.cdir, np.eye(d))
         ncls = len(class_ptr) - 1
         self.slid = 0
-        fn = self.metric.fn if self.line_search else None
+        fn: Function | None = None
+        if self.line_search:
+            assert isinstance(self.metric, Expression)  # line search only where f is known
+            fn = self.metric.fn
         fv = fn.values(pts) if fn is not None else None
         none = np.zeros((0, 3))
 
@@ -460,6 +468,7 @@ class _Run:
             if fn is None:
                 return int(sm.sweep(pts, star, moves, rules, c0, c1, order, class_ptr, True,
                                     none))  # fmt: skip
+            assert fv is not None  # with fn
             moved = 0
             for c in range(c0, c1):
                 verts = order[class_ptr[c] : class_ptr[c + 1]]
@@ -488,7 +497,7 @@ class _Run:
                     moved += classes(c, c + 1)
                 for ext in self.exts:
                     slid = ext.after_class(self, c, h)
-                    if slid and fv is not None:
+                    if slid and fn is not None and fv is not None:
                         sv = ext.sliders()
                         fv[sv] = fn.values(pts[sv])
                     self.slid += slid
@@ -518,7 +527,17 @@ LINE_SEARCH_STEPS = (0.0, 0.125, 0.25, 0.5, 0.75, 1.0)
 LINE_SEARCH_RULE = 1
 
 
-def line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, f) -> np.ndarray:
+def line_search(
+    points: np.ndarray,
+    cells: np.ndarray,
+    ptr: np.ndarray,
+    inc_t: np.ndarray,
+    inc_k: np.ndarray,
+    verts: np.ndarray,
+    proposal: np.ndarray,
+    fv: np.ndarray,
+    f: Callable[[np.ndarray], np.ndarray],
+) -> np.ndarray:
     """For each vertex of a class, the point on the segment to its (feasible) proposal
     with the smallest true local error, the integral of |f - f_I| over its star (by
     quadrature), among LINE_SEARCH_STEPS. For convex f this is E(x) of docs/paper.md
@@ -535,7 +554,8 @@ def line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, f) -> np.
     facet_ids = cells[t[:, None], (k[:, None] + np.arange(1, c)) % c]
     facet = points[facet_ids]
     vol, grad = volume_gradients(x[owner], facet)
-    best, best_e = x.copy(), np.full(len(verts), np.inf)
+    best: np.ndarray = x.copy()
+    best_e = np.full(len(verts), np.inf)
     # the quadrature points' and the interpolant's parts from the fixed facet vertices
     q_facet = np.tensordot(lam[:, 1:], facet, axes=(1, 1))  # (points, cells, d)
     fi_facet = lam[:, 1:] @ fv[facet_ids].T

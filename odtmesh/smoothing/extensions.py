@@ -18,9 +18,9 @@ from odtmesh.smoothing.boundary import Curves, curves, slide
 from odtmesh.smoothing.slivers import SLIVER_ANGLE, remove_slivers
 
 #: no vertex: the empty index array the hooks return by default
-NONE = np.zeros(0, dtype=np.int64)
+NONE: np.ndarray = np.zeros(0, dtype=np.int64)
 #: no vertex moves within a plane or along a line (``Extension.kernel_constraints``)
-NO_CONSTRAINTS = (NONE, np.zeros((0, 3)))
+NO_CONSTRAINTS: tuple[np.ndarray, np.ndarray] = (NONE, np.zeros((0, 3)))
 
 
 class Extension:
