@@ -74,7 +74,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -94,11 +94,15 @@ from odtmesh.metrics.tensors import (
 )
 from odtmesh.remesh import refine
 from odtmesh.remesh.working import WorkingMesh
-from odtmesh.smoothers import get
+from odtmesh.smoothers import Smoother, get
 from odtmesh.smoothing import extensions
 from odtmesh.smoothing.driver import _Run
 from odtmesh.smoothing.slivers import flat_cells
 from odtmesh.smoothing.surface import array_constraints
+
+if TYPE_CHECKING:
+    from odtmesh.fields.transfer import Located
+    from odtmesh.io.highorder import HighOrder
 
 # One line each on what a constant means; how the values were chosen (the benchmark
 # runs behind them) is in benchmarks/README.md, "Adaptation constants: history".
@@ -242,12 +246,20 @@ class AdaptResult:
     #: (N,) the vertex of ``input`` each adapted vertex is, -1 for a new one
     vertex_parents: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
-    def locate(self):
+    def _source(self) -> Mesh:
+        """The input mesh, which ``adapt`` always records (a result made without one has
+        nothing to locate in or transfer from)."""
+        if self.input is None:
+            raise OdtmeshError("this AdaptResult has no input mesh to transfer from")
+        return self.input
+
+    def locate(self) -> Located:
         """Where every adapted vertex lies in the input: ``odtmesh.fields.transfer.Located``
         (the input cell holding it, its barycentric coordinates there)."""
         from odtmesh.fields.transfer import locate
 
-        return locate(self.input.points, self.input.cells, self.mesh.points, self.mesh.cells,
+        src = self._source()
+        return locate(src.points, src.cells, self.mesh.points, self.mesh.cells,
                       self.cell_parents, np.arange(len(self.mesh.points)))  # fmt: skip
 
     def transfer(self, values: np.ndarray) -> np.ndarray:
@@ -256,13 +268,15 @@ class AdaptResult:
         values: a new vertex takes its nearest input vertex's)."""
         from odtmesh.fields.transfer import PointTransfer
 
-        t = PointTransfer(self.input.points, self.input.cells, self.mesh.points,
+        src = self._source()
+        t = PointTransfer(src.points, src.cells, self.mesh.points,
                           self.mesh.cells, self.cell_parents, self.vertex_parents)  # fmt: skip
         return t.values(values)
 
     def transfer_cells(self, values: np.ndarray) -> np.ndarray:
         """Cell values of the input (M_in, ...) on the adapted cells: each its parent's."""
-        return np.asarray(values)[self.cell_parents]
+        out: np.ndarray = np.asarray(values)[self.cell_parents]
+        return out
 
 
 def adapt(
@@ -347,7 +361,7 @@ class _Adaptation:
     and the adapted mesh in the input's frame (``result``)."""
 
     def __init__(self, mesh: Mesh, metric: Metric, vertices: int | None, error: float | None,
-                 p: float, sm, sweeps: int, hessian_floor: float) -> None:  # fmt: skip
+                 p: float, sm: Smoother, sweeps: int, hessian_floor: float) -> None:  # fmt: skip
         self.t_start = time.perf_counter()
         self.metric, self.vertices, self.error, self.p = metric, vertices, error, p
         self.sm, self.sweeps = sm, sweeps
@@ -540,7 +554,11 @@ class _Adaptation:
 
 
 def _smoothing(
-    wm: WorkingMesh, metric: Metric, line_search: bool, exts, mets: np.ndarray | None = None
+    wm: WorkingMesh,
+    metric: Metric,
+    line_search: bool,
+    exts: list[extensions.Extension],
+    mets: np.ndarray | None = None,
 ) -> _Run:
     """The driver's run on the working mesh as it now is, its angle guard at ANGLE_FLOOR;
     tetrahedral flips guarded by the mean ratio in ``mets`` (the target metric)."""
@@ -552,7 +570,7 @@ def _smoothing(
     return run
 
 
-def _sweeps(run: _Run, sm, n: int) -> tuple[int, int]:
+def _sweeps(run: _Run, sm: Smoother, n: int) -> tuple[int, int]:
     """``n`` sweeps of ``sm``, each followed by flips: (vertices moved, flips)."""
     moved = flips = 0
     for _ in range(n):
@@ -572,7 +590,8 @@ class _Target:
         n, d = points.shape
         if isinstance(m, Quadratic):
             one = usable(m.hessian[None], self.floor, self.p)
-            return np.broadcast_to(one, (n, d, d)).copy()
+            every: np.ndarray = np.broadcast_to(one, (n, d, d)).copy()
+            return every
         if isinstance(m, Expression):
             return usable(m.fn.hessians(points), self.floor, self.p)
         if isinstance(m, Field):  # the background's tensors are already usable H_p
@@ -708,7 +727,8 @@ def _outliers(cell_err: np.ndarray | None) -> np.ndarray | None:
     layer crosses between its vertices looks small in it."""
     if cell_err is None:
         return None
-    return cell_err > OUTLIER * cell_err.mean()
+    out: np.ndarray = cell_err > OUTLIER * cell_err.mean()
+    return out
 
 
 def _split_passes(
@@ -781,7 +801,8 @@ def _long_edges(
     picked = _in_key_order(edges, np.flatnonzero(ok))
     if len(picked) > most:
         picked = _in_key_order(edges, picked[np.argsort(-length[picked], kind="stable")[:most]])
-    return edges[picked]
+    out: np.ndarray = edges[picked]
+    return out
 
 
 def _in_key_order(edges: np.ndarray, which: np.ndarray) -> np.ndarray:
@@ -813,7 +834,19 @@ def _both_ways(e: np.ndarray) -> np.ndarray:
     return np.stack([e, e[:, ::-1]], axis=1).reshape(-1, 2)
 
 
-def _record(wm, metric, cycle, mets, split, collapsed, flips, moved, seconds, stage, err):
+def _record(
+    wm: WorkingMesh,
+    metric: Metric,
+    cycle: int,
+    mets: np.ndarray,
+    split: int,
+    collapsed: int,
+    flips: int,
+    moved: int,
+    seconds: float,
+    stage: str,
+    err: float,
+) -> CycleRecord:
     lo, _, _ = angle_stats(wm.points, wm.cells)
     edges, _ = wm.edges_any_order()
     length = refine.edge_lengths(wm.points, np.ascontiguousarray(mets), edges)
@@ -825,11 +858,12 @@ def _record(wm, metric, cycle, mets, split, collapsed, flips, moved, seconds, st
     )  # fmt: skip
 
 
-def _high_order(mesh: Mesh):
+def _high_order(mesh: Mesh) -> HighOrder | None:
     """The higher-order nodes of the mesh's source (``odtmesh.io.highorder``), or None:
     adaptation changes the first-order skeleton, and the writer gives each new cell
     nodes of its source cell's order."""
-    return getattr(mesh.source, "high_order", None)
+    ho: HighOrder | None = getattr(mesh.source, "high_order", None)
+    return ho
 
 
 def _skeleton(mesh: Mesh) -> Mesh:
