@@ -7,6 +7,8 @@ background mesh, which never moves; it is never dragged along with the vertex.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from odtmesh.fields.locate import outside, retry, walk
@@ -109,8 +111,10 @@ class Background:
         self.cells = np.ascontiguousarray(cells, dtype=np.int64)
         self.nbr = np.ascontiguousarray(nbr, dtype=np.int64)
         self.data = np.asarray(data, dtype=np.float64)
-        self._hint = None
-        self._tree = None
+        #: where each vertex's last walk ended (made on the first query with ``ids``)
+        self._hint: np.ndarray | None = None
+        #: scipy's cKDTree of the points, made when a walk first stops outside
+        self._tree: Any = None
         # a starting cell for every vertex: one of its own cells
         first = np.zeros(len(points), dtype=np.int64)
         first[self.cells[::-1].ravel()] = np.repeat(np.arange(len(cells))[::-1], cells.shape[1])
@@ -137,6 +141,7 @@ class Background:
             retry(self.points, self.cells, self.nbr, query, hint, lam, self.vertex_cell,
                   self._tree)  # fmt: skip
         if ids is not None:
+            assert self._hint is not None  # made above for every query with ids
             self._hint[ids] = hint
         vals = self.data[self.cells[hint]]
         return np.einsum("qk,qk...->q...", lam, vals)

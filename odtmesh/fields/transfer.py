@@ -74,13 +74,15 @@ def locate(
 
 def interpolate(values: np.ndarray, src_cells: np.ndarray, at: Located) -> np.ndarray:
     """``values`` at the source's vertices (N_in, ...), linearly at the located points."""
-    return np.einsum("qk,qk...->q...", at.lam, np.asarray(values)[src_cells[at.cells]])
+    out: np.ndarray = np.einsum("qk,qk...->q...", at.lam, np.asarray(values)[src_cells[at.cells]])
+    return out
 
 
 def nearest_vertex(src_cells: np.ndarray, at: Located) -> np.ndarray:
     """The source vertex of its cell nearest each located point (largest barycentric
     coordinate): where integer data (tags, ids) come from."""
-    return src_cells[at.cells, np.argmax(at.lam, axis=1)]
+    out: np.ndarray = src_cells[at.cells, np.argmax(at.lam, axis=1)]
+    return out
 
 
 class PointTransfer:
