@@ -150,6 +150,7 @@ def gmsh_from_meshio(m: meshio.Mesh) -> msh.MshFile:
     out.sections.append(("Entities", msh.entities_body(out, ents)))
     out.sections += [("Nodes", None), ("Elements", None)]
     # the other point and cell data as gmsh fields ($NodeData, $ElementData)
+    fields: list[tuple[str, str, np.ndarray, np.ndarray | None]]
     fields = [("NodeData", k, out.node_tags, np.asarray(v)) for k, v in m.point_data.items()
               if not k.startswith("gmsh:")]  # fmt: skip
     tags = np.concatenate(row_tags) if row_tags else np.zeros(0, np.int64)

@@ -213,11 +213,11 @@ class _Cursor:
             a = np.frombuffer(self.body, dtype=dtype, count=n, offset=self.pos)
             self.pos += a.nbytes
             return a
-        a = self.tok[self.ti : self.ti + n]
+        tok = self.tok[self.ti : self.ti + n]
         self.ti += n
-        if len(a) < n:
+        if len(tok) < n:
             raise ValueError("the section ends early")
-        return np.array(a, dtype=np.float64) if n else np.zeros(0)
+        return np.array(tok, dtype=np.float64) if n else np.zeros(0)
 
     def ints(self, n: int, dtype: str = "<i4") -> np.ndarray:
         return self._take(n, dtype).astype(np.int64)
@@ -463,7 +463,12 @@ def _read_elements22(msh: MshFile, body: bytes, index) -> None:
     # merge consecutive runs of one type and tag count into blocks
     for gtype, nt, a in rows:
         last = msh.blocks[-1] if msh.blocks else None
-        if last is not None and last.gtype == gtype and last.extra.shape[1] == nt:
+        if (
+            last is not None
+            and last.extra is not None  # every 2.2 block has its integer tags
+            and last.gtype == gtype
+            and last.extra.shape[1] == nt
+        ):
             last.tags = np.concatenate([last.tags, a[:, 0]])
             last.extra = np.concatenate([last.extra, a[:, 1 : 1 + nt]])
             last.nodes = np.concatenate([last.nodes, index(a[:, 1 + nt :])])
@@ -610,6 +615,7 @@ def write(
                 dropped.append(name)
                 continue
             body = data_body(fresh[key], msh.binary)
+        assert body is not None  # only Nodes and Elements are kept empty, made above
         w(f"${name}\n".encode())
         w(body)
         if not body.endswith(b"\n"):

@@ -84,7 +84,8 @@ def join(pieces: Sequence[meshio.Mesh], minimum: Sequence[str] = ()) -> meshio.M
     for k, p in enumerate(pieces):
         for i, b in enumerate(p.cells):
             by_type.setdefault(b.type, []).append((k, i))
-    cells, cell_data = [], {name: [] for name in cnames}
+    cells: list[meshio.CellBlock] = []
+    cell_data: dict[str, list[np.ndarray]] = {name: [] for name in cnames}
     for t, parts in by_type.items():
         blocks = [np.asarray(pieces[k].cells[i].data) for k, i in parts]
         rows = [[np.asarray(pieces[k].cell_data[name][i]) for k, i in parts] for name in cnames]
@@ -212,7 +213,11 @@ def write_piece(piece: meshio.Mesh, path: Path) -> None:
         padded = meshio.Mesh(_columns(pts, 3), out.cells, out.point_data, out.cell_data)
         meshio.vtu.write(tmp, padded, compression=None)
 
-    write_atomic(path, lambda tmp: rawvtu.write(tmp, out) or by_meshio(tmp))
+    def by_either(tmp: Path) -> None:
+        if not rawvtu.write(tmp, out):
+            by_meshio(tmp)
+
+    write_atomic(path, by_either)
 
 
 class PieceWriter:
@@ -279,7 +284,7 @@ def read_index(index: Path) -> tuple[list[Path], dict]:
     grid = root.find("PUnstructuredGrid")
     if root.tag != "VTKFile" or root.get("type") != "PUnstructuredGrid" or grid is None:
         raise MeshError(f"'{index}' is not a parallel unstructured grid (.pvtu) file")
-    sources = [p.get("Source") for p in grid.findall("Piece")]
+    sources = [p.get("Source") or "" for p in grid.findall("Piece")]
     if not sources or any(not s for s in sources):
         raise MeshError(f"'{index}' names no pieces")
     base = index.parent

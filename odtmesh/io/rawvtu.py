@@ -35,7 +35,7 @@ from meshio._vtk_common import (
 from odtmesh.errors import MeshError
 
 #: VTK's type names of the numpy types (those meshio writes)
-VTK_TYPES = {
+VTK_TYPES: dict[np.dtype, str] = {
     np.dtype(np.int8): "Int8",
     np.dtype(np.int16): "Int16",
     np.dtype(np.int32): "Int32",
@@ -133,7 +133,7 @@ def write(path: Path, m: meshio.Mesh) -> bool:
 
 
 def _dump(fh, a: np.ndarray) -> None:
-    fh.write(memoryview(np.ascontiguousarray(a)).cast("B"))
+    fh.write(np.ascontiguousarray(a).data.cast("B"))
 
 
 def _header(fh) -> tuple[bytes, int] | None:
@@ -181,6 +181,7 @@ def read(path: Path) -> meshio.Mesh | None:
             or root.get("type") != "UnstructuredGrid"
             or root.get("compressor")
             or root.get("byte_order", "LittleEndian") != "LittleEndian"
+            or grid is None
             or len(pieces) != 1
             or root.find("FieldData") is not None
             or grid.find("FieldData") is not None
@@ -194,7 +195,7 @@ def read(path: Path) -> meshio.Mesh | None:
         end = fh.seek(0, 2)  # no array may claim more bytes than the file has
 
         def data(a: ET.Element) -> np.ndarray:
-            dtype = _NUMPY_TYPES[a.get("type")]
+            dtype = _NUMPY_TYPES[a.get("type", "")]
             try:
                 fh.seek(base + int(a.get("offset", "")))
             except ValueError:
@@ -235,7 +236,8 @@ def read(path: Path) -> meshio.Mesh | None:
     blocks = _blocks(conn, offs, types, npts)
     if blocks is None:
         return None
-    cells, cell_data = [], {k: [] for k in cell_raw}
+    cells: list[tuple[str, np.ndarray]] = []
+    cell_data: dict[str | None, list[np.ndarray]] = {k: [] for k in cell_raw}
     for kind, lo, hi, d in blocks:
         cells.append((kind, d))
         for k, v in cell_raw.items():
@@ -243,11 +245,13 @@ def read(path: Path) -> meshio.Mesh | None:
     return meshio.Mesh(points, cells, point_data=point_data, cell_data=cell_data)
 
 
-def _blocks(conn, offs, types, npts):
+def _blocks(
+    conn: np.ndarray, offs: np.ndarray, types: np.ndarray, npts: int
+) -> list[tuple[str, int, int, np.ndarray]] | None:
     """(meshio type, first cell, end, node array) for each run of one cell type, the
     node arrays views of ``conn`` where VTK's node order is meshio's; None if a run has
     a type of varying node count (meshio's reader handles those)."""
-    out = []
+    out: list[tuple[str, int, int, np.ndarray]] = []
     if not len(types):
         return out
     breaks = np.flatnonzero(types[1:] != types[:-1]) + 1

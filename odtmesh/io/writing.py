@@ -7,6 +7,7 @@ written atomically in the format of the output's suffix.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import meshio
@@ -47,7 +48,7 @@ def _to_meshio(mesh: Mesh, fmt: str | None) -> tuple[meshio.Mesh, dict[int, np.n
         m = src.meshio_mesh
         rebuilt = None
         if src.high_order is not None and mesh.point_origin is not None:
-            rebuilt = _high_order_nodes(mesh, src)
+            rebuilt = _high_order_nodes(mesh, src, src.high_order)
             pts = rebuilt.points
         elif src.high_order is not None:
             pts = highorder.place(src.high_order, pts, np.asarray(mesh.cells))
@@ -97,7 +98,7 @@ def _to_meshio(mesh: Mesh, fmt: str | None) -> tuple[meshio.Mesh, dict[int, np.n
     return meshio.Mesh(out_pts, cells, **kw), rows
 
 
-def _field_value(v):
+def _field_value(v: object) -> object:
     """A field data value as writers expect it: meshio's netgen reader gives lists of
     numbers (the VTK writers need arrays); other lists (MED's names) stay lists."""
     if isinstance(v, list) and v and all(isinstance(x, (int, float, np.number)) for x in v):
@@ -116,12 +117,13 @@ def _stored_cells(mesh: Mesh, src: Source) -> np.ndarray:
     return out_cells
 
 
-def _high_order_nodes(mesh: Mesh, src: Source) -> highorder.Rebuilt:
-    """The higher-order nodes of an adapted mesh of a higher-order source."""
+def _high_order_nodes(mesh: Mesh, src: Source, ho: highorder.HighOrder) -> highorder.Rebuilt:
+    """The higher-order nodes of an adapted mesh of a higher-order source (``ho``, its
+    ``high_order``)."""
     origin = np.arange(len(mesh.cells)) if mesh.origin is None else np.asarray(mesh.origin)
     d = mesh.dim
     src_points = np.asarray(src.meshio_mesh.points, dtype=np.float64)[:, :d]
-    return highorder.rebuild(src.high_order, src_points, source_cells(src, d),
+    return highorder.rebuild(ho, src_points, source_cells(src, d),
                              np.asarray(mesh.points), _stored_cells(mesh, src), origin,
                              np.asarray(mesh.point_origin))  # fmt: skip
 
@@ -154,7 +156,7 @@ def _blocks(
     cells, rows = [], {}
     for i, b in enumerate(m.cells):
         dtype = np.asarray(b.data).dtype
-        dtype = dtype if np.issubdtype(dtype, np.integer) else np.int64
+        dtype = dtype if np.issubdtype(dtype, np.integer) else np.dtype(np.int64)
         if i in edited:
             read_rows, data, r = edited[i]
             data = np.asarray(data).reshape(len(r), -1)
@@ -163,7 +165,7 @@ def _blocks(
                 data = np.c_[data, _element_nodes(rebuilt, src, i, data)]
             other = np.setdiff1d(np.arange(len(b.data)), read_rows)
             if len(other):  # rows of the block that were never facets: as they were
-                keep = integer_array(b.data)[other]
+                keep = _connectivity(b)[other]
                 if new_points is not None:
                     keep = new_points.renumbered(keep, b.type)
                 data = np.vstack([data, keep])
@@ -189,13 +191,22 @@ def _blocks(
     return cells, rows
 
 
+def _connectivity(b: meshio.CellBlock) -> np.ndarray:
+    """A source block's node indices as int64 (whole numbers, as the reader made them)."""
+    a = integer_array(b.data)
+    if a is None:
+        raise OutputError(f"the {b.type} cells of the source have node indices that are not "
+                          "whole numbers")  # fmt: skip
+    return a
+
+
 def _element_nodes(rebuilt: highorder.Rebuilt, src: Source, block: int,
                    vertices: np.ndarray) -> np.ndarray:  # fmt: skip
     """The other nodes of rebuilt higher-order line or face elements (``vertices`` (R, c)
     in the output's numbering): the cells' nodes at the element type's lattice points,
     read off the source block's first element."""
     b = src.meshio_mesh.cells[block]
-    first = integer_array(b.data)[0]
+    first = _connectivity(b)[0]
     c = vertices.shape[1]
     alpha, order = highorder.element_lattice(np.asarray(src.meshio_mesh.points, float)[first], c)
     out = np.stack([rebuilt.find(vertices, np.broadcast_to(a, vertices.shape), order)
@@ -328,7 +339,7 @@ def _su2_cells(m: meshio.Mesh) -> meshio.Mesh:
     boundary markers, which its CellBlock no longer allows: give it blocks that do."""
 
     class Unpackable(meshio.CellBlock):
-        def __iter__(self):
+        def __iter__(self) -> Iterator[object]:
             return iter((self.type, self.data))
 
     try:
