@@ -78,6 +78,7 @@ _WHERE = {
 def __getattr__(name: str) -> Any:
     """Load the public names lazily, so that the command line starts (and can be
     interrupted cleanly) before numpy and the kernels are imported."""
+    value: Any
     if name == "__version__":
         from importlib.metadata import PackageNotFoundError, version
 

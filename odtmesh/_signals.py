@@ -14,7 +14,10 @@ import sys
 from typing import NoReturn
 
 #: exit status and word of each signal handled: 128 + the signal's number
-EXIT = {signal.SIGINT: (130, "interrupted"), signal.SIGTERM: (143, "terminated")}
+EXIT: dict[int, tuple[int, str]] = {
+    signal.SIGINT: (130, "interrupted"),
+    signal.SIGTERM: (143, "terminated"),
+}
 
 _received: list[int] = []
 

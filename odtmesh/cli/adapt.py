@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 from rich.console import Console
@@ -31,6 +32,9 @@ from odtmesh.io.formats import default_output
 from odtmesh.io.reading import read
 from odtmesh.io.writing import write
 from odtmesh.metrics.tensors import HESSIAN_FLOOR
+
+if TYPE_CHECKING:
+    from rich.console import JustifyMethod
 
 
 @click.command(epilog=EXIT_CODES, short_help=COMMANDS["adapt"][2])
@@ -187,7 +191,12 @@ def adapt(
     first, last = result.records[0], result.records[-1]
     what = "dihedral angle" if result.mesh.dim == 3 else "angle"
     t = Table(title=f"{inp} -> {out}", title_justify="left")
-    for col, just in (("", "left"), ("before", "right"), ("after", "right")):
+    columns: tuple[tuple[str, JustifyMethod], ...] = (
+        ("", "left"),
+        ("before", "right"),
+        ("after", "right"),
+    )
+    for col, just in columns:
         t.add_column(col, justify=just)
     t.add_row("vertices", str(first.vertices), str(last.vertices))
     t.add_row("cells", str(first.cells), str(last.cells))
@@ -199,6 +208,7 @@ def adapt(
     t.add_row("cycles", "", str(last.cycle))
     t.add_row("time (s)", "", f"{sum(r.seconds for r in result.records):.2f}")
     info = result.info
+    assert info is not None  # adapt() always says what it used
     why = result.stop_reason + (f" ({result.stop_detail})" if result.stop_detail else "")
     t.caption = (
         f"target {info.target}, p = {info.p:g}; {info.metric}; error: "

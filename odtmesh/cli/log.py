@@ -11,6 +11,7 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -22,7 +23,7 @@ from odtmesh.kernels.geometry import SMALL_ANGLE
 from odtmesh.smoothing.driver import SmoothInfo, SweepRecord
 
 if TYPE_CHECKING:
-    from rich.progress import Progress
+    from rich.progress import Progress, TaskID
 
     from odtmesh.assessment.report import QualityReport
 
@@ -135,7 +136,7 @@ class Reporter:
         self.label = label
         self.quiet = quiet
         self.progress: Progress | None = None
-        self.task = None
+        self.task: TaskID | None = None
 
     def __enter__(self) -> Reporter:
         if not self.quiet and self.console.is_terminal:
@@ -161,9 +162,14 @@ class Reporter:
             self.task = self.progress.add_task(self.label, total=self.total, error="-")
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         if self.progress is not None:
-            self.progress.__exit__(*exc)
+            self.progress.__exit__(exc_type, exc, tb)
 
     def __call__(self, rec: SweepRecord) -> None:
         if self.quiet:

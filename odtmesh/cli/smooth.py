@@ -52,7 +52,7 @@ class _SmootherChoice(click.Choice):
         super().__init__(list(REGISTRY))
 
     @property
-    def choices(self):  # type: ignore[override]
+    def choices(self):
         return tuple(REGISTRY)
 
     @choices.setter
@@ -383,7 +383,9 @@ def _smooth_one(inp, out, log, options, console, quiet, no_timings, fix_tags=(),
     _signals.check()
     # what the summary needs of the input, then the input goes: at 10^6 vertices its
     # arrays are a fifth of the run's memory, and the write makes copies of the output's
-    m_in, shape_in = len(result.input.cells), None if quiet else _shape(result.input)
+    given = result.input
+    assert given is not None  # smooth() returns the mesh it was given
+    m_in, shape_in = len(given.cells), None if quiet else _shape(given)
     result = dataclasses.replace(result, input=None)
     del mesh
     lost = write(result.mesh, out)

@@ -12,6 +12,7 @@ an end without one, so it stays on the chain (patch) it started on.
 from __future__ import annotations
 
 from math import factorial
+from typing import Literal, overload
 
 import numpy as np
 
@@ -29,6 +30,14 @@ _NEWTON = 8
 _WALK = 40
 
 
+@overload
+def curve_eval(
+    ctrl: np.ndarray, t: np.ndarray, derivatives: Literal[False] = False
+) -> np.ndarray: ...
+@overload
+def curve_eval(
+    ctrl: np.ndarray, t: np.ndarray, derivatives: Literal[True]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 def curve_eval(
     ctrl: np.ndarray, t: np.ndarray, derivatives: bool = False
 ) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -93,6 +102,14 @@ def _chord_parameter(ctrl: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.clip(np.einsum("pd,pd->p", x - a, ab) / np.maximum(den, 1e-300), 0.0, 1.0)
 
 
+@overload
+def tri_eval(
+    ctrl: np.ndarray, lam: np.ndarray, derivatives: Literal[False] = False
+) -> np.ndarray: ...
+@overload
+def tri_eval(
+    ctrl: np.ndarray, lam: np.ndarray, derivatives: Literal[True]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 def tri_eval(
     ctrl: np.ndarray, lam: np.ndarray, derivatives: bool = False
 ) -> np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -229,7 +229,7 @@ def surfaces(
     sm1, sm2 = f1[smooth], f2[smooth]
     g = coo_matrix((np.ones(sm1.size), (sm1, sm2)), shape=(nf, nf))
     _, patch = connected_components(g, directed=False)
-    nbr = np.full(nf * 3, -1, dtype=np.int64)
+    nbr: np.ndarray = np.full(nf * 3, -1, dtype=np.int64)  # (nf * 3,), then (nf, 3)
     nbr[h1[smooth]] = f2[smooth]
     nbr[h2[smooth]] = f1[smooth]
     nbr = nbr.reshape(nf, 3)

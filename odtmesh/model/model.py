@@ -70,7 +70,8 @@ class Model:
     #: what could not be modelled, one line each (the vertices are FROZEN)
     notes: tuple[str, ...] = ()
     _tree: object = field(default=None, repr=False)
-    _keys: object = field(default=None, repr=False)
+    #: per element width (2: segments, 3: faces) their sorted facet keys and ids
+    _keys: dict[int, tuple[np.ndarray, np.ndarray]] | None = field(default=None, repr=False)
 
     # -- elements -------------------------------------------------------------------
     @property
@@ -87,7 +88,7 @@ class Model:
         patch that is no ridge has no segment: give one of its faces)."""
         el = np.asarray(elements, dtype=np.int64)
         if self._keys is None:
-            out = {}
+            out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
             for arr, offset in ((self.segments, 0), (self.faces, self.n_segments)):
                 k = facet_keys(arr)
                 o = np.argsort(k)

@@ -60,8 +60,8 @@ def metis_parts(m: meshio.Mesh, nparts: int) -> np.ndarray:
     valid = nbr >= 0
     xadj = np.concatenate([[0], np.cumsum(valid.sum(axis=1))]).astype(np.int64)
     adjncy = nbr[valid].astype(np.int64)
-    _, part = pymetis.part_graph(nparts, pymetis.CSRAdjacency(xadj, adjncy))
-    part = np.asarray(part, dtype=np.int64)
+    _, membership = pymetis.part_graph(nparts, pymetis.CSRAdjacency(xadj, adjncy))
+    part = np.asarray(membership, dtype=np.int64)
     if len(np.unique(part)) < nparts:
         raise OdtmeshError(f"METIS left a part empty: {nparts} parts of {len(cells)} cells")
     return part
@@ -73,22 +73,24 @@ def element_groups(m: meshio.Mesh, cell_group: np.ndarray) -> list[np.ndarray]:
     all its nodes; one no group holds all of takes its first node's lowest group, a
     point in no simplex group 0."""
     blocks = main_blocks(m)
-    groups: list[np.ndarray | None] = [None] * len(m.cells)
+    simplex_groups: dict[int, np.ndarray] = {}
     at = 0
     for i in blocks:
         n = len(m.cells[i].data)
-        groups[i] = np.asarray(cell_group[at : at + n], dtype=np.int64)
+        simplex_groups[i] = np.asarray(cell_group[at : at + n], dtype=np.int64)
         at += n
-    if all(g is not None for g in groups):  # simplices only
-        return groups  # type: ignore[return-value]
+    if len(simplex_groups) == len(m.cells):  # simplices only
+        return [simplex_groups[i] for i in range(len(m.cells))]
     k = int(cell_group.max()) + 1 if len(cell_group) else 1
     nodes = np.concatenate([np.asarray(m.cells[i].data, dtype=np.int64).ravel() for i in blocks])
     per = np.concatenate(
-        [np.repeat(groups[i], np.asarray(m.cells[i].data).shape[1]) for i in blocks]
+        [np.repeat(simplex_groups[i], np.asarray(m.cells[i].data).shape[1]) for i in blocks]
     )
     keys = np.unique(nodes * k + per)
+    groups: list[np.ndarray] = []
     for i, b in enumerate(m.cells):
-        if groups[i] is not None:
+        if i in simplex_groups:
+            groups.append(simplex_groups[i])
             continue
         data = np.asarray(b.data, dtype=np.int64).reshape(len(b.data), -1)
         first = data[:, 0]
@@ -108,8 +110,8 @@ def element_groups(m: meshio.Mesh, cell_group: np.ndarray) -> list[np.ndarray]:
         best[none] = np.where(
             hi[none] > lo[none], keys[np.minimum(lo[none], len(keys) - 1)] - first[none] * k, 0
         )
-        groups[i] = best
-    return groups  # type: ignore[return-value]
+        groups.append(best)
+    return groups
 
 
 def select(m: meshio.Mesh, rows: Sequence[np.ndarray], points: np.ndarray | None = None):

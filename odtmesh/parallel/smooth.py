@@ -50,8 +50,8 @@ from odtmesh.io.writing import to_meshio, write
 from odtmesh.kernels import compiled, topology
 from odtmesh.kernels.geometry import angle_stats, reoriented
 from odtmesh.kernels.simplex import signed_volumes
-from odtmesh.mesh import _readable
-from odtmesh.metrics.tensors import HESSIAN_FLOOR, parse_metric
+from odtmesh.mesh import Mesh, _readable
+from odtmesh.metrics.tensors import HESSIAN_FLOOR, Metric, parse_metric
 from odtmesh.parallel import partition
 from odtmesh.parallel.launcher import under_launcher
 from odtmesh.smoothing.driver import (
@@ -139,7 +139,8 @@ def _share_cores(local_ranks: int) -> None:
         return
     import numba
 
-    numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS, share))
+    # numba.config sets its options at import, through globals(): no attribute to type
+    numba.set_num_threads(min(numba.config.NUMBA_NUM_THREADS, share))  # type: ignore[attr-defined]
 
 
 def collective(comm, fn: Callable[[], Any]) -> Any:
@@ -259,7 +260,8 @@ def shared(comm, gids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     and the sum of their numbers."""
     ones = np.ones(len(gids), dtype=np.int64)
     rank = np.full(len(gids), comm.rank, dtype=np.int64)
-    return tuple(rendezvous(comm, gids, [ones, rank, rank], [np.add, np.minimum, np.add]))
+    count, lowest, total = rendezvous(comm, gids, [ones, rank, rank], [np.add, np.minimum, np.add])
+    return count, lowest, total
 
 
 def band_owner(count: np.ndarray, lowest: np.ndarray, total: np.ndarray) -> np.ndarray:
@@ -296,7 +298,7 @@ class Stage:
     stop_reason: str = ""
 
 
-def _prepare(piece: meshio.Mesh, options: dict, material: str | None):
+def _prepare(piece: meshio.Mesh, options: dict, material: str | None) -> tuple[Mesh, Metric]:
     """The Mesh of a piece and the metric of f on it (``field:`` reads its point data)."""
     mesh = _mesh(piece, material)
     metric = parse_metric(
@@ -472,8 +474,8 @@ def band_stage(
     part.piece = pvtu.empty_like(part.piece)  # it is in the pieces now
     mine = out[comm.rank]
     out[comm.rank] = None
-    sent = [np.asarray(x.point_data[GLOBAL_POINT]) for x in out if x is not None]
-    sent = np.concatenate(sent) if sent else np.zeros(0, dtype=np.int64)
+    gids = [np.asarray(x.point_data[GLOBAL_POINT]) for x in out if x is not None]
+    sent = np.concatenate(gids) if gids else np.zeros(0, dtype=np.int64)
     t0 = time.perf_counter()
     got = comm.alltoall(out)
     got[comm.rank] = mine
@@ -661,7 +663,7 @@ def run(
     if p > 1 and options.get("free_boundary"):
         # a boundary transition beside an interface would change the interface
         options["transitions"] = False
-    prepared = collective(
+    prepared: tuple[Mesh, Metric] | None = collective(
         comm, lambda: _prepare(part.piece, options, material) if has_cells else None
     )
     bnd = _mesh_boundary(prepared[0]) if prepared else np.zeros(0, dtype=np.int64)
@@ -687,7 +689,8 @@ def run(
     def parts() -> Stage:
         if prepared is None:  # an empty piece
             return Stage("parts", [], _NOTHING, 0.0, None)
-        new, res = _run(*prepared, pinned, options, floor, _collect(records))
+        mesh, metric = prepared
+        new, res = _run(mesh, metric, pinned, options, floor, _collect(records))
         part.piece = new
         return Stage("parts", records, _NOTHING, 0.0, res.info, res.stop_reason)
 
