@@ -20,7 +20,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 def _read_only(a: np.ndarray) -> np.ndarray:
     """A read-only view of ``a`` (``_readable`` gives ``a`` back)."""
-    view = a.view()
+    view: np.ndarray = a.view()
     view.flags.writeable = False
     return view
 

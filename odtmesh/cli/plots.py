@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -108,7 +109,7 @@ def plot(
     points: np.ndarray,
     cells: np.ndarray,
     out: Path,
-    logs: list[tuple[str, list[dict]]] = (),
+    logs: Sequence[tuple[str, list[dict]]] = (),
     title: str = "",
 ) -> None:
     """Write a PNG: the mesh coloured by radius ratio (a tetrahedral mesh: its boundary

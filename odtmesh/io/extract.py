@@ -7,6 +7,7 @@ Medit ``Corners`` and ``RequiredVertices``), line elements of a tetrahedral mesh
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import meshio
 import numpy as np
@@ -91,8 +92,10 @@ def from_meshio(
     lines = None
     if src.line_rows is not None:
         lr = src.line_rows
-        lines = np.concatenate([integer_array(m.cells[i].data)[lr[lr[:, 0] == i, 1], :2]
-                                for i in np.unique(lr[:, 0])])  # fmt: skip
+        # the line blocks were read as integers (``extract``): integer_array is never None
+        rows = [cast(np.ndarray, integer_array(m.cells[i].data)) for i in np.unique(lr[:, 0])]
+        lines = np.concatenate([r[lr[lr[:, 0] == i, 1], :2]
+                                for r, i in zip(rows, np.unique(lr[:, 0]))])  # fmt: skip
     try:
         mesh = Mesh(pts, cells, labels, pinned, cons, src, keep_topology=keep,
                     line_elements=lines)  # fmt: skip
@@ -287,7 +290,7 @@ def _labels(
             if material is not None:
                 raise MeshError(f"{where}: the cell data {name!r} is not one integer per cell")
             continue
-        col = np.concatenate(ints)
+        col = np.concatenate([a for a in ints if a is not None])  # none is None here
         distinct = len(np.unique(col))
         if material is None and distinct > max(MATERIAL_MIN_IDS, MATERIAL_ID_FRACTION * ncells):
             notes += (f"cell data {name!r} gives {distinct} of {ncells} cells their own value: "

@@ -58,9 +58,9 @@ def build(directory: str | Path, module: str = "_aot1", verbose: bool = False) -
         exec(f"def call({params}):\n    return build({params})\n", scope)  # noqa: S102
         cc.export(export, eval(sig, names))(scope["call"])  # noqa: S307 - our own type names
     stamp = compiled.source_stamp(files)
-    scope: dict = {}
-    exec(f"def stamp():\n    return {stamp}\n", scope)  # noqa: S102 - a literal
-    cc.export("stamp", nt.int64())(scope["stamp"])
+    stamp_scope: dict = {}
+    exec(f"def stamp():\n    return {stamp}\n", stamp_scope)  # noqa: S102 - a literal
+    cc.export("stamp", nt.int64())(stamp_scope["stamp"])
     cc.compile()
     return Path(directory) / cc.output_file
 
@@ -73,7 +73,7 @@ def _host_features() -> None:
     from numba.core import codegen
 
     features = codegen.JITCPUCodegen._get_host_cpu_features
-    codegen.AOTCPUCodegen._customize_tm_features = lambda self: features(self)
+    codegen.AOTCPUCodegen._customize_tm_features = lambda self: features(self)  # type: ignore[method-assign]  # numba patched on purpose
 
 
 def main() -> None:

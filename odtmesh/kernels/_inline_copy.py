@@ -24,7 +24,7 @@ from typing import Any
 
 #: per ``inline_ir`` call being run (innermost last): id(scope) -> the deep-copy memo
 _active: list[dict[int, dict]] = []
-_block: type = type(None)  # numba.core.ir.Block, once installed
+_block: Any = type(None)  # numba.core.ir.Block, once installed
 
 
 def _deepcopy(x: Any, memo: dict | None = None) -> Any:
@@ -56,6 +56,6 @@ def install() -> bool:
     shared_memo_inline_ir._odtmesh = True  # type: ignore[attr-defined]
     _block = ir.Block
     # the module's only use of ``copy`` is that block copy (numba 0.59 to 0.68)
-    icc.copy = types.SimpleNamespace(deepcopy=_deepcopy, copy=copy.copy)
-    worker.inline_ir = shared_memo_inline_ir
+    icc.copy = types.SimpleNamespace(deepcopy=_deepcopy, copy=copy.copy)  # type: ignore[assignment]  # numba's module patched on purpose
+    worker.inline_ir = shared_memo_inline_ir  # type: ignore[union-attr]  # inline_ir found above
     return True

@@ -103,7 +103,7 @@ def numba_module() -> Any:
         for name, module in list(sys.modules.items()):
             if (name == "odtmesh" or name.startswith("odtmesh.")) and module is not None:
                 if getattr(module, "prange", None) is range:
-                    module.prange = numba.prange
+                    module.prange = numba.prange  # type: ignore[attr-defined]  # set at run time
     return _numba
 
 

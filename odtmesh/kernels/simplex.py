@@ -65,9 +65,10 @@ def edge_sums(edges, h: np.ndarray) -> np.ndarray:
     per cell, in the cells' edge order) of e^T H e, with one H (d, d) or one per row
     (P, d, d), the terms added in the order of ``edges``."""
     sub = "pi,ij,pj->p" if h.ndim == 2 else "pi,pij,pj->p"
-    s = 0
-    for e in edges:
-        s = s + np.einsum(sub, e, h, e)
+    terms = [np.einsum(sub, e, h, e) for e in edges]
+    s = terms[0]
+    for t in terms[1:]:
+        s = s + t
     return s
 
 

@@ -121,9 +121,7 @@ def chains(
     # curve ids
     s_idx = np.repeat(np.arange(m), 2)
     link = nb.ravel() >= 0
-    g = coo_matrix(
-        (np.ones(int(link.sum())), (s_idx[link], nb.ravel()[link])), shape=(m, m)
-    )
+    g = coo_matrix((np.ones(int(link.sum())), (s_idx[link], nb.ravel()[link])), shape=(m, m))
     _, curve = connected_components(g, directed=False)
     # tangents: the circle through a vertex and its two neighbours along the chain;
     # one-sided (the circle through the corner and the next two) at corners
@@ -216,9 +214,7 @@ def surfaces(
     f1, f2 = he_face[h1], he_face[h2]
     consistent = a[h1] == b[h2]
     cosd = np.einsum("ij,ij->i", unit[f1], unit[f2]) * np.where(consistent, 1.0, -1.0)
-    smooth = (cosd >= np.cos(np.radians(ridge_angle))) & np.all(
-        fac.tag[f1] == fac.tag[f2], axis=1
-    )
+    smooth = (cosd >= np.cos(np.radians(ridge_angle))) & np.all(fac.tag[f1] == fac.tag[f2], axis=1)
     is_ridge = np.ones(len(uniq), dtype=bool)
     is_ridge[pair[smooth]] = False
     if mesh.line_elements is not None and len(mesh.line_elements):
@@ -229,7 +225,7 @@ def surfaces(
     sm1, sm2 = f1[smooth], f2[smooth]
     g = coo_matrix((np.ones(sm1.size), (sm1, sm2)), shape=(nf, nf))
     _, patch = connected_components(g, directed=False)
-    nbr = np.full(nf * 3, -1, dtype=np.int64)
+    nbr: np.ndarray = np.full(nf * 3, -1, dtype=np.int64)  # (nf * 3,), then (nf, 3)
     nbr[h1[smooth]] = f2[smooth]
     nbr[h2[smooth]] = f1[smooth]
     nbr = nbr.reshape(nf, 3)
@@ -258,8 +254,10 @@ def surfaces(
     notes = []
     bad_v = _non_manifold_vertices(faces[fac.outer], n)
     if bad_v.size:
-        notes.append(f"{bad_v.size} vertices on a non-manifold part of the boundary (two "
-                     "pieces of the domain touching at an edge or a vertex) stay fixed")
+        notes.append(
+            f"{bad_v.size} vertices on a non-manifold part of the boundary (two "
+            "pieces of the domain touching at an edge or a vertex) stay fixed"
+        )
         frozen[bad_v] = True
     return Surfaces(faces, fac.tag, patch.astype(np.int64), nbr, ridges, edge_of, frozen, notes)
 

@@ -244,9 +244,10 @@ class WorkingMesh:
         for j in range(cells.shape[1]):  # a column at a time: no second copy of the cells
             cells[:, j] = perm[cells[:, j]]
         origin = self.origin[order]
+        kept: np.ndarray | None = origin
         if len(origin) == self.cells_in and np.array_equal(origin, np.arange(self.cells_in)):
-            origin = None
-        return points, cells, origin
+            kept = None
+        return points, cells, kept
 
     def compact(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Points, cells, cell origin and vertex origin (-1: a new vertex) with the
@@ -687,7 +688,7 @@ class WorkingMesh:
         neighbours and constraints; the incidence; dead vertices in no cell."""
         cells = self.cells
         n = len(self.points)
-        _require((signed_volumes(self.points, cells) > 0).all(), "a cell is not positive")
+        _require(bool((signed_volumes(self.points, cells) > 0).all()), "a cell is not positive")
         _require(self.alive[cells].all(), "a cell holds a removed vertex")
         nbr, bt, _ = facet_neighbours(cells, n)
         _require(bt < 0, "non-manifold")

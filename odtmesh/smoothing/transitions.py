@@ -293,7 +293,7 @@ def _add_slider(cv, i: int, a: int, b: int, s: float) -> None:
 
 
 def run(run, cv: Curves, h: np.ndarray) -> tuple[int, int]:
-    """One pass over the candidates of a smoothing run (``driver._Run``) on the curves
+    """One pass over the candidates of a smoothing run (``driver.Run``) on the curves
     ``cv``: (vertices that left the boundary, that joined it); ``h`` the Hessians the
     moves use."""
     wm, frac = run.wm, run.frac
