@@ -95,6 +95,7 @@ from odtmesh.metrics.tensors import (
     usable,
 )
 from odtmesh.remesh import refine
+from odtmesh.remesh.curved import Placement
 from odtmesh.remesh.working import WorkingMesh
 from odtmesh.smoothers import get
 from odtmesh.smoothing import extensions
@@ -389,6 +390,8 @@ class _Adaptation:
         self.dim = dim = mesh.dim
         self.given, self.mesh = mesh, _skeleton(mesh)
         self.wm = wm = WorkingMesh(self.mesh)
+        #: 2D with curved boundaries or interfaces: new vertices on the geometric model
+        self.placement = Placement.attach(wm, self.mesh)
         alive = np.bincount(wm.cells.ravel(), minlength=len(wm.points)) > 0
         self.fixed = int((~wm.removable() & alive).sum())
         if vertices is not None and vertices < self.fixed:
@@ -829,8 +832,11 @@ def _long_edges(
     edges, ce = wm.edges_any_order()
     length = edge_lengths(wm.points, mets, edges)
     none = np.zeros(0, dtype=bool)
+    long = length > longer
+    if wm.placement is not None:  # chords too far from a curved boundary or interface
+        long |= wm.placement.far_edges(wm, edges)
     ok = refine.bisection_votes(
-        wm.points, wm.cells, ce, length, length > longer, signed_volumes(wm.points, wm.cells),
+        wm.points, wm.cells, ce, length, long, signed_volumes(wm.points, wm.cells),
         FLAT_CELL, none if outliers is None else outliers,
     )  # fmt: skip
     picked = _in_key_order(edges, np.flatnonzero(ok))

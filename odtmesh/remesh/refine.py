@@ -17,7 +17,10 @@ neighbour a when that keeps a valid mesh and the shape of what the mesh must kee
 - no new cell's shape in the target metric may be worse than min(``floor_shape``, the
   worst of b's star before): triangles by the sine of the smallest angle (as the
   smoothing's angle guard), tetrahedra by the mean ratio (``tet_mean_ratio``);
-- a pinned vertex never goes.
+- a pinned vertex never goes;
+- a vertex on a curved piece of the boundary or an interface goes only into one of the
+  two curve neighbours ``curved`` (N, 2) lists for it (``odtmesh.remesh.curved``: where
+  the new edge keeps within the geometric model's tolerance), else not at all.
 
 Collapses in one pass touch disjoint stars: once b goes, every vertex of its former
 star is locked for the rest of the pass, so each decision is made on cells no earlier
@@ -116,21 +119,23 @@ def on_flat_piece(b, a, points, cells, nbr, cons, labels, ptr, inc_t, flat):
 
 
 @njit(cache=True)
-def removable(points, cells, nbr, cons, labels, ptr, inc_t, pinned, flat):
+def removable(points, cells, nbr, cons, labels, ptr, inc_t, pinned, flat, curved):
     """(N,) whether each vertex in use could ever be collapsed (not pinned, on no
-    constrained facet or inside a flat piece of them): the others are the vertices no
-    adaptation removes."""
+    constrained facet or inside a flat piece of them, or with a ``curved`` target): the
+    others are the vertices no adaptation removes."""
     n = len(points)
     out = np.zeros(n, dtype=np.bool_)
     for b in range(n):
         if ptr[b + 1] > ptr[b] and not pinned[b]:
             out[b] = on_flat_piece(b, -1, points, cells, nbr, cons, labels, ptr, inc_t, flat)
+            if not out[b] and curved.shape[0]:
+                out[b] = curved[b, 0] >= 0 or curved[b, 1] >= 0
     return out
 
 
 @njit(cache=True)
 def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, cand, lmax,
-                  frac, flat, floor_shape):  # fmt: skip
+                  frac, flat, floor_shape, curved):  # fmt: skip
     """Collapse the candidates ``cand`` (K, 2) = (b, a), in order, where allowed (see the
     module docstring). Changes ``cells`` in place. Returns (dead (M,) cells that went,
     into (N,) the vertex each removed vertex went into, -1 for the others)."""
@@ -158,7 +163,8 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
         if not shared:
             continue
         if not on_flat_piece(b, a, points, cells, nbr, cons, labels, ptr, inc_t, flat):
-            continue
+            if not curved.shape[0] or (curved[b, 0] != a and curved[b, 1] != a):
+                continue
         floor = frac * total / (s1 - s0)
         worst = floor_shape
         if floor_shape > 0.0:

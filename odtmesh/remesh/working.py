@@ -149,6 +149,23 @@ class WorkingMesh:
         #: vertex pairs joined by new edges since the colouring was last repaired
         self.pending = np.zeros((0, 2), dtype=np.int64)
         self._star: Star | None = None
+        #: the geometric model's per-vertex data (``odtmesh.remesh.curved``: the model
+        #: element each vertex is on, -1 inside; whether it must stay, a corner), or None;
+        #: renumbered with the vertices, appended for new ones (-1, False)
+        self.model_hint: np.ndarray | None = None
+        self.model_fixed: np.ndarray | None = None
+        #: ``odtmesh.remesh.curved.Placement`` or None: where splits put boundary vertices
+        #: and which curve vertices collapses may remove
+        self.placement = None
+        #: splits whose curved point would have made a poor cell: made at the chord's point
+        self.split_fallbacks = 0
+
+    def _vertex_names(self) -> tuple[str, ...]:
+        """The per-vertex arrays that follow the vertices' renumbering."""
+        names = ("points", "vertex_origin", "alive", "pinned", "moving", "col")
+        if self.model_hint is not None:
+            names += ("model_hint", "model_fixed")
+        return names
 
     # -- views ------------------------------------------------------------------------
     @property
@@ -504,13 +521,21 @@ class WorkingMesh:
             return facet_edges(self.cells, self.nbr)
         return self.edges()
 
-    def split_edges(self, edges: np.ndarray, s: float | np.ndarray = 0.5) -> np.ndarray:
+    def split_edges(
+        self, edges: np.ndarray, s: float | np.ndarray = 0.5, at: np.ndarray | None = None
+    ) -> np.ndarray:
         """Split each edge ab of ``edges`` (K, 2) at a + s (b - a), all at once: every cell
         holding ab becomes two, both with its input cell (so its label and cell data); a
         line/face element on ab becomes two with its element's row. No cell may hold two
         of the edges, and s must be within [EDIT_VOLUME_FRACTION, 1 - EDIT_VOLUME_FRACTION]
         (a new cell would be flat): else ValueError, nothing changed. Returns the new
-        vertices (K,), in the order of ``edges``."""
+        vertices (K,), in the order of ``edges``.
+
+        ``at`` (K, d): the new vertices' positions instead (a boundary edge's point on
+        the geometric model), each kept only where both halves of every cell holding its
+        edge keep EDIT_VOLUME_FRACTION of that cell's volume, else a + s (b - a) for that
+        edge (counted in ``split_fallbacks``). Without a ``placement`` (or where it
+        gives none) nothing differs from ``at=None``."""
         edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
         k = len(edges)
         s = np.broadcast_to(np.asarray(s, dtype=np.float64), (k,))
@@ -534,10 +559,19 @@ class WorkingMesh:
             raise ValueError("an edge to split is no edge of the mesh")
         new = n + np.arange(k)
         a, b = edges[:, 0], edges[:, 1]
-        self._append_vertices(self.points[a] + s[:, None] * (self.points[b] - self.points[a]))
+        x = self.points[a] + s[:, None] * (self.points[b] - self.points[a])
         rows = self.cells[t]
         half_a = np.where(rows == b[e, None], new[e, None], rows)
         half_b = np.where(rows == a[e, None], new[e, None], rows)
+        hints = None
+        if at is None and self.placement is not None:
+            at, hints = self.placement.split_points(self, edges, x)
+        if at is not None:
+            x = self._valid_split_points(x, np.asarray(at, dtype=np.float64), rows, e,
+                                         half_a, half_b)  # fmt: skip
+        self._append_vertices(x)
+        if hints is not None and self.model_hint is not None:
+            self.model_hint[new] = hints
         m, grown = self.m, self.m + len(t)
         region = np.concatenate([t, np.arange(m, grown), self.nbr[t].ravel()])
         origin = self.origin[t]
@@ -551,6 +585,21 @@ class WorkingMesh:
             self._split_elements(name, n, skey, order, a, b, new)
         self._patch(region)
         return new
+
+    def _valid_split_points(self, chord, at, rows, e, half_a, half_b) -> np.ndarray:
+        """``at`` where every half cell keeps EDIT_VOLUME_FRACTION of its cell's volume,
+        ``chord`` elsewhere (``split_edges``)."""
+        moved = np.flatnonzero(np.any(at != chord, axis=1))
+        if not len(moved):
+            return chord
+        pts = np.vstack([self.points, at])
+        whole = signed_volumes(self.points, rows)
+        least = np.minimum(signed_volumes(pts, half_a), signed_volumes(pts, half_b))
+        bad = np.zeros(len(at), dtype=bool)
+        np.logical_or.at(bad, e, least <= EDIT_VOLUME_FRACTION * whole)
+        bad &= np.any(at != chord, axis=1)
+        self.split_fallbacks += int(bad.sum())
+        return np.where(bad[:, None], chord, at)
 
     def _split_elements(self, name: str, n: int, skey, order, a, b, new) -> None:
         """``split_edges`` for the elements ``name`` ("facets" or "lines"): each one on a
@@ -596,6 +645,7 @@ class WorkingMesh:
         dead, into = refine.collapse_pass(
             self.points, self.cells, self.nbr, self.cons, self.labels, st.ptr, st.inc_t,
             self.pinned, mets, cand, float(lmax), EDIT_VOLUME_FRACTION, FLAT, float(floor_shape),
+            self._curved_targets(),
         )  # fmt: skip
         gone = np.flatnonzero(into >= 0)
         if not len(gone):
@@ -631,7 +681,15 @@ class WorkingMesh:
         and on no constrained facet or inside one straight or flat piece of them."""
         st = self.star()
         return refine.removable(self.points, self.cells, self.nbr, self.cons, self.labels,
-                                st.ptr, st.inc_t, self.pinned, FLAT)  # fmt: skip
+                                st.ptr, st.inc_t, self.pinned, FLAT,
+                                self._curved_targets())  # fmt: skip
+
+    def _curved_targets(self) -> np.ndarray:
+        """(N, 2) the curve neighbours each vertex on a curved piece may collapse into
+        (``placement.collapse_targets``; -1: none), or (0, 2) without a placement."""
+        if self.placement is None:
+            return np.zeros((0, 2), dtype=np.int64)
+        return np.ascontiguousarray(self.placement.collapse_targets(self), dtype=np.int64)
 
     def drop_removed(self) -> None:
         """Renumber the vertices without those collapses removed (the working numbering
@@ -641,7 +699,7 @@ class WorkingMesh:
             return
         new = np.full(len(self.points), -1, dtype=np.int64)
         new[keep] = np.arange(len(keep))
-        for name in ("points", "vertex_origin", "alive", "pinned", "moving", "col"):
+        for name in self._vertex_names():
             setattr(self, name, getattr(self, name)[keep])
         self._cells[: self.m] = new[self.cells]
         self.facets, self.lines = new[self.facets], new[self.lines]
@@ -656,7 +714,7 @@ class WorkingMesh:
         old vertex perm[i]."""
         m = self.m
         perm, inv, cperm, cells, nbr = _numbering(self.points, self.cells, self.nbr)
-        for name in ("points", "vertex_origin", "alive", "pinned", "moving", "col"):
+        for name in self._vertex_names():
             setattr(self, name, getattr(self, name)[perm])
         self._nbr[:m] = nbr
         self._cons[:m] = self.cons[cperm]
@@ -676,7 +734,8 @@ class WorkingMesh:
         self.points = np.vstack([self.points, x])
         self.vertex_origin = np.concatenate([self.vertex_origin, np.full(k, -1)])
         self.alive = np.concatenate([self.alive, np.ones(k, dtype=bool)])
-        for name, fill in (("pinned", False), ("moving", False), ("col", -1)):
+        extra = (("model_hint", -1), ("model_fixed", False)) if self.model_hint is not None else ()
+        for name, fill in (("pinned", False), ("moving", False), ("col", -1), *extra):
             a = getattr(self, name)
             setattr(self, name, np.concatenate([a, np.full(k, fill, dtype=a.dtype)]))
 

@@ -275,11 +275,14 @@ def test_materials_interfaces_and_tags_are_kept(tmp_path):
     assert src.read_bytes() == before
     a, b = odtmesh.read(src), odtmesh.read(out)
     assert abs(len(b.points) - 2500) <= COUNT_TOLERANCE * 2500
+    # the interface is the circle of radius 0.3 about (0.5, 0.5): new interface vertices
+    # on the geometric model of it, so each material's area nears the exact one
+    exact = {0: 1 - np.pi * 0.09, 1: np.pi * 0.09}
     for lab in np.unique(a.labels):
         va = signed_volumes(a.points, a.cells)[a.labels == lab].sum()
         vb = signed_volumes(b.points, b.cells)[b.labels == lab].sum()
-        assert vb == pytest.approx(va, rel=2.5e-3)
-    # interface vertices lie on the input's interface polyline
+        assert abs(vb - exact[lab]) < min(5e-4, abs(va - exact[lab]))
+    # interface vertices lie on the circle, outer boundary vertices on the square
     m_in = meshio.read(src)
     m_out = meshio.read(out)
 
@@ -287,12 +290,10 @@ def test_materials_interfaces_and_tags_are_kept(tmp_path):
         phys = m.cell_data_dict["gmsh:physical"]["line"]
         return m.cells_dict["line"][phys == tag]
 
-    seg = np.asarray(m_in.points)[lines(m_in, 20)][:, :, :2]
     verts = np.asarray(m_out.points)[np.unique(lines(m_out, 20))][:, :2]
-    a0, d = seg[:, 0], seg[:, 1] - seg[:, 0]
-    s = np.clip(np.einsum("vsd,sd->vs", verts[:, None] - a0[None], d) / (d * d).sum(1), 0, 1)
-    dist = np.linalg.norm(verts[:, None] - (a0[None] + s[..., None] * d[None]), axis=2).min(1)
-    assert dist.max() < 1e-12
+    assert np.abs(np.hypot(*(verts - 0.5).T) - 0.3).max() < 1e-4
+    outer = np.asarray(m_out.points)[np.unique(lines(m_out, 10))][:, :2]
+    assert np.min(np.abs(np.c_[outer, 1 - outer]), axis=1).max() < 1e-15
     # the physical curves were split with their tags: more lines, the same two tags
     assert len(lines(m_out, 20)) > len(lines(m_in, 20))
     assert len(lines(m_out, 10)) > len(lines(m_in, 10))

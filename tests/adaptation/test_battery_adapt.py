@@ -35,6 +35,10 @@ from readback import (
 from odtmesh.adaptation.cycles import COUNT_TOLERANCE
 from odtmesh.cli.group import cli
 
+#: 2D: a curve's new vertices are on the geometric model of it, so a curved piece's
+#: length grows from its polyline's towards the curve's, by at most this fraction
+CURVED_LENGTH = 0.01
+
 pytestmark = pytest.mark.slow  # pytest -m "not slow" leaves these out
 
 METRICS = {
@@ -208,8 +212,12 @@ def _check_boundary(a, b) -> None:
             continue
         ma, mb = element_measure_by_tag(a, facet), element_measure_by_tag(b, facet)
         assert set(ma) == set(mb)
+        scale = 1e-12 * max(1.0, ma[("", 0)])
         for key, v in ma.items():
-            assert abs(mb[key] - v) <= 1e-12 * max(1.0, ma[("", 0)]), (facet, key, v, mb[key])
+            if d == 2:  # curves: polygons kept, curved pieces on the model (longer chords)
+                assert v - scale <= mb[key] <= v * (1 + CURVED_LENGTH) + scale, (key, v, mb[key])
+            else:
+                assert abs(mb[key] - v) <= scale, (facet, key, v, mb[key])
 
 
 def _check_orientation(a, b) -> None:
