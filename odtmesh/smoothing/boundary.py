@@ -23,12 +23,17 @@ from odtmesh.kernels.geometry import cross2, volume_gradients
 from odtmesh.kernels.simplex import edge_sums, lemma1_value
 from odtmesh.kernels.topology import star_entries
 from odtmesh.mesh import Mesh
+from odtmesh.model import build as build_model
+from odtmesh.model.bezier import curve_eval
 
 #: default corner angle in degrees: a curve vertex turning more than this stays fixed
 CORNER_ANGLE = 30.0
 
 #: largest relative change of a material's area that sliding on curved pieces may make
 AREA_TOLERANCE = 0.0025
+#: a model segment whose inner control points are within this fraction of its chord from
+#: the chord is straight: sliders on it stay on the polyline, exactly as without a model
+STRAIGHT_MODEL = 1e-9
 
 
 @dataclass
@@ -52,6 +57,11 @@ class Curves:
     #: (K,) area budget per unit length of each knot's chain: min over the materials
     #: beside it of AREA_TOLERANCE * area / perimeter (see ``slide``)
     budget: np.ndarray
+    #: (K - 1, 4, 2) the geometric model's cubic (``odtmesh.model``) from each knot to the
+    #: next, and (K - 1,) whether it is curved (a straight one, and the gap between two
+    #: chains, is the chord); None: the polyline (no model)
+    knot_ctrl: np.ndarray | None = None
+    knot_curved: np.ndarray | None = None
 
     def renumbered(self, inv: np.ndarray, perm: np.ndarray) -> Curves:
         """The same curves with vertex v called inv[v] (perm = the inverse permutation)."""
@@ -66,6 +76,8 @@ class Curves:
             self.lo_fix,
             self.hi_fix,
             self.budget,
+            self.knot_ctrl,
+            self.knot_curved,
         )
 
     def bounds(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -75,12 +87,34 @@ class Curves:
         return lo, hi
 
     def position(self, s: np.ndarray) -> np.ndarray:
-        """Points of the polyline at arclengths s."""
-        j = np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self.knots) - 2)
+        """Points of the curves at arclengths s: on the polyline, or on the model's cubic
+        of a curved knot interval at the parameter of s's fraction of its chord."""
+        j = self._interval(s)
         span = self.knots[j + 1] - self.knots[j]
         t = np.where(span > 0, (s - self.knots[j]) / np.where(span > 0, span, 1), 0.0)
         a, b = self.knot_xy[j], self.knot_xy[j + 1]
-        return a + t[:, None] * (b - a)
+        out = a + t[:, None] * (b - a)
+        bent = self.curved_at(s)
+        if bent.any():
+            out[bent] = curve_eval(self.knot_ctrl[j[bent]], t[bent])
+        return out
+
+    def _interval(self, s: np.ndarray) -> np.ndarray:
+        return np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self.knots) - 2)
+
+    def curved_at(self, s: np.ndarray) -> np.ndarray:
+        """(P,) whether arclengths s are on a curved knot interval."""
+        if self.knot_curved is None or not len(s):
+            return np.zeros(len(s), dtype=bool)
+        return self.knot_curved[self._interval(s)]
+
+    def curved_between(self, lo: float, hi: float) -> bool:
+        """Whether a curved knot interval meets the arclengths [lo, hi]."""
+        if self.knot_curved is None:
+            return False
+        j0 = int(self._interval(np.array([lo]))[0])
+        j1 = int(np.clip(np.searchsorted(self.knots, hi, side="left") - 1, j0, len(self.knots) - 2))
+        return bool(self.knot_curved[j0 : j1 + 1].any())
 
 
 def _facet_edges(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
@@ -97,9 +131,13 @@ def feature_edges(mesh: Mesh) -> np.ndarray:
 
 
 def curves(
-    mesh: Mesh, corner_angle: float = CORNER_ANGLE, pinned: np.ndarray | None = None
+    mesh: Mesh,
+    corner_angle: float = CORNER_ANGLE,
+    pinned: np.ndarray | None = None,
+    model: bool = True,
 ) -> Curves:
-    """Find corners and sliders of a 2D mesh (see the module docstring)."""
+    """Find corners and sliders of a 2D mesh (see the module docstring); with ``model``
+    the curves between the knots are the geometric model's (``odtmesh.model``)."""
     if mesh.dim != 2:
         raise MeshError("--free-boundary is implemented for triangle meshes")
     if not 0 < corner_angle < 180:
@@ -125,7 +163,45 @@ def curves(
     cosang = np.einsum("ij,ij->i", u, w) / (np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1))
     turn = np.degrees(np.arccos(np.clip(cosang, -1, 1)))
     corner[two[turn > corner_angle]] = True
-    return _chains(pts, nb, d[:, 1], start, on_curve, corner, _edge_budget(mesh))
+    cv, knot_v = _chains(pts, nb, d[:, 1], start, on_curve, corner, _edge_budget(mesh))
+    if model and len(cv.knots) > 1:
+        _model_curves(mesh, cv, knot_v, corner_angle, pinned)
+    return cv
+
+
+def _model_curves(mesh, cv: Curves, knot_v: np.ndarray, corner_angle: float, pinned) -> None:
+    """The model's cubic of each knot interval (``Curves.knot_ctrl``), oriented from knot
+    to knot; left None where every one is straight (the polyline, exactly)."""
+    md = build_model(mesh, corner_angle, pinned=pinned)
+    ctrl = md.segment_ctrl
+    if not len(ctrl):
+        return
+    c = ctrl
+    chord = c[:, 3] - c[:, 0]
+    length = np.maximum(np.linalg.norm(chord, axis=1), 1e-300)
+    off = np.zeros(len(c))
+    for j in (1, 2):
+        q = c[:, j] - c[:, 0]
+        off = np.maximum(off, np.abs(cross2(chord, q)) / length)
+    seg_curved = off > STRAIGHT_MODEL * length
+    if not seg_curved.any():
+        return
+    pairs = np.stack([knot_v[:-1], knot_v[1:]], axis=1)
+    h = md.hints_of(pairs)
+    k = len(pairs)
+    out = np.zeros((k, 4, 2))
+    a, b = cv.knot_xy[:-1], cv.knot_xy[1:]
+    for i, w in enumerate((0.0, 1 / 3, 2 / 3, 1.0)):
+        out[:, i] = a + w * (b - a)
+    bent = np.zeros(k, dtype=bool)
+    on = h >= 0
+    bent[on] = seg_curved[h[on]]
+    rows = np.flatnonzero(bent)
+    seg = h[rows]
+    fwd = md.segments[seg, 0] == pairs[rows, 0]
+    sc = ctrl[seg]
+    out[rows] = np.where(fwd[:, None, None], sc, sc[:, ::-1])
+    cv.knot_ctrl, cv.knot_curved = out, bent
 
 
 def _edge_budget(mesh: Mesh) -> dict[tuple[int, int], float]:
@@ -147,12 +223,14 @@ def _edge_budget(mesh: Mesh) -> dict[tuple[int, int], float]:
     return dict(zip(map(tuple, uniq.tolist()), least.tolist()))
 
 
-def _chains(pts, nb, targets, start, on_curve, corner, edge_budget) -> Curves:
-    """Walk the curves from corner to corner; closed curves get one corner."""
+def _chains(pts, nb, targets, start, on_curve, corner, edge_budget) -> tuple[Curves, np.ndarray]:
+    """Walk the curves from corner to corner; closed curves get one corner. Also the
+    vertex of each knot."""
     n = len(pts)
     seen = np.zeros(n, dtype=bool)
     s = np.full(n, np.nan)
     knots, knot_xy, sliders, prev, nxt, lo_fix, hi_fix = [], [], [], [], [], [], []
+    knot_v: list[int] = []
     budget = []
     offset = 0.0
     gap = 1.0 + (float(np.ptp(pts, axis=0).max()) if n else 0.0)
@@ -167,6 +245,7 @@ def _chains(pts, nb, targets, start, on_curve, corner, edge_budget) -> Curves:
         arc = offset + np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))]
         knots.extend(arc)
         knot_xy.extend(xy)
+        knot_v.extend(chain)
         pairs = zip(chain[:-1], chain[1:])
         budget.extend([min(edge_budget[min(u, v), max(u, v)] for u, v in pairs)] * len(chain))
         inner = chain[1:-1]
@@ -201,7 +280,7 @@ def _chains(pts, nb, targets, start, on_curve, corner, edge_budget) -> Curves:
         lo_fix=np.array(lo_fix, dtype=float),
         hi_fix=np.array(hi_fix, dtype=float),
         budget=np.array(budget, dtype=float),
-    )
+    ), np.array(knot_v, dtype=np.int64)
 
 
 #: barycentric sample of t where the cubic local error is evaluated on a piece
@@ -316,11 +395,65 @@ def slide(
     v_ids = idx[owner[pick]]
     sv = cv.sliders[v_ids]
     y = A[pick] + tbest[pick, None] * (B[pick] - A[pick])
+    s_new = a[pick] + tbest[pick] * (b[pick] - a[pick])
+    bent = cv.curved_at(s_new)
+    if bent.any():  # on the model's cubic: the area floor and budget again, there
+        y[bent] = cv.position(s_new[bent])
+        o = owner[pick]
+        keep = ~bent
+        keep[bent] = _curved_move_holds(cv, idx[o[bent]], y[bent], s_new[bent], points,
+                                        o[bent], x, vol, grad, e_own, floor)  # fmt: skip
+        pick, sv, y, s_new = pick[keep], sv[keep], y[keep], s_new[keep]
     ok = feasibility.guard_holds(points, cells, ptr, inc_t, h, sv, y, floor_cos)
     points[sv[ok]] = y[ok]
     pick, sv = pick[ok], sv[ok]
-    cv.s[sv] = a[pick] + tbest[pick] * (b[pick] - a[pick])
+    cv.s[sv] = s_new[ok]
     return int(pick.size)
+
+
+def _curved_move_holds(cv, sl, y, s_new, points, o, x, vol, grad, e_own, floor) -> np.ndarray:
+    """Whether moving the sliders ``sl`` to y (on a curved knot interval, at arclengths
+    ``s_new``) keeps every cell of their stars above ``floor`` (areas are affine in the
+    position: ``vol``, ``grad`` per star entry of owner ``e_own``) and both their curve
+    edges within the area budget against the input polyline (``_area_budget``: the
+    region between the edge u-x and the polyline from the foot of u to that of x)."""
+    ok = np.ones(len(sl), dtype=bool)
+    at = np.full((len(x), 2), np.nan)
+    row = np.full(len(x), -1)
+    at[o], row[o] = y, np.arange(len(sl))
+    ent = np.flatnonzero(row[e_own] >= 0)
+    ar = vol[ent] + np.einsum("pi,pi->p", grad[ent], at[e_own[ent]] - x[e_own[ent]])
+    np.logical_and.at(ok, row[e_own[ent]], ar > floor[e_own[ent]])
+    knots, kxy = cv.knots, cv.knot_xy
+    last = len(knots) - 1
+    ccum = np.r_[0.0, np.cumsum(cross2(kxy[:-1], kxy[1:]))]
+    lo, hi = cv.bounds(sl)
+    rate = cv.budget[np.clip(np.searchsorted(knots, s_new, side="right") - 1, 0, last)]
+    foot_y = _polyline_point(cv, s_new)
+    for first in (True, False):
+        u = points[cv.prev[sl]] if first else points[cv.next[sl]]
+        su = lo if first else hi
+        s0, s1 = (su, s_new) if first else (s_new, su)
+        start, end = (u, y) if first else (y, u)
+        f0, f1 = (_polyline_point(cv, su), foot_y) if first else (foot_y, _polyline_point(cv, su))
+        i = np.searchsorted(knots, s0, side="right")
+        j = np.searchsorted(knots, s1, side="left") - 1
+        has = i <= j
+        ki, kj = kxy[np.minimum(i, last)], kxy[np.clip(j, 0, last)]
+        inner = np.where(has, ccum[np.clip(j, 0, last)] - ccum[np.minimum(i, last)], 0.0)
+        # twice the signed area of start, its foot, the knots between, end's foot, end
+        via = np.where(has, cross2(f0, ki) + inner + cross2(kj, f1), cross2(f0, f1))
+        area2 = cross2(start, f0) + via + cross2(f1, end) + cross2(end, start)
+        ok &= np.abs(area2) <= 2 * rate * np.abs(s1 - s0) * (1 + 1e-9)
+    return ok
+
+
+def _polyline_point(cv: Curves, s: np.ndarray) -> np.ndarray:
+    """Points of the input polyline (not the model) at arclengths s."""
+    j = cv._interval(s)
+    span = cv.knots[j + 1] - cv.knots[j]
+    t = np.where(span > 0, (s - cv.knots[j]) / np.where(span > 0, span, 1), 0.0)
+    return cv.knot_xy[j] + t[:, None] * (cv.knot_xy[j + 1] - cv.knot_xy[j])
 
 
 def _area_budget(cv, idx, owner, a, b, A, B, lo, hi, points, tlo, thi, bad) -> None:

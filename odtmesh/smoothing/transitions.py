@@ -106,6 +106,8 @@ class Pass:
         if not np.isfinite(sa) or not np.isfinite(sb):
             return False
         lo, hi = min(sa, sb), max(sa, sb)
+        if cv.curved_between(lo, hi):  # on the model's curve: no transitions there
+            return False
         inner = cv.knot_xy[(cv.knots > lo) & (cv.knots < hi)]
         pa, pb = self.st.points[a], self.st.points[b]
         d = pb - pa
