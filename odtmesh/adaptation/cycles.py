@@ -84,6 +84,7 @@ from odtmesh.kernels.shape import edge_lengths, mean_ratios
 from odtmesh.kernels.simplex import signed_volumes
 from odtmesh.mesh import Mesh
 from odtmesh.metrics.gradation import GradedMetric, check_hgrad
+from odtmesh.model import build as build_model
 from odtmesh.metrics.tensors import (
     HESSIAN_FLOOR,
     Expression,
@@ -227,9 +228,16 @@ class AdaptInfo:
     #: "N vertices" or "error E"
     target: str
     dimension: int
-    #: the vertices no adaptation removes (corners, curved boundary and interface, pinned)
+    #: the vertices no adaptation removes (corners, boundary and interface vertices
+    #: where the geometric model allows no collapse, pinned)
     fixed_vertices: int
     seconds: float
+    #: 2D: the largest distance of the output's boundary and interface vertices from the
+    #: geometric model of the input's (``odtmesh.model``; 0 on polygons), None in 3D
+    boundary_distance: float | None = None
+    #: the output's area (3D: volume) minus the input's, and that over the input's
+    area_change: float = 0.0
+    relative_area_change: float = 0.0
 
 
 @dataclass
@@ -390,8 +398,11 @@ class _Adaptation:
         self.dim = dim = mesh.dim
         self.given, self.mesh = mesh, _skeleton(mesh)
         self.wm = wm = WorkingMesh(self.mesh)
-        #: 2D with curved boundaries or interfaces: new vertices on the geometric model
-        self.placement = Placement.attach(wm, self.mesh)
+        #: 2D: the geometric model of the boundaries and interfaces; with curved ones new
+        #: vertices on it (``odtmesh.remesh.curved``)
+        self.model = build_model(self.mesh) if dim == 2 else None
+        self.placement = Placement.attach(wm, self.mesh, self.model) if dim == 2 else None
+        self.area_in = float(np.abs(signed_volumes(wm.points, wm.cells)).sum())
         alive = np.bincount(wm.cells.ravel(), minlength=len(wm.points)) > 0
         self.fixed = int((~wm.removable() & alive).sum())
         if vertices is not None and vertices < self.fixed:
@@ -560,6 +571,22 @@ class _Adaptation:
                                     err))  # fmt: skip
         return self.records[-1]
 
+    def _boundary_distance(self) -> float | None:
+        """The largest distance of the boundary and interface vertices from the model:
+        on their hinted piece with a placement, else from the nearest piece (2D)."""
+        if self.model is None:
+            return None
+        wm = self.wm
+        v = _feature_vertices(wm)
+        if not len(v):
+            return 0.0
+        if self.placement is not None:
+            hint = wm.model_hint[v]
+            far = self.placement.boundary_distance(wm.points[v], hint)
+            lost = v[hint < 0]
+            return max(far, self.model.distance(wm.points[lost]))
+        return self.model.distance(wm.points[v])
+
     def result(self, stop: str) -> AdaptResult:
         """The AdaptResult: the adapted mesh in the input's frame, why it stopped."""
         sm, error, vertices, goal = self.sm, self.error, self.vertices, self.goal
@@ -577,6 +604,8 @@ class _Adaptation:
         ):
             detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
         mesh, given = self.mesh, self.given
+        distance = self._boundary_distance()
+        area = float(np.abs(signed_volumes(self.wm.points, self.wm.cells)).sum())
         out, cell_parents, vertex_parents = _output(mesh, self.wm)
         if mesh is not given:  # the skeleton's vertices are some of the given mesh's
             skeleton = np.asarray(mesh.point_origin)
@@ -592,9 +621,19 @@ class _Adaptation:
             dimension=self.dim,
             fixed_vertices=self.fixed,
             seconds=time.perf_counter() - self.t_start,
+            boundary_distance=distance,
+            area_change=area - self.area_in,
+            relative_area_change=(area - self.area_in) / self.area_in if self.area_in else 0.0,
         )
         return AdaptResult(out, self.records, stop, detail, info, given, cell_parents,
                            vertex_parents)  # fmt: skip
+
+
+def _feature_vertices(wm: WorkingMesh) -> np.ndarray:
+    """The vertices on constrained edges (2D: boundary, interfaces, line elements)."""
+    t, k = np.nonzero(wm.cons)
+    c = wm.cells
+    return np.unique(np.concatenate([c[t, (k + 1) % 3], c[t, (k + 2) % 3]]))
 
 
 def _smoothing(

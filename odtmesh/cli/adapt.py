@@ -197,8 +197,14 @@ def adapt(
                        callback=progress)  # fmt: skip
     _signals.check()
     lost = write(result.mesh, out)
+    info = result.info
+    geometry = {}
+    if info.boundary_distance is not None:
+        geometry["boundary_distance"] = f"{info.boundary_distance:.6g}"
+    geometry["area_change"] = f"{info.area_change:.6g}"
+    geometry["relative_area_change"] = f"{info.relative_area_change:.6g}"
     if log_path is not None:
-        write_log(result.records, log_path, log_meta(), timings=not no_timings,
+        write_log(result.records, log_path, log_meta(**geometry), timings=not no_timings,
                   columns=ADAPT_COLUMNS)  # fmt: skip
     if quiet:
         return
@@ -217,9 +223,12 @@ def adapt(
     t.add_row("edges in [0.7, 1.4]", f"{100 * first.in_band:.1f}%", f"{100 * last.in_band:.1f}%")
     t.add_row("max / mean edge length", f"{first.max_length:.3g} / {first.mean_length:.3g}",
               f"{last.max_length:.3g} / {last.mean_length:.3g}")  # fmt: skip
+    area = "volume" if result.mesh.dim == 3 else "area"
+    t.add_row(f"{area} change", "", f"{info.area_change:.3g} ({100 * info.relative_area_change:+.3g}%)")
+    if info.boundary_distance is not None:
+        t.add_row("boundary off the model", "", f"{info.boundary_distance:.3g}")
     t.add_row("cycles", "", str(last.cycle))
     t.add_row("time (s)", "", f"{sum(r.seconds for r in result.records):.2f}")
-    info = result.info
     why = result.stop_reason + (f" ({result.stop_detail})" if result.stop_detail else "")
     t.caption = (
         f"target {info.target}, p = {info.p:g}; {info.metric}; error: "

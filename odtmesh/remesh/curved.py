@@ -61,12 +61,14 @@ class Placement:
         self.curved = off > STRAIGHT * length
 
     @classmethod
-    def attach(cls, wm, mesh: Mesh, deviation: float | None = None) -> Placement | None:
-        """Build the model of ``mesh`` (the working mesh's input) and attach it to ``wm``;
-        None (nothing attached) in 3D or where no segment is curved."""
-        if mesh.dim != 2 or mesh.constrained_facets is None:
+    def attach(
+        cls, wm, mesh: Mesh, model: Model | None = None, deviation: float | None = None
+    ) -> Placement | None:
+        """Attach ``model`` (built here if None) of ``mesh`` (the working mesh's input) to
+        ``wm``; None (nothing attached) in 3D or where no segment is curved."""
+        if mesh.dim != 2:
             return None
-        model = build(mesh)
+        model = build(mesh) if model is None else model
         if not len(model.segments):
             return None
         if deviation is None:
@@ -154,9 +156,10 @@ class Placement:
         return out
 
     # -- collapses ------------------------------------------------------------------
-    def collapse_targets(self, wm) -> np.ndarray:
-        """(N, 2) for each curve vertex b that may go: its two curve neighbours p, q
-        (the new edge pq within ``deviation`` of the model); -1 elsewhere."""
+    def collapse_targets(self, wm, among: np.ndarray | None = None) -> np.ndarray:
+        """(N, 2) for each curve vertex b that may go (of ``among``, None: all): its two
+        curve neighbours p, q (the new edge pq within ``deviation`` of the model); -1
+        elsewhere."""
         n = len(wm.points)
         out = np.full((n, 2), -1, dtype=np.int64)
         fe = self.feature_edges(wm)
@@ -166,7 +169,12 @@ class Placement:
         d = np.concatenate([fe, fe[:, ::-1]])
         d = d[np.argsort(d[:, 0], kind="stable")]
         start = np.searchsorted(d[:, 0], np.arange(n + 1))
-        b = np.flatnonzero((deg == 2) & ~wm.model_fixed & (wm.model_hint >= 0) & ~wm.pinned)
+        may = (deg == 2) & ~wm.model_fixed & (wm.model_hint >= 0) & ~wm.pinned
+        if among is not None:
+            asked = np.zeros(n, dtype=bool)
+            asked[among] = True
+            may &= asked
+        b = np.flatnonzero(may)
         if not b.size:
             return out
         p, q = d[start[b], 1], d[start[b] + 1, 1]
@@ -175,13 +183,10 @@ class Placement:
         pq = xq - xp
         den = np.maximum(np.einsum("ij,ij->i", pq, pq), 1e-300)
         tb = np.clip(np.einsum("ij,ij->i", xb - xp, pq) / den, 0.0, 1.0)
-        worst = np.zeros(len(b))
-        hb = wm.model_hint[b]
-        for t in (*_SAMPLES, None):
-            tt = tb if t is None else np.full(len(b), t)
-            y = xp + tt[:, None] * pq
-            z, _ = self.model.project(y, hb)
-            worst = np.maximum(worst, np.linalg.norm(z - y, axis=1))
+        tt = np.concatenate([np.full(len(b), t) for t in _SAMPLES] + [tb])
+        y = np.tile(xp, (len(_SAMPLES) + 1, 1)) + tt[:, None] * np.tile(pq, (len(_SAMPLES) + 1, 1))
+        z, _ = self.model.project(y, np.tile(wm.model_hint[b], len(_SAMPLES) + 1))
+        worst = np.linalg.norm(z - y, axis=1).reshape(-1, len(b)).max(axis=0)
         ok = worst <= self.deviation
         out[b[ok], 0], out[b[ok], 1] = p[ok], q[ok]
         return out

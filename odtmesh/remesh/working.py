@@ -645,7 +645,7 @@ class WorkingMesh:
         dead, into = refine.collapse_pass(
             self.points, self.cells, self.nbr, self.cons, self.labels, st.ptr, st.inc_t,
             self.pinned, mets, cand, float(lmax), EDIT_VOLUME_FRACTION, FLAT, float(floor_shape),
-            self._curved_targets(),
+            self._curved_targets(cand[:, 0]),
         )  # fmt: skip
         gone = np.flatnonzero(into >= 0)
         if not len(gone):
@@ -684,12 +684,14 @@ class WorkingMesh:
                                 st.ptr, st.inc_t, self.pinned, FLAT,
                                 self._curved_targets())  # fmt: skip
 
-    def _curved_targets(self) -> np.ndarray:
-        """(N, 2) the curve neighbours each vertex on a curved piece may collapse into
-        (``placement.collapse_targets``; -1: none), or (0, 2) without a placement."""
+    def _curved_targets(self, among: np.ndarray | None = None) -> np.ndarray:
+        """(N, 2) the curve neighbours each vertex on a curved piece (of ``among``, None:
+        all) may collapse into (``placement.collapse_targets``; -1: none), or (0, 2)
+        without a placement."""
         if self.placement is None:
             return np.zeros((0, 2), dtype=np.int64)
-        return np.ascontiguousarray(self.placement.collapse_targets(self), dtype=np.int64)
+        out = self.placement.collapse_targets(self, among)
+        return np.ascontiguousarray(out, dtype=np.int64)
 
     def drop_removed(self) -> None:
         """Renumber the vertices without those collapses removed (the working numbering
