@@ -168,7 +168,8 @@ def main() -> None:
         ours, sec = run_odtmesh(name, d)
         rows.append((name, "odtmesh adapt", ours, sec))
         diag = float(np.linalg.norm(np.ptp(d["points"], axis=0)))
-        for hausd, label in ((None, "MMG2D -hsiz"), (1e-4 * diag, f"MMG2D -hsiz -hausd {1e-4 * diag:.2g}")):
+        ours_d = 1e-4 * diag
+        for hausd, label in ((None, "MMG2D -hsiz"), (ours_d, f"MMG2D -hsiz -hausd {ours_d:.2g}")):
             r, sec = run_mmg(name, d, ours["vertices"], hausd)
             rows.append((name, label, r, sec))
         print(f"{name} done", file=sys.stderr)

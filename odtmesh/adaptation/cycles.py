@@ -84,7 +84,6 @@ from odtmesh.kernels.shape import edge_lengths, mean_ratios
 from odtmesh.kernels.simplex import signed_volumes
 from odtmesh.mesh import Mesh
 from odtmesh.metrics.gradation import GradedMetric, check_hgrad
-from odtmesh.model import build as build_model
 from odtmesh.metrics.tensors import (
     HESSIAN_FLOOR,
     Expression,
@@ -95,6 +94,7 @@ from odtmesh.metrics.tensors import (
     parse_metric,
     usable,
 )
+from odtmesh.model import build as build_model
 from odtmesh.remesh import refine
 from odtmesh.remesh.curved import Placement
 from odtmesh.remesh.working import WorkingMesh

@@ -224,7 +224,8 @@ def adapt(
     t.add_row("max / mean edge length", f"{first.max_length:.3g} / {first.mean_length:.3g}",
               f"{last.max_length:.3g} / {last.mean_length:.3g}")  # fmt: skip
     area = "volume" if result.mesh.dim == 3 else "area"
-    t.add_row(f"{area} change", "", f"{info.area_change:.3g} ({100 * info.relative_area_change:+.3g}%)")
+    change = f"{info.area_change:.3g} ({100 * info.relative_area_change:+.3g}%)"
+    t.add_row(f"{area} change", "", change)
     if info.boundary_distance is not None:
         t.add_row("boundary off the model", "", f"{info.boundary_distance:.3g}")
     t.add_row("cycles", "", str(last.cycle))

@@ -46,4 +46,5 @@ def test_polygon_curves_have_no_model_cubics():
     cv = curves(odtmesh.Mesh(*(gmsh_shapes.disk(0.2)[k] for k in ("points", "cells"))))
     assert cv.knot_curved is not None and cv.knot_curved.all()
     # the cubic of each knot interval starts and ends at its knots
-    assert np.allclose(cv.knot_ctrl[:, 0], cv.knot_xy[:-1]) and np.allclose(cv.knot_ctrl[:, 3], cv.knot_xy[1:])
+    assert np.allclose(cv.knot_ctrl[:, 0], cv.knot_xy[:-1])
+    assert np.allclose(cv.knot_ctrl[:, 3], cv.knot_xy[1:])
