@@ -1,4 +1,5 @@
-"""--free-boundary: sliding along the input's polyline, corners, interfaces, pins."""
+"""--free-boundary: sliding on the geometric model's curves (the input's polyline on
+straight pieces), corners, interfaces, pins."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from conftest import SAMPLES, midpoint_error, paper_square
 
 import odtmesh
 from odtmesh.cli.group import cli
+from odtmesh.model import build as build_model
 from odtmesh.smoothing.boundary import AREA_TOLERANCE, curves, feature_edges
 
 
@@ -25,6 +27,29 @@ def on_polyline(points, segments, tol=1e-9):
         t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
         out.append(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
     return np.array(out) <= tol
+
+
+#: how far a curve vertex may be from the model after sliding: it is put on the model's
+#: cubic itself, so this is rounding (and the 16 digits of a mesh file)
+ON_MODEL = 1e-9
+
+
+def off_model(model, points, hints):
+    """The distance of each point from the model: from its closest point on the curve of
+    its hint (a vertex's own input curve, ``model.vertex_hint``: it must not have left
+    it), or from the nearest piece for a hint of -1 (a vertex that joined the boundary)."""
+    points, hints = np.asarray(points, dtype=float), np.asarray(hints)
+    q, _ = model.project(points, hints)
+    d = np.linalg.norm(q - points, axis=1)
+    lost = hints < 0
+    d[lost] = model.distances(points[lost])
+    return d
+
+
+def on_sides(points, lo, hi):
+    """Whether each point is exactly (not within a tolerance) on a side of the box."""
+    p = np.asarray(points)
+    return np.any((p == np.asarray(lo)) | (p == np.asarray(hi)), axis=1)
 
 
 def boundary_vertices(mesh):
@@ -105,11 +130,14 @@ def test_transition_odt_point_minimises_the_star_error():
     assert area == pytest.approx(shoelace, rel=1e-13)
 
 
-def test_two_materials_stay_on_their_polylines(tmp_path):
+def test_two_materials_stay_on_their_curves(tmp_path):
+    """The square's sides stay exactly on their lines; the circular interface's vertices
+    slide on the model's curve (not the input's 24-gon), the corners stay, each
+    material's area within the budget, the tags and line blocks kept."""
     src = tmp_path / "two.msh"
     shutil.copy(SAMPLES / "two_materials.msh", src)
     m = odtmesh.read(src)
-    segs = np.asarray(m.points)[feature_edges(m)]
+    model = build_model(m)
     out = tmp_path / "out.msh"
     r = CliRunner().invoke(cli, ["smooth", str(src), "-o", str(out), "--free-boundary", "-q"])
     assert r.exit_code == 0, r.stderr
@@ -117,7 +145,13 @@ def test_two_materials_stay_on_their_polylines(tmp_path):
     moved = np.linalg.norm(a.points - b.points, axis=1) > 0
     cv = curves(m)
     assert moved[cv.sliders].any()
-    assert np.all(on_polyline(b.points[cv.sliders, :2], segs))
+    assert np.array_equal(b.points[cv.corners], a.points[cv.corners])
+    # the sliders: on their own curve of the model; the interface's off the 24-gon
+    hint = model.vertex_hint[cv.sliders]
+    assert off_model(model, b.points[cv.sliders, :2], hint).max() <= ON_MODEL
+    iface = cv.sliders[~on_sides(a.points[cv.sliders, :2], 0.0, 1.0)]
+    segs = np.asarray(m.points)[feature_edges(m)]
+    assert len(iface) and (~on_polyline(b.points[iface, :2], segs)).sum() >= len(iface) // 2
 
     def area(mesh, tag):
         tot = 0.0
@@ -148,10 +182,13 @@ def test_two_materials_stay_on_their_polylines(tmp_path):
         l2 = ((v[:, 0] - u[:, 0]) * (c[1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (c[0] - u[:, 0])) / det
         inside = (l1 >= -1e-12) & (l2 >= -1e-12) & (l1 + l2 <= 1 + 1e-12)
         assert inside.any() and set(pa[inside].tolist()) == {tag}
-    # the boundary and interface vertices of the output lie on the input's polylines
+    # the boundary and interface vertices of the output lie on the model (the outer
+    # boundary's exactly on the square's sides)
     om = odtmesh.read(out)
     bv = np.unique(feature_edges(om))
-    assert np.all(on_polyline(np.asarray(om.points)[bv], segs))
+    op = np.asarray(om.points)
+    assert off_model(model, op[bv], model.vertex_hint[bv]).max() <= ON_MODEL
+    assert np.all(on_sides(op[boundary_vertices(om)], 0.0, 1.0))
     # the line blocks (boundary 10, interface 20) are still edges of the triangulation
     tri = np.concatenate([blk.data for blk in b.cells if blk.type == "triangle"])
     edges = {frozenset(e) for t in tri.tolist() for e in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))}
@@ -375,24 +412,37 @@ def material_areas(m):
 
 @pytest.mark.parametrize("metric", ["iso", "quad:10,0,1", "expr:exp(3*x)*y**2"])
 def test_sliding_on_curves_keeps_each_material_area(tmp_path, monkeypatch, metric):
-    """On a curved interface a vertex off the input's knots cuts across the polyline's
-    bends: each material's area may change by at most AREA_TOLERANCE. Without the budget
-    the same run changes the disc's area by far more (the case is not trivially met)."""
+    """On a curved interface a vertex slides on the model's curve, off the input's
+    polyline: each material's area may change by at most AREA_TOLERANCE. On the model
+    the change is far smaller than across the polyline's bends was, so the budget's
+    effect is shown with a tight one as well (AREA_TOLERANCE / 50): the change keeps
+    within it, while the same run without the budget changes the area by far more (the
+    case is not trivially met). The rectangle's sides stay exactly on their lines, the
+    corners fixed, every curve vertex on its own curve of the model."""
     from odtmesh.smoothing import boundary
 
     src = tmp_path / "disc.msh"
     coarse_disc_mesh(src, 0.09)
     m = odtmesh.read(src)
     before = material_areas(m)
-    segs = np.asarray(m.points)[feature_edges(m)]
-    change, tolerance = {}, boundary.AREA_TOLERANCE
-    for tol in (tolerance, 1.0):
+    model = build_model(m)
+    cv = curves(m)
+    p0 = np.asarray(m.points)
+    tolerance = boundary.AREA_TOLERANCE
+    tight = tolerance / 50
+    change = {}
+    for tol in (tolerance, tight, 1.0):
         monkeypatch.setattr(boundary, "AREA_TOLERANCE", tol)
         r = odtmesh.smooth(m, "odt1", metric=metric, sweeps=20, free_boundary=True)
         out = r.mesh
-        assert np.all(on_polyline(np.asarray(out.points)[np.unique(feature_edges(out))], segs))
+        p = np.asarray(out.points)
+        bv = np.unique(feature_edges(out))
+        assert off_model(model, p[bv], model.vertex_hint[bv]).max() <= ON_MODEL
+        assert np.all(on_sides(p[boundary_vertices(out)], 0.0, [2.0, 1.5]))
+        assert np.array_equal(p[cv.corners], p0[cv.corners])
         after = material_areas(out)
         change[tol] = max(abs(after[g] / before[g] - 1) for g in before)
         assert abs(sum(after.values()) - sum(before.values())) < 1e-12
     assert 0 < change[tolerance] <= tolerance + 1e-12
-    assert change[1.0] > 1.4 * tolerance
+    assert 0 < change[tight] <= tight + 1e-12
+    assert change[1.0] > 1.4 * tight
