@@ -527,15 +527,18 @@ def curved_two_material_meshes(draw):
 )
 def test_fuzz_free_boundary(mesh, smoother, metric):
     """Sliding on curved interfaces and straight sides, with transitions: a valid mesh
-    of the same total area whose curve vertices lie on the input's polylines, each
-    material's area within the budget, odt1's error never rising."""
-    from test_boundary import material_areas, on_polyline
+    (never an inverted cell) of the same total area whose curve vertices lie on their own
+    curves of the geometric model (the jittered circle's gentle bends are curved there,
+    its sharp ones corners), the square's sides exactly on their lines, the corners
+    fixed, each material's area within the budget, odt1's error never rising."""
+    from test_boundary import ON_MODEL, boundary_vertices, material_areas, off_model, on_sides
 
-    from odtmesh.smoothing.boundary import AREA_TOLERANCE, feature_edges
+    from odtmesh.model import build as build_model
+    from odtmesh.smoothing.boundary import AREA_TOLERANCE, curves, feature_edges
 
     pts, cells, labels = mesh
     m = odtmesh.Mesh(pts, cells, labels=labels)
-    segs = np.asarray(m.points)[feature_edges(m)]
+    model, cv = build_model(m), curves(m)
     r = odtmesh.smooth(m, smoother, metric, sweeps=4, free_boundary=True)
     out = r.mesh
     assert np.all(np.asarray(out.volumes) > 0)
@@ -543,8 +546,11 @@ def test_fuzz_free_boundary(mesh, smoother, metric):
     assert abs(sum(after.values()) - sum(before.values())) < 1e-12
     for g in before:
         assert abs(after[g] / before[g] - 1) <= AREA_TOLERANCE + 1e-12
+    p = np.asarray(out.points)
     curve = np.unique(feature_edges(out))
-    assert np.all(on_polyline(np.asarray(out.points)[curve], segs))
+    assert off_model(model, p[curve], model.vertex_hint[curve]).max() <= ON_MODEL
+    assert np.all(on_sides(p[boundary_vertices(out)], 0.0, 1.0))
+    assert np.array_equal(p[cv.corners], pts[cv.corners])
     if smoother == "odt1" and metric == "iso":
         e = [x.error for x in r.records]
         assert all(b <= a * (1 + 1e-12) + 1e-300 for a, b in zip(e, e[1:]))
