@@ -479,11 +479,17 @@ def polygon_mesh(tmp_path: Path):
 
 def test_corner_angle_10_fixes_gentle_bends(tmp_path):
     """The 18-gon's vertices turn by 20 degrees: below the default 30 they slide (all but
-    one, on the polygon); with --corner-angle 10 they are corners and stay, while the
-    vertices of the straight sides still slide."""
-    from test_boundary import on_polyline
+    one) and the geometric model makes the polygon one smooth curve, so the vertices
+    beside them slide on its cubics, off the polygon; with --corner-angle 10 they are
+    corners of the sliding and of the model alike: they stay, and the vertices of the
+    straight sides still slide, on the polygon."""
+    from test_boundary import ON_MODEL, off_model, on_polyline
+
+    from odtmesh.model import build as build_model
 
     src, pts, bends, straight, segments = polygon_mesh(tmp_path)
+    ring = np.arange(len(bends) + len(straight))
+    m = odtmesh.read(src)
     got = {}
     for extra in ([], ["--corner-angle", 10]):
         out = tmp_path / "o.vtu"
@@ -492,7 +498,13 @@ def test_corner_angle_10_fixes_gentle_bends(tmp_path):
         p, _ = read2d(out)
         d = np.linalg.norm(p - pts, axis=1)
         got[bool(extra)] = (int((d[bends] > 0).sum()), int((d[straight] > 0).sum()))
-        assert np.all(on_polyline(p[: len(bends) + len(straight)], segments))
+        model = build_model(m, 10.0 if extra else 30.0)
+        assert off_model(model, p[ring], model.vertex_hint[ring]).max() <= ON_MODEL
+        off = int((~on_polyline(p[ring], segments)).sum())
+        if extra:  # every piece of the model straight: exactly the polygon
+            assert off == 0
+        else:
+            assert off >= len(bends)
     assert got[False][0] >= len(bends) - 2 and got[True][0] == 0
     assert got[True][1] >= len(straight) // 2
 
