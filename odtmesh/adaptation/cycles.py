@@ -94,7 +94,9 @@ from odtmesh.metrics.tensors import (
     parse_metric,
     usable,
 )
+from odtmesh.model import build as build_model
 from odtmesh.remesh import refine
+from odtmesh.remesh.curved import Placement
 from odtmesh.remesh.working import WorkingMesh
 from odtmesh.smoothers import Smoother, get
 from odtmesh.smoothing import extensions
@@ -233,9 +235,16 @@ class AdaptInfo:
     #: "N vertices" or "error E"
     target: str
     dimension: int
-    #: the vertices no adaptation removes (corners, curved boundary and interface, pinned)
+    #: the vertices no adaptation removes (corners, boundary and interface vertices
+    #: where the geometric model allows no collapse, pinned)
     fixed_vertices: int
     seconds: float
+    #: 2D: the largest distance of the output's boundary and interface vertices from the
+    #: geometric model of the input's (``odtmesh.model``; 0 on polygons), None in 3D
+    boundary_distance: float | None = None
+    #: the output's area (3D: volume) minus the input's, and that over the input's
+    area_change: float = 0.0
+    relative_area_change: float = 0.0
 
 
 @dataclass
@@ -406,6 +415,11 @@ class _Adaptation:
         self.dim = dim = mesh.dim
         self.given, self.mesh = mesh, _skeleton(mesh)
         self.wm = wm = WorkingMesh(self.mesh)
+        #: 2D: the geometric model of the boundaries and interfaces; with curved ones new
+        #: vertices on it (``odtmesh.remesh.curved``)
+        self.model = build_model(self.mesh) if dim == 2 else None
+        self.placement = Placement.attach(wm, self.mesh, self.model) if dim == 2 else None
+        self.area_in = float(np.abs(signed_volumes(wm.points, wm.cells)).sum())
         alive = np.bincount(wm.cells.ravel(), minlength=len(wm.points)) > 0
         self.fixed = int((~wm.removable() & alive).sum())
         if vertices is not None and vertices < self.fixed:
@@ -574,6 +588,22 @@ class _Adaptation:
                                     err))  # fmt: skip
         return self.records[-1]
 
+    def _boundary_distance(self) -> float | None:
+        """The largest distance of the boundary and interface vertices from the model:
+        on their hinted piece with a placement, else from the nearest piece (2D)."""
+        if self.model is None:
+            return None
+        wm = self.wm
+        v = _feature_vertices(wm)
+        if not len(v):
+            return 0.0
+        if self.placement is not None and wm.model_hint is not None:
+            hint = wm.model_hint[v]
+            far = self.placement.boundary_distance(wm.points[v], hint)
+            lost = v[hint < 0]
+            return max(far, self.model.distance(wm.points[lost]))
+        return self.model.distance(wm.points[v])
+
     def result(self, stop: str) -> AdaptResult:
         """The AdaptResult: the adapted mesh in the input's frame, why it stopped."""
         sm, error, vertices, goal = self.sm, self.error, self.vertices, self.goal
@@ -591,6 +621,8 @@ class _Adaptation:
         ):
             detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
         mesh, given = self.mesh, self.given
+        distance = self._boundary_distance()
+        area = float(np.abs(signed_volumes(self.wm.points, self.wm.cells)).sum())
         out, cell_parents, vertex_parents = _output(mesh, self.wm)
         if mesh is not given:  # the skeleton's vertices are some of the given mesh's
             skeleton = np.asarray(mesh.point_origin)
@@ -606,9 +638,19 @@ class _Adaptation:
             dimension=self.dim,
             fixed_vertices=self.fixed,
             seconds=time.perf_counter() - self.t_start,
+            boundary_distance=distance,
+            area_change=area - self.area_in,
+            relative_area_change=(area - self.area_in) / self.area_in if self.area_in else 0.0,
         )
         return AdaptResult(out, self.records, stop, detail, info, given, cell_parents,
                            vertex_parents)  # fmt: skip
+
+
+def _feature_vertices(wm: WorkingMesh) -> np.ndarray:
+    """The vertices on constrained edges (2D: boundary, interfaces, line elements)."""
+    t, k = np.nonzero(wm.cons)
+    c = wm.cells
+    return np.unique(np.concatenate([c[t, (k + 1) % 3], c[t, (k + 2) % 3]]))
 
 
 def _smoothing(
@@ -853,8 +895,11 @@ def _long_edges(
     edges, ce = wm.edges_any_order()
     length = edge_lengths(wm.points, mets, edges)
     none = np.zeros(0, dtype=bool)
+    long = length > longer
+    if wm.placement is not None:  # chords too far from a curved boundary or interface
+        long |= wm.placement.far_edges(wm, edges)
     ok = refine.bisection_votes(
-        wm.points, wm.cells, ce, length, length > longer, signed_volumes(wm.points, wm.cells),
+        wm.points, wm.cells, ce, length, long, signed_volumes(wm.points, wm.cells),
         FLAT_CELL, none if outliers is None else outliers,
     )  # fmt: skip
     picked = _in_key_order(edges, np.flatnonzero(ok))
