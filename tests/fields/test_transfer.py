@@ -137,6 +137,7 @@ def test_a_loop_of_adaptations_keeps_its_parents_and_transfers(tmp_path):
     assert r2.vertex_parents.max() < len(p_in) and kept.sum() > 100
 
 
+@pytest.mark.slow  # a 3D adaptation around a hole: 15-20 s
 def test_transfer_around_a_hole_in_3d(tmp_path):
     """A box minus a sphere (gmsh), refined across the hole: every new vertex is found in
     the source cell that holds it, so a linear field is exact (a walk that stopped at
