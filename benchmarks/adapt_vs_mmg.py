@@ -47,7 +47,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import odtmesh  # noqa: E402
-from odtmesh.adaptation.cycles import KAPPA, _Target, _unit_count, adapt  # noqa: E402
+from odtmesh.adaptation.cycles import KAPPA, adapt  # noqa: E402
+from odtmesh.adaptation.passes import Target, unit_count  # noqa: E402
 from odtmesh.kernels.geometry import angle_stats, reoriented  # noqa: E402
 from odtmesh.kernels.interpolation import (  # noqa: E402
     interpolation_errors,
@@ -100,7 +101,7 @@ def cube_mesh(k: int = 8) -> odtmesh.Mesh:
 def target(spec: str, pts: np.ndarray) -> np.ndarray:
     """The adapter's own unscaled target H_p (p = 1) at the points, for MMG too."""
     d = pts.shape[1]
-    return _Target(parse_metric(spec, d, None, HESSIAN_FLOOR, 1.0), HESSIAN_FLOOR, 1.0).tensors(pts)
+    return Target(parse_metric(spec, d, None, HESSIAN_FLOOR, 1.0), HESSIAN_FLOOR, 1.0).tensors(pts)
 
 
 def mmg(mesh: odtmesh.Mesh, spec: str, count: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -110,7 +111,7 @@ def mmg(mesh: odtmesh.Mesh, spec: str, count: int) -> tuple[np.ndarray, np.ndarr
     pts = np.ascontiguousarray(mesh.points, dtype=np.float64)
     cells = np.ascontiguousarray(mesh.cells)
     d = pts.shape[1]
-    scale = (count / (KAPPA[d] * _unit_count(pts, cells, target(spec, pts)))) ** (2 / d)
+    scale = (count / (KAPPA[d] * unit_count(pts, cells, target(spec, pts)))) ** (2 / d)
     order = [(0, 0), (0, 1), (1, 1)] if d == 2 else [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
     seconds = 0.0
     for k in range(3 * MMG_ROUNDS):

@@ -34,7 +34,8 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the names below are loaded on first use (a light `import odtmesh`)
     from odtmesh import metrics, smoothers
-    from odtmesh.adaptation import AdaptInfo, AdaptResult, CycleRecord, adapt
+    from odtmesh.adaptation.cycles import adapt
+    from odtmesh.adaptation.result import AdaptInfo, AdaptResult, CycleRecord
     from odtmesh.assessment import QualityReport, Range, quality
     from odtmesh.errors import MeshError, MetricError, OdtmeshError, OutputError
     from odtmesh.fields import transfer
@@ -48,9 +49,9 @@ _WHERE = {
     "metrics": "odtmesh.metrics",
     "smoothers": "odtmesh.smoothers",
     "transfer": "odtmesh.fields.transfer",
-    "AdaptInfo": "odtmesh.adaptation.cycles",
-    "AdaptResult": "odtmesh.adaptation.cycles",
-    "CycleRecord": "odtmesh.adaptation.cycles",
+    "AdaptInfo": "odtmesh.adaptation.result",
+    "AdaptResult": "odtmesh.adaptation.result",
+    "CycleRecord": "odtmesh.adaptation.result",
     "adapt": "odtmesh.adaptation.cycles",
     "QualityReport": "odtmesh.assessment.report",
     "Range": "odtmesh.assessment.report",

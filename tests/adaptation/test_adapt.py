@@ -18,7 +18,8 @@ from scipy.spatial import Delaunay
 from test_working import grid_mesh
 
 import odtmesh
-from odtmesh.adaptation.cycles import CLEAN_ANGLE, COUNT_TOLERANCE, _clean, _Target, adapt
+from odtmesh.adaptation.cycles import COUNT_TOLERANCE, adapt
+from odtmesh.adaptation.passes import CLEAN_ANGLE, Target, _clean
 from odtmesh.cli.group import cli
 from odtmesh.kernels.geometry import triangle_angles
 from odtmesh.metrics.tensors import parse_metric
@@ -38,11 +39,11 @@ def test_the_target_is_the_lp_optimal_metric_of_eq_3():
     # H = [[10, 4], [4, 3]], positive definite (eigenvalues about 11.8 and 1.2: the floor
     # 1e-3 is not active), det 14; p = 2, n = 2: H_p = 14^(-1/6) H
     met = parse_metric("expr:3*x^2 + y^2 + x^2*y^2/2", 2, None, 1e-3, 2.0)
-    got = _Target(met, 1e-3, 2.0).tensors(np.array([[1.0, 2.0]]))[0]
+    got = Target(met, 1e-3, 2.0).tensors(np.array([[1.0, 2.0]]))[0]
     want = 14.0 ** (-1.0 / (2 * 2.0 + 2)) * np.array([[10.0, 4.0], [4.0, 3.0]])
     assert np.allclose(got, want, rtol=1e-12)
     # a constant Hessian: the same tensor everywhere
-    iso = _Target(parse_metric("iso", 3), 1e-3, 1.0).tensors(np.zeros((4, 3)))
+    iso = Target(parse_metric("iso", 3), 1e-3, 1.0).tensors(np.zeros((4, 3)))
     assert np.allclose(iso, 2.0 ** (1 - 3 / 5) * np.eye(3))
 
 
@@ -209,7 +210,7 @@ def test_the_clean_up_leaves_cells_flat_only_in_euclidean_terms():
 def test_a_cell_with_a_bump_between_its_vertices_is_split():
     # the target metric is sampled at the vertices: a bump inside one cell is invisible
     # to it, but not to the cell's interpolation error
-    from odtmesh.adaptation.cycles import _errors, _long_edges, _outliers
+    from odtmesh.adaptation.passes import _errors, _long_edges, _outliers
     from odtmesh.remesh.working import WorkingMesh
 
     wm = WorkingMesh(odtmesh.read(SQUARE))
@@ -217,7 +218,7 @@ def test_a_cell_with_a_bump_between_its_vertices_is_split():
     cx, cy = (float(v) for v in wm.points[wm.cells[k]].mean(axis=0))
     spec = f"expr:exp(-((x-{cx!r})^2+(y-{cy!r})^2)/0.01^2)"
     metric = parse_metric(spec, 2)
-    h = _Target(metric, 1e-3, 1.0).tensors(wm.points)
+    h = Target(metric, 1e-3, 1.0).tensors(wm.points)
     assert not len(_long_edges(wm, h, 10**6))  # no edge is long in this metric
     out = _outliers(_errors(wm, metric)[1])
     # that cell, and only cells next to the bump (its tail reaches their vertices)
@@ -232,7 +233,7 @@ def test_a_cell_with_a_bump_between_its_vertices_is_split():
 def test_an_outlier_is_split_even_beside_a_nearly_flat_cell():
     # the outlier's longest edge is also that of a sliver of a cell below it: conforming
     # bisection splits both (the sliver alone would not be split)
-    from odtmesh.adaptation.cycles import FLAT_CELL, _errors, _long_edges, _outliers
+    from odtmesh.adaptation.passes import FLAT_CELL, _errors, _long_edges, _outliers
     from odtmesh.remesh.working import WorkingMesh
 
     # a grid of 4 x 4 squares on [0, 1] x [0.6, 1.6] (vertices 0-24, row by row), below
@@ -251,7 +252,7 @@ def test_an_outlier_is_split_even_beside_a_nearly_flat_cell():
     area = signed_volumes(pts, cells)
     assert (area > 0).all() and area[1] < FLAT_CELL  # the sliver is "flat"
     metric = parse_metric("expr:exp(-((x-0.5)^2+(y-0.2)^2)/0.05^2)", 2)
-    h = _Target(metric, 1e-3, 1.0).tensors(wm.points)
+    h = Target(metric, 1e-3, 1.0).tensors(wm.points)
     out = _outliers(_errors(wm, metric)[1])
     assert np.flatnonzero(out).tolist() == [0]
     assert not len(_long_edges(wm, h, 10**6))  # the vertices see no bump

@@ -205,12 +205,12 @@ def test_a_new_vertex_where_the_hessian_is_singular_gets_the_finest_metric():
     such an f is refused upfront; a vertex that a split puts on c (a midpoint: it
     happens) gets the finest tensor of the others, and the flips take f as not convex
     there, instead of the eigensolver failing."""
-    from odtmesh.adaptation.cycles import _Target
+    from odtmesh.adaptation.passes import Target
 
     cone = "expr:sqrt((x-0.375)^2+(y-0.375)^2)"
     metric = metrics.parse_metric(cone, 2)
     pts = np.array([[0.375, 0.375], [0.1, 0.2], [0.9, 0.4], [0.5, 0.5]])
-    h = _Target(metric, metrics.HESSIAN_FLOOR, 1.0).tensors(pts)
+    h = Target(metric, metrics.HESSIAN_FLOOR, 1.0).tensors(pts)
     assert np.isfinite(h).all()
     # top I, top the largest |eigenvalue| of the others' Hessians, then eq. (3) with p = 1,
     # n = 2: det(top I)^(-1/4) top I = sqrt(top) I

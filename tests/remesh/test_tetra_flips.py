@@ -487,7 +487,7 @@ def test_error_flips_guarded_by_the_mean_ratio_keep_the_worst_cell():
 def test_boundary_vertices_slide_in_their_planes_in_the_sliver_stage(seed):
     # random points on the cube's faces make flat boundary triangles: only moving their
     # vertices within the faces opens them
-    from odtmesh.adaptation.cycles import _smoothing
+    from odtmesh.adaptation.passes import _smoothing
     from odtmesh.smoothing.extensions import SliverStage
     from odtmesh.smoothing.surface import array_constraints
 
