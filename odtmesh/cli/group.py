@@ -65,7 +65,8 @@ class DataError(click.ClickException):
 class Interrupted(click.ClickException):
     def __init__(self, code: int, what: str) -> None:
         super().__init__(what)
-        self.exit_code = code
+        # click declares exit_code a class variable; this one's is the signal's status
+        setattr(self, "exit_code", code)  # noqa: B010
 
     def show(self, file=None) -> None:  # noqa: ARG002
         click.echo(f"odtmesh: {self.message}", err=True)
