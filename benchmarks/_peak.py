@@ -14,6 +14,6 @@ def _report() -> None:
 
 
 atexit.register(_report)
-from odtmesh.cli.group import main  # noqa: E402
+from odtmesh.cli import main  # noqa: E402  (a module before the cli/ folder, a package now)
 
 main(sys.argv[1:])
