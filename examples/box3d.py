@@ -22,7 +22,7 @@ import skfem
 from skfem.helpers import dot, grad
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from solver_loop import DOCS, Row, loops, plot, report, series  # noqa: E402
+from solver_loop import DOCS, loops, plot, report, series, solve_dirichlet, uniform_rows  # noqa: E402
 
 import odtmesh  # noqa: E402
 from odtmesh import metrics  # noqa: E402
@@ -76,12 +76,7 @@ def initial_mesh():
 def solve(points, cells):
     """u_h at the vertices and its L2 error."""
     m = skfem.MeshTet(np.ascontiguousarray(points.T), np.ascontiguousarray(cells.T))
-    basis = skfem.Basis(m, skfem.ElementTetP1(), intorder=4)
-    d = basis.get_dofs().all()
-    x = np.zeros(basis.N)
-    x[d] = exact(*m.p[:, d])
-    u = skfem.solve(*skfem.condense(laplace.assemble(basis), load.assemble(basis), x=x, D=d))
-    return u, float(np.sqrt(l2_error2.assemble(basis, uh=basis.interpolate(u))))
+    return solve_dirichlet(m, skfem.ElementTetP1(), 4, exact, laplace, load, l2_error2)
 
 
 def metric_of(points, cells, u):
@@ -92,10 +87,7 @@ def run(counts=COUNTS, uniform=UNIFORM, mmg=None) -> dict:
     """Uniform refinement, odtmesh's loop and the MMG3D loops: {name: [Row, ...]}."""
     g = np.linspace(0.0, 1.0, 5)
     m0 = skfem.MeshTet.init_tensor(g, g, g)
-    out = {"uniform": []}
-    for k in uniform:
-        m = m0.refined(k)
-        out["uniform"].append(Row(m.p.shape[1], solve(m.p.T, m.t.T)[1]))
+    out = {"uniform": uniform_rows(m0, uniform, solve)}
     out.update(loops(initial_mesh(), solve, metric_of, counts, MMG if mmg is None else mmg))
     return out
 

@@ -27,7 +27,7 @@ import skfem
 from skfem.helpers import dot, grad
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from solver_loop import DOCS, Row, loops, plot, report, series  # noqa: E402
+from solver_loop import DOCS, loops, plot, report, series, solve_dirichlet, uniform_rows  # noqa: E402
 
 from odtmesh import metrics  # noqa: E402
 
@@ -79,13 +79,7 @@ def initial_mesh() -> tuple[np.ndarray, np.ndarray]:
 def solve(points, cells) -> tuple[np.ndarray, float]:
     """u_h at the vertices and its energy error."""
     m = skfem.MeshTri(np.ascontiguousarray(points.T), np.ascontiguousarray(cells.T))
-    basis = skfem.Basis(m, skfem.ElementTriP1(), intorder=4)
-    a = laplace.assemble(basis)
-    d = basis.get_dofs().all()
-    x = np.zeros(basis.N)
-    x[d] = exact(*m.p[:, d])
-    u = skfem.solve(*skfem.condense(a, np.zeros(basis.N), x=x, D=d))
-    return u, float(np.sqrt(energy_error2.assemble(basis, uh=basis.interpolate(u))))
+    return solve_dirichlet(m, skfem.ElementTriP1(), 4, exact, laplace, None, energy_error2)
 
 
 def metric_of(points, cells, u):
@@ -102,10 +96,7 @@ MMG = {"MMG2D": {}, "MMG2D, hgrad off": {"hgrad": -1}}
 def run(counts=COUNTS, uniform=UNIFORM, mmg=None) -> dict:
     """Uniform refinement, odtmesh's loop and the MMG loops: {name: [Row, ...]}."""
     m0 = skfem.MeshTri.init_lshaped()
-    out = {"uniform": []}
-    for k in uniform:
-        m = m0.refined(k)
-        out["uniform"].append(Row(m.p.shape[1], solve(m.p.T, m.t.T)[1]))
+    out = {"uniform": uniform_rows(m0, uniform, solve)}
     out.update(loops(initial_mesh(), solve, metric_of, counts, MMG if mmg is None else mmg))
     return out
 

@@ -193,6 +193,28 @@ class Row:
     below: float = float("nan")
 
 
+def solve_dirichlet(mesh, element, intorder: int, exact, laplace, load, error2):
+    """P1 finite elements (scikit-fem) on ``mesh``: the bilinear form ``laplace`` and the
+    linear form ``load`` (None: no load) with u = ``exact`` at the boundary vertices;
+    u_h at the vertices and the square root of the functional ``error2`` at u_h."""
+    import skfem
+
+    basis = skfem.Basis(mesh, element, intorder=intorder)
+    a = laplace.assemble(basis)
+    d = basis.get_dofs().all()
+    x = np.zeros(basis.N)
+    x[d] = exact(*mesh.p[:, d])
+    b = load.assemble(basis) if load is not None else np.zeros(basis.N)
+    u = skfem.solve(*skfem.condense(a, b, x=x, D=d))
+    return u, float(np.sqrt(error2.assemble(basis, uh=basis.interpolate(u))))
+
+
+def uniform_rows(m0, levels, solve) -> list:
+    """The error of ``solve`` on the uniform refinements ``levels`` of the skfem mesh m0."""
+    meshes = [m0.refined(k) for k in levels]
+    return [Row(m.p.shape[1], solve(m.p.T, m.t.T)[1]) for m in meshes]
+
+
 def loops(initial, solve, metric_of, counts, mmg_variants: dict[str, dict]) -> dict:
     """odtmesh's loop and one MMG loop per entry of ``mmg_variants`` (name: MMG's options),
     from the mesh ``initial`` = (points, cells): {name: [Row, ...]}. ``solve(points,
