@@ -213,9 +213,10 @@ def smooth(
     ``odtmesh.remesh.flips3d``). ``callback(record)`` is called for sweep 0 and after
     every sweep; returning False stops early. Boundary and interface vertices, and
     pinned vertices, do not move, unless ``free_boundary``: then curve vertices slide
-    along the input's polyline, all but the corners (turning more than SmoothOptions'
-    ``corner_angle`` degrees, junctions, and the vertices marked in the boolean array
-    ``pin``); see ``odtmesh.smoothing.boundary``.
+    along their curve (in 2D on the geometric model where the curve is curved,
+    ``odtmesh.model``; on the input's line where it is straight), all but the corners
+    (turning more than SmoothOptions' ``corner_angle`` degrees, junctions, and the
+    vertices marked in the boolean array ``pin``); see ``odtmesh.smoothing.boundary``.
 
     ``guard`` (default on): no move and no flip makes a cell's smallest angle smaller than
     min(the input's smallest angle, the cell's before): for triangles measured in the
