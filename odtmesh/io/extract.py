@@ -312,4 +312,7 @@ def _labels(
 def is_material_name(name: str) -> bool:
     """Whether cell data of this name is read as material labels (``MATERIAL_WORDS``)."""
     low = name.lower()
-    return low not in NOT_MATERIALS and any(w in low for w in MATERIAL_WORDS)
+    # meshio names a converted cell set by the groups it joins: "a-b-gmsh:bounding_entities"
+    if low in NOT_MATERIALS or low.endswith("-gmsh:bounding_entities"):
+        return False
+    return any(w in low for w in MATERIAL_WORDS)

@@ -380,3 +380,36 @@ def test_materials_reach_a_msh_from_another_format_as_physical_groups(tmp_path):
         assert {t for d, t in gmsh.model.getPhysicalGroups() if d == 2} == {3, 7}
     finally:
         gmsh.finalize()
+
+
+def test_a_meshio_conversion_of_gmsh_physical_groups_has_their_materials(tmp_path):
+    """meshio turns gmsh's bounding-entity cell sets into cell data named after the groups
+    (``curves-mat1-mat2-gmsh:bounding_entities``): not a material, so a disk with an
+    inclusion (two physical surfaces) converted to .vtu reads as two materials, as the
+    .msh does."""
+    gmsh = pytest.importorskip("gmsh")
+    import meshio
+
+    msh = tmp_path / "disk.msh"
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        outer = gmsh.model.occ.addDisk(0, 0, 0, 1, 1)
+        inner = gmsh.model.occ.addDisk(0, 0, 0, 0.4, 0.4)
+        gmsh.model.occ.fragment([(2, outer)], [(2, inner)])
+        gmsh.model.occ.synchronize()
+        for i, (_, s) in enumerate(gmsh.model.getEntities(2)):
+            gmsh.model.addPhysicalGroup(2, [s], i + 1, name=f"mat{i + 1}")
+        curves = [t for _, t in gmsh.model.getEntities(1)]
+        gmsh.model.addPhysicalGroup(1, curves, 10, name="curves")
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 0.3)
+        gmsh.model.mesh.generate(2)
+        gmsh.write(str(msh))
+    finally:
+        gmsh.finalize()
+    vtu = tmp_path / "disk.vtu"
+    meshio.write(vtu, meshio.read(msh))
+    assert any(k.endswith("gmsh:bounding_entities") for k in meshio.read(vtu).cell_data)
+    a, b = odtmesh.read(msh), odtmesh.read(vtu)
+    assert len(np.unique(a.labels)) == len(np.unique(b.labels)) == 2
+    assert np.array_equal(a.labels == a.labels[0], b.labels == b.labels[0])
