@@ -22,6 +22,7 @@ from odtmesh.metrics.tensors import (
     FlipData,
     Metric,
     Quadratic,
+    unit_density,
     usable,
 )
 from odtmesh.remesh import refine
@@ -105,6 +106,14 @@ CLEAN_ROUNDS = 3
 MOVE_VOLUME_FRACTION = 0.1
 
 
+#: with a field of tensors M (f unknown) the sweeps weight each cell by the density of
+#: M's unit mesh, sqrt(det M), to this power (docs/paper.md, "Weighted ODT I"). 0 evens
+#: the sizes out (the grading of a corner singularity lost), 1 follows M's density most
+#: closely; 3/4 is the best of 0, 1/2, 3/4, 1 on the solver-loop examples
+#: (benchmarks/README.md, "Weighted sweeps")
+SWEEP_WEIGHT = 0.75
+
+
 #: the error-target mode asks for at most this factor more (or fewer) vertices per cycle
 MAX_GROWTH = 8.0
 
@@ -122,9 +131,13 @@ def _smoothing(
     mets: np.ndarray | None = None,
 ) -> Run:
     """The driver's run on the working mesh as it now is, its angle guard at ANGLE_FLOOR;
-    tetrahedral flips guarded by the mean ratio in ``mets`` (the target metric)."""
+    tetrahedral flips guarded by the mean ratio in ``mets`` (the target metric). With a
+    field of tensors M the sweeps weight each cell by sqrt(det M)^SWEEP_WEIGHT
+    (``unit_density``): the ODT step with one tensor per patch alone evens out the sizes
+    that the splits and collapses graded."""
     # a GradedMetric stands in for its field (it forwards every attribute to it)
-    run = Run(wm, cast(Metric, metric), None, line_search, exts, guard=True)
+    weights = unit_density(metric, SWEEP_WEIGHT) if isinstance(metric, Field) else None
+    run = Run(wm, cast(Metric, metric), weights, line_search, exts, guard=True)
     run.floor_cos = min(run.floor_cos, math.cos(math.radians(ANGLE_FLOOR)))
     run.frac = MOVE_VOLUME_FRACTION
     if wm.dim == 3 and mets is not None:

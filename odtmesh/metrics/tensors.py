@@ -502,6 +502,18 @@ class Density:
         return np.ascontiguousarray(rho, dtype=np.float64)
 
 
+def unit_density(metric: Field, power: float = 1.0) -> Density:
+    """sqrt(det M) of a field of tensors M, the density of vertices of its unit mesh, to
+    the ``power``, at the field's background vertices (per cell the mean of its
+    vertices', ``Density``): the cells' weights in the adaptation's ODT sweeps
+    (docs/paper.md, "Weighted ODT I")."""
+    from odtmesh.fields.recovery import Background
+
+    bg = metric.background
+    root = np.sqrt(np.maximum(np.linalg.det(bg.data), 0.0)) ** power
+    return Density("sqrt(det M)", background=Background(bg.points, bg.cells, bg.nbr, root))
+
+
 def parse_density(spec: str, mesh: Mesh) -> Density:
     """A ``--density`` spec (``expr:EXPR`` or ``field:NAME``), checked positive and
     finite on the input mesh (its vertices and cells)."""

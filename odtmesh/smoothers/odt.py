@@ -12,8 +12,10 @@ from odtmesh.smoothers.sweep import run_classes
 @njit(cache=True, fastmath=FAST, inline=into_serial_builds)
 def odt_target(i, points, star, moves):
     """Eq. (16) with the factor 1/2 (docs/paper.md, correction 4): for f(x) = x^T H x / 2,
-    x* = x_i - H^{-1} / |Omega_i| * sum_tau grad|tau| sum_{k != i} f(x_k - x_i).
-    Returns x* and |Omega_i| (the feasibility rule needs it too)."""
+    x* = x_i - H^{-1} / |Omega_i| * sum_tau grad|tau| sum_{k != i} f(x_k - x_i);
+    with cell weights rho (``moves[2]``, one per cell, else none) both sums weighted by
+    rho_tau (docs/paper.md, "Weighted ODT I"). Returns x* and |Omega_i| (the feasibility
+    rule needs it too)."""
     cells, ptr, inc_t, inc_k = star
     hi = hidx(moves[0], i)
     h = moves[0][hi]
@@ -24,6 +26,9 @@ def odt_target(i, points, star, moves):
     x1 = points[i, 1]
     x2 = points[i, 2] if d == 3 else 0.0
     r0 = r1 = r2 = tot = 0.0
+    dens = moves[2]
+    weighted = dens.shape[0] > 0
+    wtot = 0.0
     for e in range(ptr[i], ptr[i + 1]):
         t = inc_t[e]
         k = inc_k[e]
@@ -45,13 +50,22 @@ def odt_target(i, points, star, moves):
                     + h[2, 2] * y2 * y2
                     + 2.0 * (h[0, 1] * y0 * y1 + h[0, 2] * y0 * y2 + h[1, 2] * y1 * y2)
                 )
-        r0 += g0 * sf
-        r1 += g1 * sf
-        r2 += g2 * sf
+        if weighted:
+            w = dens[t]
+            r0 += w * g0 * sf
+            r1 += w * g1 * sf
+            r2 += w * g2 * sf
+            wtot += w * vol
+        else:
+            r0 += g0 * sf
+            r1 += g1 * sf
+            r2 += g2 * sf
         tot += vol
-    r0 /= tot
-    r1 /= tot
-    r2 /= tot
+    if not weighted:
+        wtot = tot
+    r0 /= wtot
+    r1 /= wtot
+    r2 /= wtot
     if d == 2:
         return (
             x0 - (hinv[0, 0] * r0 + hinv[0, 1] * r1),

@@ -9,7 +9,8 @@ Arguments, as the driver builds them (``odtmesh.smoothing.driver``):
 
 - ``star`` = (cells, ptr, inc_t, inc_k): the cells and the vertex -> cell incidence;
 - ``moves`` = (h, hinv, dens, aptr, adj): the Hessians (1 or N, d, d) of f and their
-  inverses, a density per cell (cvt2; else empty), the ring adjacency in CSR form (when
+  inverses, a density per cell (cvt2's, or the cell weights of odt1 and odt2 in an
+  adaptation to a field of tensors; else empty), the ring adjacency in CSR form (when
   the smoother asks for it; else empty);
 - ``rules`` = (frac, slides, floor_cos, gh, ckind, cdir, eye): the volume floor and the
   slides of ``feasibility.feasible``, the angle guard's floor and metric
