@@ -230,17 +230,12 @@ def _remove_edges(wm: WorkingMesh, mets: np.ndarray) -> int:
     fan of its ring raises the worst mean ratio of its shell (``odtmesh.remesh.shells``).
     Returns the number of edges removed."""
     mets = np.ascontiguousarray(mets, dtype=np.float64)
-    done = 0
-    for _ in range(REMOVE_PASSES):
-        q = mean_ratios(wm.points, mets, wm.cells)
-        bad = np.flatnonzero(q < REMOVE_BELOW)
-        if not len(bad):
-            break
-        n = wm.remove_edges(mets, bad[np.argsort(q[bad], kind="stable")])
-        done += n
-        if not n:
-            break
-    return done
+    q = mean_ratios(wm.points, mets, wm.cells)
+    bad = np.flatnonzero(q < REMOVE_BELOW)
+    if not len(bad):
+        return 0
+    return wm.remove_edges(mets, bad[np.argsort(q[bad], kind="stable")], REMOVE_BELOW,
+                           REMOVE_PASSES)  # fmt: skip
 
 
 def _clean(wm: WorkingMesh, mets: np.ndarray) -> tuple[int, int]:
@@ -325,18 +320,28 @@ def split_passes(
 
 def collapse_passes(wm: WorkingMesh, mets: np.ndarray, most: int | None, shorter: float) -> int:
     """Passes of collapses of the edges shorter than ``shorter`` (``_short_edges``), at
-    most ``most`` (None: all that pass); the number of vertices removed."""
+    most ``most`` (None: all that pass); the number of vertices removed. A candidate its
+    vertex's star refused is not offered again while that star stays as it was (it would
+    be refused again)."""
     removed = 0
     dim = wm.dim
+    n = len(wm.points)
+    refused = np.zeros(0, dtype=np.int64)  # keys b * n + a
     for _ in range(COLLAPSE_PASSES):
         cand = _short_edges(wm, mets, shorter)
         if most is not None:
             cand = cand[: 2 * (most - removed)]  # both directions of each edge
-        done = (wm.collapse_edges(cand, mets, COLLAPSE_LONG[dim], SHAPE_FLOOR[dim])
-                if len(cand) else 0)  # fmt: skip
+        if len(refused):
+            cand = cand[~np.isin(cand[:, 0] * n + cand[:, 1], refused)]
+        if not len(cand):
+            break
+        done, no, changed = wm.collapse_edges_detail(cand, mets, COLLAPSE_LONG[dim],
+                                                     SHAPE_FLOOR[dim])  # fmt: skip
         removed += done
         if not done:
             break
+        refused = np.concatenate([refused, cand[no, 0] * n + cand[no, 1]])
+        refused = refused[~changed[refused // n]]  # refused before b's star changed
     return removed
 
 

@@ -138,19 +138,23 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
                   frac, flat, floor_shape, curved):  # fmt: skip
     """Collapse the candidates ``cand`` (K, 2) = (b, a), in order, where allowed (see the
     module docstring). Changes ``cells`` in place. Returns (dead (M,) cells that went,
-    into (N,) the vertex each removed vertex went into, -1 for the others)."""
+    into (N,) the vertex each removed vertex went into, -1 for the others, rejected (K,)
+    the candidates refused by b's star itself (the same star refuses them again),
+    locked (N,) the vertices whose star changed)."""
     n = len(points)
     m, c = cells.shape
     locked = np.zeros(n, dtype=np.bool_)
     dead = np.zeros(m, dtype=np.bool_)
     into = np.full(n, -1, dtype=np.int64)
     trial = np.empty(c, dtype=np.int64)
+    rejected = np.zeros(len(cand), dtype=np.bool_)
     for i in range(len(cand)):
         b, a = cand[i, 0], cand[i, 1]
-        if a == b or locked[a] or locked[b] or pinned[b] or into[a] >= 0 or into[b] >= 0:
+        if locked[a] or locked[b] or into[a] >= 0 or into[b] >= 0:
             continue
+        rejected[i] = True  # until it passes every test
         s0, s1 = ptr[b], ptr[b + 1]
-        if s1 == s0:
+        if a == b or pinned[b] or s1 == s0:
             continue
         total = 0.0
         shared = False
@@ -210,7 +214,8 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
                     if cells[t, j] == b:
                         cells[t, j] = a
         into[b] = a
-    return dead, into
+        rejected[i] = False
+    return dead, into, rejected, locked
 
 
 @njit(cache=True)

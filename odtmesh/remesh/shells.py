@@ -24,7 +24,7 @@ import numpy as np
 from odtmesh.kernels.compiled import njit
 from odtmesh.kernels.shape import tet_mean_ratio
 from odtmesh.kernels.simplex import tet_volume
-from odtmesh.kernels.topology import NONE
+from odtmesh.kernels.topology import NONE, grown, grown_vector
 from odtmesh.remesh.flips import push_edge
 from odtmesh.remesh.flips3d import MIN_VOLUME
 from odtmesh.remesh.slots import (
@@ -125,18 +125,64 @@ def _best_fan(points, mets, a, b, ring, n, vol, worst, quad):
     return best_k
 
 
+#: the local edges of a tetrahedron, in the order of ``itertools.combinations``
+_PAIRS = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+
+
 @njit(cache=True)
-def remove_edges(points, mesh, m, mets, cand):
+def _edge_slot(cells, s, a, b):
+    """The local edge index (0 .. 5, ``_PAIRS``) of the edge ab in cell s."""
+    i = local_index(cells, s, a)
+    j = local_index(cells, s, b)
+    if i > j:
+        i, j = j, i
+    return (5 - (3 - i) * (4 - i) // 2) + j - i if i > 0 else j - 1
+
+
+@njit(cache=True)
+def _settled(cells, shell, n, a, b, stamp, failed):
+    """Whether the shell ``shell[:n]`` of ab failed before and none of its cells changed
+    since (then it fails again: the same cells, points and tensors)."""
+    f = failed[shell[0], _edge_slot(cells, shell[0], a, b)]
+    if f == 0:
+        return False
+    for i in range(n):
+        if stamp[shell[i]] > f:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _poor_rows(points, mets, cells, m, below):
+    """The candidates (t, a, b) of the cells of rows 0 .. m - 1 whose mean ratio in
+    ``mets`` is below ``below``, the worst first (stable), six edges each."""
+    q = np.empty(m)
+    for t in range(m):
+        q[t] = tet_mean_ratio(points, mets, cells[t])
+    bad = np.flatnonzero(q < below)
+    bad = bad[np.argsort(q[bad], kind="mergesort")]
+    cand = np.empty((6 * len(bad), 3), dtype=np.int64)
+    for r in range(len(bad)):
+        t = bad[r]
+        for e in range(6):
+            cand[6 * r + e, 0] = t
+            cand[6 * r + e, 1] = cells[t, _PAIRS[e][0]]
+            cand[6 * r + e, 2] = cells[t, _PAIRS[e][1]]
+    return cand
+
+
+@njit(cache=True)
+def remove_edges(points, mesh, m, mets, cand, below, passes):
     """Remove the edges ``cand`` (K, 3) rows (t, a, b): the edge ab of cell t, in order,
     where a fan of its ring raises the shell's worst mean ratio in ``mets`` (N, 3, 3) or
     (1, 3, 3); a row whose cell has changed since (it no longer holds a and b) is
-    skipped. ``mesh`` = (cells, nbr, cons, origin) with spare rows after the m cells, as
+    skipped. Then, while a pass removed some, up to ``passes`` - 1 more passes over the
+    edges of the cells whose mean ratio is below ``below``, the worst cell first. A shell
+    that failed and whose cells have not changed since is not tried again (it would fail
+    again). ``mesh`` = (cells, nbr, cons, origin) with spare rows after the m cells, as
     ``flips3d.flip`` takes them. Returns ((cells, nbr, cons, origin), new m, removals,
     new edges (F, 2))."""
     cells, nbr, cons, origin = mesh
-    alive, free = slots(cells.shape[0], m)
-    used = m
-    nfree = 0
     ring = np.empty(MAX_RING + 1, dtype=np.int64)
     shell = np.empty(MAX_RING, dtype=np.int64)
     quad = np.empty(4, dtype=np.int64)
@@ -146,49 +192,74 @@ def remove_edges(points, mesh, m, mets, cand):
     new = np.empty(2 * (MAX_RING - 2), dtype=np.int64)
     made = np.empty((16, 2), dtype=np.int64)
     nmade = np.int64(0)
+    # stamp[s]: the step at which row s last changed; failed[s, e]: the step at which the
+    # shell of cell s's local edge e last failed (0: never)
+    stamp = np.zeros(cells.shape[0], dtype=np.int64)
+    failed = np.zeros((cells.shape[0], 6), dtype=np.int64)
+    step = np.int64(0)
     done = 0
-    for r in range(cand.shape[0]):
-        t, a, b = cand[r, 0], cand[r, 1], cand[r, 2]
-        if not alive[t] or local_index(cells, t, a) == NONE or local_index(cells, t, b) == NONE:
-            continue
-        n = _shell(cells, nbr, cons, t, a, b, ring, shell)
-        if n < 3:
-            continue
-        vol = 0.0
-        worst = 2.0
-        for i in range(n):
-            s = shell[i]
-            vol += abs(tet_volume(points, cells[s, 0], cells[s, 1], cells[s, 2], cells[s, 3]))
-            worst = min(worst, tet_mean_ratio(points, mets, cells[s]))
-        k = _best_fan(points, mets, a, b, ring, n, vol, worst, quad)
-        if k == NONE:
-            continue
-        no = outer_faces(cells, nbr, cons, shell, n, ov, on, oc)
-        nn = 0
-        rk = ring[k]
-        for i in range(n):
-            if i == k or (i + 1) % n == k:
+    for p in range(passes):
+        if p > 0:
+            cand = _poor_rows(points, mets, cells, m, below)
+        alive, free = slots(cells.shape[0], m)
+        used = m
+        nfree = 0
+        before = done
+        for r in range(cand.shape[0]):
+            step += 1
+            t, a, b = cand[r, 0], cand[r, 1], cand[r, 2]
+            if not alive[t] or local_index(cells, t, a) == NONE or local_index(cells, t, b) == NONE:
                 continue
-            for apex in (a, b):
-                if nn < n:
-                    s = shell[nn]
-                else:
-                    s, nfree, used, cells, nbr, cons, origin, alive, free = take_slot(
-                        cells, nbr, cons, origin, alive, free, nfree, used
-                    )
-                    origin[s] = origin[shell[0]]
-                    alive[s] = True
-                set_positive(points, cells, s, rk, ring[i], ring[(i + 1) % n], apex)
-                new[nn] = s
-                nn += 1
-        for i in range(nn, n):  # n = 3: one slot fewer
-            alive[shell[i]] = False
-            free[nfree] = shell[i]
-            nfree += 1
-        link(cells, nbr, cons, new, nn, ov, on, oc, no, shell, n)
-        for j in range(n):
-            if j != k and (j + 1) % n != k and (k + 1) % n != j:
-                made, nmade = push_edge(made, nmade, rk, ring[j])
-        done += 1
-    m_new = fill_holes(cells, nbr, cons, origin, alive, free, nfree, used)
-    return (cells, nbr, cons, origin), m_new, done, made[:nmade]
+            n = _shell(cells, nbr, cons, t, a, b, ring, shell)
+            if n < 3 or _settled(cells, shell, n, a, b, stamp, failed):
+                continue
+            vol = 0.0
+            worst = 2.0
+            for i in range(n):
+                s = shell[i]
+                vol += abs(tet_volume(points, cells[s, 0], cells[s, 1], cells[s, 2], cells[s, 3]))
+                worst = min(worst, tet_mean_ratio(points, mets, cells[s]))
+            k = _best_fan(points, mets, a, b, ring, n, vol, worst, quad)
+            if k == NONE:
+                for i in range(n):
+                    failed[shell[i], _edge_slot(cells, shell[i], a, b)] = step
+                continue
+            no = outer_faces(cells, nbr, cons, shell, n, ov, on, oc)
+            nn = 0
+            rk = ring[k]
+            for i in range(n):
+                if i == k or (i + 1) % n == k:
+                    continue
+                for apex in (a, b):
+                    if nn < n:
+                        s = shell[nn]
+                    else:
+                        s, nfree, used, cells, nbr, cons, origin, alive, free = take_slot(
+                            cells, nbr, cons, origin, alive, free, nfree, used
+                        )
+                        origin[s] = origin[shell[0]]
+                        alive[s] = True
+                        if cells.shape[0] > stamp.shape[0]:
+                            stamp = grown_vector(stamp, cells.shape[0], 0)
+                            failed = grown(failed, cells.shape[0], 0)
+                    set_positive(points, cells, s, rk, ring[i], ring[(i + 1) % n], apex)
+                    stamp[s] = step
+                    new[nn] = s
+                    nn += 1
+            for i in range(nn, n):  # n = 3: one slot fewer
+                alive[shell[i]] = False
+                stamp[shell[i]] = step
+                free[nfree] = shell[i]
+                nfree += 1
+            link(cells, nbr, cons, new, nn, ov, on, oc, no, shell, n)
+            for j in range(n):
+                if j != k and (j + 1) % n != k and (k + 1) % n != j:
+                    made, nmade = push_edge(made, nmade, rk, ring[j])
+            done += 1
+        step += 1
+        for i in range(nfree):  # the holes get the last rows: changed
+            stamp[free[i]] = step
+        m = fill_holes(cells, nbr, cons, origin, alive, free, nfree, used)
+        if done == before:
+            break
+    return (cells, nbr, cons, origin), m, done, made[:nmade]

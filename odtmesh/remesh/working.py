@@ -430,16 +430,20 @@ class WorkingMesh:
         c = self.cells[np.asarray(rows, dtype=np.int64)]
         return np.stack([c[:, i].ravel(), c[:, j].ravel()], axis=1)
 
-    def remove_edges(self, mets: np.ndarray, start: np.ndarray) -> int:
+    def remove_edges(
+        self, mets: np.ndarray, start: np.ndarray, below: float = 0.0, passes: int = 1
+    ) -> int:
         """Tetrahedra: remove the edges of the cells ``start`` (the first cell's first),
         each where a fan of the edge's ring raises the worst mean ratio of its cells in
-        the tensors ``mets`` (``odtmesh.remesh.shells``). Returns the number of edges removed."""
+        the tensors ``mets`` (``odtmesh.remesh.shells``); then, while a pass removes some,
+        up to ``passes`` - 1 passes over the edges of the cells below ``below`` in them,
+        the worst first. Returns the number of edges removed."""
         start = np.asarray(start, dtype=np.int64)
         e = self.edges_of(start)
         cand = np.c_[np.repeat(start, 6), e]
         arrays, m, n, made = shells.remove_edges(
             self.points, self.capacity(), self.m, np.ascontiguousarray(mets, dtype=np.float64),
-            cand,
+            cand, float(below), int(passes),
         )  # fmt: skip
         if n:
             self.adopt(arrays, int(m), made)
@@ -638,19 +642,28 @@ class WorkingMesh:
         or interface moves); the collapses of one call touch disjoint stars. Line/face
         elements on ab go, the others of b take a. Returns the number of vertices
         removed."""
+        return self.collapse_edges_detail(candidates, metric, lmax, floor_shape)[0]
+
+    def collapse_edges_detail(
+        self, candidates: np.ndarray, metric: np.ndarray, lmax: float, floor_shape: float = 0.0
+    ) -> tuple[int, np.ndarray, np.ndarray]:
+        """``collapse_edges``, and which candidates b's star itself refused (K,) (they are
+        refused again while b's star stays as it is) and which vertices' stars changed
+        (N,): (vertices removed, refused, changed)."""
         cand = np.ascontiguousarray(candidates, dtype=np.int64).reshape(-1, 2)
+        changed = np.zeros(len(self.points), dtype=bool)
         if not len(cand):
-            return 0
+            return 0, np.zeros(0, dtype=bool), changed
         st = self.star()
         mets = np.ascontiguousarray(metric, dtype=np.float64)
-        dead, into = refine.collapse_pass(
+        dead, into, refused, changed = refine.collapse_pass(
             self.points, self.cells, self.nbr, self.cons, self.labels, st.ptr, st.inc_t,
             self.pinned, mets, cand, float(lmax), EDIT_VOLUME_FRACTION, FLAT, float(floor_shape),
             self._curved_targets(cand[:, 0]),
         )  # fmt: skip
         gone = np.flatnonzero(into >= 0)
         if not len(gone):
-            return 0
+            return 0, refused, changed
         # the cells that held a removed vertex (its star before) and their neighbours
         held = st.inc_t[star_entries(st.ptr, gone)[1]]
         region = np.concatenate([held, self.nbr[held].ravel()])
@@ -675,7 +688,7 @@ class WorkingMesh:
         self.moving[gone] = False
         self.col[gone] = -1
         self._patch(renumber[region[region >= 0]])
-        return int(len(gone))
+        return int(len(gone)), refused, changed
 
     def removable(self) -> np.ndarray:
         """(N,) whether each vertex could be removed by a collapse: in use, not pinned,
