@@ -172,6 +172,11 @@ CLEAN_TOLERANCE = 0.003
 CLEAN_HARD = 2.5
 
 
+#: tetrahedra, a vertex count: at most this many rounds of splits make up the vertices the
+#: closing clean-up collapsed (``_Adaptation._close_count``)
+CLOSE_ROUNDS = 3
+
+
 #: the splits of a cycle stop at this many times the vertex goal (the longest edges first)
 OVERSHOOT = {2: 2.0, 3: 1.5}
 
@@ -445,7 +450,7 @@ class _Adaptation:
         run = _smoothing(wm, metric, closing_search, [slivers] if slivers else [],
                          self.scale * self.h)  # fmt: skip
         moved, nflips = _sweeps(run, closing, max(self.sweeps, FINAL_SWEEPS))
-        n_coll = 0
+        n_coll = n_split = 0
         if slivers is not None:
             stages = [slivers.finish(run, 0.01)]
             mets = np.ascontiguousarray(self.scale * target.tensors(wm.points))
@@ -467,12 +472,41 @@ class _Adaptation:
             wm.drop_removed()
             moved += sum(s[0] for s in stages)
             nflips += sum(s[1] for s in stages) + removed
+            made, more_flips, fewer = self._close_count()
+            n_split, nflips, n_coll = made, nflips + more_flips, n_coll + fewer
         self.h = target.tensors(wm.points)
         err = metric.error(wm.points, wm.cells, wm.vertex_origin)
-        self.records.append(_record(wm, metric, self.records[-1].cycle, self.scale * self.h, 0,
-                                    n_coll, nflips, moved, time.perf_counter() - t0, "final",
-                                    err))  # fmt: skip
+        self.records.append(_record(wm, metric, self.records[-1].cycle, self.scale * self.h,
+                                    n_split, n_coll, nflips, moved, time.perf_counter() - t0,
+                                    "final", err))  # fmt: skip
         return self.records[-1]
+
+    def _close_count(self) -> tuple[int, int, int]:
+        """Tetrahedra, a vertex count: the vertices the closing clean-up collapsed made up
+        (at most CLOSE_ROUNDS rounds while the count is off by more than half of
+        COUNT_TOLERANCE): the longest edges longer than 1 in the target metric split, the
+        longest first, then the removal in the metric and the clean-up on what the splits
+        made. Returns (vertices split, flips and removals, vertices collapsed)."""
+        wm, goal = self.wm, self.goal
+        made = flips = fewer = 0
+        if self.vertices is None:
+            return made, flips, fewer
+        for _ in range(CLOSE_ROUNDS):
+            off = int(round(goal)) - len(wm.points)
+            if off <= COUNT_TOLERANCE / 2 * goal:
+                break
+            fd = self.metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+            h = self.target.tensors(wm.points)
+            h, fd, more, f = split_passes(wm, self.target, self.metric, self.scale, h, fd, off,
+                                          1.0, None)  # fmt: skip
+            if not more:
+                break
+            mets = np.ascontiguousarray(self.scale * h)
+            f += _remove_edges(wm, mets)
+            removed, k = _clean(wm, mets)
+            wm.drop_removed()
+            made, flips, fewer = made + more, flips + f + removed, fewer + k
+        return made, flips, fewer
 
     def _boundary_distance(self) -> float | None:
         """The largest distance of the boundary and interface vertices from the model:
@@ -500,12 +534,13 @@ class _Adaptation:
                 detail = f"error {last.error:.4g} (target {error:.4g})"
             else:
                 detail = f"{last.vertices} vertices (target {vertices})"
-        elif (
-            stop == "converged"
-            and error is None
-            and abs(last.vertices - goal) > (COUNT_TOLERANCE * goal)
-        ):
-            detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
+        elif stop == "converged" and error is None:
+            if abs(last.vertices - goal) > COUNT_TOLERANCE * goal:  # the closing stage's doing
+                stop = "off target"
+                detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
+        elif stop == "converged" and error is not None and last.error > error:
+            stop = "off target"
+            detail = f"error {last.error:.4g} after the closing stage (target {error:.4g})"
         mesh, given = self.mesh, self.given
         distance = self._boundary_distance()
         area = float(np.abs(signed_volumes(self.wm.points, self.wm.cells)).sum())

@@ -83,8 +83,10 @@ class AdaptResult:
 
     mesh: Mesh
     records: list[CycleRecord]
-    #: "converged" (on target, little changing or the error flat), "cycles" (the limit
-    #: reached: the target is named in ``stop_detail``), "callback"
+    #: "converged" (on target, little changing or the error flat, and still on target
+    #: after the closing stage), "off target" (the cycles converged but the closing stage
+    #: left the count or the error off target: both named in ``stop_detail``), "cycles"
+    #: (the limit reached: the target is named in ``stop_detail``), "callback"
     stop_reason: str
     stop_detail: str = ""
     info: AdaptInfo | None = None
