@@ -49,6 +49,18 @@ def _shape(points, mets, v):
 
 
 @njit(cache=True)
+def _moved(cells, t, b, a, trial):
+    """Cell t with b moved to a, into ``trial``; False if t holds a (it goes)."""
+    for j in range(cells.shape[1]):
+        trial[j] = cells[t, j]
+        if trial[j] == a:
+            return False
+        if trial[j] == b:
+            trial[j] = a
+    return True
+
+
+@njit(cache=True)
 def on_flat_piece(b, a, points, cells, nbr, cons, labels, ptr, inc_t, flat):
     """Whether b may go along ba: b is on no constrained facet, or its constrained facets
     are one straight line (2D: two facets) or plane (3D) between one pair of materials
@@ -170,26 +182,12 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
             if not curved.shape[0] or (curved[b, 0] != a and curved[b, 1] != a):
                 continue
         floor = frac * total / (s1 - s0)
-        worst = floor_shape
-        if floor_shape > 0.0:
-            for e in range(s0, s1):
-                worst = min(worst, _shape(points, mets, cells[inc_t[e]]))
+        # the volumes and lengths first, the dearer shapes only if those pass
         ok = True
         for e in range(s0, s1):
-            t = inc_t[e]
-            holds_a = False
-            for j in range(c):
-                trial[j] = cells[t, j]
-                if trial[j] == a:
-                    holds_a = True
-                if trial[j] == b:
-                    trial[j] = a
-            if holds_a:
+            if not _moved(cells, inc_t[e], b, a, trial):
                 continue
             if volume_of(points, trial) <= floor:
-                ok = False
-                break
-            if floor_shape > 0.0 and _shape(points, mets, trial) < worst:
                 ok = False
                 break
             for j in range(c):
@@ -200,6 +198,17 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
                 break
         if not ok:
             continue
+        if floor_shape > 0.0:
+            worst = floor_shape
+            for e in range(s0, s1):
+                worst = min(worst, _shape(points, mets, cells[inc_t[e]]))
+            for e in range(s0, s1):
+                if _moved(cells, inc_t[e], b, a, trial):
+                    if _shape(points, mets, trial) < worst:
+                        ok = False
+                        break
+            if not ok:
+                continue
         for e in range(s0, s1):
             t = inc_t[e]
             holds_a = False

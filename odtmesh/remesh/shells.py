@@ -153,12 +153,10 @@ def _settled(cells, shell, n, a, b, stamp, failed):
 
 
 @njit(cache=True)
-def _poor_rows(points, mets, cells, m, below):
-    """The candidates (t, a, b) of the cells of rows 0 .. m - 1 whose mean ratio in
-    ``mets`` is below ``below``, the worst first (stable), six edges each."""
-    q = np.empty(m)
-    for t in range(m):
-        q[t] = tet_mean_ratio(points, mets, cells[t])
+def _poor_rows(q, cells, m, below):
+    """The candidates (t, a, b) of the cells of rows 0 .. m - 1 whose mean ratio ``q``
+    is below ``below``, the worst first (stable), six edges each."""
+    q = q[:m]
     bad = np.flatnonzero(q < below)
     bad = bad[np.argsort(q[bad], kind="mergesort")]
     cand = np.empty((6 * len(bad), 3), dtype=np.int64)
@@ -196,11 +194,15 @@ def remove_edges(points, mesh, m, mets, cand, below, passes):
     # shell of cell s's local edge e last failed (0: never)
     stamp = np.zeros(cells.shape[0], dtype=np.int64)
     failed = np.zeros((cells.shape[0], 6), dtype=np.int64)
+    # q[s]: the mean ratio of row s's cell, kept as rows change
+    q = np.empty(cells.shape[0])
+    for t in range(m):
+        q[t] = tet_mean_ratio(points, mets, cells[t])
     step = np.int64(0)
     done = 0
     for p in range(passes):
         if p > 0:
-            cand = _poor_rows(points, mets, cells, m, below)
+            cand = _poor_rows(q, cells, m, below)
         alive, free = slots(cells.shape[0], m)
         used = m
         nfree = 0
@@ -218,7 +220,7 @@ def remove_edges(points, mesh, m, mets, cand, below, passes):
             for i in range(n):
                 s = shell[i]
                 vol += abs(tet_volume(points, cells[s, 0], cells[s, 1], cells[s, 2], cells[s, 3]))
-                worst = min(worst, tet_mean_ratio(points, mets, cells[s]))
+                worst = min(worst, q[s])
             k = _best_fan(points, mets, a, b, ring, n, vol, worst, quad)
             if k == NONE:
                 for i in range(n):
@@ -242,7 +244,9 @@ def remove_edges(points, mesh, m, mets, cand, below, passes):
                         if cells.shape[0] > stamp.shape[0]:
                             stamp = grown_vector(stamp, cells.shape[0], 0)
                             failed = grown(failed, cells.shape[0], 0)
+                            q = grown_vector(q, cells.shape[0], 0.0)
                     set_positive(points, cells, s, rk, ring[i], ring[(i + 1) % n], apex)
+                    q[s] = tet_mean_ratio(points, mets, cells[s])
                     stamp[s] = step
                     new[nn] = s
                     nn += 1
@@ -260,6 +264,9 @@ def remove_edges(points, mesh, m, mets, cand, below, passes):
         for i in range(nfree):  # the holes get the last rows: changed
             stamp[free[i]] = step
         m = fill_holes(cells, nbr, cons, origin, alive, free, nfree, used)
+        for i in range(nfree):
+            if free[i] < m:
+                q[free[i]] = tet_mean_ratio(points, mets, cells[free[i]])
         if done == before:
             break
     return (cells, nbr, cons, origin), m, done, made[:nmade]

@@ -513,9 +513,11 @@ class Run:
         if fd is None:
             fd = self.metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
         shape, floor = self.flip_shape if self.flip_shape is not None else (None, self.floor_cos)
+        # tetrahedral flips are guarded by the dihedral angle or ``shape``: no Hessians
+        guard = self.guard_metric() if wm.dim == 2 else np.eye(3)[None]
         return wm.flip(
             *fd.arrays(),
-            self.guard_metric(),
+            guard,
             floor,
             MAX_FLIPS_PER_CELL * wm.m,
             shape,
