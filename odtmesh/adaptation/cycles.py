@@ -172,8 +172,8 @@ CLEAN_TOLERANCE = 0.003
 CLEAN_HARD = 2.5
 
 
-#: tetrahedra, a vertex count: at most this many rounds of splits make up the vertices the
-#: closing clean-up collapsed (``_Adaptation._close_count``)
+#: tetrahedra, a vertex count: at most this many rounds of splits, each followed by the
+#: closing stage again, make up the vertices the closing clean-up collapsed (``close``)
 CLOSE_ROUNDS = 3
 
 
@@ -439,18 +439,50 @@ class _Adaptation:
     def close(self) -> CycleRecord:
         """The closing stage after the last cycle: sweeps (for tetrahedra with f known by
         odt2 with the true local error) and, for tetrahedra, the sliver stage, edge
-        removal and the clean-up of flat cells (module docstring). Returns its record."""
+        removal and the clean-up of flat cells (module docstring); for tetrahedra and a
+        vertex count, then at most CLOSE_ROUNDS rounds, while the count is off by more
+        than half of COUNT_TOLERANCE, of splits that make up the vertices the clean-up
+        collapsed (the longest edges longer than 1 in the target metric, the longest
+        first) and the same stage again with ``sweeps`` sweeps. Returns its record."""
         wm, metric, dim, target = self.wm, self.metric, self.dim, self.target
         t0 = time.perf_counter()
-        slivers = extensions.SliverStage() if dim == 3 else None
         closing, closing_search = self.sm, self.line_search
         if dim == 3 and self.known_f:  # the closing sweeps by the true local error (odt2)
             closing = get("odt2")
             closing_search = closing.minimises_known_f
-        run = _smoothing(wm, metric, closing_search, [slivers] if slivers else [],
+        moved = nflips = n_coll = n_split = 0
+        sweeps = max(self.sweeps, FINAL_SWEEPS)
+        rounds = CLOSE_ROUNDS if dim == 3 and self.vertices is not None else 0
+        for r in range(rounds + 1):
+            if r:
+                off = int(round(self.goal)) - len(wm.points)
+                if off <= COUNT_TOLERANCE / 2 * self.goal:
+                    break
+                fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+                self.h, fd, more, flips = split_passes(wm, target, metric, self.scale, self.h,
+                                                       fd, off, 1.0, None)  # fmt: skip
+                if not more:
+                    break
+                n_split, nflips, sweeps = n_split + more, nflips + flips, self.sweeps
+            m, f, c = self._close_round(closing, closing_search, sweeps)
+            moved, nflips, n_coll = moved + m, nflips + f, n_coll + c
+            self.h = target.tensors(wm.points)
+        err = metric.error(wm.points, wm.cells, wm.vertex_origin)
+        self.records.append(_record(wm, metric, self.records[-1].cycle, self.scale * self.h,
+                                    n_split, n_coll, nflips, moved, time.perf_counter() - t0,
+                                    "final", err))  # fmt: skip
+        return self.records[-1]
+
+    def _close_round(self, closing: Smoother, search: bool, sweeps: int) -> tuple[int, int, int]:
+        """``sweeps`` closing sweeps of ``closing`` and, for tetrahedra, the sliver stage,
+        edge removal and the clean-up of flat cells: (vertices moved, flips and removals,
+        vertices collapsed)."""
+        wm, metric, target = self.wm, self.metric, self.target
+        slivers = extensions.SliverStage() if self.dim == 3 else None
+        run = _smoothing(wm, metric, search, [slivers] if slivers else [],
                          self.scale * self.h)  # fmt: skip
-        moved, nflips = _sweeps(run, closing, max(self.sweeps, FINAL_SWEEPS))
-        n_coll = n_split = 0
+        moved, nflips = _sweeps(run, closing, sweeps)
+        n_coll = 0
         if slivers is not None:
             stages = [slivers.finish(run, 0.01)]
             mets = np.ascontiguousarray(self.scale * target.tensors(wm.points))
@@ -472,41 +504,7 @@ class _Adaptation:
             wm.drop_removed()
             moved += sum(s[0] for s in stages)
             nflips += sum(s[1] for s in stages) + removed
-            made, more_flips, fewer = self._close_count()
-            n_split, nflips, n_coll = made, nflips + more_flips, n_coll + fewer
-        self.h = target.tensors(wm.points)
-        err = metric.error(wm.points, wm.cells, wm.vertex_origin)
-        self.records.append(_record(wm, metric, self.records[-1].cycle, self.scale * self.h,
-                                    n_split, n_coll, nflips, moved, time.perf_counter() - t0,
-                                    "final", err))  # fmt: skip
-        return self.records[-1]
-
-    def _close_count(self) -> tuple[int, int, int]:
-        """Tetrahedra, a vertex count: the vertices the closing clean-up collapsed made up
-        (at most CLOSE_ROUNDS rounds while the count is off by more than half of
-        COUNT_TOLERANCE): the longest edges longer than 1 in the target metric split, the
-        longest first, then the removal in the metric and the clean-up on what the splits
-        made. Returns (vertices split, flips and removals, vertices collapsed)."""
-        wm, goal = self.wm, self.goal
-        made = flips = fewer = 0
-        if self.vertices is None:
-            return made, flips, fewer
-        for _ in range(CLOSE_ROUNDS):
-            off = int(round(goal)) - len(wm.points)
-            if off <= COUNT_TOLERANCE / 2 * goal:
-                break
-            fd = self.metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
-            h = self.target.tensors(wm.points)
-            h, fd, more, f = split_passes(wm, self.target, self.metric, self.scale, h, fd, off,
-                                          1.0, None)  # fmt: skip
-            if not more:
-                break
-            mets = np.ascontiguousarray(self.scale * h)
-            f += _remove_edges(wm, mets)
-            removed, k = _clean(wm, mets)
-            wm.drop_removed()
-            made, flips, fewer = made + more, flips + f + removed, fewer + k
-        return made, flips, fewer
+        return moved, nflips, n_coll
 
     def _boundary_distance(self) -> float | None:
         """The largest distance of the boundary and interface vertices from the model:
