@@ -443,7 +443,8 @@ class _Adaptation:
         vertex count, then at most CLOSE_ROUNDS rounds, while the count is off by more
         than half of COUNT_TOLERANCE, of splits that make up the vertices the clean-up
         collapsed (the longest edges longer than 1 in the target metric, the longest
-        first) and the same stage again with ``sweeps`` sweeps. Returns its record."""
+        first; too many: collapses of the shortest shorter than 1) and the same stage
+        again with ``sweeps`` sweeps. Returns its record."""
         wm, metric, dim, target = self.wm, self.metric, self.dim, self.target
         t0 = time.perf_counter()
         closing, closing_search = self.sm, self.line_search
@@ -456,14 +457,19 @@ class _Adaptation:
         for r in range(rounds + 1):
             if r:
                 off = int(round(self.goal)) - len(wm.points)
-                if off <= COUNT_TOLERANCE / 2 * self.goal:
+                if abs(off) <= COUNT_TOLERANCE / 2 * self.goal:
                     break
-                fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
-                self.h, fd, more, flips = split_passes(wm, target, metric, self.scale, self.h,
-                                                       fd, off, 1.0, None)  # fmt: skip
-                if not more:
+                more = flips = fewer = 0
+                if off > 0:
+                    fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+                    self.h, fd, more, flips = split_passes(wm, target, metric, self.scale,
+                                                           self.h, fd, off, 1.0, None)  # fmt: skip
+                else:
+                    fewer = collapse_passes(wm, self.scale * self.h, -off, 1.0)
+                if not more + fewer:
                     break
-                n_split, nflips, sweeps = n_split + more, nflips + flips, self.sweeps
+                n_split, nflips, n_coll = n_split + more, nflips + flips, n_coll + fewer
+                sweeps = self.sweeps
             m, f, c = self._close_round(closing, closing_search, sweeps)
             moved, nflips, n_coll = moved + m, nflips + f, n_coll + c
             self.h = target.tensors(wm.points)

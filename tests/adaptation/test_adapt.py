@@ -148,6 +148,55 @@ def test_a_tetrahedral_layer_lands_on_the_count_without_running_away():
     assert res.records[-1].error < res.records[0].error / 4
 
 
+#: a thin spherical layer around the cube's centre: its closing clean-up collapses a tenth
+#: of the vertices of a coarse mesh
+SPHERE = ("expr:exp(-((sqrt((x-0.5)^2+(y-0.5)^2+(z-0.5)^2)-0.6)/0.02)^2)"
+          "+0.5*((x-0.5)^2+(y-0.5)^2+(z-0.5)^2)")  # fmt: skip
+
+
+def random_cube(interior: int, seed: int = 2) -> odtmesh.Mesh:
+    """A Delaunay cube: a 4^3 grid's boundary points and uniform random interior points
+    (scipy's flat cells of coplanar boundary points left out)."""
+    g = np.linspace(0.0, 1.0, 4)
+    grid = np.array(np.meshgrid(g, g, g)).reshape(3, -1).T
+    pts = np.r_[grid[((grid == 0) | (grid == 1)).any(axis=1)],
+                np.random.default_rng(seed).uniform(0.0, 1.0, (interior, 3))]  # fmt: skip
+    cells = Delaunay(pts).simplices
+    return odtmesh.Mesh(pts, cells[np.abs(signed_volumes(pts, cells)) > 1e-12])
+
+
+def test_the_closing_stage_keeps_a_tetrahedral_count():
+    # the clean-up of flat cells collapses 45 of the 400 vertices the cycles made (11%):
+    # the closing stage makes them up (splits, then the stage again), and says converged
+    # only when the count holds
+    res = adapt(random_cube(60), SPHERE, vertices=400)
+    last = res.records[-1]
+    assert last.stage == "final" and last.split > 0 and last.collapsed > 0
+    assert abs(last.vertices - 400) <= 0.02 * 400 and len(res.mesh.points) == last.vertices
+    if res.stop_reason == "converged":
+        assert abs(last.vertices - 400) <= COUNT_TOLERANCE * 400
+    vol = signed_volumes(np.asarray(res.mesh.points), np.asarray(res.mesh.cells))
+    assert vol.min() > 0 and vol.sum() == pytest.approx(1.0, abs=1e-12)
+    assert last.min_angle >= res.records[0].min_angle  # no cell flatter than the input's
+
+
+def test_converged_is_not_said_when_the_closing_stage_leaves_the_count(monkeypatch):
+    from odtmesh.adaptation import cycles as adaptation
+
+    real = adaptation._Adaptation.rescale
+
+    def converged_at_3(self, rec, forced):  # the cycles say converged at cycle 3
+        return bool(real(self, rec, forced)) or rec.cycle == 3
+
+    monkeypatch.setattr(adaptation._Adaptation, "rescale", converged_at_3)
+    monkeypatch.setattr(adaptation, "CLOSE_ROUNDS", 0)  # and nothing makes up the count
+    res = adapt(random_cube(60), SPHERE, vertices=400)
+    n = res.records[-1].vertices
+    assert len(res.records) == 5 and abs(n - 400) > COUNT_TOLERANCE * 400
+    assert res.stop_reason == "off target"
+    assert res.stop_detail == f"{n} vertices after the closing stage (target 400)"
+
+
 def smallest_dihedrals(pts: np.ndarray, cells: np.ndarray) -> np.ndarray:
     """Each tetrahedron's smallest dihedral angle in degrees, from its face normals."""
     x = pts[cells]
@@ -424,7 +473,8 @@ def test_tetrahedra_with_a_known_f_close_with_odt2(monkeypatch):
     mesh = grid_mesh(3, 3, 5, jitter=0.2)
     flat = odtmesh.Mesh(mesh.points, mesh.cells)
     adapt(flat, "expr:exp(-((x-0.5)/0.1)^2)", vertices=200, sweeps=1, cycles=2)
-    assert used[:-1] == ["odt1"] * (len(used) - 1) and used[-1] == "odt2"
+    k = used.index("odt2")  # the closing stage's sweeps (more than one round: each odt2)
+    assert set(used[:k]) == {"odt1"} and set(used[k:]) == {"odt2"}
     used.clear()
     adapt(flat, "iso", vertices=200, sweeps=1, cycles=2)  # f not known: odt1 throughout
     assert set(used) == {"odt1"}
