@@ -58,14 +58,19 @@ stage on them and on the cells below CLEAN_HARD, each at most CLEAN_TOLERANCE de
 error, vertices on a planar piece of the boundary (a straight feature edge) moving within
 it, and ``_clean`` again): the metric-driven operations leave nearly flat cells where
 the Hessian of f changes sign, which the removals and collapses in the metric do not
-take.
+take. Those collapses cost vertices (a tenth of a coarse mesh of a thin layer): for a
+vertex count, while the count is off by more than half of COUNT_TOLERANCE, at most
+CLOSE_ROUNDS rounds of splits of the longest edges longer than 1 (too many vertices:
+collapses of the shortest shorter than 1) make up the difference, each followed by the
+closing stage again with ``sweeps`` sweeps.
 
 How the constants below were chosen, with the benchmark runs behind them, is in
 benchmarks/README.md ("Adaptation constants: history").
 
 The adaptation stops when the vertex count (or the error) is on target and a cycle
 splits and collapses little (QUIET) or leaves the error where it was (STALL), else after
-``cycles`` cycles.
+``cycles`` cycles; it says it converged only when the target still holds after the
+closing stage (else "off target", with the count or error).
 """
 
 from __future__ import annotations
