@@ -58,14 +58,19 @@ stage on them and on the cells below CLEAN_HARD, each at most CLEAN_TOLERANCE de
 error, vertices on a planar piece of the boundary (a straight feature edge) moving within
 it, and ``_clean`` again): the metric-driven operations leave nearly flat cells where
 the Hessian of f changes sign, which the removals and collapses in the metric do not
-take.
+take. Those collapses cost vertices (a tenth of a coarse mesh of a thin layer): for a
+vertex count, while the count is off by more than half of COUNT_TOLERANCE, at most
+CLOSE_ROUNDS rounds of splits of the longest edges longer than 1 (too many vertices:
+collapses of the shortest shorter than 1) make up the difference, each followed by the
+closing stage again with ``sweeps`` sweeps.
 
 How the constants below were chosen, with the benchmark runs behind them, is in
 benchmarks/README.md ("Adaptation constants: history").
 
 The adaptation stops when the vertex count (or the error) is on target and a cycle
 splits and collapses little (QUIET) or leaves the error where it was (STALL), else after
-``cycles`` cycles.
+``cycles`` cycles; it says it converged only when the target still holds after the
+closing stage (else "off target", with the count or error).
 """
 
 from __future__ import annotations
@@ -170,6 +175,11 @@ CLEAN_TOLERANCE = 0.003
 
 
 CLEAN_HARD = 2.5
+
+
+#: tetrahedra, a vertex count: at most this many rounds of splits, each followed by the
+#: closing stage again, make up the vertices the closing clean-up collapsed (``close``)
+CLOSE_ROUNDS = 3
 
 
 #: the splits of a cycle stop at this many times the vertex goal (the longest edges first)
@@ -434,17 +444,55 @@ class _Adaptation:
     def close(self) -> CycleRecord:
         """The closing stage after the last cycle: sweeps (for tetrahedra with f known by
         odt2 with the true local error) and, for tetrahedra, the sliver stage, edge
-        removal and the clean-up of flat cells (module docstring). Returns its record."""
+        removal and the clean-up of flat cells (module docstring); for tetrahedra and a
+        vertex count, then at most CLOSE_ROUNDS rounds, while the count is off by more
+        than half of COUNT_TOLERANCE, of splits that make up the vertices the clean-up
+        collapsed (the longest edges longer than 1 in the target metric, the longest
+        first; too many: collapses of the shortest shorter than 1) and the same stage
+        again with ``sweeps`` sweeps. Returns its record."""
         wm, metric, dim, target = self.wm, self.metric, self.dim, self.target
         t0 = time.perf_counter()
-        slivers = extensions.SliverStage() if dim == 3 else None
         closing, closing_search = self.sm, self.line_search
         if dim == 3 and self.known_f:  # the closing sweeps by the true local error (odt2)
             closing = get("odt2")
             closing_search = closing.minimises_known_f
-        run = _smoothing(wm, metric, closing_search, [slivers] if slivers else [],
+        moved = nflips = n_coll = n_split = 0
+        sweeps = max(self.sweeps, FINAL_SWEEPS)
+        rounds = CLOSE_ROUNDS if dim == 3 and self.vertices is not None else 0
+        for r in range(rounds + 1):
+            if r:
+                off = int(round(self.goal)) - len(wm.points)
+                if abs(off) <= COUNT_TOLERANCE / 2 * self.goal:
+                    break
+                more = flips = fewer = 0
+                if off > 0:
+                    fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
+                    self.h, fd, more, flips = split_passes(wm, target, metric, self.scale,
+                                                           self.h, fd, off, 1.0, None)  # fmt: skip
+                else:
+                    fewer = collapse_passes(wm, self.scale * self.h, -off, 1.0)
+                if not more + fewer:
+                    break
+                n_split, nflips, n_coll = n_split + more, nflips + flips, n_coll + fewer
+                sweeps = self.sweeps
+            m, f, c = self._close_round(closing, closing_search, sweeps)
+            moved, nflips, n_coll = moved + m, nflips + f, n_coll + c
+            self.h = target.tensors(wm.points)
+        err = metric.error(wm.points, wm.cells, wm.vertex_origin)
+        self.records.append(_record(wm, metric, self.records[-1].cycle, self.scale * self.h,
+                                    n_split, n_coll, nflips, moved, time.perf_counter() - t0,
+                                    "final", err))  # fmt: skip
+        return self.records[-1]
+
+    def _close_round(self, closing: Smoother, search: bool, sweeps: int) -> tuple[int, int, int]:
+        """``sweeps`` closing sweeps of ``closing`` and, for tetrahedra, the sliver stage,
+        edge removal and the clean-up of flat cells: (vertices moved, flips and removals,
+        vertices collapsed)."""
+        wm, metric, target = self.wm, self.metric, self.target
+        slivers = extensions.SliverStage() if self.dim == 3 else None
+        run = _smoothing(wm, metric, search, [slivers] if slivers else [],
                          self.scale * self.h)  # fmt: skip
-        moved, nflips = _sweeps(run, closing, max(self.sweeps, FINAL_SWEEPS))
+        moved, nflips = _sweeps(run, closing, sweeps)
         n_coll = 0
         if slivers is not None:
             stages = [slivers.finish(run, 0.01)]
@@ -467,12 +515,7 @@ class _Adaptation:
             wm.drop_removed()
             moved += sum(s[0] for s in stages)
             nflips += sum(s[1] for s in stages) + removed
-        self.h = target.tensors(wm.points)
-        err = metric.error(wm.points, wm.cells, wm.vertex_origin)
-        self.records.append(_record(wm, metric, self.records[-1].cycle, self.scale * self.h, 0,
-                                    n_coll, nflips, moved, time.perf_counter() - t0, "final",
-                                    err))  # fmt: skip
-        return self.records[-1]
+        return moved, nflips, n_coll
 
     def _boundary_distance(self) -> float | None:
         """The largest distance of the boundary and interface vertices from the model:
@@ -500,12 +543,13 @@ class _Adaptation:
                 detail = f"error {last.error:.4g} (target {error:.4g})"
             else:
                 detail = f"{last.vertices} vertices (target {vertices})"
-        elif (
-            stop == "converged"
-            and error is None
-            and abs(last.vertices - goal) > (COUNT_TOLERANCE * goal)
-        ):
-            detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
+        elif stop == "converged" and error is None:
+            if abs(last.vertices - goal) > COUNT_TOLERANCE * goal:  # the closing stage's doing
+                stop = "off target"
+                detail = f"{last.vertices} vertices after the closing stage (target {vertices})"
+        elif stop == "converged" and error is not None and last.error > error:
+            stop = "off target"
+            detail = f"error {last.error:.4g} after the closing stage (target {error:.4g})"
         mesh, given = self.mesh, self.given
         distance = self._boundary_distance()
         area = float(np.abs(signed_volumes(self.wm.points, self.wm.cells)).sum())

@@ -49,6 +49,18 @@ def _shape(points, mets, v):
 
 
 @njit(cache=True)
+def _moved(cells, t, b, a, trial):
+    """Cell t with b moved to a, into ``trial``; False if t holds a (it goes)."""
+    for j in range(cells.shape[1]):
+        trial[j] = cells[t, j]
+        if trial[j] == a:
+            return False
+        if trial[j] == b:
+            trial[j] = a
+    return True
+
+
+@njit(cache=True)
 def on_flat_piece(b, a, points, cells, nbr, cons, labels, ptr, inc_t, flat):
     """Whether b may go along ba: b is on no constrained facet, or its constrained facets
     are one straight line (2D: two facets) or plane (3D) between one pair of materials
@@ -138,19 +150,23 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
                   frac, flat, floor_shape, curved):  # fmt: skip
     """Collapse the candidates ``cand`` (K, 2) = (b, a), in order, where allowed (see the
     module docstring). Changes ``cells`` in place. Returns (dead (M,) cells that went,
-    into (N,) the vertex each removed vertex went into, -1 for the others)."""
+    into (N,) the vertex each removed vertex went into, -1 for the others, rejected (K,)
+    the candidates refused by b's star itself (the same star refuses them again),
+    locked (N,) the vertices whose star changed)."""
     n = len(points)
     m, c = cells.shape
     locked = np.zeros(n, dtype=np.bool_)
     dead = np.zeros(m, dtype=np.bool_)
     into = np.full(n, -1, dtype=np.int64)
     trial = np.empty(c, dtype=np.int64)
+    rejected = np.zeros(len(cand), dtype=np.bool_)
     for i in range(len(cand)):
         b, a = cand[i, 0], cand[i, 1]
-        if a == b or locked[a] or locked[b] or pinned[b] or into[a] >= 0 or into[b] >= 0:
+        if locked[a] or locked[b] or into[a] >= 0 or into[b] >= 0:
             continue
+        rejected[i] = True  # until it passes every test
         s0, s1 = ptr[b], ptr[b + 1]
-        if s1 == s0:
+        if a == b or pinned[b] or s1 == s0:
             continue
         total = 0.0
         shared = False
@@ -166,26 +182,12 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
             if not curved.shape[0] or (curved[b, 0] != a and curved[b, 1] != a):
                 continue
         floor = frac * total / (s1 - s0)
-        worst = floor_shape
-        if floor_shape > 0.0:
-            for e in range(s0, s1):
-                worst = min(worst, _shape(points, mets, cells[inc_t[e]]))
+        # the volumes and lengths first, the dearer shapes only if those pass
         ok = True
         for e in range(s0, s1):
-            t = inc_t[e]
-            holds_a = False
-            for j in range(c):
-                trial[j] = cells[t, j]
-                if trial[j] == a:
-                    holds_a = True
-                if trial[j] == b:
-                    trial[j] = a
-            if holds_a:
+            if not _moved(cells, inc_t[e], b, a, trial):
                 continue
             if volume_of(points, trial) <= floor:
-                ok = False
-                break
-            if floor_shape > 0.0 and _shape(points, mets, trial) < worst:
                 ok = False
                 break
             for j in range(c):
@@ -196,6 +198,17 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
                 break
         if not ok:
             continue
+        if floor_shape > 0.0:
+            worst = floor_shape
+            for e in range(s0, s1):
+                worst = min(worst, _shape(points, mets, cells[inc_t[e]]))
+            for e in range(s0, s1):
+                if _moved(cells, inc_t[e], b, a, trial):
+                    if _shape(points, mets, trial) < worst:
+                        ok = False
+                        break
+            if not ok:
+                continue
         for e in range(s0, s1):
             t = inc_t[e]
             holds_a = False
@@ -210,7 +223,8 @@ def collapse_pass(points, cells, nbr, cons, labels, ptr, inc_t, pinned, mets, ca
                     if cells[t, j] == b:
                         cells[t, j] = a
         into[b] = a
-    return dead, into
+        rejected[i] = False
+    return dead, into, rejected, locked
 
 
 @njit(cache=True)
