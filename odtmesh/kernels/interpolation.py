@@ -8,7 +8,10 @@ from itertools import combinations
 
 import numpy as np
 
-from odtmesh.kernels.simplex import edge_sums, lemma1_value, signed_volumes
+from odtmesh.kernels.compiled import FAST, kernel, prange
+from odtmesh.kernels.program import evaluate
+from odtmesh.kernels.simplex import edge_sums, lemma1_value, signed_volumes, star_cell
+from odtmesh.kernels.topology import after
 
 
 def quadratic_cell_errors(points: np.ndarray, cells: np.ndarray, hessian: np.ndarray) -> np.ndarray:
@@ -170,6 +173,80 @@ def interpolation_errors(
         for k, q in enumerate(ps):
             out[k, lo : lo + len(err)] = vol[lo : lo + len(err)] * (err**q @ w)
     return out if np.ndim(p) else out[0]
+
+
+@kernel(size=1, fastmath=FAST)
+def star_line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, lam, w, steps,
+                     program, best):  # fmt: skip
+    """For each vertex ``verts[i]``, the point ``best[i]`` among x + s (proposal[i] - x),
+    s in ``steps``, with the smallest true local error: the integral of |f - f_I| over
+    its star by the rule (``lam``, ``w``, as ``composite_rule`` gives it) on each cell,
+    Q(T, f, 1) of the star's cells with the vertex at that point (Theorem 2's error
+    measured, not its formula: f need not be convex). f is the ``program``
+    (``odtmesh.kernels.program``), ``fv`` its values at the vertices. The cells' volumes
+    are affine in the vertex (``star_cell``); the first of equal errors is kept, a NaN
+    error never."""
+    code, consts, outs, nreg = program
+    d = points.shape[1]
+    c = d + 1
+    nq = w.shape[0]
+    for i in prange(verts.shape[0]):
+        v = verts[i]
+        e0 = ptr[v]
+        ne = ptr[v + 1] - e0
+        x = np.zeros(3)
+        u = np.zeros(3)
+        for a in range(d):
+            x[a] = points[v, a]
+            u[a] = proposal[i, a] - x[a]
+        vol = np.empty(ne)
+        grad = np.zeros((ne, 3))
+        # the parts of the quadrature points and of the interpolant from the facet
+        qf = np.empty((ne * nq, d))
+        fif = np.empty(ne * nq)
+        for j in range(ne):
+            t = inc_t[e0 + j]
+            k = inc_k[e0 + j]
+            vol[j], grad[j, 0], grad[j, 1], grad[j, 2] = star_cell(points, cells, t, k, x[0],
+                                                                 x[1], x[2])  # fmt: skip
+            for q in range(nq):
+                r = j * nq + q
+                fif[r] = 0.0
+                for a in range(d):
+                    qf[r, a] = 0.0
+                for m in range(1, c):
+                    g = cells[t, after(k, m, c)]
+                    fif[r] += lam[q, m] * fv[g]
+                    for a in range(d):
+                        qf[r, a] += lam[q, m] * points[g, a]
+        buf = np.empty((1 + ne * nq, d))
+        val = np.empty((1 + ne * nq, 1))
+        best_e = np.inf
+        for a in range(d):
+            best[i, a] = x[a]
+        for s in steps:
+            for a in range(d):
+                buf[0, a] = x[a] + s * u[a]
+            for r in range(ne * nq):
+                q = r % nq
+                for a in range(d):
+                    buf[1 + r, a] = lam[q, 0] * buf[0, a] + qf[r, a]
+            evaluate(code, consts, outs, nreg, buf, val)
+            fy = val[0, 0]
+            en = 0.0
+            for j in range(ne):
+                vy = vol[j]
+                for a in range(d):
+                    vy += grad[j, a] * (buf[0, a] - x[a])
+                local = 0.0
+                for q in range(nq):
+                    r = j * nq + q
+                    local += abs(val[1 + r, 0] - (lam[q, 0] * fy + fif[r])) * w[q]
+                en += local * vy
+            if en < best_e:
+                best_e = en
+                for a in range(d):
+                    best[i, a] = buf[0, a]
 
 
 def lattice_points(k: int) -> np.ndarray:

@@ -6,14 +6,15 @@ unary minus and plus, parentheses, the constants ``pi`` and ``e`` and calls of t
 functions in ``FUNCTIONS``; everything else is refused with a message naming the
 offending part. The tree is turned into a sympy expression
 node by node (no ``sympify``, which would ``eval``), differentiated symbolically, and
-evaluated on numpy arrays by walking the sympy tree (no ``lambdify``, which would ``exec``).
+turned into a flat program of arithmetic rows (``odtmesh.kernels.program``, by walking
+the sympy tree; no ``lambdify``, which would ``exec``) that a compiled interpreter runs
+on arrays of points.
 """
 
 from __future__ import annotations
 
 import ast
 import math
-from collections.abc import Callable
 
 import numpy as np
 
@@ -134,65 +135,137 @@ def parse(text: str, dim: int, what: str = "expr") -> object:
         raise MetricError(f"{what}: the expression is nested too deeply") from None
 
 
-#: a compiled sympy node: the values of the symbols and subexpressions it reads (arrays
-#: of one block's points) to its value, an array or, for a constant, a number
-Node = Callable[[dict[str, np.ndarray | float]], np.ndarray | float]
+class _Emitter:
+    """The rows of a program (``odtmesh.kernels.program``) for sympy nodes, built by the
+    nodes' structure (no exec): every node once, in virtual registers, then registers
+    reused after their last read."""
 
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self.names = names
+        self.rows: list[tuple[int, int, int]] = []  # (op, a, b); row r writes register r
+        self.consts: list[float] = []
+        self.done: dict[object, int] = {}
 
-def _compile_node(node, names: tuple[str, ...]) -> Node:
-    """A closure evaluating a sympy node on numpy arrays (by structure, no exec)."""
-    sp = _sympy()
-    if node.is_Symbol:
-        name = node.name
-        return lambda env: env[name]
-    if node.is_Number or node in (sp.pi, sp.E):
-        v = float(node)
-        return lambda env: v
-    args = [_compile_node(a, names) for a in node.args]
-    if node.is_Add:
-        return lambda env: sum((f(env) for f in args[1:]), args[0](env))
+    def row(self, op: int, a: int = -1, b: int = -1, value: float = 0.0) -> int:
+        self.rows.append((op, a, b))
+        self.consts.append(value)
+        return len(self.rows) - 1
 
-    if node.is_Mul:
+    def const(self, value: float) -> int:
+        from odtmesh.kernels import program as pg
 
-        def mul(env):
-            out = args[0](env)
-            for f in args[1:]:
-                out = out * f(env)
-            return out
+        return self.row(pg.CONST, value=value)
 
-        return mul
-    if node.is_Pow:
-        base, expo = args
-        ev = node.args[1]
-        if ev.is_Integer:
-            k = int(ev)
-            if k >= 0:
-                return lambda env: base(env) ** k
-            return lambda env: 1.0 / base(env) ** (-k)
-        return lambda env: np.power(base(env), expo(env))
-    table = {
-        sp.exp: np.exp,
-        sp.log: np.log,
-        sp.sin: np.sin,
-        sp.cos: np.cos,
-        sp.tan: np.tan,
-        sp.tanh: np.tanh,
-        sp.sinh: np.sinh,
-        sp.cosh: np.cosh,
-        sp.atan: np.arctan,
-        sp.Abs: np.abs,
-        sp.sign: np.sign,
-    }
-    fn = table.get(node.func)
-    if fn is not None:
-        (a,) = args
-        return lambda env: fn(a(env))
-    if node.func in (sp.DiracDelta,):
-        return lambda env: 0.0
-    if node.func == sp.Heaviside:
-        a = args[0]
-        return lambda env: np.heaviside(a(env), 0.5)
-    raise MetricError(f"expr: cannot evaluate {node.func} (from differentiating the expression)")
+    def fold(self, op: int, regs: list[int]) -> int:
+        """a0 op a1 op a2 ..., left to right (as numpy's evaluation of the tree does)."""
+        out = regs[0]
+        for r in regs[1:]:
+            out = self.row(op, out, r)
+        return out
+
+    def emit(self, node) -> int:
+        """The register of ``node``'s value."""
+        known = self.done.get(node)
+        if known is not None:
+            return known
+        reg = self._emit(node)
+        self.done[node] = reg
+        return reg
+
+    def _emit(self, node) -> int:
+        from odtmesh.kernels import program as pg
+
+        sp = _sympy()
+        if node.is_Symbol:
+            if node.name not in self.names:
+                raise MetricError(f"expr: cannot evaluate the symbol {node.name}")
+            return self.row(pg.COORD, self.names.index(node.name))
+        if node.is_Number or node in (sp.pi, sp.E):
+            return self.const(float(node))
+        if node.is_Add:
+            return self.fold(pg.ADD, [self.emit(a) for a in node.args])
+        if node.is_Mul:
+            return self.fold(pg.MUL, [self.emit(a) for a in node.args])
+        if node.is_Pow:
+            base, expo = node.args
+            b = self.emit(base)
+            if expo.is_Integer:
+                k = int(expo)
+                if k >= 0:
+                    return self.row(pg.POWI, b, k)
+                return self.row(pg.RECIP, self.row(pg.POWI, b, -k))
+            if expo == sp.Rational(1, 2):
+                return self.row(pg.SQRT, b)
+            return self.row(pg.POW, b, self.emit(expo))
+        unary = {
+            sp.exp: "exp",
+            sp.log: "log",
+            sp.sin: "sin",
+            sp.cos: "cos",
+            sp.tan: "tan",
+            sp.tanh: "tanh",
+            sp.sinh: "sinh",
+            sp.cosh: "cosh",
+            sp.atan: "atan",
+            sp.Abs: "abs",
+            sp.sign: "sign",
+            sp.DiracDelta: "zero",
+        }
+        name = unary.get(node.func)
+        if name is not None and len(node.args) == 1:
+            return self.row(pg.UNARY[name], self.emit(node.args[0]))
+        if node.func == sp.Heaviside:  # H(x) or H(x, 1/2): 1/2 at 0, numpy's heaviside(x, 0.5)
+            return self.row(pg.HEAVISIDE, self.emit(node.args[0]))
+        raise MetricError(
+            f"expr: cannot evaluate {node.func} (from differentiating the expression)"
+        )
+
+    def program(self, outs: list[int]):
+        """The program with these outputs: the rows they need, registers reused."""
+        from odtmesh.kernels.program import CONST, COORD, POWI, Program
+
+        need = [False] * len(self.rows)
+        for o in outs:
+            need[o] = True
+        reads = {COORD, CONST}
+        for r in range(len(self.rows) - 1, -1, -1):
+            op, a, b = self.rows[r]
+            if need[r] and op not in reads:
+                need[a] = True
+                if b >= 0 and op != POWI:
+                    need[b] = True
+        last: dict[int, int] = {}
+        for r, (op, a, b) in enumerate(self.rows):
+            if need[r] and op not in reads:
+                last[a] = r
+                if b >= 0 and op != POWI:
+                    last[b] = r
+        for o in outs:
+            last[o] = len(self.rows)  # the outputs live to the end
+        free: list[int] = []
+        phys: dict[int, int] = {}
+        nreg = 0
+        code, consts = [], []
+        for r, (op, a, b) in enumerate(self.rows):
+            if not need[r]:
+                continue
+            srcs = [] if op in reads else [a] + ([b] if b >= 0 and op != POWI else [])
+            pa = phys[a] if op not in reads else a
+            pb = phys[b] if srcs[1:] else b
+            for s in set(srcs):  # a register read for the last time is free for this row
+                if last[s] == r:
+                    free.append(phys[s])
+            if free:
+                dst = free.pop()
+            else:
+                dst, nreg = nreg, nreg + 1
+            phys[r] = dst
+            if last.get(r, -1) < r:  # never read (not an output): its register is free
+                free.append(dst)
+            code.append((op, dst, pa, pb))
+            consts.append(self.consts[r])
+        out = np.array([phys[o] for o in outs], dtype=np.int64)
+        return Program(np.array(code, dtype=np.int64).reshape(-1, 4), np.array(consts), out, nreg)
 
 
 class Function:
@@ -207,46 +280,26 @@ class Function:
         self.hessian_exprs = [[sp.diff(self.expr, a, b) for b in syms] for a in syms]
         hess = [h for row in self.hessian_exprs for h in row]
         # two programs: a value needs none of the Hessian's subexpressions
-        self._value = _program([self.expr], COORDS[:dim])
-        self._hessian = _program(hess, COORDS[:dim])
+        self.value_program = _program([self.expr], COORDS[:dim])
+        self.hessian_program = _program(hess, COORDS[:dim])
         self.constant_hessian = all(h.is_number for row in self.hessian_exprs for h in row)
 
     def values(self, points: np.ndarray) -> np.ndarray:
         """f at each point (N,)."""
-        return self._value(points)[0]
+        return self.value_program(points).reshape(-1)
 
     def hessians(self, points: np.ndarray) -> np.ndarray:
         """The exact Hessian of f at each point (N, d, d)."""
         d = self.dim
-        return np.stack(self._hessian(points), axis=1).reshape(len(points), d, d)
+        return self.hessian_program(points).reshape(len(points), d, d)
 
 
-Program = Callable[[np.ndarray], list[np.ndarray]]
-
-#: points per block of a program's evaluation: every common subexpression is an array
-#: of this many values, whatever the number of points (the values are the same)
-BLOCK = 1 << 15
-
-
-def _program(exprs: list, names: tuple[str, ...]) -> Program:
-    """Evaluate ``exprs`` on arrays of points, their common subexpressions once, in
-    blocks of BLOCK points."""
+def _program(exprs: list, names: tuple[str, ...]):
+    """The program (``odtmesh.kernels.program``) evaluating ``exprs`` on arrays of points,
+    their common subexpressions (sympy's ``cse``) once."""
     sp = _sympy()
     subs, reduced = sp.cse(exprs)
-    steps = [(str(s), _compile_node(e, names)) for s, e in subs]
-    outs = [_compile_node(e, names) for e in reduced]
-
-    def run(points: np.ndarray) -> list[np.ndarray]:
-        n = len(points)
-        result = [np.empty(n) for _ in outs]
-        with np.errstate(all="ignore"):
-            for lo in range(0, n, BLOCK):
-                block = points[lo : lo + BLOCK]
-                env: dict[str, np.ndarray | float] = {c: block[:, j] for j, c in enumerate(names)}
-                for name, fn in steps:
-                    env[name] = fn(env)
-                for out, f in zip(result, outs):
-                    out[lo : lo + len(block)] = f(env)
-        return result
-
-    return run
+    em = _Emitter(names)
+    for sym, e in subs:
+        em.done[sym] = em.emit(e)
+    return em.program([em.emit(e) for e in reduced])

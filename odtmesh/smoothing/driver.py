@@ -19,7 +19,7 @@ import numpy as np
 
 from odtmesh.errors import MetricError, OdtmeshError
 from odtmesh.kernels import feasibility, topology
-from odtmesh.kernels.geometry import angle_stats, volume_gradients
+from odtmesh.kernels.geometry import angle_stats
 from odtmesh.mesh import Mesh
 from odtmesh.metrics.tensors import (
     HESSIAN_FLOOR,
@@ -476,7 +476,7 @@ class Run:
                 out = np.empty((len(verts), 3))
                 sm.sweep(pts, star, moves, rules, c, c + 1, order, class_ptr, False, out)
                 new = line_search(pts, wm.cells, st.ptr, st.inc_t, st.inc_k, verts, out[:, :d],
-                                  fv, fn.values)  # fmt: skip
+                                  fv, fn)  # fmt: skip
                 # the guard held at the proposal, not necessarily along the way to it
                 bad = ~feasibility.guard_holds(pts, wm.cells, st.ptr, st.inc_t, h, verts, new,
                                                self.floor_cos)  # fmt: skip
@@ -537,38 +537,19 @@ def line_search(
     verts: np.ndarray,
     proposal: np.ndarray,
     fv: np.ndarray,
-    f: Callable[[np.ndarray], np.ndarray],
+    f: Function,
 ) -> np.ndarray:
     """For each vertex of a class, the point on the segment to its (feasible) proposal
     with the smallest true local error, the integral of |f - f_I| over its star (by
     quadrature), among LINE_SEARCH_STEPS. For convex f this is E(x) of docs/paper.md
     (correction 3) up to a constant; for other f, E(x) is a signed integral, not the
     error, so the error itself is used. The star's feasible set is convex, so the whole segment is
-    feasible; s = 0 keeps the vertex."""
-    from odtmesh.kernels.interpolation import composite_rule
+    feasible; s = 0 keeps the vertex. Compiled: ``interpolation.star_line_search``."""
+    from odtmesh.kernels.interpolation import composite_rule, star_line_search
 
-    c = cells.shape[1]
-    lam, w = composite_rule(LINE_SEARCH_RULE, c - 1)
-    owner, e = topology.star_entries(ptr, verts)
-    t, k = inc_t[e], inc_k[e]
-    x = points[verts]
-    facet_ids = cells[t[:, None], (k[:, None] + np.arange(1, c)) % c]
-    facet = points[facet_ids]
-    vol, grad = volume_gradients(x[owner], facet)
-    best: np.ndarray = x.copy()
-    best_e = np.full(len(verts), np.inf)
-    # the quadrature points' and the interpolant's parts from the fixed facet vertices
-    q_facet = np.tensordot(lam[:, 1:], facet, axes=(1, 1))  # (points, cells, d)
-    fi_facet = lam[:, 1:] @ fv[facet_ids].T
-    for s in LINE_SEARCH_STEPS:
-        y = x + s * (proposal - x)
-        fy = f(y)
-        vy = vol + np.einsum("pi,pi->p", grad, y[owner] - x[owner])
-        q = lam[:, 0, None, None] * y[owner][None] + q_facet
-        fi = lam[:, 0, None] * fy[owner][None] + fi_facet
-        fq = f(q.reshape(-1, q.shape[-1])).reshape(fi.shape)
-        local = np.abs(fq - fi).T @ w * vy
-        en = np.bincount(owner, weights=local, minlength=len(verts))
-        better = en < best_e
-        best[better], best_e[better] = y[better], en[better]
+    lam, w = composite_rule(LINE_SEARCH_RULE, cells.shape[1] - 1)
+    best = np.empty((len(verts), points.shape[1]))
+    star_line_search(points, cells, ptr, inc_t, inc_k, np.ascontiguousarray(verts, dtype=np.int64),
+                     np.ascontiguousarray(proposal, dtype=np.float64), fv, lam, w,
+                     np.array(LINE_SEARCH_STEPS), f.value_program.arrays, best)  # fmt: skip
     return best

@@ -181,11 +181,10 @@ def test_usable_is_the_same_in_blocks_and_takes_a_singular_hessian_as_the_finest
         metrics.usable(np.full((4, 2, 2), np.nan), 1e-3)
 
 
-def test_an_expression_gives_the_same_values_in_blocks(monkeypatch):
-    """f and its Hessian are evaluated in blocks of points (their temporaries bounded):
-    the values are those of one pass over all points, constants and 3D included."""
-    from odtmesh.metrics import expr
-
+def test_an_expression_gives_each_point_its_own_values():
+    """f and its Hessian are evaluated by chunks of points (the program's registers hold
+    one chunk): a point's values do not depend on which or how many points are evaluated
+    with it, constants and 3D included."""
     rng = np.random.default_rng(2)
     cases = [("exp(-((sqrt(x^2+y^2)-0.5)/0.01)^2) + x*y^3", 2), ("x^2 + 3", 2),
              ("sin(3*x)*exp(y*z) + sqrt(1+x^2+z^2)", 3)]  # fmt: skip
@@ -193,11 +192,11 @@ def test_an_expression_gives_the_same_values_in_blocks(monkeypatch):
         f = Function(text, dim)
         pts = rng.uniform(-1.0, 1.0, (5003, dim))
         whole = f.values(pts), f.hessians(pts)
-        monkeypatch.setattr(expr, "BLOCK", 100)
-        assert np.array_equal(f.values(pts), whole[0]), text
-        assert np.array_equal(f.hessians(pts), whole[1]), text
+        for lo, hi in ((0, 1), (17, 18), (100, 357), (4000, 5003)):
+            assert np.array_equal(f.values(pts[lo:hi]), whole[0][lo:hi]), text
+            assert np.array_equal(f.hessians(pts[lo:hi]), whole[1][lo:hi]), text
+        assert np.array_equal(f.values(pts[::-1]), whole[0][::-1]), text
         assert f.values(pts[:0]).shape == (0,) and f.hessians(pts[:0]).shape == (0, dim, dim)
-        monkeypatch.undo()
 
 
 def test_a_new_vertex_where_the_hessian_is_singular_gets_the_finest_metric():
