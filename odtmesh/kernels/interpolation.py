@@ -9,7 +9,7 @@ from itertools import combinations
 import numpy as np
 
 from odtmesh.kernels.compiled import FAST, kernel, prange
-from odtmesh.kernels.program import evaluate
+from odtmesh.kernels.program import Program, evaluate
 from odtmesh.kernels.simplex import edge_sums, lemma1_value, signed_volumes, star_cell
 from odtmesh.kernels.topology import after
 
@@ -160,8 +160,9 @@ def interpolation_errors(
 ) -> np.ndarray:
     """Per cell ``∫ |f - f_I|^p`` (p finite) by the composite rule of ``level`` (default
     ERROR_RULE_LEVEL, ERROR_RULE_LEVEL_3D for tetrahedra); ``f`` maps (Q, d) points to
-    (Q,) values. Q(T, f, p) = (sum of these) ** (1/p). Several p (a sequence) share one
-    evaluation of f: then (len(p), M)."""
+    (Q,) values, or is an ``expr:`` function's ``Program`` (then compiled, cell by cell:
+    ``program_errors``). Q(T, f, p) = (sum of these) ** (1/p). Several p (a sequence)
+    share one evaluation of f: then (len(p), M)."""
     dim = cells.shape[1] - 1
     if level is None:
         level = ERROR_RULE_LEVEL_3D if dim == 3 else ERROR_RULE_LEVEL
@@ -169,10 +170,58 @@ def interpolation_errors(
     vol = np.abs(signed_volumes(points, cells))
     ps = np.atleast_1d(np.asarray(p, dtype=float))
     out = np.empty((len(ps), len(cells)))
+    if isinstance(f, Program):
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        cl = np.ascontiguousarray(cells, dtype=np.int64)
+        program_errors(pts, cl, vol, lam, w, ps, f.arrays, f(pts).reshape(-1), out)
+        return out if np.ndim(p) else out[0]
     for lo, err in _pointwise_errors(points, cells, f, lam, chunk):
         for k, q in enumerate(ps):
             out[k, lo : lo + len(err)] = vol[lo : lo + len(err)] * (err**q @ w)
     return out if np.ndim(p) else out[0]
+
+
+#: cells per call of a program in ``program_errors`` (its points: this times the rule's)
+PROGRAM_CELLS = 64
+
+
+@kernel(size=1)
+def program_errors(points, cells, vol, lam, w, ps, program, fv, out):
+    """``interpolation_errors`` of a program: out[k, t] = vol[t] sum_q w_q |f - f_I|^ps[k]
+    at the rule's points (``lam``, ``w``) of cell t, f the ``program``, ``fv`` its
+    values at the vertices."""
+    code, consts, outs, nreg = program
+    m = cells.shape[0]
+    c = cells.shape[1]
+    d = points.shape[1]
+    nq = w.shape[0]
+    nblocks = (m + PROGRAM_CELLS - 1) // PROGRAM_CELLS
+    for blk in prange(nblocks):
+        lo = blk * PROGRAM_CELLS
+        hi = min(m, lo + PROGRAM_CELLS)
+        buf = np.empty(((hi - lo) * nq, d))
+        fi = np.empty((hi - lo) * nq)
+        val = np.empty(((hi - lo) * nq, 1))
+        for t in range(lo, hi):
+            for q in range(nq):
+                r = (t - lo) * nq + q
+                fi[r] = 0.0
+                for a in range(d):
+                    buf[r, a] = 0.0
+                for j in range(c):
+                    v = cells[t, j]
+                    fi[r] += lam[q, j] * fv[v]
+                    for a in range(d):
+                        buf[r, a] += lam[q, j] * points[v, a]
+        evaluate(code, consts, outs, nreg, buf, val)
+        for t in range(lo, hi):
+            for k in range(ps.shape[0]):
+                acc = 0.0
+                for q in range(nq):
+                    r = (t - lo) * nq + q
+                    e = abs(val[r, 0] - fi[r])
+                    acc += (e if ps[k] == 1.0 else e ** ps[k]) * w[q]
+                out[k, t] = vol[t] * acc
 
 
 @kernel(size=1, fastmath=FAST)
@@ -196,9 +245,14 @@ def star_line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, lam,
         ne = ptr[v + 1] - e0
         x = np.zeros(3)
         u = np.zeros(3)
+        still = True
         for a in range(d):
             x[a] = points[v, a]
             u[a] = proposal[i, a] - x[a]
+            best[i, a] = x[a]
+            still = still and u[a] == 0.0
+        if still:  # every candidate is x
+            continue
         vol = np.empty(ne)
         grad = np.zeros((ne, 3))
         # the parts of the quadrature points and of the interpolant from the facet
@@ -222,8 +276,6 @@ def star_line_search(points, cells, ptr, inc_t, inc_k, verts, proposal, fv, lam,
         buf = np.empty((1 + ne * nq, d))
         val = np.empty((1 + ne * nq, 1))
         best_e = np.inf
-        for a in range(d):
-            best[i, a] = x[a]
         for s in steps:
             for a in range(d):
                 buf[0, a] = x[a] + s * u[a]

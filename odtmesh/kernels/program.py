@@ -46,6 +46,9 @@ UNARY = {
 }
 #: points per chunk: a register holds one chunk's values
 CHUNK = 256
+#: below this, exp rounds to 0 (exp(x) < 2^-1075 for x < -745.14): returned at once,
+#: not through libm's slow underflow path (twice the time of the whole layer's f)
+EXP_ZERO = -746.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -106,7 +109,8 @@ def evaluate(code, consts, outs, nreg, points, result):
                     y[p] = math.sqrt(x[p]) if x[p] >= 0.0 else math.nan
             elif op == EXP:
                 for p in range(w):
-                    y[p] = math.exp(x[p])
+                    v = x[p]
+                    y[p] = math.exp(v) if v > EXP_ZERO else 0.0
             elif op == LOG:
                 for p in range(w):
                     v = x[p]

@@ -277,7 +277,10 @@ class Function:
         self.dim = dim
         self.expr = parse(text, dim, what)
         syms = [sp.Symbol(n, real=True) for n in COORDS[:dim]]
-        self.hessian_exprs = [[sp.diff(self.expr, a, b) for b in syms] for a in syms]
+        # the upper triangle, mirrored: sympy's mixed partials do not depend on the order
+        h = {(i, j): sp.diff(self.expr, a, b) for i, a in enumerate(syms) for j, b in
+             enumerate(syms) if i <= j}  # fmt: skip
+        self.hessian_exprs = [[h[min(i, j), max(i, j)] for j in range(dim)] for i in range(dim)]
         hess = [h for row in self.hessian_exprs for h in row]
         # two programs: a value needs none of the Hessian's subexpressions
         self.value_program = _program([self.expr], COORDS[:dim])

@@ -228,7 +228,7 @@ class Expression(Variable):
         """Each cell's ||f - f_I||_L1 by the quadrature of ``error_kind``."""
         from odtmesh.kernels.interpolation import interpolation_errors
 
-        return interpolation_errors(points, cells, self.fn.values)
+        return interpolation_errors(points, cells, self.fn.value_program)
 
     def error(self, points: np.ndarray, cells: np.ndarray, ids: np.ndarray | None = None) -> float:
         return float(self.cell_errors(points, cells).sum())

@@ -110,3 +110,58 @@ def test_the_program_reuses_registers_and_shares_subexpressions():
 def test_the_whitelist_still_refuses_code(text):
     with pytest.raises(odtmesh.MetricError):
         Function(text, 2)
+
+
+def test_compiled_cell_errors_are_the_numpy_rules():
+    """``interpolation_errors`` of a program (compiled, cell by cell) against the same rule
+    with f as a numpy callable: several p at once, 2D and 3D."""
+    from scipy.spatial import Delaunay
+
+    from odtmesh.kernels.interpolation import interpolation_errors
+    from odtmesh.kernels.simplex import signed_volumes
+
+    rng = np.random.default_rng(3)
+    for text, dim in (EXPRESSIONS[0], EXPRESSIONS[3]):
+        pts = rng.uniform(0.1, 0.9, (300, dim))
+        cells = Delaunay(pts).simplices.astype(np.int64)
+        cells = cells[np.abs(signed_volumes(pts, cells)) > 1e-9]
+        fn = Function(text, dim)
+        for level in (0, 1):
+            want = interpolation_errors(pts, cells, fn.values, (1.0, 2.0, 3.5), level=level)
+            got = interpolation_errors(pts, cells, fn.value_program, (1.0, 2.0, 3.5),
+                                       level=level)  # fmt: skip
+            assert got.shape == (3, len(cells))
+            assert np.allclose(got, want, rtol=1e-11, atol=1e-14 * np.abs(want).max())
+        one = interpolation_errors(pts, cells, fn.value_program)
+        assert one.shape == (len(cells),)
+
+
+def test_the_compiled_line_search_is_the_smallest_star_error():
+    """Each vertex's point of ``star_line_search`` is the candidate with the smallest
+    error of its star by ``interpolation_errors`` at LINE_SEARCH_RULE (computed here
+    candidate by candidate); a vertex whose proposal is itself stays."""
+    from conftest import paper_square
+
+    from odtmesh.kernels import topology
+    from odtmesh.kernels.interpolation import interpolation_errors
+    from odtmesh.smoothing.driver import LINE_SEARCH_RULE, LINE_SEARCH_STEPS, line_search
+
+    pts, cells = paper_square(11, per_side=10, interior=80)
+    pts, cells = np.ascontiguousarray(pts, dtype=float), np.ascontiguousarray(cells, np.int64)
+    fn = Function("exp(-((sqrt((x+0.1)**2+(y+0.1)**2)-0.5)/0.05)**2)+x*y", 2)
+    ptr, inc_t, inc_k = topology.incidence(cells, len(pts))
+    rng = np.random.default_rng(4)
+    verts = np.array([v for v in range(len(pts)) if np.all(np.abs(pts[v] - 0.5) < 0.4)][:12])
+    prop = pts[verts] + rng.uniform(-0.01, 0.01, (len(verts), 2))
+    prop[3] = pts[verts[3]]  # no move proposed
+    got = line_search(pts, cells, ptr, inc_t, inc_k, verts, prop, fn.values(pts), fn)
+    for i, v in enumerate(verts):
+        star = cells[np.any(cells == v, axis=1)]
+        errs = []
+        for s in LINE_SEARCH_STEPS:
+            moved = pts.copy()
+            moved[v] = pts[v] + s * (prop[i] - pts[v])
+            errs.append(interpolation_errors(moved, star, fn.values, level=LINE_SEARCH_RULE).sum())
+        want = pts[v] + LINE_SEARCH_STEPS[int(np.argmin(errs))] * (prop[i] - pts[v])
+        assert np.allclose(got[i], want, rtol=0, atol=1e-15), (i, errs)
+    assert np.array_equal(got[3], pts[verts[3]])
