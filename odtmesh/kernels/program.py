@@ -3,7 +3,8 @@
 A program is data, not code: rows ``(op, dst, a, b)`` of int64 (``code``), one float per
 row (``consts``, the value of a CONST row) and the registers holding the results
 (``outs``). Each row writes register ``dst`` from registers ``a`` and ``b`` (COORD: the
-coordinate ``a`` of the points; POWI: ``a`` to the whole power ``b``). The operations
+coordinate ``a`` of the points; POWI: ``a`` to the whole power ``b``; ADDC, MULC:
+``a`` plus or times the row's constant). The operations
 are those of a sympy expression of the ``expr:`` whitelist and of its derivatives
 (``odtmesh.metrics.expr`` builds the rows from the expression's tree); nothing of the
 user's text is ever run. The interpreter runs row by row over chunks of CHUNK points,
@@ -13,7 +14,9 @@ Each operation is the one numpy's evaluation of the same tree does, in the same 
 (sums and products left to right; ``x**2`` as ``x*x``; other whole powers and
 non-whole ones by ``pow``; a negative whole power as the reciprocal of the positive),
 without fast-math: NaN, infinities and signed zeros as numpy gives them (``sign(nan)``
-is NaN, ``heaviside(0)`` 0.5).
+is NaN, ``heaviside(0)`` 0.5). The functions are libm's: the same values as numpy's but
+for ``tanh`` and non-whole powers, where numpy's own vectorised versions differ from libm
+in the last bit at about half of the points.
 """
 
 from __future__ import annotations
@@ -27,6 +30,9 @@ from odtmesh.kernels.compiled import njit
 #: opcodes (the ``op`` column of a program's rows)
 COORD, CONST, ADD, MUL, POWI, RECIP, POW, SQRT = 0, 1, 2, 3, 4, 5, 6, 7
 EXP, LOG, SIN, COS, TAN, TANH, SINH, COSH, ATAN, ABS, SIGN, HEAVISIDE, ZERO = range(8, 21)
+#: ADD and MUL with the row's constant as the second operand (a + c, a * c: the same
+#: rounding as with the constant in a register, addition and multiplication commute)
+ADDC, MULC = 21, 22
 #: the unary opcodes by name (the functions of the whitelist and of their derivatives)
 UNARY = {
     "sqrt": SQRT,
@@ -74,7 +80,15 @@ def evaluate(code, consts, outs, nreg, points, result):
                     y[p] = v
                 continue
             x = regs[code[r, 2]]
-            if op == ADD:
+            if op == ADDC:
+                v = consts[r]
+                for p in range(w):
+                    y[p] = x[p] + v
+            elif op == MULC:
+                v = consts[r]
+                for p in range(w):
+                    y[p] = x[p] * v
+            elif op == ADD:
                 z = regs[code[r, 3]]
                 for p in range(w):
                     y[p] = x[p] + z[p]

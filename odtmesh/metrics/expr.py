@@ -222,31 +222,37 @@ class _Emitter:
 
     def program(self, outs: list[int]):
         """The program with these outputs: the rows they need, registers reused."""
-        from odtmesh.kernels.program import CONST, COORD, POWI, Program
+        from odtmesh.kernels.program import ADD, ADDC, CONST, COORD, MUL, MULC, POWI, Program
 
-        need = [False] * len(self.rows)
+        rows, values = list(self.rows), list(self.consts)
+        for r, (op, a, b) in enumerate(rows):  # a constant operand into the row itself
+            if op in (ADD, MUL) and CONST in (rows[a][0], rows[b][0]):
+                c, other = (a, b) if rows[a][0] == CONST else (b, a)
+                rows[r] = (ADDC if op == ADD else MULC, other, -1)
+                values[r] = values[c]
+        need = [False] * len(rows)
         for o in outs:
             need[o] = True
         reads = {COORD, CONST}
-        for r in range(len(self.rows) - 1, -1, -1):
-            op, a, b = self.rows[r]
+        for r in range(len(rows) - 1, -1, -1):
+            op, a, b = rows[r]
             if need[r] and op not in reads:
                 need[a] = True
                 if b >= 0 and op != POWI:
                     need[b] = True
         last: dict[int, int] = {}
-        for r, (op, a, b) in enumerate(self.rows):
+        for r, (op, a, b) in enumerate(rows):
             if need[r] and op not in reads:
                 last[a] = r
                 if b >= 0 and op != POWI:
                     last[b] = r
         for o in outs:
-            last[o] = len(self.rows)  # the outputs live to the end
+            last[o] = len(rows)  # the outputs live to the end
         free: list[int] = []
         phys: dict[int, int] = {}
         nreg = 0
         code, consts = [], []
-        for r, (op, a, b) in enumerate(self.rows):
+        for r, (op, a, b) in enumerate(rows):
             if not need[r]:
                 continue
             srcs = [] if op in reads else [a] + ([b] if b >= 0 and op != POWI else [])
@@ -263,7 +269,7 @@ class _Emitter:
             if last.get(r, -1) < r:  # never read (not an output): its register is free
                 free.append(dst)
             code.append((op, dst, pa, pb))
-            consts.append(self.consts[r])
+            consts.append(values[r])
         out = np.array([phys[o] for o in outs], dtype=np.int64)
         return Program(np.array(code, dtype=np.int64).reshape(-1, 4), np.array(consts), out, nreg)
 
