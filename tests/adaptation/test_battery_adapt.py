@@ -47,6 +47,10 @@ METRICS = {
     "expr": "expr:exp(-((x - 0.4) / 0.1)**2) + y**2",
 }
 SIMPLEX = {"triangle": 2, "tetra": 3}
+#: the tetrahedral layer runs this many cycles: what is checked here is the file, its
+#: tags and data, not the convergence (tests/adaptation/test_adapt.py), and the 3D
+#: layer's cycles are most of the battery's time
+LAYER_CYCLES_3D = 6
 
 
 def _simplex_type(m) -> str:
@@ -88,6 +92,8 @@ def test_battery_adapt(cases, tmp_path, monkeypatch, name, metric):
         n_in = _vertices(a) if a is not None else gmsh_vertices(case.path)
     args = ["adapt", str(case.path), "--metric", METRICS[metric], "-N", str(2 * n_in),
             "-o", str(out)]  # fmt: skip
+    if metric == "expr" and case.dim == 3:
+        args += ["--cycles", str(LAYER_CYCLES_3D)]
     r = CliRunner().invoke(cli, args)
     assert "internal error" not in r.stderr, r.stderr
     if case.refuse:

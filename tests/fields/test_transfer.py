@@ -159,7 +159,8 @@ def test_transfer_around_a_hole_in_3d(tmp_path):
         gmsh.finalize()
     mesh = odtmesh.read(path)
     n = len(mesh.points)
-    res = odtmesh.adapt(mesh, "expr:tanh(10*(x+y+z-1.5))", vertices=4 * n)
+    res = odtmesh.adapt(mesh, "expr:tanh(10*(x+y+z-1.5))", vertices=4 * n, cycles=4)
+    assert len(res.mesh.points) > 2 * n  # refined across the hole
     p_in, p = np.asarray(mesh.points), np.asarray(res.mesh.points)
     w = np.array([1.0, 2.0, 3.0])
     assert np.abs(res.transfer(p_in @ w) - p @ w).max() < 1e-10

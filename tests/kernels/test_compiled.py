@@ -371,10 +371,12 @@ def _require_aot() -> None:
 def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     """Where the install could compile (a C compiler), the module is there (and current,
     unless the sources were edited since), and the Quick start's command runs on it
-    alone: numba is never imported, and the result is the one numba's own builds give;
-    the same for a small tetrahedral mesh (flips and the sliver stage). An adaptation of
-    the sample (splits, collapses, flips, sweeps) runs without numba too; its result
-    against numba's builds is left out (16 s of compilation on a cold cache)."""
+    alone: numba is never imported, and the result is the one numba's own builds give.
+    A small tetrahedral mesh (flips and the sliver stage) and an adaptation of the sample
+    (splits, collapses, flips, sweeps) run without numba too; their results against
+    numba's serial builds are left out (a minute and a half of compilation on a cold
+    cache; test_serial_and_parallel_smoothing_agree holds the ahead-of-time builds of a
+    tetrahedral run to numba's parallel builds)."""
     _require_aot()
     rng = np.random.default_rng(3)
     g = np.array([0.0, 1.0])
@@ -397,7 +399,7 @@ def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     ]
     runs = {}
     for aot in ("1", "0"):
-        which = inputs if aot == "1" else inputs[:2]
+        which = inputs if aot == "1" else inputs[:1]
         outs = [tmp_path / f"{cmd}-{p.stem}-{aot}.vtu" for cmd, p in which]
         args = [str(x) for (cmd, p), out in zip(which, outs) for x in (cmd, p, out)]
         runs[aot] = (_python("-c", code, *args, ODTMESH_AOT=aot), outs)
@@ -420,7 +422,7 @@ def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     assert np.all(np.any((pts[outer] == 0) | (pts[outer] == 1), axis=1))
     for corner in ([0, 0], [1, 0], [0, 1], [1, 1]):
         assert np.all(pts == corner, axis=1).sum() == 1
-    for a, b in zip(runs["1"][1][:2], runs["0"][1], strict=True):
+    for a, b in zip(runs["1"][1][:1], runs["0"][1], strict=True):
         ma, mb = odtmesh.read(a), odtmesh.read(b)
         assert np.array_equal(ma.points, mb.points), a.name
         assert np.array_equal(ma.cells, mb.cells), a.name
