@@ -371,7 +371,10 @@ def _require_aot() -> None:
 def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     """Where the install could compile (a C compiler), the module is there (and current,
     unless the sources were edited since), and the Quick start's command runs on it
-    alone: numba is never imported, and the result is the one numba's own builds give.
+    alone: numba is never imported, and the result is the one numba's own builds give;
+    with a field of tensors (``field:f``: a Hessian per vertex) within 1e-12 of the
+    unit square (the ahead-of-time module rounds a few operations of the sweep
+    otherwise: 6e-17 after one sweep, 7e-15 after ten), with the same cells.
     A small tetrahedral mesh (flips and the sliver stage) and an adaptation of the sample
     (splits, collapses, flips, sweeps) run without numba too; their results against
     numba's serial builds are left out (a minute and a half of compilation on a cold
@@ -384,29 +387,36 @@ def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     pts = np.vstack([corners, rng.uniform(0.05, 0.95, (300, 3))])
     cube = tmp_path / "cube.vtu"
     odtmesh.write(odtmesh.Mesh(pts, Delaunay(pts).simplices), cube)
+    sample = meshio.read(SAMPLES / "square.vtu")
+    x, y = sample.points[:, 0], sample.points[:, 1]
+    sample.point_data["f"] = np.exp(-(((x - 0.4) / 0.1) ** 2)) + y**2
+    fielded = tmp_path / "fielded.vtu"
+    sample.write(fielded)
     code = (
         "import sys; from odtmesh.cli import main\n"
         "for cmd, inp, out in zip(sys.argv[1::3], sys.argv[2::3], sys.argv[3::3]):\n"
         "    opts = ['-n', '10'] if cmd == 'smooth' else ['-N', '1500']\n"
+        "    opts += ['--metric', 'field:f'] if 'fielded' in inp else []\n"
         "    try: main([cmd, inp, *opts, '-o', out])\n"
         "    except SystemExit as e: assert not e.code\n"
         "print('numba' in sys.modules)"
     )
     inputs = [
         ("smooth", SAMPLES / "square.vtu"),
+        ("smooth", fielded),
         ("smooth", cube),
         ("adapt", SAMPLES / "square.vtu"),
     ]
     runs = {}
     for aot in ("1", "0"):
-        which = inputs if aot == "1" else inputs[:1]
+        which = inputs if aot == "1" else inputs[:2]
         outs = [tmp_path / f"{cmd}-{p.stem}-{aot}.vtu" for cmd, p in which]
         args = [str(x) for (cmd, p), out in zip(which, outs) for x in (cmd, p, out)]
         runs[aot] = (_python("-c", code, *args, ODTMESH_AOT=aot), outs)
     assert runs["1"][0] == "False" and runs["0"][0] == "True"
     # adapted: -N 1500 within the adapter's count tolerance, a conforming triangulation
     # of the unit square (no cell inverted, the area kept, Euler's T = 2V - B - 2)
-    adapted = meshio.read(runs["1"][1][2])
+    adapted = meshio.read(runs["1"][1][3])
     pts, tri = adapted.points[:, :2], adapted.cells_dict["triangle"]
     assert [c.type for c in adapted.cells] == ["triangle"]
     assert abs(len(pts) - 1500) <= COUNT_TOLERANCE * 1500
@@ -422,9 +432,12 @@ def test_the_install_built_the_sample_run_ahead_of_time(tmp_path):
     assert np.all(np.any((pts[outer] == 0) | (pts[outer] == 1), axis=1))
     for corner in ([0, 0], [1, 0], [0, 1], [1, 1]):
         assert np.all(pts == corner, axis=1).sum() == 1
-    for a, b in zip(runs["1"][1][:1], runs["0"][1], strict=True):
+    for a, b in zip(runs["1"][1][:2], runs["0"][1], strict=True):
         ma, mb = odtmesh.read(a), odtmesh.read(b)
-        assert np.array_equal(ma.points, mb.points), a.name
+        if "fielded" in a.name:
+            assert np.abs(ma.points - mb.points).max() < 1e-12, a.name
+        else:
+            assert np.array_equal(ma.points, mb.points), a.name
         assert np.array_equal(ma.cells, mb.cells), a.name
 
 
