@@ -197,7 +197,9 @@ def assess(points: np.ndarray, cells: np.ndarray, metric: Metric, ps: list[float
         else:
             if not quadrature:
                 finite = sorted({q for q in ps if math.isfinite(q)})
-                sums = interpolation_errors(pts, good, f, finite).sum(axis=1)
+                # an expr: f by its compiled program, as adapt's and smooth's errors
+                fq = metric.fn.value_program if isinstance(metric, Expression) else f
+                sums = interpolation_errors(pts, good, fq, finite).sum(axis=1)
                 quadrature.update(zip(finite, sums))
             errors[key] = float(quadrature[p] ** (1 / p))
             methods[key] = f"quadrature: {rule_text(d)}"
