@@ -25,6 +25,10 @@ remesh again (``MMG_ROUNDS`` times, more until the count is within 2% of odtmesh
 at most three times as many), the constant rescaled each round by the vertex count's
 ratio. "seconds" is MMG's remeshing time summed over its rounds.
 
+Shapes: "min mean ratio" is the worst cell's mean ratio in the (unscaled) target metric,
+each cell in the mean of its vertices' tensors (1 regular, 0 flat), "below 0.3" the
+fraction of cells below 0.3.
+
 Errors: ||f - f_I||_L1 and _L2 by a composite rule (Dunavant's 6-point rule on 4^L
 subtriangles of each cell, tetrahedra: the 4-point rule on 8^L subtetrahedra), at two
 levels; the higher level is reported, the relative change to the lower one shows it
@@ -55,6 +59,7 @@ from odtmesh.kernels.interpolation import (  # noqa: E402
     lower_bound_iso,
     quadratic_cell_errors,
 )
+from odtmesh.kernels.shape import mean_ratios  # noqa: E402
 from odtmesh.kernels.simplex import signed_volumes  # noqa: E402
 from odtmesh.metrics.expr import Function  # noqa: E402
 from odtmesh.metrics.tensors import HESSIAN_FLOOR, parse_metric  # noqa: E402
@@ -168,8 +173,12 @@ def errors(spec: str, pts: np.ndarray, cells: np.ndarray) -> dict[str, float]:
 def describe(name, spec, pts, cells, seconds) -> dict:
     e = errors(spec, pts, cells)
     lo, hi, _ = angle_stats(pts, cells)
+    # each cell's mean ratio in the target metric (the mean of its vertices' tensors)
+    q = mean_ratios(pts, np.ascontiguousarray(target(spec, pts)), np.ascontiguousarray(cells))
     row = {"tool": name, "vertices": len(pts), "cells": len(cells), **e,
-           "min angle": lo, "inverted": int((signed_volumes(pts, cells) <= 0).sum()),
+           "min angle": lo, "min mean ratio": float(q.min()),
+           "below 0.3": float(np.mean(q < 0.3)),
+           "inverted": int((signed_volumes(pts, cells) <= 0).sum()),
            "seconds": seconds}  # fmt: skip
     if spec == "iso":
         q = float(quadratic_cell_errors(pts, cells, 2.0 * np.eye(pts.shape[1])[None]).sum())
@@ -198,15 +207,15 @@ def run_case(name: str) -> list[dict]:
 
 
 def table(rows: list[dict]) -> str:
-    cols = ["case", "tool", "vertices", "L1", "L2", "L1 change", "min angle", "inverted",
-            "Q/bound", "seconds"]  # fmt: skip
+    cols = ["case", "tool", "vertices", "L1", "L2", "L1 change", "min angle",
+            "min mean ratio", "below 0.3", "inverted", "Q/bound", "seconds"]  # fmt: skip
     out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
         vals = []
         for c in cols:
             v = r.get(c, "")
             if isinstance(v, float):
-                v = f"{v:.4g}" if c not in ("min angle", "seconds") else f"{v:.2f}"
+                v = f"{v:.2f}" if c in ("min angle", "seconds") else f"{v:.4g}"
             vals.append(str(v))
         out.append("| " + " | ".join(vals) + " |")
     return "\n".join(out)

@@ -90,6 +90,7 @@ from odtmesh.adaptation.passes import (
     Target,
     _clean,
     _errors,
+    _extend,
     _flip_shapes,
     _outliers,
     _remove_edges,
@@ -97,6 +98,7 @@ from odtmesh.adaptation.passes import (
     _sweeps,
     collapse_passes,
     count_for_error,
+    remove_caps,
     split_passes,
     unit_count,
 )
@@ -110,7 +112,7 @@ from odtmesh.adaptation.result import (
 )
 from odtmesh.errors import OdtmeshError
 from odtmesh.kernels.geometry import angle_stats
-from odtmesh.kernels.shape import edge_lengths
+from odtmesh.kernels.shape import edge_lengths, mean_ratios
 from odtmesh.kernels.simplex import signed_volumes
 from odtmesh.mesh import Mesh
 from odtmesh.metrics.gradation import GradedMetric, check_hgrad
@@ -368,6 +370,9 @@ class _Adaptation:
             wm, target, metric, self.scale, self.h, fd, most, LONG, _outliers(self.cell_err)
         )
         n_coll = collapse_passes(wm, self.scale * self.h, None, SHORT)
+        if dim == 2:
+            fd, caps, fewer = self._remove_caps(fd)
+            n_split, n_coll = n_split + caps, n_coll + fewer
         fd, more, flips, fewer, forced = self._make_up_count(fd)
         n_split, n_flip, n_coll = n_split + more, n_flip + flips, n_coll + fewer
         alive = wm.alive.copy()
@@ -376,8 +381,9 @@ class _Adaptation:
         run = _smoothing(wm, metric, self.line_search, [], self.scale * self.h)
         fd = metric.flip_data(wm.points, wm.cells, wm.vertex_origin)
         n_flip += run.flip(fd)
-        if dim == 3:  # flips move no vertex: the same flip data
-            n_flip += _flip_shapes(wm, fd, self.scale * self.h, self.records[-1].error)
+        # flips move no vertex: the same flip data
+        n_flip += _flip_shapes(wm, fd, self.scale * self.h, self.records[-1].error)
+        if dim == 3:
             n_flip += _remove_edges(wm, self.scale * self.h)
         moved, nflips = _sweeps(run, self.sm, self.sweeps)
         nflips += n_flip
@@ -390,6 +396,22 @@ class _Adaptation:
                       time.perf_counter() - t0, "cycle", err)  # fmt: skip
         self.records.append(rec)
         return rec, forced
+
+    def _remove_caps(self, fd: FlipData) -> tuple[FlipData, int, int]:
+        """Triangles: the caps poor in the target metric removed (``remove_caps``).
+        Returns the flip data with the new vertices', the vertices added and removed."""
+        wm = self.wm
+
+        def mets(new: np.ndarray) -> np.ndarray:
+            if len(new):
+                self.h = np.concatenate([self.h, self.target.tensors(wm.points[new])])
+            return self.scale * self.h
+
+        n = len(wm.points)
+        made, gone = remove_caps(wm, mets)
+        if made:
+            fd = _extend(fd, self.metric, wm.points[n:])
+        return fd, made, gone
 
     def _make_up_count(self, fd: FlipData) -> tuple[FlipData, int, int, int, int]:
         """A mesh near its unit mesh but off the count: the metric's new scale moves few
@@ -597,11 +619,13 @@ def _record(
     err: float,
 ) -> CycleRecord:
     lo, _, _ = angle_stats(wm.points, wm.cells)
+    mets = np.ascontiguousarray(mets)
     edges, _ = wm.edges_any_order()
-    length = edge_lengths(wm.points, np.ascontiguousarray(mets), edges)
+    length = edge_lengths(wm.points, mets, edges)
     in_band = float(np.mean((length >= BAND[0]) & (length <= BAND[1])))
+    shape = float(mean_ratios(wm.points, mets, wm.cells).min())
     return CycleRecord(
         cycle, int(len(wm.points)), int(wm.m), int(split), int(collapsed), int(flips),
-        int(moved), float(err), float(lo), float(length.max()), float(length.mean()),
+        int(moved), float(err), float(lo), shape, float(length.max()), float(length.mean()),
         in_band, float(seconds), stage,
     )  # fmt: skip

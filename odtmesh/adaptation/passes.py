@@ -8,6 +8,7 @@ counts that set the scale of the target (``unit_count``, ``count_for_error``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import cast
 
 import numpy as np
@@ -26,7 +27,7 @@ from odtmesh.metrics.tensors import (
     usable,
 )
 from odtmesh.remesh import refine
-from odtmesh.remesh.working import WorkingMesh
+from odtmesh.remesh.working import EDIT_VOLUME_FRACTION, WorkingMesh
 from odtmesh.smoothers import Smoother
 from odtmesh.smoothing import extensions
 from odtmesh.smoothing.driver import Run
@@ -69,6 +70,19 @@ FLOOR_SIN = math.sin(math.radians(ANGLE_FLOOR))
 #: smallest angle (ANGLE_FLOOR), tetrahedra the mean ratio (``shape.tet_mean_ratio``,
 #: 1 for the regular one)
 SHAPE_FLOOR = {2: FLOOR_SIN, 3: 0.3}
+
+
+#: triangles, the shape rule: a cell whose mean ratio in the target metric
+#: (``shape.tri_mean_ratio``) is below this is not bisected into a worse one
+#: (``_splits_keep_shapes``); the flips that raise the worst mean ratio start from these
+#: cells (``_flip_shapes``), and the caps among them are split at their apex's foot and
+#: collapsed (``_split_caps``)
+MEAN_RATIO_FLOOR = 0.3
+
+
+#: triangles: a cell below MEAN_RATIO_FLOOR whose largest angle in the target metric is
+#: above this (degrees) is a cap
+CAP_ANGLE = 120.0
 
 
 #: tetrahedra: the flips that raise the worst mean ratio (``_flip_shapes``) may raise the
@@ -220,14 +234,18 @@ def _flip(wm: WorkingMesh, fd: FlipData, mets: np.ndarray) -> int:
 
 
 def _flip_shapes(wm: WorkingMesh, fd: FlipData, mets: np.ndarray, error: float) -> int:
-    """Tetrahedra: flips that raise the worst mean ratio in the target metric, from the
-    cells below SHAPE_FLOOR (the worst first), at the cost of at most SHAPE_BUDGET times
+    """Flips that raise the worst mean ratio in the target metric, from the cells below
+    the floor (the worst first): triangles below MEAN_RATIO_FLOOR, each flip raising its
+    pair's worst; tetrahedra below SHAPE_FLOOR, at the cost of at most SHAPE_BUDGET times
     ``error`` in the error of f."""
     mets = np.ascontiguousarray(mets, dtype=np.float64)
     q = mean_ratios(wm.points, mets, wm.cells)
-    bad = np.flatnonzero(q < SHAPE_FLOOR[3])
+    floor = MEAN_RATIO_FLOOR if wm.dim == 2 else SHAPE_FLOOR[3]
+    bad = np.flatnonzero(q < floor)
     if not len(bad):
         return 0
+    if wm.dim == 2:
+        return wm.shape_flips(mets, bad[np.argsort(q[bad], kind="stable")], floor, 3 * wm.m)
     return wm.flip_shapes(
         *fd.arrays(),
         mets,
@@ -235,6 +253,73 @@ def _flip_shapes(wm: WorkingMesh, fd: FlipData, mets: np.ndarray, error: float) 
         SHAPE_BUDGET * error,
         3 * wm.m,
     )
+
+
+def _split_caps(wm: WorkingMesh, mets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Triangles: the caps below MEAN_RATIO_FLOOR in the target metric (a largest angle
+    above CAP_ANGLE), the worst first, each split on its base at the foot of its apex
+    (in the metric, kept EDIT_VOLUME_FRACTION from the base's ends): the cap becomes two
+    cells with a short edge from its apex, for the apex to collapse into the new vertex
+    (``remove_caps``). A flip cannot remove a cap whose base is a boundary or an
+    interface, and where several cells lean on one base no flip helps either. No two
+    chosen bases share a cell. Returns the new vertices, their caps' apexes and one end
+    of each base."""
+    none = np.zeros(0, dtype=np.int64)
+    mets = np.ascontiguousarray(mets, dtype=np.float64)
+    q = mean_ratios(wm.points, mets, wm.cells)
+    bad = np.flatnonzero(q < MEAN_RATIO_FLOOR)
+    if not len(bad):
+        return none, none, none
+    bad = bad[np.argsort(q[bad], kind="stable")]
+    cells = wm.cells[bad]
+    m = mets[cells].mean(axis=1)  # each cell's tensor: the mean of its vertices'
+    x = wm.points[cells]
+    # edge k opposite vertex k, and the cosine of the angle at k, in the cell's metric
+    ev = np.stack([x[:, (k + 2) % 3] - x[:, (k + 1) % 3] for k in range(3)], axis=1)
+    sq = np.einsum("cki,cij,ckj->ck", ev, m, ev)
+    apex = np.argmax(sq, axis=1)  # the largest angle is opposite the longest edge
+    rows = np.arange(len(bad))
+    to_c = x[rows, apex] - x[rows, (apex + 1) % 3]
+    s = np.einsum("ci,cij,cj->c", to_c, m, ev[rows, apex]) / np.maximum(sq[rows, apex], 1e-300)
+    other = np.take_along_axis(sq, np.stack([(apex + 1) % 3, (apex + 2) % 3], 1), 1)
+    cos = (other.sum(axis=1) - sq[rows, apex]) / (2.0 * np.sqrt(other.prod(axis=1)) + 1e-300)
+    cap = cos < math.cos(math.radians(CAP_ANGLE))
+    chosen, at, taken = [], [], np.zeros(len(wm.cells), dtype=bool)
+    lo = 2.0 * EDIT_VOLUME_FRACTION  # within split_edges' bounds, with a margin
+    for i in np.flatnonzero(cap):
+        t = bad[i]
+        u = wm.nbr[t, apex[i]]
+        if taken[t] or (u >= 0 and taken[u]):
+            continue
+        taken[t] = True
+        if u >= 0:
+            taken[u] = True
+        c = wm.cells[t]
+        chosen.append((c[(apex[i] + 1) % 3], c[(apex[i] + 2) % 3], c[apex[i]]))
+        at.append(min(max(s[i], lo), 1.0 - lo))
+    if not chosen:
+        return none, none, none
+    abc = np.array(chosen, dtype=np.int64)
+    return wm.split_edges(abc[:, :2], np.array(at)), abc[:, 2], abc[:, 0]
+
+
+def remove_caps(wm: WorkingMesh, mets_of: Callable[[np.ndarray], np.ndarray]) -> tuple[int, int]:
+    """Triangles: the caps poor in the target metric removed: each split at its apex's
+    foot (``_split_caps``), then the collapse passes (``collapse_passes``: the short
+    edges, the apexes' into their feet among them). Where both a new vertex and its
+    apex stay, the new vertex goes again into an end of its base where the collapse
+    rules allow (so that the split's needle is not left behind). ``mets_of(new)``: the
+    target tensors at every vertex, the new vertices' appended. Returns (vertices
+    added, vertices removed)."""
+    new, apex, end = _split_caps(wm, mets_of(np.zeros(0, dtype=np.int64)))
+    if not len(new):
+        return 0, 0
+    mets = np.ascontiguousarray(mets_of(new), dtype=np.float64)
+    gone = collapse_passes(wm, mets, None, SHORT)
+    both = wm.alive[new] & wm.alive[apex]
+    gone += wm.collapse_edges(np.stack([new[both], end[both]], axis=1), mets,
+                              COLLAPSE_LONG[2], SHAPE_FLOOR[2])  # fmt: skip
+    return len(new), gone
 
 
 def _remove_edges(wm: WorkingMesh, mets: np.ndarray) -> int:
@@ -318,7 +403,7 @@ def split_passes(
     made = flips = 0
     mets = scale * h
     for _ in range(SPLIT_PASSES):
-        picked = _long_edges(wm, mets, most - made, outliers, longer)
+        picked = _long_edges(wm, mets, most - made, outliers, longer, (target, scale))
         outliers = None
         if not len(picked):
             break
@@ -364,15 +449,21 @@ def _long_edges(
     most: int,
     outliers: np.ndarray | None = None,
     longer: float = LONG,
+    target: tuple[Target, float] | None = None,
 ) -> np.ndarray:
     """The edges of one pass of conforming bisection: those longer than ``longer`` that
     are the longest long edge of every cell holding them (and of no nearly flat cell),
     the longest edge of each ``outliers`` cell counted as longer than all; of these the
-    ``most`` longest."""
+    ``most`` longest. With the ``target`` and its scale (for its tensors away from the
+    vertices), triangles: boundary and interface edges measured at points inside them
+    too (``_sampled_lengths``), and the shape rule (``_splits_keep_shapes``), but for
+    the outliers' edges."""
     if most <= 0:
         return np.zeros((0, 2), dtype=np.int64)
     edges, ce = wm.edges_any_order()
     length = edge_lengths(wm.points, mets, edges)
+    if target is not None and wm.dim == 2:
+        _sampled_lengths(wm, edges, ce, length, *target)
     none = np.zeros(0, dtype=bool)
     long = length > longer
     if wm.placement is not None:  # chords too far from a curved boundary or interface
@@ -382,10 +473,76 @@ def _long_edges(
         FLAT_CELL, none if outliers is None else outliers,
     )  # fmt: skip
     picked = _in_key_order(edges, np.flatnonzero(ok))
+    if target is not None and wm.dim == 2 and len(picked):
+        keep = _splits_keep_shapes(wm, mets, edges, ce, picked, *target)
+        if outliers is not None:  # the error's splits go first
+            keep |= np.isin(picked, ce[outliers])
+        picked = picked[keep]
     if len(picked) > most:
         picked = _in_key_order(edges, picked[np.argsort(-length[picked], kind="stable")[:most]])
     out: np.ndarray = edges[picked]
     return out
+
+
+#: triangles: the boundary and interface edges' lengths in the target metric are also
+#: sampled at this many points inside them (``_sampled_lengths``)
+EDGE_SAMPLES = 7
+
+
+def _sampled_lengths(wm: WorkingMesh, edges: np.ndarray, ce: np.ndarray, length: np.ndarray,
+                     target: Target, scale: float) -> None:  # fmt: skip
+    """Triangles: the lengths of the boundary and interface edges (constrained facets) in
+    the target metric raised, in place, to the largest over EDGE_SAMPLES evenly spaced
+    points inside them of the length in the target's tensor there. The mean of the ends'
+    tensors misses a layer that crosses an edge between its ends; inside the domain the
+    splits of the edges around it find the layer, but only a split of the boundary edge
+    itself puts vertices on the boundary in it (else the splits of the edges beside it
+    crowd interior vertices against the boundary)."""
+    e = np.unique(ce[wm.cons])
+    if not len(e):
+        return
+    a, b = wm.points[edges[e, 0]], wm.points[edges[e, 1]]
+    t = np.arange(1, EDGE_SAMPLES + 1) / (EDGE_SAMPLES + 1)
+    x = (a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]).reshape(-1, a.shape[1])
+    h = scale * target.tensors(x)
+    v = np.repeat(b - a, EDGE_SAMPLES, axis=0)
+    sq = np.einsum("ei,eij,ej->e", v, h, v).reshape(len(e), EDGE_SAMPLES)
+    length[e] = np.maximum(length[e], np.sqrt(np.maximum(sq.max(axis=1), 0.0)))
+
+
+def _splits_keep_shapes(wm: WorkingMesh, mets: np.ndarray, edges: np.ndarray,
+                        ce: np.ndarray, picked: np.ndarray, target: Target,
+                        scale: float) -> np.ndarray:  # fmt: skip
+    """Triangles: which of the ``picked`` edges (indices into ``edges``) a bisection at the
+    midpoint may split under the shape rule: a cell below MEAN_RATIO_FLOOR in the target
+    metric may not be split into a worse one (with the midpoint's own tensor). A good
+    cell may be: a cell crossing a layer that its vertices do not see is good in their
+    tensors and poor in the new vertex's, until the splits resolve the layer. What this
+    stops is the cascade that bisects a cap's sides again and again: a boundary edge
+    crossing a layer that the splits beside it crowd with interior vertices. Those caps
+    go by ``_split_caps`` instead."""
+    keep = np.ones(len(picked), dtype=bool)
+    cells = wm.cells
+    q = mean_ratios(wm.points, mets, cells)
+    sel = np.full(len(edges), -1, dtype=np.int64)
+    sel[picked] = np.arange(len(picked))
+    rows, ks = np.nonzero(sel[ce] >= 0)
+    poor = q[rows] < MEAN_RATIO_FLOOR
+    rows, ks = rows[poor], ks[poor]
+    if not len(rows):
+        return keep
+    which = sel[ce[rows, ks]]  # the picked edge each poor cell holds
+    n = len(wm.points)
+    c = cells[rows, ks]
+    a, b = cells[rows, (ks + 1) % 3], cells[rows, (ks + 2) % 3]
+    mid = 0.5 * (wm.points[a] + wm.points[b])
+    pts = np.concatenate([wm.points, mid])
+    tens = np.concatenate([mets, scale * target.tensors(mid)])
+    m = n + np.arange(len(rows))
+    child = np.minimum(mean_ratios(pts, tens, np.stack([c, a, m], axis=1)),
+                       mean_ratios(pts, tens, np.stack([c, m, b], axis=1)))  # fmt: skip
+    keep[which[child < q[rows]]] = False
+    return keep
 
 
 def _in_key_order(edges: np.ndarray, which: np.ndarray) -> np.ndarray:

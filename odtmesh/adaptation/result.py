@@ -36,6 +36,10 @@ class CycleRecord:
     error: float
     #: smallest angle (3D: dihedral angle), degrees
     min_angle: float
+    #: the smallest mean ratio of a cell in the cycle's target metric (each cell in the
+    #: mean of its vertices' tensors, ``odtmesh.kernels.shape.mean_ratios``): 1 for a cell
+    #: regular in it, 0 for a flat one
+    min_mean_ratio: float
     #: edge lengths in the cycle's target metric
     max_length: float
     mean_length: float

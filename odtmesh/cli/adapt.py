@@ -188,7 +188,8 @@ def adapt(
             console.print(
                 f"{inp.name}: {rec.stage} {rec.cycle}: {rec.vertices} vertices, split "
                 f"{rec.split}, collapsed {rec.collapsed}, flips {rec.flips}, error "
-                f"{rec.error:.6g}, min angle {rec.min_angle:.2f}, edges in [0.7, 1.4] "
+                f"{rec.error:.6g}, min angle {rec.min_angle:.2f}, min mean ratio "
+                f"{rec.min_mean_ratio:.3f}, edges in [0.7, 1.4] "
                 f"{100 * rec.in_band:.1f}% ({rec.seconds:.2f} s)",
                 soft_wrap=True,
             )
@@ -233,6 +234,7 @@ def adapt(
     t.add_row("cells", str(first.cells), str(last.cells))
     t.add_row("error", f"{first.error:.6g}", f"{last.error:.6g}")
     t.add_row(f"min {what}", f"{first.min_angle:.2f}", f"{last.min_angle:.2f}")
+    t.add_row("min mean ratio", f"{first.min_mean_ratio:.3f}", f"{last.min_mean_ratio:.3f}")
     t.add_row("edges in [0.7, 1.4]", f"{100 * first.in_band:.1f}%", f"{100 * last.in_band:.1f}%")
     t.add_row("max / mean edge length", f"{first.max_length:.3g} / {first.mean_length:.3g}",
               f"{last.max_length:.3g} / {last.mean_length:.3g}")  # fmt: skip
@@ -246,7 +248,7 @@ def adapt(
     why = result.stop_reason + (f" ({result.stop_detail})" if result.stop_detail else "")
     t.caption = (
         f"target {info.target}, p = {info.p:g}; {info.metric}; error: "
-        f"{info.error_kind}; edge lengths in the target metric; stopped: {why}"
+        f"{info.error_kind}; edge lengths and mean ratios in the target metric; stopped: {why}"
     )
     t.caption_justify = "left"
     console.print(t)

@@ -53,6 +53,7 @@ ADAPT_COLUMNS = [
     "moved",
     "error",
     "min_angle",
+    "min_mean_ratio",
     "max_length",
     "mean_length",
     "in_band",

@@ -1,13 +1,23 @@
 """Shape measures of cells and edges, in a metric: edge lengths, the mean ratio of
-tetrahedra (compiled, for the adaptation and the 3D flips and shell removals), and the
-radius and edge ratios of triangles and tetrahedra (numpy, for the reports and plots)."""
+triangles and tetrahedra (compiled, for the adaptation's shape rule, the flips and the
+shell removals), and the radius and edge ratios of triangles and tetrahedra (numpy, for
+the reports and plots)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from odtmesh.kernels.compiled import FAST, njit
-from odtmesh.kernels.simplex import cell_tensor_entry, det3, form3, tet_volumes, volume_of
+from odtmesh.kernels.simplex import (
+    cell_tensor_entry,
+    det3,
+    form2,
+    form3,
+    tet_volumes,
+    tri_area,
+    tri_metric,
+    volume_of,
+)
 
 
 @njit(cache=True)
@@ -60,12 +70,33 @@ def tet_mean_ratio(points, mets, v):
     return 12.0 * (3.0 * vol) ** (2.0 / 3.0) / s
 
 
+@njit(cache=True, fastmath=FAST)
+def tri_mean_ratio(points, mets, a, b, c):
+    """Mean ratio of the triangle (a, b, c) in the metric M, the mean of its vertices'
+    tensors (``mets`` (N, 2, 2), or (1, 2, 2) for one; ``simplex.tri_metric``): 4 sqrt(3)
+    |T|_M over the sum of its three squared edge lengths in M, |T|_M = |T| sqrt(det M).
+    1 for the equilateral triangle (in M), 0 for a flat one; invariant under scaling M."""
+    m00, m01, m11 = tri_metric(mets, a, b, c)
+    s = form2(m00, m01, m11, points[b, 0] - points[a, 0], points[b, 1] - points[a, 1])
+    s += form2(m00, m01, m11, points[c, 0] - points[b, 0], points[c, 1] - points[b, 1])
+    s += form2(m00, m01, m11, points[a, 0] - points[c, 0], points[a, 1] - points[c, 1])
+    if not s > 0.0:
+        return 0.0
+    area = abs(tri_area(points, a, b, c)) * np.sqrt(max(m00 * m11 - m01 * m01, 0.0))
+    return 4.0 * np.sqrt(3.0) * area / s
+
+
 @njit(cache=True)
 def mean_ratios(points, mets, cells):
-    """``tet_mean_ratio`` of every tetrahedron (M, 4)."""
+    """The mean ratio in the metric of every cell (M, 3) or (M, 4): ``tri_mean_ratio``,
+    ``tet_mean_ratio``."""
     out = np.empty(len(cells))
-    for t in range(len(cells)):
-        out[t] = tet_mean_ratio(points, mets, cells[t])
+    if cells.shape[1] == 3:
+        for t in range(len(cells)):
+            out[t] = tri_mean_ratio(points, mets, cells[t, 0], cells[t, 1], cells[t, 2])
+    else:
+        for t in range(len(cells)):
+            out[t] = tet_mean_ratio(points, mets, cells[t])
     return out
 
 

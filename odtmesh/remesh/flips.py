@@ -21,6 +21,7 @@ import numpy as np
 
 from odtmesh.kernels.angles import GUARD_TOL, tri_min_sin
 from odtmesh.kernels.compiled import kernel, njit, prange
+from odtmesh.kernels.shape import tri_mean_ratio
 from odtmesh.kernels.simplex import form2, tri_area, tri_lemma1, tri_metric
 from odtmesh.kernels.topology import NONE, after, grown, grown_vector
 
@@ -67,6 +68,15 @@ def _quad(cells, nbr, t, k):
 
 
 @njit(cache=True, inline="always")
+def _keeps_area(points, c, a, b, d):
+    """Whether both flipped triangles (c, a, d), (d, b, c) keep at least MIN_AREA of the
+    quadrilateral's area (the quadrilateral is convex enough to flip)."""
+    old_area = tri_area(points, c, a, b) + tri_area(points, d, b, a)
+    return (tri_area(points, c, a, d) > MIN_AREA * old_area
+            and tri_area(points, d, b, c) > MIN_AREA * old_area)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
 def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     """Error decrease of flipping edge k of cell t (<= 0: do not flip), and (u, j, d).
 
@@ -82,11 +92,7 @@ def _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k):
     for a field every flip lowers it and the pass ends.
     """
     u, j, c, a, b, d = _quad(cells, nbr, t, k)
-    old_area = tri_area(points, c, a, b) + tri_area(points, d, b, a)
-    if (
-        tri_area(points, c, a, d) <= MIN_AREA * old_area
-        or tri_area(points, d, b, c) <= MIN_AREA * old_area
-    ):
+    if not _keeps_area(points, c, a, b, d):
         return 0.0, u, j, d
     if fv.shape[0] > 0 and convex[a] and convex[b] and convex[c] and convex[d]:
         fmin = min(min(fv[a], fv[b]), min(fv[c], fv[d]))
@@ -164,6 +170,48 @@ def _candidates(points, cells, nbr, cons, h, fv, convex, gh, floor_cos):
     return flag
 
 
+@njit(cache=True, inline="always")
+def _apply(cells, nbr, cons, t, k, u, j):
+    """Flip edge k of cell t = (c, a, b), u the cell across it and d its vertex j:
+    t becomes (c, a, d), u (d, b, c), their neighbours and constraint flags with them
+    (each cell keeps its slot). Returns the new edge (c, d)."""
+    k1 = after(k, 1, 3)
+    k2 = after(k, 2, 3)
+    j1 = after(j, 1, 3)
+    j2 = after(j, 2, 3)
+    c, a, b, d = cells[t, k], cells[t, k1], cells[t, k2], cells[u, j]
+    n_tb, n_ta, n_ua, n_ub = nbr[t, k1], nbr[t, k2], nbr[u, j1], nbr[u, j2]
+    c_tb, c_ta, c_ua, c_ub = cons[t, k1], cons[t, k2], cons[u, j1], cons[u, j2]
+    cells[t, 0], cells[t, 1], cells[t, 2] = c, a, d
+    cells[u, 0], cells[u, 1], cells[u, 2] = d, b, c
+    nbr[t, 0], nbr[t, 1], nbr[t, 2] = n_ua, u, n_ta
+    nbr[u, 0], nbr[u, 1], nbr[u, 2] = n_tb, t, n_ub
+    cons[t, 0], cons[t, 1], cons[t, 2] = c_ua, False, c_ta
+    cons[u, 0], cons[u, 1], cons[u, 2] = c_tb, False, c_ub
+    if n_ua >= 0:
+        for s in range(3):
+            if nbr[n_ua, s] == u:
+                nbr[n_ua, s] = t
+    if n_tb >= 0:
+        for s in range(3):
+            if nbr[n_tb, s] == t:
+                nbr[n_tb, s] = u
+    return c, d
+
+
+@njit(cache=True, inline="always")
+def _push_outer(st_t, st_k, top, t, u):
+    """Push the four outer edges of a flipped pair (t, u) onto the stack (grown if full)."""
+    if top + 4 > st_t.shape[0]:
+        st_t = grown_vector(st_t, 2 * st_t.shape[0], NONE)
+        st_k = grown_vector(st_k, 2 * st_k.shape[0], NONE)
+    st_t[top], st_k[top] = t, 0
+    st_t[top + 1], st_k[top + 1] = t, 2
+    st_t[top + 2], st_k[top + 2] = u, 0
+    st_t[top + 3], st_k[top + 3] = u, 2
+    return st_t, st_k, top + 4
+
+
 def lawson(points, mesh, f, gh, floor_cos, max_flips):
     """Flip until no flip lowers the interpolation error of f (see ``_gain``), each flip
     kept by the angle guard (``gh``, ``floor_cos``; see ``_gain``). ``mesh`` = (cells,
@@ -211,40 +259,66 @@ def _lawson(points, mesh, f, gh, floor_cos, max_flips, flag):
         g, u, j, d = _gain(points, cells, nbr, h, fv, convex, gh, floor_cos, t, k)
         if not g > 0.0:
             continue
-        c = cells[t, k]
-        k1 = after(k, 1, 3)
-        k2 = after(k, 2, 3)
-        a = cells[t, k1]
-        b = cells[t, k2]
-        j1 = after(j, 1, 3)
-        j2 = after(j, 2, 3)
-        # t: (c, a, b) -> (c, a, d); u: (d, b, a) -> (d, b, c)
-        n_tb, n_ta, n_ua, n_ub = nbr[t, k1], nbr[t, k2], nbr[u, j1], nbr[u, j2]
-        c_tb, c_ta, c_ua, c_ub = cons[t, k1], cons[t, k2], cons[u, j1], cons[u, j2]
-        cells[t, 0], cells[t, 1], cells[t, 2] = c, a, d
-        cells[u, 0], cells[u, 1], cells[u, 2] = d, b, c
-        nbr[t, 0], nbr[t, 1], nbr[t, 2] = n_ua, u, n_ta
-        nbr[u, 0], nbr[u, 1], nbr[u, 2] = n_tb, t, n_ub
-        cons[t, 0], cons[t, 1], cons[t, 2] = c_ua, False, c_ta
-        cons[u, 0], cons[u, 1], cons[u, 2] = c_tb, False, c_ub
-        if n_ua >= 0:
-            for s in range(3):
-                if nbr[n_ua, s] == u:
-                    nbr[n_ua, s] = t
-        if n_tb >= 0:
-            for s in range(3):
-                if nbr[n_tb, s] == t:
-                    nbr[n_tb, s] = u
+        c, d = _apply(cells, nbr, cons, t, k, u, j)
         changed[t] = True
         changed[u] = True
         made, flips = push_edge(made, flips, c, d)
-        if top + 4 > st_t.shape[0]:
-            st_t = grown_vector(st_t, 2 * st_t.shape[0], NONE)
-            st_k = grown_vector(st_k, 2 * st_k.shape[0], NONE)
         # the four outer edges of the quadrilateral may have become flippable
-        st_t[top], st_k[top] = t, 0
-        st_t[top + 1], st_k[top + 1] = t, 2
-        st_t[top + 2], st_k[top + 2] = u, 0
-        st_t[top + 3], st_k[top + 3] = u, 2
-        top += 4
+        st_t, st_k, top = _push_outer(st_t, st_k, top, t, u)
+    return flips, made[:flips], changed
+
+
+@njit(cache=True)
+def _pair_shape(points, mets, c, a, b, d):
+    """The worst mean ratio in the metric of the pair (c, a, b), (d, b, a), and of the
+    flipped pair (c, a, d), (d, b, c) (``shape.tri_mean_ratio``)."""
+    old = min(tri_mean_ratio(points, mets, c, a, b), tri_mean_ratio(points, mets, d, b, a))
+    new = min(tri_mean_ratio(points, mets, c, a, d), tri_mean_ratio(points, mets, d, b, c))
+    return old, new
+
+
+def shape_flips(points, mesh, mets, start, floor, max_flips):
+    """Flips that raise the worst mean ratio in the target metric ``mets`` of a pair whose
+    worst is below ``floor``: from the edges of the cells ``start`` (the first cell's
+    first), then the outer edges of each flipped pair (stack-based, as ``lawson``). Each
+    flip strictly raises its pair's worst, so the loop ends; constrained edges never
+    flip. ``mesh`` = (cells, nbr, cons), worked on in place. Returns the number of flips,
+    the new edges (F, 2) and which cells (rows) changed (M,) bool."""
+    return _shape_flips(points, mesh, mets, np.ascontiguousarray(start, dtype=np.int64),
+                        float(floor), int(max_flips))  # fmt: skip
+
+
+@njit(cache=True)
+def _shape_flips(points, mesh, mets, start, floor, max_flips):
+    cells, nbr, cons = mesh
+    m = cells.shape[0]
+    cap = 3 * len(start) + 64
+    st_t = np.empty(cap, dtype=np.int64)
+    st_k = np.empty(cap, dtype=np.int64)
+    top = 0
+    for i in range(len(start) - 1, -1, -1):  # the first cell's edges on top
+        for k in range(3):
+            st_t[top] = start[i]
+            st_k[top] = k
+            top += 1
+    made = np.empty((16, 2), dtype=np.int64)
+    changed = np.zeros(m, dtype=np.bool_)
+    flips = np.int64(0)
+    while top > 0 and flips < max_flips:
+        top -= 1
+        t = st_t[top]
+        k = st_k[top]
+        if nbr[t, k] < 0 or cons[t, k]:
+            continue
+        u, j, c, a, b, d = _quad(cells, nbr, t, k)
+        if not _keeps_area(points, c, a, b, d):
+            continue
+        old, new = _pair_shape(points, mets, c, a, b, d)
+        if not (old < floor and new > old * (1.0 + FLIP_RTOL) + FLIP_RTOL):
+            continue
+        _apply(cells, nbr, cons, t, k, u, j)
+        changed[t] = True
+        changed[u] = True
+        made, flips = push_edge(made, flips, c, d)
+        st_t, st_k, top = _push_outer(st_t, st_k, top, t, u)
     return flips, made[:flips], changed

@@ -384,21 +384,27 @@ class WorkingMesh:
         if self.cells.shape[1] == 3:
             n, made, changed = flips.lawson(self.points, (self.cells, self.nbr, self.cons), f,
                                          guard_h, floor_cos, max_flips)  # fmt: skip
-            if n and self._star is not None and 2 * n * PATCH_AT_MOST <= len(self.cells):
-                # an edge flip keeps the number of cells and its quadrilateral's vertices
-                st = self._star
-                patch_incidence(st.ptr, st.inc_t, st.inc_k, self.cells, changed)
-                self._changed(made, keep_star=True)
-                return int(n)
-        else:
-            arrays, m, n, made, _ = flips3d.flip(
-                self.points, self.capacity(), self.m, f, flips3d.ERROR, floor_cos, 0.0,
-                np.zeros(0, dtype=np.int64), max_flips, shape,
-            )  # fmt: skip
-            self._adopt(arrays, int(m))
+            return self._edge_flipped(int(n), made, changed)
+        arrays, m, n, made, _ = flips3d.flip(
+            self.points, self.capacity(), self.m, f, flips3d.ERROR, floor_cos, 0.0,
+            np.zeros(0, dtype=np.int64), max_flips, shape,
+        )  # fmt: skip
+        self._adopt(arrays, int(m))
         if n:
             self._changed(made)
         return int(n)
+
+    def _edge_flipped(self, n: int, made: np.ndarray, changed: np.ndarray) -> int:
+        """After ``n`` triangle edge flips that made the edges ``made`` and changed the
+        cells ``changed``: the incidence patched where few changed, else dropped."""
+        if n and self._star is not None and 2 * n * PATCH_AT_MOST <= len(self.cells):
+            # an edge flip keeps the number of cells and its quadrilateral's vertices
+            st = self._star
+            patch_incidence(st.ptr, st.inc_t, st.inc_k, self.cells, changed)
+            self._changed(made, keep_star=True)
+        elif n:
+            self._changed(made)
+        return n
 
     def flip_shapes(
         self,
@@ -422,6 +428,15 @@ class WorkingMesh:
         )  # fmt: skip
         self.adopt(arrays, int(m), made)
         return int(n)
+
+    def shape_flips(self, mets: np.ndarray, start: np.ndarray, floor: float,
+                    max_flips: int) -> int:  # fmt: skip
+        """Triangles: edge flips that raise the worst mean ratio in the tensors ``mets``
+        of a pair below ``floor``, from the edges of the cells ``start`` (the first cell's
+        first; ``flips.shape_flips``). Returns the number of flips."""
+        n, made, changed = flips.shape_flips(self.points, (self.cells, self.nbr, self.cons),
+                                             mets, start, floor, max_flips)  # fmt: skip
+        return self._edge_flipped(int(n), made, changed)
 
     def edges_of(self, rows: np.ndarray) -> np.ndarray:
         """The edges (a, b) of the cells ``rows``, cell by cell (three per triangle, six

@@ -19,9 +19,10 @@ from test_working import grid_mesh
 
 import odtmesh
 from odtmesh.adaptation.cycles import COUNT_TOLERANCE, adapt
-from odtmesh.adaptation.passes import CLEAN_ANGLE, Target, _clean
+from odtmesh.adaptation.passes import CLEAN_ANGLE, Target, _clean, remove_caps
 from odtmesh.cli.group import cli
 from odtmesh.kernels.geometry import triangle_angles
+from odtmesh.kernels.shape import mean_ratios
 from odtmesh.metrics.tensors import parse_metric
 from odtmesh.remesh.working import WorkingMesh
 
@@ -117,6 +118,52 @@ def test_the_paper_layer_lands_on_the_count_in_a_few_cycles():
     assert abs(cyc[-1].error - cyc[-2].error) <= 0.01 * cyc[-2].error
     assert signed_volumes(np.asarray(res.mesh.points), np.asarray(res.mesh.cells)).min() > 0
     assert res.records[-1].error < res.records[0].error / 20
+    # the shape rule: no cell thinner in the target metric than a fraction of its floor
+    # (before it, cells crowded where the layer meets the boundary: mean ratio 1e-5)
+    q = mean_ratios_by_hand(res.mesh, "expr:" + PAPER_LAYER)
+    assert q.min() == pytest.approx(res.records[-1].min_mean_ratio, rel=1e-9)
+    assert q.min() > 0.1 and np.mean(q < 0.3) < 0.001
+
+
+def mean_ratios_by_hand(mesh, spec):
+    """Each triangle's mean ratio in the unscaled target metric (the mean of its vertices'
+    tensors), by mapping it with the tensor's square root: 4 sqrt(3) area / sum of squared
+    sides there."""
+    pts, cells = np.asarray(mesh.points), np.asarray(mesh.cells)
+    h = Target(parse_metric(spec, 2, None, 1e-3, 1.0), 1e-3, 1.0).tensors(pts)
+    w, v = np.linalg.eigh(h[cells].mean(axis=1))
+    root = v @ (np.sqrt(w)[:, :, None] * v.transpose(0, 2, 1))
+    y = np.einsum("cij,ckj->cki", root, pts[cells])
+    e = y[:, [1, 2, 0]] - y
+    a, b = y[:, 1] - y[:, 0], y[:, 2] - y[:, 0]
+    area = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    return 4.0 * math.sqrt(3.0) * area / (e * e).sum(axis=(1, 2))
+
+
+def test_a_cap_on_a_boundary_edge_goes_by_a_split_at_its_foot():
+    """A vertex just above a boundary edge makes a cap that no flip can remove (its base
+    is the boundary): the base is split at the apex's foot and the apex collapses into the
+    new boundary vertex; the square keeps its area and no cell is left thin."""
+    pts = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.4, 1e-3]], dtype=float)
+    cells = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
+    wm = WorkingMesh(odtmesh.Mesh(pts, cells))
+    before = wm.points.copy()
+    apex = int(np.flatnonzero(before[:, 1] == 1e-3)[0])  # the working mesh renumbers
+
+    def metric(new):  # the square's sides 1 long in it, the apex's edge short
+        return np.broadcast_to(np.eye(2), (len(wm.points), 2, 2)).copy()
+
+    made, gone = remove_caps(wm, metric)
+    assert made == 1 and gone >= 1 and not wm.alive[apex]
+    x = wm.points
+    assert signed_volumes(x, wm.cells).min() > 0
+    assert signed_volumes(x, wm.cells).sum() == pytest.approx(1.0, abs=1e-14)
+    assert mean_ratios(x, metric(None), wm.cells).min() > 0.5
+    # what is left is on the boundary, the corners where they were
+    used = np.unique(wm.cells)
+    assert np.all(np.isclose(x[used], 0).any(axis=1) | np.isclose(x[used], 1).any(axis=1))
+    corners = np.flatnonzero(np.isin(before, [0.0, 1.0]).all(axis=1))
+    assert len(corners) == 4 and np.array_equal(x[corners], before[corners])
 
 
 def test_tetrahedra_are_adapted_within_the_cube():

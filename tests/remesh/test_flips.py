@@ -139,3 +139,72 @@ def test_candidate_flags_are_the_error_tests(h, grid):
                 want[t, k] = flips._gain(*args[:2], nbr, hh, *args[5:], t, k)[0] > 0.0
     np.testing.assert_array_equal(flag, want)
     assert grid or want.sum() > 10
+
+
+def mean_ratio_by_angles(x, m):
+    """The mean ratio of one triangle x (3, 2) in the constant metric m, independently:
+    map by m^(1/2) and take 4 sqrt(3) area / sum of squared sides there."""
+    w, v = np.linalg.eigh(m)
+    y = x @ (v @ np.diag(np.sqrt(w)) @ v.T).T
+    e = y[[1, 2, 0]] - y
+    area = 0.5 * abs(
+        (y[1, 0] - y[0, 0]) * (y[2, 1] - y[0, 1]) - (y[1, 1] - y[0, 1]) * (y[2, 0] - y[0, 0])
+    )
+    return 4.0 * np.sqrt(3.0) * area / (e * e).sum()
+
+
+def test_the_triangle_mean_ratio_in_a_metric_against_values_by_hand():
+    from odtmesh.kernels.shape import mean_ratios, tri_mean_ratio
+
+    eq = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, np.sqrt(3.0) / 2]])
+    assert tri_mean_ratio(eq, np.eye(2)[None], 0, 1, 2) == pytest.approx(1.0, rel=1e-14)
+    right = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])  # 4 sqrt 3 (1/2) / 4
+    assert tri_mean_ratio(right, np.eye(2)[None], 0, 1, 2) == pytest.approx(np.sqrt(3) / 2)
+    # equilateral once x is stretched twice: regular in diag(4, 1), not in the identity
+    squeezed = eq * [0.5, 1.0]
+    assert tri_mean_ratio(squeezed, np.diag([4.0, 1.0])[None], 0, 1, 2) == pytest.approx(1.0)
+    assert tri_mean_ratio(squeezed, np.eye(2)[None], 0, 1, 2) < 0.9
+    flat = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    assert tri_mean_ratio(flat, np.eye(2)[None], 0, 1, 2) == 0.0
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x = rng.random((3, 2))
+        a = rng.random((3, 2, 2))
+        per_vertex = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(2)
+        got = mean_ratios(x, per_vertex, np.array([[0, 1, 2]]))[0]
+        assert got == pytest.approx(mean_ratio_by_angles(x, per_vertex.mean(axis=0)), rel=1e-10)
+        # invariant under scaling the metric and under the order of the vertices
+        assert mean_ratios(x, 3.0 * per_vertex, np.array([[2, 0, 1]]))[0] == pytest.approx(got)
+
+
+def cap_pair(constrained):
+    """Two triangles on the edge (0, 1): (2, 0, 1) a cap, its apex 2 just above the edge,
+    and (3, 1, 0) below; the edge constrained or not."""
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [0.45, 0.02], [0.5, -0.9]])
+    cells = np.array([[2, 0, 1], [3, 1, 0]])
+    nbr = facet_neighbours(cells, 4)
+    cons = nbr < 0
+    if constrained:
+        cons[0, 0] = cons[1, 0] = True
+    return pts, cells, nbr, cons
+
+
+@pytest.mark.parametrize("constrained", [False, True])
+def test_shape_flips_raise_the_worst_mean_ratio_and_never_flip_a_constrained_edge(constrained):
+    from odtmesh.kernels.shape import mean_ratios
+
+    pts, cells, nbr, cons = cap_pair(constrained)
+    eye = np.eye(2)[None]
+    before = mean_ratios(pts, eye, cells).min()
+    n, made, changed = flips.shape_flips(pts, (cells, nbr, cons), eye, np.array([0]), 0.3, 10)
+    if constrained:
+        assert n == 0 and not changed.any()
+        return
+    assert n == 1 and sorted(made[0]) == [2, 3] and changed.all()
+    assert mean_ratios(pts, eye, cells).min() > 3 * before
+    assert np.array_equal(nbr, facet_neighbours(cells, 4))
+    assert np.all(reference.signed_volumes(pts, cells) > 0)
+    # a pair at or above the floor is left as it is, even where a flip would raise it
+    pts2, cells2, nbr2, cons2 = cap_pair(False)
+    n, _, _ = flips.shape_flips(pts2, (cells2, nbr2, cons2), eye, np.array([0]), before, 10)
+    assert n == 0
