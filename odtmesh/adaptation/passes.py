@@ -300,7 +300,7 @@ def _split_caps(wm: WorkingMesh, mets: np.ndarray) -> tuple[np.ndarray, np.ndarr
     if not chosen:
         return none, none, none
     abc = np.array(chosen, dtype=np.int64)
-    return wm.split_edges(abc[:, :2], np.array(at)), abc[:, 2], abc[:, 0]
+    return wm.split_edges(np.ascontiguousarray(abc[:, :2]), np.array(at)), abc[:, 2], abc[:, 0]
 
 
 def remove_caps(wm: WorkingMesh, mets_of: Callable[[np.ndarray], np.ndarray]) -> tuple[int, int]:
