@@ -73,10 +73,10 @@ SHAPE_FLOOR = {2: FLOOR_SIN, 3: 0.3}
 
 
 #: triangles, the shape rule: a cell whose mean ratio in the target metric
-#: (``shape.tri_mean_ratio``) is below this is not bisected into a worse one
-#: (``_splits_keep_shapes``); the flips that raise the worst mean ratio start from these
-#: cells (``_flip_shapes``), and the caps among them are split at their apex's foot and
-#: collapsed (``_split_caps``)
+#: (``shape.tri_mean_ratio``) is below this is poor. A poor cell is not bisected into a
+#: worse one, a cap among them only on its base (``_splits_keep_shapes``); the flips that
+#: raise the worst mean ratio start from the poor cells (``_flip_shapes``), and the caps
+#: are split at their apex's foot and the apex collapsed (``remove_caps``)
 MEAN_RATIO_FLOOR = 0.3
 
 
@@ -255,12 +255,33 @@ def _flip_shapes(wm: WorkingMesh, fd: FlipData, mets: np.ndarray, error: float) 
     )
 
 
+def _caps(wm: WorkingMesh, mets: np.ndarray, rows: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Triangles ``rows``: which are caps (a mean ratio in the target metric ``mets``
+    below MEAN_RATIO_FLOOR and a largest angle in it above CAP_ANGLE), the local index
+    of each one's base (the edge opposite its largest angle, facet k opposite vertex k)
+    and the apex's foot on it (the fraction from the base's first end, in the metric:
+    each cell in the mean of its vertices' tensors)."""
+    cells = wm.cells[rows]
+    m = mets[cells].mean(axis=1)
+    x = wm.points[cells]
+    ev = np.stack([x[:, (k + 2) % 3] - x[:, (k + 1) % 3] for k in range(3)], axis=1)
+    sq = np.einsum("cki,cij,ckj->ck", ev, m, ev)
+    base = np.argmax(sq, axis=1)  # the largest angle is opposite the longest edge
+    i = np.arange(len(rows))
+    to_c = x[i, base] - x[i, (base + 1) % 3]
+    foot = np.einsum("ci,cij,cj->c", to_c, m, ev[i, base]) / np.maximum(sq[i, base], 1e-300)
+    other = np.take_along_axis(sq, np.stack([(base + 1) % 3, (base + 2) % 3], 1), 1)
+    cos = (other.sum(axis=1) - sq[i, base]) / (2.0 * np.sqrt(other.prod(axis=1)) + 1e-300)
+    poor = mean_ratios(wm.points, mets, cells) < MEAN_RATIO_FLOOR
+    return poor & (cos < math.cos(math.radians(CAP_ANGLE))), base, foot
+
+
 def _split_caps(wm: WorkingMesh, mets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Triangles: the caps below MEAN_RATIO_FLOOR in the target metric (a largest angle
-    above CAP_ANGLE), the worst first, each split on its base at the foot of its apex
-    (in the metric, kept EDIT_VOLUME_FRACTION from the base's ends): the cap becomes two
-    cells with a short edge from its apex, for the apex to collapse into the new vertex
-    (``remove_caps``). A flip cannot remove a cap whose base is a boundary or an
+    """Triangles: the caps (``_caps``), the worst first, each split on its base at the
+    foot of its apex (kept EDIT_VOLUME_FRACTION from the base's ends): the cap becomes
+    two cells with a short edge from its apex, for the apex to collapse into the new
+    vertex (``remove_caps``). A flip cannot remove a cap whose base is a boundary or an
     interface, and where several cells lean on one base no flip helps either. No two
     chosen bases share a cell. Returns the new vertices, their caps' apexes and one end
     of each base."""
@@ -271,32 +292,20 @@ def _split_caps(wm: WorkingMesh, mets: np.ndarray) -> tuple[np.ndarray, np.ndarr
     if not len(bad):
         return none, none, none
     bad = bad[np.argsort(q[bad], kind="stable")]
-    cells = wm.cells[bad]
-    m = mets[cells].mean(axis=1)  # each cell's tensor: the mean of its vertices'
-    x = wm.points[cells]
-    # edge k opposite vertex k, and the cosine of the angle at k, in the cell's metric
-    ev = np.stack([x[:, (k + 2) % 3] - x[:, (k + 1) % 3] for k in range(3)], axis=1)
-    sq = np.einsum("cki,cij,ckj->ck", ev, m, ev)
-    apex = np.argmax(sq, axis=1)  # the largest angle is opposite the longest edge
-    rows = np.arange(len(bad))
-    to_c = x[rows, apex] - x[rows, (apex + 1) % 3]
-    s = np.einsum("ci,cij,cj->c", to_c, m, ev[rows, apex]) / np.maximum(sq[rows, apex], 1e-300)
-    other = np.take_along_axis(sq, np.stack([(apex + 1) % 3, (apex + 2) % 3], 1), 1)
-    cos = (other.sum(axis=1) - sq[rows, apex]) / (2.0 * np.sqrt(other.prod(axis=1)) + 1e-300)
-    cap = cos < math.cos(math.radians(CAP_ANGLE))
+    cap, base, foot = _caps(wm, mets, bad)
     chosen, at, taken = [], [], np.zeros(len(wm.cells), dtype=bool)
     lo = 2.0 * EDIT_VOLUME_FRACTION  # within split_edges' bounds, with a margin
     for i in np.flatnonzero(cap):
         t = bad[i]
-        u = wm.nbr[t, apex[i]]
+        u = wm.nbr[t, base[i]]
         if taken[t] or (u >= 0 and taken[u]):
             continue
         taken[t] = True
         if u >= 0:
             taken[u] = True
         c = wm.cells[t]
-        chosen.append((c[(apex[i] + 1) % 3], c[(apex[i] + 2) % 3], c[apex[i]]))
-        at.append(min(max(s[i], lo), 1.0 - lo))
+        chosen.append((c[(base[i] + 1) % 3], c[(base[i] + 2) % 3], c[base[i]]))
+        at.append(min(max(foot[i], lo), 1.0 - lo))
     if not chosen:
         return none, none, none
     abc = np.array(chosen, dtype=np.int64)
@@ -474,7 +483,7 @@ def _long_edges(
     )  # fmt: skip
     picked = _in_key_order(edges, np.flatnonzero(ok))
     if target is not None and wm.dim == 2 and len(picked):
-        keep = _splits_keep_shapes(wm, mets, edges, ce, picked, *target)
+        keep = _splits_keep_shapes(wm, mets, edges, length, ce, picked, *target)
         if outliers is not None:  # the error's splits go first
             keep |= np.isin(picked, ce[outliers])
         picked = picked[keep]
@@ -510,38 +519,43 @@ def _sampled_lengths(wm: WorkingMesh, edges: np.ndarray, ce: np.ndarray, length:
     length[e] = np.maximum(length[e], np.sqrt(np.maximum(sq.max(axis=1), 0.0)))
 
 
+#: triangles: a poor cell may be bisected into a worse one on an edge longer than this
+#: in the target metric (``_splits_keep_shapes``)
+UNRESOLVED = 2.0
+
+
 def _splits_keep_shapes(wm: WorkingMesh, mets: np.ndarray, edges: np.ndarray,
-                        ce: np.ndarray, picked: np.ndarray, target: Target,
-                        scale: float) -> np.ndarray:  # fmt: skip
-    """Triangles: which of the ``picked`` edges (indices into ``edges``) a bisection at the
-    midpoint may split under the shape rule: a cell below MEAN_RATIO_FLOOR in the target
-    metric may not be split into a worse one (with the midpoint's own tensor). A good
-    cell may be: a cell crossing a layer that its vertices do not see is good in their
-    tensors and poor in the new vertex's, until the splits resolve the layer. What this
-    stops is the cascade that bisects a cap's sides again and again: a boundary edge
-    crossing a layer that the splits beside it crowd with interior vertices. Those caps
-    go by ``_split_caps`` instead."""
+                        length: np.ndarray, ce: np.ndarray, picked: np.ndarray,
+                        target: Target, scale: float) -> np.ndarray:  # fmt: skip
+    """Triangles: which of the ``picked`` edges (indices into ``edges``, ``length`` in the
+    target metric) a bisection at the midpoint may split under the shape rule. A cap
+    (``_caps``) is split on its base only: bisecting its side makes a flatter cap, and
+    again, so that the splits beside a boundary edge crossing a layer its ends do not
+    see crowd interior vertices against it (caps go by ``remove_caps``). Another cell
+    below MEAN_RATIO_FLOOR is not bisected into a worse one (with the midpoint's own
+    tensor) on an edge shorter than UNRESOLVED: where a cell crosses a layer that its
+    vertices do not see, its long edges are split whatever the shapes."""
     keep = np.ones(len(picked), dtype=bool)
-    cells = wm.cells
-    q = mean_ratios(wm.points, mets, cells)
     sel = np.full(len(edges), -1, dtype=np.int64)
     sel[picked] = np.arange(len(picked))
     rows, ks = np.nonzero(sel[ce] >= 0)
-    poor = q[rows] < MEAN_RATIO_FLOOR
-    rows, ks = rows[poor], ks[poor]
+    q = mean_ratios(wm.points, mets, wm.cells)[rows]
+    poor = q < MEAN_RATIO_FLOOR
+    rows, ks, q = rows[poor], ks[poor], q[poor]
     if not len(rows):
         return keep
     which = sel[ce[rows, ks]]  # the picked edge each poor cell holds
-    n = len(wm.points)
-    c = cells[rows, ks]
-    a, b = cells[rows, (ks + 1) % 3], cells[rows, (ks + 2) % 3]
+    cap, base, _ = _caps(wm, mets, rows)
+    keep[which[cap & (base != ks)]] = False
+    cells, n = wm.cells, len(wm.points)
+    c, a, b = cells[rows, ks], cells[rows, (ks + 1) % 3], cells[rows, (ks + 2) % 3]
     mid = 0.5 * (wm.points[a] + wm.points[b])
     pts = np.concatenate([wm.points, mid])
     tens = np.concatenate([mets, scale * target.tensors(mid)])
     m = n + np.arange(len(rows))
     child = np.minimum(mean_ratios(pts, tens, np.stack([c, a, m], axis=1)),
                        mean_ratios(pts, tens, np.stack([c, m, b], axis=1)))  # fmt: skip
-    keep[which[child < q[rows]]] = False
+    keep[which[(child < q) & (length[picked[which]] <= UNRESOLVED)]] = False
     return keep
 
 
