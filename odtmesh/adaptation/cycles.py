@@ -405,7 +405,8 @@ class _Adaptation:
         def mets(new: np.ndarray) -> np.ndarray:
             if len(new):
                 self.h = np.concatenate([self.h, self.target.tensors(wm.points[new])])
-            return self.scale * self.h
+            scaled: np.ndarray = self.scale * self.h
+            return scaled
 
         n = len(wm.points)
         made, gone = remove_caps(wm, mets)

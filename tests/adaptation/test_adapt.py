@@ -459,8 +459,10 @@ def test_point_and_cell_data_follow(tmp_path):
     rows = list(csv.DictReader((tmp_path / "log.csv").read_text().splitlines()))
     assert rows[0]["cycle"] == "0" and rows[0]["stage"] == "input"
     assert rows[-1]["stage"] == "final" and int(rows[-1]["vertices"]) == len(p)
-    assert {"split", "collapsed", "flips", "moved", "error", "min_angle", "max_length",
-            "mean_length", "in_band", "seconds"} <= set(rows[0])  # fmt: skip
+    assert {"split", "collapsed", "flips", "moved", "error", "min_angle", "min_mean_ratio",
+            "max_length", "mean_length", "in_band", "seconds"} <= set(rows[0])  # fmt: skip
+    # the worst cell's mean ratio in the target metric: in (0, 1], as the record says
+    assert 0 < float(rows[-1]["min_mean_ratio"]) <= 1
 
 
 def test_the_cycle_limit_is_not_an_error(tmp_path):
@@ -469,6 +471,7 @@ def test_the_cycle_limit_is_not_an_error(tmp_path):
     assert r.exit_code == 0, r.stderr
     assert out.exists()
     assert "stopped: cycles" in " ".join(r.stderr.split())
+    assert "min mean ratio" in r.stderr  # the summary's row
 
 
 @pytest.mark.parametrize(

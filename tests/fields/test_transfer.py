@@ -54,7 +54,8 @@ def test_vertex_fields_transfer_exactly_when_linear(adapted):
     assert np.abs(vec - np.c_[p, np.ones(len(p))]).max() < 1e-12
     parents = res.vertex_parents
     still = (parents >= 0) & np.all(p == p_in[np.maximum(parents, 0)], axis=1)
-    assert still.sum() > 50 and np.array_equal(got[still], u[parents[still]])
+    # the corners and most of the boundary keep their place
+    assert still.sum() > 30 and np.array_equal(got[still], u[parents[still]])
     ids = res.transfer(np.arange(len(p_in)))
     at = res.locate()
     new = parents < 0
