@@ -548,7 +548,11 @@ def test_fuzz_free_boundary(mesh, smoother, metric):
         assert abs(after[g] / before[g] - 1) <= AREA_TOLERANCE + 1e-12
     p = np.asarray(out.points)
     curve = np.unique(feature_edges(out))
-    assert off_model(model, p[curve], model.vertex_hint[curve]).max() <= ON_MODEL
+    # on its own input curve, or on the piece it joined: a transition may take a vertex
+    # off the boundary and a later one put it on another piece (never past a corner: the
+    # corners stay, checked below); a vertex off every piece fails
+    off = off_model(model, p[curve], model.vertex_hint[curve])
+    assert np.minimum(off, model.distances(p[curve])).max() <= ON_MODEL
     assert np.all(on_sides(p[boundary_vertices(out)], 0.0, 1.0))
     assert np.array_equal(p[cv.corners], pts[cv.corners])
     if smoother == "odt1" and metric == "iso":
