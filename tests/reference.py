@@ -197,3 +197,16 @@ def metric_odt_point(points, star_cells, h):
     areas = np.array([abs(area(*pts[t])) for t in star_cells])
     cc = np.array([circumcentre(*q[t]) for t in star_cells])
     return np.linalg.solve(lower.T, (cc * areas[:, None]).sum(0) / areas.sum())
+
+
+def mean_ratios_by_mapping(points, cells, tensors):
+    """Each triangle's mean ratio in the metric of ``tensors`` (one per vertex, (N, 2, 2);
+    each cell in the mean of its vertices'), independently of the package: map the cell
+    by the square root of its tensor and take 4 sqrt(3) area / sum of squared sides."""
+    w, v = np.linalg.eigh(tensors[cells].mean(axis=1))
+    root = v @ (np.sqrt(w)[:, :, None] * v.transpose(0, 2, 1))
+    y = np.einsum("cij,ckj->cki", root, points[cells])
+    e = y[:, [1, 2, 0]] - y
+    a, b = y[:, 1] - y[:, 0], y[:, 2] - y[:, 0]
+    area = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    return 4.0 * np.sqrt(3.0) * area / (e * e).sum(axis=(1, 2))

@@ -257,8 +257,8 @@ def _flip_shapes(wm: WorkingMesh, fd: FlipData, mets: np.ndarray, error: float) 
 
 def _caps(wm: WorkingMesh, mets: np.ndarray, rows: np.ndarray
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """Triangles ``rows``: which are caps (a mean ratio in the target metric ``mets``
-    below MEAN_RATIO_FLOOR and a largest angle in it above CAP_ANGLE), the local index
+    """Triangles ``rows``, all below MEAN_RATIO_FLOOR in the target metric ``mets``:
+    which are caps (a largest angle in the metric above CAP_ANGLE), the local index
     of each one's base (the edge opposite its largest angle, facet k opposite vertex k)
     and the apex's foot on it (the fraction from the base's first end, in the metric:
     each cell in the mean of its vertices' tensors)."""
@@ -273,8 +273,7 @@ def _caps(wm: WorkingMesh, mets: np.ndarray, rows: np.ndarray
     foot = np.einsum("ci,cij,cj->c", to_c, m, ev[i, base]) / np.maximum(sq[i, base], 1e-300)
     other = np.take_along_axis(sq, np.stack([(base + 1) % 3, (base + 2) % 3], 1), 1)
     cos = (other.sum(axis=1) - sq[i, base]) / (2.0 * np.sqrt(other.prod(axis=1)) + 1e-300)
-    poor = mean_ratios(wm.points, mets, cells) < MEAN_RATIO_FLOOR
-    return poor & (cos < math.cos(math.radians(CAP_ANGLE))), base, foot
+    return cos < math.cos(math.radians(CAP_ANGLE)), base, foot
 
 
 def _split_caps(wm: WorkingMesh, mets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

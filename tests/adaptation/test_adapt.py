@@ -13,7 +13,7 @@ import meshio
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from reference import signed_volumes
+from reference import mean_ratios_by_mapping, signed_volumes
 from scipy.spatial import Delaunay
 from test_working import grid_mesh
 
@@ -126,18 +126,11 @@ def test_the_paper_layer_lands_on_the_count_in_a_few_cycles():
 
 
 def mean_ratios_by_hand(mesh, spec):
-    """Each triangle's mean ratio in the unscaled target metric (the mean of its vertices'
-    tensors), by mapping it with the tensor's square root: 4 sqrt(3) area / sum of squared
-    sides there."""
+    """Each triangle's mean ratio in the unscaled target metric, by the reference's own
+    mapping (``reference.mean_ratios_by_mapping``)."""
     pts, cells = np.asarray(mesh.points), np.asarray(mesh.cells)
     h = Target(parse_metric(spec, 2, None, 1e-3, 1.0), 1e-3, 1.0).tensors(pts)
-    w, v = np.linalg.eigh(h[cells].mean(axis=1))
-    root = v @ (np.sqrt(w)[:, :, None] * v.transpose(0, 2, 1))
-    y = np.einsum("cij,ckj->cki", root, pts[cells])
-    e = y[:, [1, 2, 0]] - y
-    a, b = y[:, 1] - y[:, 0], y[:, 2] - y[:, 0]
-    area = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
-    return 4.0 * math.sqrt(3.0) * area / (e * e).sum(axis=(1, 2))
+    return mean_ratios_by_mapping(pts, cells, h)
 
 
 def test_a_cap_on_a_boundary_edge_goes_by_a_split_at_its_foot():

@@ -141,18 +141,6 @@ def test_candidate_flags_are_the_error_tests(h, grid):
     assert grid or want.sum() > 10
 
 
-def mean_ratio_by_angles(x, m):
-    """The mean ratio of one triangle x (3, 2) in the constant metric m, independently:
-    map by m^(1/2) and take 4 sqrt(3) area / sum of squared sides there."""
-    w, v = np.linalg.eigh(m)
-    y = x @ (v @ np.diag(np.sqrt(w)) @ v.T).T
-    e = y[[1, 2, 0]] - y
-    area = 0.5 * abs(
-        (y[1, 0] - y[0, 0]) * (y[2, 1] - y[0, 1]) - (y[1, 1] - y[0, 1]) * (y[2, 0] - y[0, 0])
-    )
-    return 4.0 * np.sqrt(3.0) * area / (e * e).sum()
-
-
 def test_the_triangle_mean_ratio_in_a_metric_against_values_by_hand():
     from odtmesh.kernels.shape import mean_ratios, tri_mean_ratio
 
@@ -172,7 +160,8 @@ def test_the_triangle_mean_ratio_in_a_metric_against_values_by_hand():
         a = rng.random((3, 2, 2))
         per_vertex = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(2)
         got = mean_ratios(x, per_vertex, np.array([[0, 1, 2]]))[0]
-        assert got == pytest.approx(mean_ratio_by_angles(x, per_vertex.mean(axis=0)), rel=1e-10)
+        ref = reference.mean_ratios_by_mapping(x, np.array([[0, 1, 2]]), per_vertex)[0]
+        assert got == pytest.approx(ref, rel=1e-10)
         # invariant under scaling the metric and under the order of the vertices
         assert mean_ratios(x, 3.0 * per_vertex, np.array([[2, 0, 1]]))[0] == pytest.approx(got)
 
